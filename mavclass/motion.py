@@ -1,0 +1,37 @@
+"""How much motion a window carries, judged from the data alone (never from the model).
+
+A vehicle parked or hovering perfectly still produces the same telemetry
+whatever it is, so no classifier can tell it apart; such windows must be
+reported ``ambiguous``. The score is the largest of speed, angular rate,
+acceleration and angular acceleration over the window, each divided by a
+small reference scale: a score below 1 means the window is static.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Reference scales: well above float32 / millisecond quantisation noise of
+# MAVLink telemetry, well below any real manoeuvre.
+SPEED_SCALE = 0.05  # m/s
+RATE_SCALE = 0.01  # rad/s
+ACCEL_SCALE = 0.05  # m/s^2
+ANG_ACCEL_SCALE = 0.05  # rad/s^2
+STATIC_THRESHOLD = 1.0
+
+
+def motion_score(states: np.ndarray, derivatives: np.ndarray) -> np.ndarray:
+    """Score for windows shaped (..., T, 12): the max over time of the scaled motion magnitudes."""
+    states = np.asarray(states, dtype=np.float64)
+    derivatives = np.asarray(derivatives, dtype=np.float64)
+    speed = np.linalg.norm(states[..., 3:6], axis=-1) / SPEED_SCALE
+    rate = np.linalg.norm(states[..., 9:12], axis=-1) / RATE_SCALE
+    accel = np.linalg.norm(derivatives[..., 3:6], axis=-1) / ACCEL_SCALE
+    ang_accel = np.linalg.norm(derivatives[..., 9:12], axis=-1) / ANG_ACCEL_SCALE
+    per_step = np.maximum.reduce([speed, rate, accel, ang_accel])
+    return np.nanmax(per_step, axis=-1)
+
+
+def is_informative(states: np.ndarray, derivatives: np.ndarray) -> np.ndarray:
+    """True where a window carries motion a classifier can judge."""
+    return motion_score(states, derivatives) >= STATIC_THRESHOLD

@@ -1,0 +1,47 @@
+"""What every airframe module provides, so integrators, scenarios and autopilots stay generic."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class AirframeParams:
+    """Base for an airframe's physical parameters (plain floats, saved into datasets as JSON)."""
+
+    def as_dict(self) -> dict[str, float]:
+        return {k: float(v) for k, v in asdict(self).items()}
+
+
+class Airframe(ABC):
+    """One airframe kind: batched dynamics in the canonical NED/FRD 12-state.
+
+    ``derivative(state, control)`` takes ``state`` shaped (N, 12) and ``control``
+    shaped (N, n_controls) and returns d(state)/dt shaped (N, 12). Controls are
+    the airframe's own actuators (motor speeds, thrusts and cyclic angles, or
+    throttle and surfaces); ``control_names`` says which.
+    """
+
+    name: str
+    mav_type: int
+    control_names: tuple[str, ...]
+    params: AirframeParams
+
+    @property
+    def n_controls(self) -> int:
+        return len(self.control_names)
+
+    @abstractmethod
+    def derivative(self, state: np.ndarray, control: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
+        """d(state)/dt for a batch; ``wind`` (N, 3) NED m/s affects air-relative forces only."""
+
+    @abstractmethod
+    def clip_control(self, control: np.ndarray) -> np.ndarray:
+        """Actuator limits (motor speed range, surface deflection range, throttle 0..1)."""
+
+    @abstractmethod
+    def trim_control(self, n: int) -> np.ndarray:
+        """Control that holds the reference condition: hover for rotorcraft, trim cruise for fixed-wing."""
