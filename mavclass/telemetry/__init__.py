@@ -1,0 +1,1 @@
+"""Telemetry: MAVLink bytes and logs become per-vehicle Tracks, Tracks become windows."""
