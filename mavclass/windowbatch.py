@@ -45,9 +45,8 @@ class WindowBatch:
 
     def subset(self, index: np.ndarray) -> WindowBatch:
         """The windows selected by a boolean mask or index array."""
-        idx = np.asarray(index)
-        src = [self.source[i] for i in np.flatnonzero(idx) ] if idx.dtype == bool and self.source else (
-            [self.source[i] for i in idx] if self.source else [])
+        idx = np.arange(len(self))[index]
+        src = [self.source[i] for i in idx] if self.source else []
         return WindowBatch(self.states[idx], self.derivatives[idx], self.rate, self.t_start[idx], self.motion[idx], src)
 
     @staticmethod
