@@ -1,0 +1,56 @@
+"""``.tlog`` files: what a ground station records, one timestamped MAVLink packet after another.
+
+A record is the 8-byte big-endian UNIX time in microseconds, then the packet
+bytes, the layout pymavlink's ``mavutil.mavlink_connection(path)`` and
+MAVProxy use.
+"""
+
+from __future__ import annotations
+
+import struct
+import time
+from collections.abc import Iterable
+from pathlib import Path
+from types import TracebackType
+from typing import BinaryIO
+
+_STAMP = struct.Struct(">Q")
+
+
+class TlogRecorder:
+    """Appends timestamped packets to a ``.tlog`` as they are sent (used by the live streamer)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
+        self.packets = 0
+
+    def write(self, packet: bytes, unix_time: float | None = None) -> None:
+        """Record one packet at ``unix_time`` seconds (default: now)."""
+        t = time.time() if unix_time is None else unix_time
+        self._file.write(_STAMP.pack(int(round(t * 1e6))) + packet)
+        self.packets += 1
+
+    def close(self) -> None:
+        self._file.close()
+
+    def __enter__(self) -> TlogRecorder:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+
+def write_tlog(path: str | Path, stream: Iterable[tuple[float, bytes]],
+               start_unix: float | None = None) -> int:
+    """Write a (t seconds, packet) stream to a ``.tlog``; packet t is stamped ``start_unix + t``.
+
+    ``start_unix`` defaults to now; pass a fixed value for reproducible files.
+    Returns the number of packets written.
+    """
+    start = time.time() if start_unix is None else float(start_unix)
+    with TlogRecorder(path) as rec:
+        for t, packet in stream:
+            rec.write(packet, start + t)
+        return rec.packets
