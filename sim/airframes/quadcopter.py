@@ -1,0 +1,182 @@
+"""Quadcopter (paper Sec. III-A, reference parameters of DESIGN.md), plus the rigid-body
+kinematics shared by all three airframes.
+
+Frames. The paper writes the rotorcraft equations z-up: world (x, y, z-up), body
+FLU, R = Rz(psi) Ry(theta) Rx(phi), thrust along +z body, gravity along -z. This
+module reports the canonical NED/FRD state instead, obtained by conjugating with
+S = diag(1, -1, -1) (a rotation by pi about x, so cross products are preserved):
+
+    north = x, east = -y, down = -z          (positions and velocities alike)
+    roll = phi, pitch = -theta, yaw = -psi   (R_ned = S R_zup S = Rz(yaw) Ry(pitch) Rx(roll))
+    p = p, q = -q, r = -r                    (body FRD = S body FLU)
+
+Written directly in NED/FRD the equations become
+
+    dv/dt  = (-u1 R e_z - k_v (v - wind)) / m + g e_z      (thrust along -z body)
+    dw/dt  = I^-1 (tau - k_w w - w x I w),  tau = (u2, -u3, -u4)
+    deta/dt = W(roll, pitch) w                              (the usual ZYX Euler-rate matrix)
+
+with u1..u4 from the reference mixer unchanged, so the same motor speeds give the
+same physics as the paper: hover holds, more thrust climbs (z decreases), and a
+positive FRD yaw rate turns the heading clockwise seen from above.
+
+Controls keep the reference meaning (motor speeds in rad/s, rotor i at index i-1):
+u2 = l (T4 - T2) rolls right (NED roll increases), u3 = l (T1 - T3) pitches nose
+down (NED pitch decreases), u4 = tau1 - tau2 + tau3 - tau4 yaws left (NED yaw decreases).
+
+Euler-rate singularity: W contains 1/cos(pitch). Open-loop paper runs can tumble
+through pitch = +-90 deg, so |cos(pitch)| is clamped to >= 1e-6 (sign kept). The
+yaw rate is then huge but finite, never NaN/Inf.
+
+All dynamics work on "rows": arrays shaped (12, N) (one row per state component),
+which keeps each numpy operation on a contiguous vector of N vehicles. The public
+``derivative`` takes and returns (N, 12) like every airframe.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base import Airframe, AirframeParams
+
+COS_PITCH_MIN = 1e-6  # clamp on |cos(pitch)| in the Euler-rate matrix (see module docstring)
+
+
+def body_to_ned(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Entries R00..R22 (row-major) of R = Rz(yaw) Ry(pitch) Rx(roll), body FRD -> NED,
+    plus the sines and cosines (cr, sr, cp, sp) that callers reuse."""
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    spcr = sp * cr
+    spsr = sp * sr
+    return (
+        cy * cp, cy * spsr - sy * cr, cy * spcr + sy * sr,
+        sy * cp, sy * spsr + cy * cr, sy * spcr - cy * sr,
+        -sp, cp * sr, cp * cr,
+        cr, sr, cp, sp,
+    )
+
+
+def euler_rates(p: np.ndarray, q: np.ndarray, r: np.ndarray, cr: np.ndarray, sr: np.ndarray,
+                cp: np.ndarray, sp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(roll, pitch, yaw) rates from body rates, with |cos(pitch)| clamped to COS_PITCH_MIN."""
+    cps = np.where(np.abs(cp) < COS_PITCH_MIN, np.copysign(COS_PITCH_MIN, cp), cp)
+    t = q * sr + r * cr
+    return p + t * (sp / cps), q * cr - r * sr, t / cps
+
+
+@dataclass(frozen=True)
+class QuadcopterParams(AirframeParams):
+    """Reference quadcopter (DESIGN.md)."""
+
+    m: float = 0.5
+    g: float = 9.81
+    l: float = 0.2  # noqa: E741  (arm length, the paper's symbol)
+    kT: float = 3e-5
+    kD: float = 1e-6
+    k_drag_linear: float = 0.5
+    k_drag_angular: float = 0.02
+    Ixx: float = 5e-3
+    Iyy: float = 5e-3
+    Izz: float = 9e-3
+    omega_min: float = 40.0
+    omega_max: float = 400.0
+
+    @property
+    def hover_omega(self) -> float:
+        """Motor speed at which four rotors carry the weight: sqrt(m g / (4 kT))."""
+        return float(np.sqrt(self.m * self.g / (4.0 * self.kT)))
+
+
+class RotorcraftBody(Airframe):
+    """Shared rotorcraft equations (paper eqs. for translational and rotational
+    acceleration), given a map from controls to (u1, u2, u3, u4) in the z-up sense."""
+
+    m: float
+    g: float
+    k_v: float
+    k_w: float
+    Ixx: float
+    Iyy: float
+    Izz: float
+
+    def _init_body(self, m: float, g: float, k_v: float, k_w: float,
+                   Ixx: float, Iyy: float, Izz: float) -> None:
+        self.m, self.g, self.k_v, self.k_w = m, g, k_v, k_w
+        self.Ixx, self.Iyy, self.Izz = Ixx, Iyy, Izz
+        self._inv_m = 1.0 / m
+        self._kv_m = k_v / m
+        # precomputed gyroscopic and inverse-inertia factors (I is diagonal)
+        self._gx, self._gy, self._gz = (Izz - Iyy) / Ixx, (Ixx - Izz) / Iyy, (Iyy - Ixx) / Izz
+        self._ix, self._iy, self._iz = 1.0 / Ixx, 1.0 / Iyy, 1.0 / Izz
+
+    def _wrenches(self, u: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(u1, u2, u3, u4) of the reference model from control rows (nc, N)."""
+        raise NotImplementedError
+
+    def rows_derivative(self, x: np.ndarray, u: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
+        """d(state)/dt in row layout: x (12, N), u (nc, N), wind (3, N) or None -> (12, N)."""
+        u1, u2, u3, u4 = self._wrenches(u)
+        R02, R12, R22, cr, sr, cp, sp = _thrust_axis(x[6], x[7], x[8])
+        vx, vy, vz = x[3], x[4], x[5]
+        if wind is not None:
+            ax, ay, az = vx - wind[0], vy - wind[1], vz - wind[2]
+        else:
+            ax, ay, az = vx, vy, vz
+        p, q, r = x[9], x[10], x[11]
+        out = np.empty((12, x.shape[1]))
+        out[0:3] = x[3:6]
+        f = u1 * self._inv_m
+        out[3] = -f * R02 - self._kv_m * ax
+        out[4] = -f * R12 - self._kv_m * ay
+        out[5] = -f * R22 - self._kv_m * az + self.g
+        out[6], out[7], out[8] = euler_rates(p, q, r, cr, sr, cp, sp)
+        kw = self.k_w
+        out[9] = (u2 - kw * p) * self._ix - self._gx * q * r
+        out[10] = (-u3 - kw * q) * self._iy - self._gy * p * r
+        out[11] = (-u4 - kw * r) * self._iz - self._gz * p * q
+        return out
+
+    def derivative(self, state: np.ndarray, control: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
+        state = np.atleast_2d(np.asarray(state, dtype=float))
+        control = np.atleast_2d(np.asarray(control, dtype=float))
+        w = None if wind is None else np.atleast_2d(np.asarray(wind, dtype=float)).T
+        return np.ascontiguousarray(self.rows_derivative(state.T, control.T, w).T)
+
+
+def _thrust_axis(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Third column of R (the body z axis in NED) and the attitude sines/cosines."""
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    spcr = sp * cr
+    return cy * spcr + sy * sr, sy * spcr - cy * sr, cp * cr, cr, sr, cp, sp
+
+
+class Quadcopter(RotorcraftBody):
+    """Four rotors, controls = motor speeds w1..w4 (rad/s), clipped to [40, 400]."""
+
+    name = "quadcopter"
+    mav_type = 2
+    control_names = ("w1", "w2", "w3", "w4")
+
+    def __init__(self, params: QuadcopterParams | None = None) -> None:
+        self.params = params or QuadcopterParams()
+        P = self.params
+        self._init_body(P.m, P.g, P.k_drag_linear, P.k_drag_angular, P.Ixx, P.Iyy, P.Izz)
+        self._kT, self._lkT, self._kD = P.kT, P.l * P.kT, P.kD
+
+    def _wrenches(self, u: np.ndarray) -> tuple[np.ndarray, ...]:
+        s1, s2, s3, s4 = u[0] * u[0], u[1] * u[1], u[2] * u[2], u[3] * u[3]
+        return (self._kT * (s1 + s2 + s3 + s4), self._lkT * (s4 - s2), self._lkT * (s1 - s3),
+                self._kD * ((s1 + s3) - (s2 + s4)))
+
+    def clip_control(self, control: np.ndarray) -> np.ndarray:
+        return np.clip(control, self.params.omega_min, self.params.omega_max)
+
+    def trim_control(self, n: int) -> np.ndarray:
+        """All four motors at hover speed (202.2 rad/s with the reference parameters)."""
+        return np.full((n, 4), self.params.hover_omega)
