@@ -1,0 +1,438 @@
+"""Batch labelling of logs: one row per log and vehicle, one timeline row per window.
+
+``label_file`` is the unit of work (a plain function of picklable arguments that
+never raises), so the same code runs in-process, in a process pool (``jobs``) or
+on a Dask cluster (``dask``). Torch is imported only inside the workers, so a
+process pool can fork before any torch thread pool exists.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import Counter
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .monitor import AMBIGUOUS, MISMATCH_CONFIDENCE, is_mismatch
+
+LOG_SUFFIXES = (".tlog", ".bin")
+CHUNK = 512  # windows per classify call: bounds memory on long logs
+PATH_POINTS_PER_WINDOW = 20  # positions kept per window for --plot
+
+
+@dataclass
+class LogResult:
+    """What labelling one file produced: summary rows, timeline rows, optional flight paths."""
+
+    rows: list[dict[str, Any]]
+    timeline: list[dict[str, Any]] = field(default_factory=list)
+    paths: list[dict[str, Any]] = field(default_factory=list)  # for --plot
+
+
+@dataclass
+class LabelReport:
+    """All files: ``rows`` (one per log and vehicle) and ``timeline`` (one per window) as DataFrames."""
+
+    rows: pd.DataFrame
+    timeline: pd.DataFrame
+    class_names: list[str]
+    paths: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def failed(self) -> bool:
+        return bool(self.rows["error"].notna().any()) if len(self.rows) else False
+
+
+# --- files -------------------------------------------------------------------------------------
+
+
+def find_logs(paths: Iterable[str | os.PathLike]) -> list[Path]:
+    """Files as given, folders expanded recursively to their .tlog / .bin files, in sorted order.
+
+    A missing path is kept so that it gets its own error row.
+    """
+    out: list[Path] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            out.extend(sorted(f for f in p.rglob("*") if f.is_file() and f.suffix.lower() in LOG_SUFFIXES))
+        else:
+            out.append(p)
+    seen: set[Path] = set()
+    unique = []
+    for p in out:
+        if p not in seen:
+            seen.add(p)
+            unique.append(p)
+    return unique
+
+
+# --- summaries ---------------------------------------------------------------------------------
+
+
+def summarise_track(file: str, key: tuple[int, int], declared: str | None, windows: Any, cls: Any,
+                    class_names: Sequence[str], threshold: float = MISMATCH_CONFIDENCE,
+                    keep_path: bool = False) -> tuple[dict[str, Any], list[dict[str, Any]], dict[str, Any] | None]:
+    """Aggregate one vehicle's window classifications into its report row and timeline rows.
+
+    The label is the majority over informative windows (ties broken by mean
+    confidence); confidence is the mean probability of that label over those
+    windows; shares count every window, ``ambiguous`` included.
+    """
+    labels = [str(x) for x in cls.labels]
+    probs = np.asarray(cls.probabilities, dtype=float).reshape(len(labels), len(class_names))
+    informative = np.asarray(cls.informative, dtype=bool).reshape(len(labels))
+    n = len(labels)
+    row: dict[str, Any] = {"file": file, "system_id": int(key[0]), "component_id": int(key[1]),
+                           "declared": declared}
+    counts = Counter(lab for lab, inf in zip(labels, informative, strict=False) if inf and lab != AMBIGUOUS)
+    if counts:
+        top = max(counts.values())
+        tied = [c for c, k in counts.items() if k == top]
+
+        def mean_conf(c: str) -> float:
+            j = class_names.index(c)
+            mask = np.array([inf and lab != AMBIGUOUS for lab, inf in zip(labels, informative, strict=False)])
+            return float(np.mean(probs[mask, j]))
+
+        label = max(tied, key=mean_conf)
+        confidence = mean_conf(label)
+    else:
+        label, confidence = AMBIGUOUS, math.nan
+    all_counts = Counter(labels)
+    row.update({
+        "label": label,
+        "confidence": confidence,
+        "windows": n,
+        "informative": int(informative.sum()),
+    })
+    for c in [*class_names, AMBIGUOUS]:
+        row[f"share_{c}"] = all_counts.get(c, 0) / n if n else math.nan
+    row["mismatch"] = is_mismatch(declared, label, confidence, class_names, threshold)
+    row["note"] = None if n else "shorter than one window"
+    row["error"] = None
+
+    timeline = []
+    t_start = np.asarray(windows.t_start, dtype=float) if n else np.zeros(0)
+    motion = np.asarray(windows.motion, dtype=float) if n else np.zeros(0)
+    reasons = list(getattr(cls, "reasons", []) or [])
+    for i in range(n):
+        pos = windows.states[i, :, 0:3]
+        rec = {"file": file, "system_id": int(key[0]), "component_id": int(key[1]), "window": i,
+               "t_start": float(t_start[i]), "t_end": float(t_start[i] + windows.seconds),
+               "label": labels[i], "informative": bool(informative[i]), "motion": float(motion[i])}
+        for j, c in enumerate(class_names):
+            rec[f"p_{c}"] = float(probs[i, j])
+        rec["north"], rec["east"], rec["down"] = (float(v) for v in np.mean(pos, axis=0))
+        rec["reason"] = reasons[i] if i < len(reasons) else ""
+        timeline.append(rec)
+    path = None
+    if keep_path and n:
+        step = max(1, windows.states.shape[1] // PATH_POINTS_PER_WINDOW)
+        path = {"file": file, "system_id": int(key[0]), "component_id": int(key[1]),
+                "label": labels, "t": [t_start[i] + np.arange(0, windows.states.shape[1], step) / windows.rate for i in range(n)],
+                "north": windows.states[:, ::step, 0], "east": windows.states[:, ::step, 1]}
+    return row, timeline, path
+
+
+def error_row(file: str, reason: str, class_names: Sequence[str] = ()) -> dict[str, Any]:
+    """The report row of a file that could not be labelled."""
+    row: dict[str, Any] = {"file": file, "system_id": None, "component_id": None, "declared": None,
+                           "label": None, "confidence": math.nan, "windows": 0, "informative": 0}
+    for c in [*class_names, AMBIGUOUS]:
+        row[f"share_{c}"] = math.nan
+    row.update({"mismatch": False, "note": None, "error": reason})
+    return row
+
+
+# --- workers -----------------------------------------------------------------------------------
+
+_CLASSIFIERS: dict[str | None, Any] = {}
+
+
+def _classifier(model: str | None) -> Any:
+    """One classifier per process and model path (workers reuse it across files)."""
+    if model not in _CLASSIFIERS:
+        from .model.classifier import Classifier
+
+        _CLASSIFIERS[model] = Classifier.load(model)
+    return _CLASSIFIERS[model]
+
+
+def _classify_chunked(classifier: Any, windows: Any) -> Any:
+    """Classify in chunks of CHUNK windows and join the results field by field."""
+    if len(windows) <= CHUNK:
+        return classifier.classify(windows)
+    parts = [classifier.classify(windows.subset(np.arange(i, min(i + CHUNK, len(windows)))))
+             for i in range(0, len(windows), CHUNK)]
+    return _JoinedClassification(parts)
+
+
+class _JoinedClassification:
+    """Classification fields of several chunks, concatenated."""
+
+    def __init__(self, parts: list[Any]) -> None:
+        self.losses = np.concatenate([np.asarray(p.losses) for p in parts])
+        self.probabilities = np.concatenate([np.asarray(p.probabilities) for p in parts])
+        self.labels = [lab for p in parts for lab in p.labels]
+        self.informative = np.concatenate([np.asarray(p.informative) for p in parts])
+        self.reasons = [r for p in parts for r in (p.reasons or [""] * len(p.labels))]
+
+
+def _describe(exc: BaseException) -> str:
+    """A one-line reason for a report row (never a traceback)."""
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    name = type(exc).__name__
+    return f"{name}: {text}" if text else name
+
+
+def label_file(path: str | os.PathLike, model: str | None = None, window: float | None = None,
+               hop: float | None = None, keep_path: bool = False,
+               threshold: float = MISMATCH_CONFIDENCE,
+               read_log: Callable | None = None, build_windows: Callable | None = None) -> LogResult:
+    """Label every vehicle of one log. Never raises: failures become an error row."""
+    file = str(path)
+    try:
+        classifier = _classifier(model)
+    except Exception as exc:  # noqa: BLE001 - reported on the row
+        return LogResult([error_row(file, f"model: {_describe(exc)}")])
+    class_names = list(classifier.class_names)
+    try:
+        if read_log is None:
+            read_log = _import_read_log()
+        if build_windows is None:
+            from .telemetry.windows import build_windows as _bw
+            build_windows = _bw
+        p = Path(file)
+        if not p.exists():
+            return LogResult([error_row(file, "no such file", class_names)])
+        if p.is_dir():
+            return LogResult([error_row(file, "is a folder with no .tlog/.bin files", class_names)])
+        tracks = read_log(p)
+    except Exception as exc:  # noqa: BLE001 - damaged files are reported, not raised
+        return LogResult([error_row(file, f"unreadable: {_describe(exc)}", class_names)])
+    if not tracks:
+        return LogResult([error_row(file, "no vehicle telemetry found", class_names)])
+    seconds = float(window or classifier.window_seconds)
+    result = LogResult([])
+    for key in sorted(tracks):
+        track = tracks[key]
+        declared = getattr(track, "declared", None)
+        try:
+            windows = build_windows(track, seconds, classifier.rate, hop=hop)
+            if len(windows):
+                cls = _classify_chunked(classifier, windows)
+            else:
+                cls = _EmptyClassification(len(class_names))
+            row, timeline, fpath = summarise_track(file, key, declared, windows, cls, class_names,
+                                                   threshold, keep_path)
+        except Exception as exc:  # noqa: BLE001
+            row = error_row(file, f"vehicle {key[0]}/{key[1]}: {_describe(exc)}", class_names)
+            row.update({"system_id": int(key[0]), "component_id": int(key[1]), "declared": declared})
+            timeline, fpath = [], None
+        result.rows.append(row)
+        result.timeline.extend(timeline)
+        if fpath is not None:
+            result.paths.append(fpath)
+    return result
+
+
+def _import_read_log() -> Callable:
+    try:
+        from .telemetry import read_log as rl  # type: ignore[attr-defined]
+        return rl
+    except ImportError:
+        from .telemetry.dataflash import read_log as rl  # type: ignore[no-redef]
+        return rl
+
+
+class _EmptyClassification:
+    def __init__(self, n_classes: int) -> None:
+        self.losses = np.zeros((0, n_classes))
+        self.probabilities = np.zeros((0, n_classes))
+        self.labels: list[str] = []
+        self.informative = np.zeros(0, dtype=bool)
+        self.reasons: list[str] = []
+
+
+def _init_worker(threads: int) -> None:
+    """Process-pool initialiser: one torch thread per worker so N workers use N cores."""
+    try:
+        import torch
+
+        torch.set_num_threads(threads)
+    except Exception:  # noqa: BLE001
+        pass
+
+
+# --- many files --------------------------------------------------------------------------------
+
+
+def label_logs(paths: Iterable[str | os.PathLike], model: str | None = None, jobs: int = 1,
+               dask: str | None = None, window: float | None = None, hop: float | None = None,
+               keep_path: bool = False, progress: bool | None = False,
+               threshold: float = MISMATCH_CONFIDENCE) -> LabelReport:
+    """Label many logs locally (``jobs`` processes) or on a Dask cluster (``dask`` address)."""
+    files = [str(p) for p in find_logs(paths)]
+    work = partial(label_file, model=model, window=window, hop=hop, keep_path=keep_path, threshold=threshold)
+    if dask:
+        results = _run_dask(dask, work, files)
+    elif jobs != 1 and len(files) > 1:
+        results = _run_pool(work, files, jobs, progress)
+    else:
+        results = [work(f) for f in _progress(files, progress)]
+    class_names = _class_names(model, results)
+    return _report(results, class_names)
+
+
+def _progress(files: list[str], enabled: bool | None) -> Iterable[str]:
+    if enabled is False:
+        return files
+    from tqdm import tqdm
+
+    return tqdm(files, unit="log", disable=None if enabled is None else not enabled, leave=False)
+
+
+def _run_pool(work: Callable, files: list[str], jobs: int, progress: bool | None) -> list[LogResult]:
+    import multiprocessing as mp
+    import sys
+
+    n = jobs if jobs > 0 else (os.cpu_count() or 1)
+    n = min(n, len(files))
+    # fork is cheap and safe while this process has not started torch threads; otherwise spawn.
+    method = "fork" if "torch" not in sys.modules and "fork" in mp.get_all_start_methods() else "spawn"
+    with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context(method),
+                             initializer=_init_worker, initargs=(1,)) as pool:
+        it = pool.map(work, files)
+        if progress is not False:
+            from tqdm import tqdm
+
+            it = tqdm(it, total=len(files), unit="log", disable=None if progress is None else not progress, leave=False)
+        return list(it)
+
+
+def _run_dask(address: str, work: Callable, files: list[str]) -> list[LogResult]:
+    """The same unit of work on a Dask distributed cluster; results come back in file order."""
+    from dask.distributed import Client
+
+    with Client(address, timeout="20s", set_as_default=False) as client:
+        futures = client.map(work, files, pure=False)
+        return client.gather(futures)
+
+
+def _class_names(model: str | None, results: list[LogResult]) -> list[str]:
+    for r in results:
+        for row in r.rows:
+            names = [k[len("share_"):] for k in row if k.startswith("share_")]
+            names = [n for n in names if n != AMBIGUOUS]
+            if names:
+                return names
+    try:
+        return list(_classifier(model).class_names)
+    except Exception:  # noqa: BLE001
+        return []
+
+
+def _report(results: list[LogResult], class_names: list[str]) -> LabelReport:
+    rows = [row for r in results for row in r.rows]
+    columns = ["file", "system_id", "component_id", "declared", "label", "confidence", "windows",
+               "informative", *[f"share_{c}" for c in [*class_names, AMBIGUOUS]], "mismatch", "note", "error"]
+    df = pd.DataFrame(rows, columns=columns)
+    for col in ("system_id", "component_id"):
+        df[col] = df[col].astype("Int64")
+    tl_cols = ["file", "system_id", "component_id", "window", "t_start", "t_end", "label", "informative",
+               "motion", *[f"p_{c}" for c in class_names], "north", "east", "down", "reason"]
+    timeline = pd.DataFrame([rec for r in results for rec in r.timeline], columns=tl_cols)
+    return LabelReport(df, timeline, class_names, [p for r in results for p in r.paths])
+
+
+# --- output ------------------------------------------------------------------------------------
+
+
+def report_records(report: LabelReport) -> list[dict[str, Any]]:
+    """JSON-ready rows: NaN -> None, shares nested under ``shares`` as well as flat."""
+    out = []
+    for rec in report.rows.to_dict(orient="records"):
+        clean = {k: _clean(v) for k, v in rec.items()}
+        clean["shares"] = {k[len("share_"):]: clean[k] for k in rec if k.startswith("share_")}
+        out.append(clean)
+    return out
+
+
+def _clean(v: Any) -> Any:
+    if v is None or v is pd.NA:
+        return None
+    if isinstance(v, (float, np.floating)):
+        return None if not math.isfinite(float(v)) else float(v)
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (np.bool_,)):
+        return bool(v)
+    return v
+
+
+def format_table(report: LabelReport) -> str:
+    """A compact fixed-width table for terminals (pandas, shares as percentages)."""
+    df = report.rows.copy()
+    if df.empty:
+        return "(no logs)"
+    df["file"] = df["file"].map(lambda f: Path(f).name)
+    df["confidence"] = df["confidence"].map(lambda v: "" if pd.isna(v) else f"{v:.2f}")
+    for c in df.columns:
+        if c.startswith("share_"):
+            df[c] = df[c].map(lambda v: "" if pd.isna(v) else f"{v:.0%}")
+    df["mismatch"] = df["mismatch"].map(lambda v: "MISMATCH" if v else "")
+    df = df.rename(columns={c: c.replace("share_", "%") for c in df.columns})
+    df["declared"] = df["declared"].fillna("?")
+    df = df.fillna("")
+    return df.to_string(index=False)
+
+
+def plot_report(report: LabelReport, path: str | os.PathLike) -> None:
+    """Flight path coloured by window label, and confidences over time, one row per vehicle."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    vehicles = [p for p in report.paths]
+    n = max(1, len(vehicles))
+    fig, axes = plt.subplots(n, 2, figsize=(11, 3.6 * n), squeeze=False)
+    palette = {c: f"C{i}" for i, c in enumerate(report.class_names)}
+    palette[AMBIGUOUS] = "0.6"
+    for (ax_path, ax_conf), veh in zip(axes, vehicles, strict=False):
+        for lab, north, east in zip(veh["label"], veh["north"], veh["east"], strict=False):
+            ax_path.plot(east, north, color=palette.get(lab, "k"), lw=1.5)
+        ax_path.set_xlabel("east (m)")
+        ax_path.set_ylabel("north (m)")
+        ax_path.set_aspect("equal", adjustable="datalim")
+        name = f"{Path(veh['file']).name} sys {veh['system_id']}/{veh['component_id']}"
+        ax_path.set_title(name, fontsize=9)
+        tl = report.timeline[(report.timeline["file"] == veh["file"])
+                             & (report.timeline["system_id"] == veh["system_id"])
+                             & (report.timeline["component_id"] == veh["component_id"])]
+        for c in report.class_names:
+            ax_conf.plot(tl["t_start"], tl[f"p_{c}"], color=palette[c], label=c, marker=".", lw=1)
+        amb = tl[~tl["informative"].astype(bool)]
+        for t0, t1 in zip(amb["t_start"], amb["t_end"], strict=False):
+            ax_conf.axvspan(t0, t1, color="0.9", lw=0)
+        ax_conf.set_ylim(-0.02, 1.02)
+        ax_conf.set_xlabel("window start (s, vehicle clock)")
+        ax_conf.set_ylabel("confidence")
+        ax_conf.legend(fontsize=8, loc="center right")
+    if not vehicles:
+        axes[0][0].text(0.5, 0.5, "no labelled vehicles", ha="center", va="center")
+    handles = [plt.Line2D([], [], color=col, lw=2) for col in palette.values()]
+    fig.legend(handles, list(palette), loc="upper center", ncol=len(palette), fontsize=8)
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    tmp = Path(str(path) + ".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, path)

@@ -1,0 +1,78 @@
+"""The live terminal table of ``mavclass listen`` / ``demo`` (rich), built from VehicleStatus rows.
+
+Rendering only: no I/O, no classification, so it can be tested on plain data.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from rich.console import Group
+from rich.table import Table
+from rich.text import Text
+
+from .monitor import AMBIGUOUS, VehicleStatus
+
+STALE_AFTER = 3.0  # seconds without a message before the age turns red
+
+
+def _fmt_rate(rates: dict[str, float]) -> str:
+    if not rates:
+        return "-"
+    short = {"LOCAL_POSITION_NED": "pos", "ATTITUDE": "att", "HEARTBEAT": "hb"}
+    return " ".join(f"{short.get(k, k.lower()[:4])} {v:.0f}" for k, v in sorted(rates.items()))
+
+
+def _label_cell(st: VehicleStatus) -> Text:
+    if st.label is None:
+        return Text(f"filling {st.window_fill:.0%}", style="dim")
+    if st.label == AMBIGUOUS:
+        return Text(AMBIGUOUS, style="yellow")
+    conf = st.confidence
+    return Text(f"{st.label} {conf:.2f}" if conf is not None else st.label, style="bold green" if not st.mismatch else "bold red")
+
+
+def _confidence_cells(st: VehicleStatus, class_names: Sequence[str]) -> list[Text]:
+    cells = []
+    for name in class_names:
+        p = st.confidences.get(name)
+        if p is None:
+            cells.append(Text("-", style="dim"))
+        else:
+            cells.append(Text(f"{p:.2f}", style="bold" if p >= 0.5 else "dim"))
+    return cells
+
+
+def render_table(rows: Sequence[VehicleStatus], class_names: Sequence[str],
+                 bad_packets: dict[str, int] | None = None, title: str = "mavclass listen",
+                 window_seconds: float | None = None) -> Group:
+    """One row per vehicle, plus a footer line with the link's bad-packet counters."""
+    table = Table(title=title, expand=False, header_style="bold")
+    table.add_column("sys", justify="right")
+    table.add_column("comp", justify="right")
+    table.add_column("declared")
+    table.add_column("observed")
+    for name in class_names:
+        table.add_column(f"p({name})", justify="right")
+    table.add_column("flag")
+    table.add_column("rates Hz")
+    table.add_column("window", justify="right")
+    table.add_column("last msg", justify="right")
+    for st in rows:
+        flag = Text("MISMATCH", style="bold white on red") if st.mismatch else Text("")
+        age = "-" if st.age is None else f"{st.age:.1f}s"
+        age_text = Text(age, style="red" if st.age is not None and st.age > STALE_AFTER else "")
+        declared = st.declared if st.declared is not None else (f"type {st.mav_type}" if st.mav_type is not None else "?")
+        table.add_row(
+            str(st.system_id), str(st.component_id), declared, _label_cell(st),
+            *_confidence_cells(st, class_names), flag, _fmt_rate(st.rates),
+            f"{st.window_fill:.0%}", age_text,
+        )
+    bad = bad_packets or {}
+    total = sum(bad.values())
+    detail = ", ".join(f"{k} {v}" for k, v in sorted(bad.items()) if v)
+    footer = f"{len(rows)} vehicle(s)"
+    if window_seconds:
+        footer += f" | window {window_seconds:g} s"
+    footer += f" | bad packets {total}" + (f" ({detail})" if detail else "")
+    return Group(table, Text(footer, style="dim"))

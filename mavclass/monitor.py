@@ -1,0 +1,374 @@
+"""The live classification loop: LiveLink snapshot -> latest window per vehicle -> one batched
+classify call -> a :class:`VehicleStatus` per vehicle, for the table and for JSON lines.
+
+Kept apart from the CLI so tests, the demo and the benchmark drive the same loop.
+Everything here is bounded by the link's vehicle table: statuses of vehicles the
+link has evicted are dropped too.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import IO, Any
+
+import numpy as np
+
+AMBIGUOUS = "ambiguous"
+MISMATCH_CONFIDENCE = 0.9  # observed class must be at least this sure to contradict the declared type
+
+
+def is_mismatch(declared: str | None, label: str | None, confidence: float | None,
+                class_names: Iterable[str], threshold: float = MISMATCH_CONFIDENCE) -> bool:
+    """True when a vehicle confidently moves like another class than it declares.
+
+    A declared type we cannot map to a class (generic, unknown, None) never
+    mismatches: there is nothing to contradict. Neither does an ambiguous window.
+    """
+    names = set(class_names)
+    if declared not in names or label not in names or label == declared:
+        return False
+    if confidence is None or not math.isfinite(confidence):
+        return False
+    return confidence >= threshold
+
+
+@dataclass
+class VehicleStatus:
+    """What the listener knows about one vehicle at one moment (one table row, one JSON line)."""
+
+    time: float  # UNIX seconds when this status was computed
+    system_id: int
+    component_id: int
+    declared: str | None = None  # class name from HEARTBEAT, None when generic/unknown
+    mav_type: int | None = None
+    label: str | None = None  # class name, "ambiguous", or None while the first window fills
+    confidences: dict[str, float] = field(default_factory=dict)
+    mismatch: bool = False
+    reason: str = ""
+    motion: float | None = None
+    window_fill: float = 0.0  # 0..1 share of the window that has data
+    rates: dict[str, float] = field(default_factory=dict)  # message name -> Hz
+    age: float | None = None  # seconds since the last message from this vehicle
+    messages: int = 0
+    latency: float | None = None  # seconds from newest sample received to this label
+    t_window_end: float | None = None  # vehicle clock (s) of the window's last sample
+    classified: bool = False  # True when this status carries a fresh classification
+
+    @property
+    def key(self) -> tuple[int, int]:
+        return (self.system_id, self.component_id)
+
+    @property
+    def confidence(self) -> float | None:
+        if self.label in self.confidences:
+            return self.confidences[self.label]
+        return max(self.confidences.values()) if self.confidences else None
+
+    def to_json(self, bad_packets: dict[str, int] | None = None) -> dict[str, Any]:
+        """The JSON-line object: the contract keys first, then extras."""
+        doc: dict[str, Any] = {
+            "time": round(self.time, 3),
+            "system_id": self.system_id,
+            "component_id": self.component_id,
+            "declared": self.declared,
+            "label": self.label,
+            "confidences": {k: _finite(v, 4) for k, v in self.confidences.items()},
+            "mismatch": bool(self.mismatch),
+            "confidence": _finite(self.confidence, 4),
+            "reason": self.reason,
+            "mav_type": self.mav_type,
+            "motion": _finite(self.motion, 3),
+            "window_fill": round(self.window_fill, 3),
+            "rates": {k: _finite(v, 2) for k, v in self.rates.items()},
+            "age": _finite(self.age, 3),
+            "messages": self.messages,
+            "latency": _finite(self.latency, 4),
+            "t_window_end": _finite(self.t_window_end, 3),
+        }
+        if bad_packets is not None:
+            doc["bad_packets"] = dict(bad_packets)
+        return doc
+
+
+def _finite(value: float | None, ndigits: int) -> float | None:
+    """JSON has no NaN/Inf: map them to null."""
+    if value is None:
+        return None
+    value = float(value)
+    return round(value, ndigits) if math.isfinite(value) else None
+
+
+class JsonLineSink:
+    """Writes statuses as JSON lines to any number of streams, flushing each line.
+
+    A line is written whole or not at all (one ``write`` call), so an interrupted
+    run leaves complete lines behind.
+    """
+
+    def __init__(self, streams: Iterable[IO[str]]) -> None:
+        self.streams = list(streams)
+        self.lines = 0
+
+    def write(self, status: VehicleStatus, bad_packets: dict[str, int] | None = None) -> None:
+        line = json.dumps(status.to_json(bad_packets), allow_nan=False) + "\n"
+        for stream in self.streams:
+            stream.write(line)
+            stream.flush()
+        self.lines += 1
+
+    def flush(self) -> None:
+        for stream in self.streams:
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+
+
+def label_from_classification(cls: Any, i: int, class_names: list[str]) -> tuple[str, dict[str, float], str]:
+    """Label, per-class confidences and reason of window ``i`` of a Classification."""
+    probs = np.asarray(cls.probabilities)[i]
+    conf = {name: float(p) for name, p in zip(class_names, probs, strict=False)}
+    label = str(cls.labels[i])
+    reasons = getattr(cls, "reasons", None)
+    reason = str(reasons[i]) if reasons is not None and i < len(reasons) else ""
+    return label, conf, reason
+
+
+# --- the loop ---------------------------------------------------------------------------------
+
+
+class Monitor:
+    """Re-evaluates each vehicle's latest window as data arrives, batching vehicles per call.
+
+    ``link`` is a LiveLink (or anything with ``snapshot()`` returning vehicles); the
+    window builder and the classifier are the shared ones. A vehicle is
+    re-classified when it has new samples and its last evaluation is at least
+    ``refresh`` wall seconds old.
+    """
+
+    def __init__(self, link: Any, classifier: Any, window_seconds: float | None = None,
+                 refresh: float = 0.5, mismatch_threshold: float = MISMATCH_CONFIDENCE,
+                 request_streams: bool = True, latest_window: Callable | None = None) -> None:
+        self.link = link
+        self.classifier = classifier
+        self.class_names = list(classifier.class_names)
+        self.window_seconds = float(window_seconds or classifier.window_seconds)
+        self.rate = float(classifier.rate)
+        self.refresh = refresh
+        self.mismatch_threshold = mismatch_threshold
+        self.request_streams = request_streams
+        if latest_window is None:
+            from .telemetry.windows import latest_window as _lw
+            latest_window = _lw
+        self._latest_window = latest_window
+        self.status: dict[tuple[int, int], VehicleStatus] = {}
+        self._last_eval: dict[tuple[int, int], tuple[float, float]] = {}  # key -> (wall, newest sample t)
+        self._requested: set[tuple[int, int]] = set()
+        self.classify_calls = 0
+        self.latencies: list[float] = []  # bounded ring of recent label latencies (for the benchmark)
+        self._max_latencies = 100_000
+
+    # -- one step
+    def poll(self, now: float | None = None) -> list[VehicleStatus]:
+        """Take a snapshot and classify the vehicles that are due; returns the fresh statuses."""
+        now = time.time() if now is None else now
+        snap = self.link.snapshot()
+        vehicles = list(_vehicles_of(snap))
+        alive = {_key(v) for v in vehicles}
+        for key in list(self.status):
+            if key not in alive:  # evicted by the link: forget it too (bounded memory)
+                self.status.pop(key, None)
+                self._last_eval.pop(key, None)
+                self._requested.discard(key)
+        due: list[tuple[Any, Any, VehicleStatus]] = []
+        for v in vehicles:
+            key = _key(v)
+            st = self._base_status(v, now)
+            prev = self.status.get(key)
+            if prev is not None and prev.label is not None:  # keep the last label until a new one
+                st.label, st.confidences, st.mismatch = prev.label, prev.confidences, prev.mismatch
+                st.reason, st.motion, st.latency, st.t_window_end = prev.reason, prev.motion, prev.latency, prev.t_window_end
+            self.status[key] = st
+            self._maybe_request_streams(v, key)
+            newest = _newest_sample_time(v)
+            last = self._last_eval.get(key)
+            if last is not None and (now - last[0] < self.refresh or newest is None or newest <= last[1]):
+                continue
+            window = self._window(v)
+            if window is None:
+                continue
+            due.append((v, window, st))
+        if not due:
+            return []
+        from .windowbatch import WindowBatch
+
+        batch = WindowBatch.concat([w for _, w, _ in due])
+        cls = self.classifier.classify(batch)
+        self.classify_calls += 1
+        done = time.time()
+        fresh = []
+        for i, (v, window, st) in enumerate(due):
+            label, conf, reason = label_from_classification(cls, i, self.class_names)
+            st.label, st.confidences, st.reason = label, conf, reason
+            st.motion = float(window.motion[0])
+            st.t_window_end = float(window.t_start[0] + window.seconds)
+            st.mismatch = is_mismatch(st.declared, label, conf.get(label), self.class_names, self.mismatch_threshold)
+            received = _last_received_wall(v)
+            st.latency = (done - received) if received is not None else None
+            st.time = done
+            st.classified = True
+            if st.latency is not None and len(self.latencies) < self._max_latencies:
+                self.latencies.append(st.latency)
+            self._last_eval[st.key] = (now, _newest_sample_time(v) or 0.0)
+            fresh.append(st)
+        return fresh
+
+    def _window(self, vehicle: Any) -> Any | None:
+        """The vehicle's latest full window, or None (not enough data, or unusable data)."""
+        track = _track_of(vehicle)
+        try:
+            w = self._latest_window(track, self.window_seconds, self.rate)
+        except (ValueError, IndexError, FloatingPointError):
+            return None
+        if w is None or len(w) == 0:
+            return None
+        if not (np.all(np.isfinite(w.states)) and np.all(np.isfinite(w.derivatives))):
+            return None
+        return w.subset(np.array([len(w) - 1])) if len(w) > 1 else w
+
+    def _base_status(self, vehicle: Any, now: float) -> VehicleStatus:
+        sysid, compid = _key(vehicle)
+        track = _track_of(vehicle)
+        return VehicleStatus(
+            time=now, system_id=sysid, component_id=compid,
+            declared=_attr(track, "declared", None),
+            mav_type=_attr(track, "mav_type", None),
+            window_fill=_window_fill(track, self.window_seconds),
+            rates=_rates(track),
+            age=_age(vehicle, now),
+            messages=int(_attr(track, "message_count", 0) or 0),
+        )
+
+    def _maybe_request_streams(self, vehicle: Any, key: tuple[int, int]) -> None:
+        """Ask an autopilot for the two streams at the model's rate, once per vehicle."""
+        if not self.request_streams or key in self._requested:
+            return
+        track = _track_of(vehicle)
+        autopilot = _attr(track, "autopilot", None)
+        if autopilot is None or autopilot == 8:  # MAV_AUTOPILOT_INVALID: not an autopilot
+            return
+        request = getattr(self.link, "request_message_interval", None)
+        if request is None:
+            return
+        self._requested.add(key)
+        try:
+            request(key[0], key[1], self.rate)
+        except Exception:  # noqa: BLE001 - a failed request must never stop the listener
+            pass
+
+    def bad_packets(self) -> dict[str, int]:
+        counts = getattr(self.link, "bad_packets", None)
+        if callable(counts):
+            counts = counts()
+        return dict(counts or {})
+
+    def rows(self) -> list[VehicleStatus]:
+        """Current status of every vehicle, sorted by system id (for the table)."""
+        return [self.status[k] for k in sorted(self.status)]
+
+
+def run_monitor(monitor: Monitor, duration: float | None = None, stop: threading.Event | None = None,
+                on_status: Callable[[VehicleStatus], None] | None = None,
+                on_tick: Callable[[Monitor], None] | None = None,
+                tick: float = 1.0, poll_interval: float = 0.1) -> None:
+    """Poll until ``duration`` seconds pass, ``stop`` is set or Ctrl-C; ``on_tick`` about every ``tick`` s.
+
+    KeyboardInterrupt ends the loop normally: callers flush and close in ``finally``.
+    """
+    start = time.monotonic()
+    next_tick = start
+    stop = stop or threading.Event()
+    try:
+        while not stop.is_set():
+            t0 = time.monotonic()
+            if duration is not None and t0 - start >= duration:
+                break
+            for st in monitor.poll():
+                if on_status is not None:
+                    on_status(st)
+            if on_tick is not None and time.monotonic() >= next_tick:
+                on_tick(monitor)
+                next_tick += tick
+                if next_tick < time.monotonic():
+                    next_tick = time.monotonic() + tick
+            wait = poll_interval - (time.monotonic() - t0)
+            if duration is not None:
+                wait = min(wait, duration - (time.monotonic() - start))
+            if wait > 0:
+                stop.wait(wait)
+    except KeyboardInterrupt:
+        pass
+    if on_tick is not None:
+        on_tick(monitor)
+
+
+# --- adapters to the LiveLink snapshot / Track (the only place that knows their attribute names)
+
+
+def _vehicles_of(snap: Any) -> Iterable[Any]:
+    if isinstance(snap, dict):
+        return snap.values()
+    vehicles = getattr(snap, "vehicles", snap)
+    return vehicles.values() if isinstance(vehicles, dict) else vehicles
+
+
+def _track_of(vehicle: Any) -> Any:
+    return getattr(vehicle, "track", vehicle)
+
+
+def _key(vehicle: Any) -> tuple[int, int]:
+    track = _track_of(vehicle)
+    key = getattr(track, "key", None)
+    if key is not None:
+        return (int(key[0]), int(key[1]))
+    return (int(track.system_id), int(track.component_id))
+
+
+def _attr(obj: Any, name: str, default: Any) -> Any:
+    value = getattr(obj, name, default)
+    return value() if callable(value) else value
+
+
+def _newest_sample_time(vehicle: Any) -> float | None:
+    track = _track_of(vehicle)
+    t = _attr(track, "last_time", None)
+    return None if t is None else float(t)
+
+
+def _last_received_wall(vehicle: Any) -> float | None:
+    t = _attr(vehicle, "last_seen", None)
+    if t is None:
+        t = _attr(_track_of(vehicle), "last_seen", None)
+    return None if t is None else float(t)
+
+
+def _age(vehicle: Any, now: float) -> float | None:
+    seen = _last_received_wall(vehicle)
+    return None if seen is None else max(0.0, now - seen)
+
+
+def _rates(track: Any) -> dict[str, float]:
+    rates = _attr(track, "rates", None)
+    return {str(k): float(v) for k, v in dict(rates or {}).items()}
+
+
+def _window_fill(track: Any, seconds: float) -> float:
+    span = _attr(track, "span", None)
+    if span is None:
+        return 0.0
+    return float(min(1.0, max(0.0, span / seconds))) if seconds > 0 else 0.0
