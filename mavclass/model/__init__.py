@@ -1,0 +1,20 @@
+"""PIRNN model: invariant features, network, model file, classifier, training and evaluation.
+
+Importing this package is cheap; the heavy parts import torch when used.
+"""
+
+from __future__ import annotations
+
+__all__ = ["Classifier", "Classification", "ModelFileError", "AMBIGUOUS"]
+
+
+def __getattr__(name: str):
+    if name in ("Classifier", "Classification", "AMBIGUOUS"):
+        from . import classifier
+
+        return getattr(classifier, name)
+    if name == "ModelFileError":
+        from .modelfile import ModelFileError
+
+        return ModelFileError
+    raise AttributeError(name)

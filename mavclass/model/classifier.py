@@ -1,0 +1,197 @@
+"""Classify windows: predict the derivatives once per class, keep the class whose dynamics fit.
+
+For each window and class i, L_i = mean over the window's samples of the
+weighted mean squared error between predicted and observed standardised
+targets; p_i = softmax(-gamma * L_i); the label is argmin L_i.
+
+A window whose data carry no motion (:func:`mavclass.motion.is_informative`
+false: parked, or hovering perfectly still) is labelled ``ambiguous`` with the
+reason, and its probabilities are reported as uniform (1/C each) since the
+data cannot favour any class; its losses are still given. An informative
+window whose two best losses differ by less than the model's
+``ambiguity_margin`` (relative gap) is ambiguous too. ``paper_labels`` always
+holds argmin L_i, the label the paper would give every window.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..motion import STATIC_THRESHOLD
+from ..windowbatch import WindowBatch
+from .features import make_inputs_targets
+from .modelfile import ModelBundle, ModelFileError, load_model
+
+AMBIGUOUS = "ambiguous"
+DEFAULT_MODEL_NAME = "default.pt"
+ROWS_PER_PASS = 32768  # samples per forward pass (times the number of classes)
+
+
+@dataclass
+class Classification:
+    """Per-window results, aligned with the input WindowBatch."""
+
+    class_names: list[str]
+    losses: np.ndarray  # (W, C) mean standardised squared error per class
+    probabilities: np.ndarray  # (W, C) softmax(-gamma L); uniform where not informative
+    labels: list[str]  # class name or "ambiguous"
+    informative: np.ndarray  # (W,) bool, from the data alone
+    reasons: list[str]  # why a window is ambiguous ("" when labelled)
+    paper_labels: list[str]  # argmin of the losses for every window
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+
+def default_model_candidates() -> list[Path]:
+    """Where ``Classifier.load()`` looks, in order: $MAVCLASS_MODEL, the repository's models/, ./models/."""
+    out = []
+    env = os.environ.get("MAVCLASS_MODEL")
+    if env:
+        out.append(Path(env))
+    repo = Path(__file__).resolve().parents[2]
+    out.append(repo / "models" / DEFAULT_MODEL_NAME)
+    out.append(Path.cwd() / "models" / DEFAULT_MODEL_NAME)
+    return out
+
+
+def resolve_model_path(path: str | os.PathLike | None) -> Path:
+    """The model file to load: ``path`` if given, else the first default candidate that exists."""
+    if path is not None:
+        return Path(path)
+    candidates = default_model_candidates()
+    for cand in candidates:
+        if cand.is_file():
+            return cand
+    raise ModelFileError(candidates[0], "no default model found (looked in " + ", ".join(map(str, candidates)) + ")")
+
+
+def sample_indices(n_samples: int, max_points: int) -> np.ndarray:
+    """Evenly spaced sample indices of a window (all of them when max_points is 0 or enough)."""
+    if max_points <= 0 or n_samples <= max_points:
+        return np.arange(n_samples)
+    return np.unique(np.round(np.linspace(0, n_samples - 1, max_points)).astype(int))
+
+
+class Classifier:
+    """A loaded PIRNN model that labels WindowBatches (fit elsewhere, predict here)."""
+
+    def __init__(self, bundle: ModelBundle, path: Path | None = None, threads: int | None = None):
+        self.bundle = bundle
+        self.path = path
+        self.network = bundle.network.eval()
+        if threads is None:
+            threads = min(2, os.cpu_count() or 1)
+        if torch.get_num_threads() > threads:
+            torch.set_num_threads(threads)
+        n = bundle.normaliser
+        w = bundle.target_weights.clone()
+        self._in_mean, self._in_std = n.input_mean, n.input_std
+        self._tg_mean, self._tg_std = n.target_mean, n.target_std
+        self._weights = w / w.sum()
+
+    @classmethod
+    def load(cls, path: str | os.PathLike | None = None, threads: int | None = None) -> Classifier:
+        """Load a model file (default: models/default.pt); raises ModelFileError naming the file."""
+        resolved = resolve_model_path(path)
+        return cls(load_model(resolved), resolved, threads)
+
+    @property
+    def class_names(self) -> list[str]:
+        return list(self.bundle.class_names)
+
+    @property
+    def window_seconds(self) -> float:
+        return self.bundle.window_seconds
+
+    @property
+    def rate(self) -> float:
+        return self.bundle.rate
+
+    @property
+    def gamma(self) -> float:
+        return self.bundle.gamma
+
+    @gamma.setter
+    def gamma(self, value: float) -> None:
+        self.bundle.gamma = float(value)
+
+    def window_losses(self, states: np.ndarray, derivatives: np.ndarray, max_points: int | None = None) -> np.ndarray:
+        """Per-class losses (W, C) for windows of states and derivatives (W, S, 12)."""
+        states = np.asarray(states)
+        derivatives = np.asarray(derivatives)
+        n_win, n_samp = states.shape[:2]
+        n_cls = len(self.bundle.class_names)
+        if n_win == 0:
+            return np.zeros((0, n_cls))
+        idx = sample_indices(n_samp, self.bundle.max_points if max_points is None else max_points)
+        x, y = make_inputs_targets(states[:, idx], derivatives[:, idx], self.bundle.feature_key)
+        valid = np.isfinite(x).all(-1) & np.isfinite(y).all(-1)  # (W, P)
+        x = np.where(valid[..., None], x, 0.0).astype(np.float32)
+        y = np.where(valid[..., None], y, 0.0).astype(np.float32)
+        per_point = np.empty((n_win, len(idx), n_cls), dtype=np.float64)
+        win_per_pass = max(1, ROWS_PER_PASS // len(idx))
+        with torch.inference_mode():
+            for lo in range(0, n_win, win_per_pass):
+                xb = (torch.from_numpy(x[lo : lo + win_per_pass]) - self._in_mean) / self._in_std
+                yb = (torch.from_numpy(y[lo : lo + win_per_pass]) - self._tg_mean) / self._tg_std
+                pred = self.network.forward_all_classes(xb)  # (w, P, C, 12)
+                err = ((pred - yb.unsqueeze(-2)) ** 2 * self._weights).sum(-1)
+                per_point[lo : lo + win_per_pass] = err.numpy()
+        counts = valid.sum(1)
+        total = (per_point * valid[..., None]).sum(1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(counts[:, None] > 0, total / np.maximum(counts, 1)[:, None], np.nan)
+
+    def classify(self, windows: WindowBatch, max_points: int | None = None) -> Classification:
+        """Label every window of ``windows`` (batched: all classes in one forward pass)."""
+        names = self.class_names
+        n_cls = len(names)
+        losses = self.window_losses(windows.states, windows.derivatives, max_points)
+        motion = np.asarray(windows.motion, dtype=np.float64)
+        informative = motion >= STATIC_THRESHOLD
+        finite = np.isfinite(losses).all(1)
+        safe = np.where(finite[:, None], losses, 0.0)
+        logits = -self.gamma * safe
+        logits -= logits.max(1, keepdims=True)
+        probs = np.exp(logits)
+        probs /= probs.sum(1, keepdims=True)
+        order = np.argsort(safe, axis=1)
+        best = order[:, 0]
+        paper_labels = [names[i] if f else AMBIGUOUS for i, f in zip(best, finite, strict=True)]
+        labels: list[str] = []
+        reasons: list[str] = []
+        margin = self.bundle.ambiguity_margin
+        for w in range(len(windows)):
+            if not finite[w]:
+                labels.append(AMBIGUOUS)
+                reasons.append("no valid samples in the window")
+                probs[w] = 1.0 / n_cls
+            elif not informative[w]:
+                labels.append(AMBIGUOUS)
+                reasons.append(
+                    f"no dynamics to judge: motion score {motion[w]:.2g} < {STATIC_THRESHOLD:g} "
+                    "(parked or perfectly still; every class fits)"
+                )
+                probs[w] = 1.0 / n_cls
+            elif n_cls > 1 and margin > 0:
+                l1, l2 = safe[w, order[w, 0]], safe[w, order[w, 1]]
+                gap = (l2 - l1) / max(l2, 1e-12)
+                if gap < margin:
+                    labels.append(AMBIGUOUS)
+                    reasons.append(
+                        f"{names[order[w, 0]]} and {names[order[w, 1]]} fit almost equally "
+                        f"(relative loss gap {gap:.3f} < {margin:g})"
+                    )
+                else:
+                    labels.append(names[best[w]])
+                    reasons.append("")
+            else:
+                labels.append(names[best[w]])
+                reasons.append("")
+        return Classification(names, losses, probs, labels, informative, reasons, paper_labels)

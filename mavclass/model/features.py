@@ -1,0 +1,149 @@
+"""Invariant network inputs and targets built from canonical 12-states and their derivatives.
+
+Physics does not depend on where a vehicle is or which way it points, so the
+network never sees position or yaw. Two feature sets exist; the model file
+names the one it was trained with (``name`` + ``version``) so a classifier can
+never feed a model the wrong layout.
+
+``body``  (default): inputs are the velocity in the body frame (R^T v_ned),
+sin/cos of roll and pitch, and the body rates p, q, r; targets are the
+position derivative and the specific force (R^T (dv/dt - g)) in the body
+frame, the Euler-angle rates and the angular accelerations. In the body frame
+the unknown thrust of a rotorcraft acts along one axis only, so the other
+force components are predictable from the state: that is where drag and mass
+show, and what separates the classes.
+
+``heading``: the velocity and acceleration rotated by -yaw (heading frame),
+roll, pitch, p, q, r; the targets in the same heading frame. This is the
+simpler reading of the issue and is kept for comparison.
+
+Both are exactly invariant to any translation (positions are unused) and to
+any yaw rotation (yaw only enters through R, and a yaw rotation of the world
+rotates v and dv/dt the same way).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+GRAVITY_NED = np.array([0.0, 0.0, 9.81])
+
+TARGET_NAMES: tuple[str, ...] = (
+    "dx", "dy", "dz", "ax", "ay", "az", "droll", "dpitch", "dyaw", "dp", "dq", "dr",
+)
+# Targets that are kinematic identities, the same for every class (position
+# derivative = velocity, Euler rates = W(roll, pitch) * body rates).
+KINEMATIC_TARGETS = (0, 1, 2, 6, 7, 8)
+# Targets that carry the airframe's dynamics (forces and torques).
+DYNAMIC_TARGETS = (3, 4, 5, 9, 10, 11)
+
+
+@dataclass(frozen=True)
+class FeatureSet:
+    """A named, versioned definition of the network's inputs and targets."""
+
+    name: str
+    version: int
+    input_names: tuple[str, ...]
+    target_names: tuple[str, ...] = TARGET_NAMES
+
+    @property
+    def key(self) -> str:
+        return f"{self.name}-v{self.version}"
+
+    @property
+    def n_inputs(self) -> int:
+        return len(self.input_names)
+
+    @property
+    def n_targets(self) -> int:
+        return len(self.target_names)
+
+
+FEATURE_SETS: dict[str, FeatureSet] = {
+    "body-v1": FeatureSet(
+        "body", 1, ("u", "v", "w", "sin_roll", "cos_roll", "sin_pitch", "cos_pitch", "p", "q", "r")
+    ),
+    "heading-v1": FeatureSet("heading", 1, ("vxh", "vyh", "vz", "roll", "pitch", "p", "q", "r")),
+}
+DEFAULT_FEATURES = "body-v1"
+
+
+def get_feature_set(key: str) -> FeatureSet:
+    """The feature set called ``key`` (for example ``body-v1``)."""
+    try:
+        return FEATURE_SETS[key]
+    except KeyError:
+        raise ValueError(f"unknown feature set {key!r}; known: {', '.join(FEATURE_SETS)}") from None
+
+
+def _rotation_body_to_ned(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """ZYX Euler rotation matrices R (..., 3, 3) taking body FRD vectors to NED."""
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    r = np.empty(roll.shape + (3, 3))
+    r[..., 0, 0] = cy * cp
+    r[..., 0, 1] = cy * sp * sr - sy * cr
+    r[..., 0, 2] = cy * sp * cr + sy * sr
+    r[..., 1, 0] = sy * cp
+    r[..., 1, 1] = sy * sp * sr + cy * cr
+    r[..., 1, 2] = sy * sp * cr - cy * sr
+    r[..., 2, 0] = -sp
+    r[..., 2, 1] = cp * sr
+    r[..., 2, 2] = cp * cr
+    return r
+
+
+def _to_body(vec_ned: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """R^T v for stacked rotations."""
+    return np.einsum("...ji,...j->...i", rot, vec_ned)
+
+
+def _to_heading(vec_ned: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Rz(-yaw) v: the NED vector seen from a frame that turns with the heading."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    out = np.empty_like(vec_ned)
+    out[..., 0] = c * vec_ned[..., 0] + s * vec_ned[..., 1]
+    out[..., 1] = -s * vec_ned[..., 0] + c * vec_ned[..., 1]
+    out[..., 2] = vec_ned[..., 2]
+    return out
+
+
+def make_inputs_targets(
+    states: np.ndarray, derivatives: np.ndarray, feature_key: str = DEFAULT_FEATURES
+) -> tuple[np.ndarray, np.ndarray]:
+    """Network inputs (..., F) and targets (..., 12) as float32, from states and derivatives (..., 12)."""
+    fs = get_feature_set(feature_key)
+    states = np.asarray(states, dtype=np.float64)
+    deriv = np.asarray(derivatives, dtype=np.float64)
+    if states.shape[-1] != 12 or deriv.shape != states.shape:
+        raise ValueError(f"states and derivatives must be (..., 12) alike, got {states.shape}, {deriv.shape}")
+    roll, pitch, yaw = states[..., 6], states[..., 7], states[..., 8]
+    vel = states[..., 3:6]
+    rates = states[..., 9:12]
+    targets = np.empty(states.shape, dtype=np.float64)
+    targets[..., 6:12] = deriv[..., 6:12]
+    if fs.name == "body":
+        rot = _rotation_body_to_ned(roll, pitch, yaw)
+        inputs = np.concatenate(
+            [
+                _to_body(vel, rot),
+                np.stack([np.sin(roll), np.cos(roll), np.sin(pitch), np.cos(pitch)], axis=-1),
+                rates,
+            ],
+            axis=-1,
+        )
+        targets[..., 0:3] = _to_body(deriv[..., 0:3], rot)
+        targets[..., 3:6] = _to_body(deriv[..., 3:6] - GRAVITY_NED, rot)
+    elif fs.name == "heading":
+        inputs = np.concatenate(
+            [_to_heading(vel, yaw), np.stack([roll, pitch], axis=-1), rates], axis=-1
+        )
+        targets[..., 0:3] = _to_heading(deriv[..., 0:3], yaw)
+        targets[..., 3:6] = _to_heading(deriv[..., 3:6], yaw)
+    else:  # pragma: no cover - registry and branches are kept together
+        raise ValueError(f"feature set {fs.key} has no implementation")
+    return inputs.astype(np.float32), targets.astype(np.float32)

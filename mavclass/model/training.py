@@ -1,0 +1,295 @@
+"""Training loop: hybrid loss on chunks of consecutive steps of one trajectory.
+
+Every optimiser step sees B chunks of ``chunk_len`` consecutive samples, each
+from one trajectory (or window), so the smoothness term
+0.2 * mean ||y_hat_{t+1} - y_hat_t||^2 is computed between true temporal
+neighbours, never between unrelated shuffled samples. An epoch visits every
+non-overlapping chunk once (with a random phase per epoch).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from .features import DYNAMIC_TARGETS, get_feature_set, make_inputs_targets
+from .modelfile import ModelBundle, Normaliser
+from .network import PIRNN
+from .recipes import Recipe
+
+
+@dataclass
+class Sequences:
+    """Trajectories or windows as network inputs/targets: x (M, T, F), y (M, T, 12), labels (M,)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    labels: np.ndarray
+    rate: float
+
+    @classmethod
+    def from_states(cls, states: np.ndarray, derivatives: np.ndarray, labels: np.ndarray, rate: float,
+                    feature_key: str) -> Sequences:
+        x, y = make_inputs_targets(states, derivatives, feature_key)
+        return cls(x, y, np.asarray(labels, dtype=np.int64), float(rate))
+
+    def __len__(self) -> int:
+        return self.x.shape[0]
+
+    def subset(self, idx: np.ndarray) -> Sequences:
+        return Sequences(self.x[idx], self.y[idx], self.labels[idx], self.rate)
+
+
+def split_indices(labels: np.ndarray, fractions: tuple[float, float, float], rng: np.random.Generator
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Train/val/test indices split by trajectory, stratified by class."""
+    parts: list[list[np.ndarray]] = [[], [], []]
+    for c in np.unique(labels):
+        idx = rng.permutation(np.flatnonzero(labels == c))
+        n_tr = int(round(fractions[0] * len(idx)))
+        n_va = int(round(fractions[1] * len(idx)))
+        parts[0].append(idx[:n_tr])
+        parts[1].append(idx[n_tr : n_tr + n_va])
+        parts[2].append(idx[n_tr + n_va :])
+    return tuple(np.sort(np.concatenate(p)) if p else np.zeros(0, int) for p in parts)  # type: ignore[return-value]
+
+
+def fit_normaliser(seqs: Sequences) -> Normaliser:
+    """Per-feature mean and standard deviation over every finite training sample."""
+    def stats(a: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        flat = a.reshape(-1, a.shape[-1]).astype(np.float64)
+        ok = np.isfinite(flat).all(1)
+        flat = flat[ok]
+        mean = flat.mean(0)
+        std = flat.std(0)
+        std = np.where(std > 1e-6, std, 1.0)
+        return torch.tensor(mean, dtype=torch.float32), torch.tensor(std, dtype=torch.float32)
+
+    im, isd = stats(seqs.x)
+    tm, tsd = stats(seqs.y)
+    return Normaliser(im, isd, tm, tsd)
+
+
+def target_weights(kind: str) -> torch.Tensor:
+    """Weights of the 12 targets in losses: 'all' ones, or 'dynamic' (kinematic identities dropped)."""
+    w = torch.ones(12)
+    if kind == "dynamic":
+        w = torch.zeros(12)
+        w[list(DYNAMIC_TARGETS)] = 1.0
+    elif kind != "all":
+        raise ValueError(f"targets must be 'all' or 'dynamic', got {kind!r}")
+    return w
+
+
+def hybrid_loss(pred: torch.Tensor, target: torch.Tensor, weights: torch.Tensor,
+                data_weight: float = 1.0, smooth_weight: float = 0.2) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(total, data, smooth) for chunks (B, L, 12) of consecutive steps; weights (12,) sum-normalised.
+
+    data = mean over steps of the weighted mean squared error; smooth = the
+    same of y_hat_{t+1} - y_hat_t along each chunk's time axis.
+    """
+    w = weights / weights.sum()
+    data = (((pred - target) ** 2) * w).sum(-1).mean()
+    if pred.shape[-2] > 1:
+        smooth = (((pred[..., 1:, :] - pred[..., :-1, :]) ** 2) * w).sum(-1).mean()
+    else:
+        smooth = pred.new_zeros(())
+    return data_weight * data + smooth_weight * smooth, data, smooth
+
+
+def _chunk_starts(n_seq: int, length: int, chunk: int, rng: np.random.Generator) -> np.ndarray:
+    """All non-overlapping chunk starts (seq, t0), shuffled, with a random phase."""
+    phase = int(rng.integers(0, max(1, length - chunk * (length // chunk) + 1)))
+    t0 = np.arange(phase, length - chunk + 1, chunk)
+    grid = np.stack(np.meshgrid(np.arange(n_seq), t0, indexing="ij"), -1).reshape(-1, 2)
+    return grid[rng.permutation(len(grid))]
+
+
+@dataclass
+class History:
+    """Loss curves (per validation pass) and run facts."""
+
+    epoch: list[float] = field(default_factory=list)
+    train_loss: list[float] = field(default_factory=list)
+    val_loss: list[float] = field(default_factory=list)
+    lr: list[float] = field(default_factory=list)
+    seconds: float = 0.0
+    steps: int = 0
+    stopped: str = ""
+
+    def as_dict(self) -> dict:
+        return {"epoch": self.epoch, "train_loss": self.train_loss, "val_loss": self.val_loss, "lr": self.lr,
+                "seconds": round(self.seconds, 2), "steps": self.steps, "stopped": self.stopped}
+
+
+def _lr_factor(recipe: Recipe, frac: float) -> float:
+    """Learning-rate multiplier at run fraction ``frac`` in [0, 1]."""
+    if recipe.schedule == "three-phase":
+        return 1.0 if frac < 0.5 else (0.1 if frac < 0.75 else 0.01)
+    if recipe.schedule == "cosine":
+        if frac < recipe.warmup:
+            return max(frac / recipe.warmup, 0.05)
+        f = (frac - recipe.warmup) / max(1e-9, 1.0 - recipe.warmup)
+        return 0.02 + 0.98 * 0.5 * (1.0 + math.cos(math.pi * min(1.0, f)))
+    raise ValueError(f"unknown schedule {recipe.schedule!r}")
+
+
+def _eval_loss(net: PIRNN, xv: torch.Tensor, yv: torch.Tensor, lv: torch.Tensor, weights: torch.Tensor,
+               recipe: Recipe) -> float:
+    with torch.inference_mode():
+        total = 0.0
+        n = 0
+        for lo in range(0, xv.shape[0], 4096):
+            pred = net(xv[lo : lo + 4096], lv[lo : lo + 4096, None].expand(-1, xv.shape[1]))
+            loss, _, _ = hybrid_loss(pred, yv[lo : lo + 4096], weights, recipe.data_weight, recipe.smooth_weight)
+            total += float(loss) * pred.shape[0]
+            n += pred.shape[0]
+        return total / max(n, 1)
+
+
+def _fixed_chunks(seqs: Sequences, norm: Normaliser, chunk: int, limit: int, rng: np.random.Generator
+                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """A fixed sample of validation chunks, normalised, with NaN chunks removed."""
+    starts = _chunk_starts(len(seqs), seqs.x.shape[1], chunk, rng)[:limit]
+    ar = np.arange(chunk)
+    x = seqs.x[starts[:, :1], starts[:, 1:] + ar]
+    y = seqs.y[starts[:, :1], starts[:, 1:] + ar]
+    ok = np.isfinite(x).all((1, 2)) & np.isfinite(y).all((1, 2))
+    xt = norm.inputs(torch.from_numpy(x[ok]))
+    yt = norm.targets(torch.from_numpy(y[ok]))
+    return xt, yt, torch.from_numpy(seqs.labels[starts[ok, 0]])
+
+
+def train_network(
+    train: Sequences,
+    val: Sequences | None,
+    recipe: Recipe,
+    class_names: list[str],
+    window_seconds: float,
+    seed: int,
+    budget: float | None = None,
+    init: ModelBundle | None = None,
+    progress: bool = True,
+    threads: int = 2,
+) -> tuple[ModelBundle, History]:
+    """Fit a PIRNN to ``train`` following ``recipe``; returns the model and its loss history.
+
+    With ``budget`` (seconds of training wall time) the schedule is laid over
+    the budget and training stops when it is spent; otherwise it runs
+    ``recipe.epochs`` epochs (with early stopping when the recipe asks).
+    """
+    torch.set_num_threads(threads)
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    fs = get_feature_set(recipe.feature_key)
+    if train.x.shape[-1] != fs.n_inputs:
+        raise ValueError(f"training inputs have {train.x.shape[-1]} features, {fs.key} has {fs.n_inputs}")
+    if init is not None:
+        if list(init.class_names) != list(class_names) or init.feature_key != fs.key:
+            raise ValueError(
+                f"--init model has classes {init.class_names} / features {init.feature_key}, "
+                f"this data has {class_names} / {fs.key}"
+            )
+        net = init.network
+        norm = init.normaliser
+        weights = init.target_weights.clone()
+    else:
+        net = PIRNN(fs.n_inputs, len(class_names), fs.n_targets, skip=recipe.skip)
+        norm = fit_normaliser(train)
+        weights = target_weights(recipe.targets)
+    net.train()
+    chunk = min(recipe.chunk_len, train.x.shape[1])
+    per_batch = max(1, recipe.batch_samples // chunk)
+    x_all = norm.inputs(torch.from_numpy(train.x))
+    y_all = norm.targets(torch.from_numpy(train.y))
+    ok_seq = torch.isfinite(x_all).flatten(1).all(1) & torch.isfinite(y_all).flatten(1).all(1)
+    x_all = torch.nan_to_num(x_all)
+    y_all = torch.nan_to_num(y_all)
+    labels_all = torch.from_numpy(train.labels)
+    opt = torch.optim.Adam(net.parameters(), lr=recipe.lr, weight_decay=recipe.weight_decay)
+    val_data = _fixed_chunks(val, norm, chunk, 20000, np.random.default_rng(seed + 1)) if val is not None and len(val) else None
+
+    n_chunks_epoch = len(train) * (train.x.shape[1] // chunk)
+    steps_per_epoch = max(1, n_chunks_epoch // per_batch)
+    total_steps = steps_per_epoch * recipe.epochs
+    val_every = max(1, int(round(steps_per_epoch * recipe.validate_every)))
+    hist = History()
+    best = (math.inf, None)
+    since_best = 0
+    ar = torch.arange(chunk)
+    bar = tqdm(total=budget if budget else total_steps, disable=not progress, unit="s" if budget else "step",
+               desc=f"train {recipe.name}", leave=False)
+    t0 = time.perf_counter()
+    step = 0
+    running = 0.0
+    n_running = 0
+    done = False
+    while not done:
+        starts = torch.from_numpy(_chunk_starts(len(train), train.x.shape[1], chunk, rng))
+        starts = starts[ok_seq[starts[:, 0]]]
+        for lo in range(0, len(starts) - per_batch + 1, per_batch):
+            elapsed = time.perf_counter() - t0
+            frac = elapsed / budget if budget else step / total_steps
+            if frac >= 1.0:
+                done = True
+                hist.stopped = "budget" if budget else "epochs"
+                break
+            lr = recipe.lr * _lr_factor(recipe, frac)
+            for g in opt.param_groups:
+                g["lr"] = lr
+            sel = starts[lo : lo + per_batch]
+            ti = sel[:, :1]
+            tt = sel[:, 1:] + ar
+            xb, yb = x_all[ti, tt], y_all[ti, tt]
+            cb = labels_all[sel[:, 0]][:, None].expand(-1, chunk)
+            loss, _, _ = hybrid_loss(net(xb, cb), yb, weights, recipe.data_weight, recipe.smooth_weight)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            step += 1
+            running += float(loss.detach())
+            n_running += 1
+            if budget:
+                bar.n = round(min(elapsed, budget), 1)
+                bar.refresh() if step % 50 == 0 else None
+            else:
+                bar.update(1)
+            if step % val_every == 0:
+                net.eval()
+                vl = _eval_loss(net, *val_data, weights, recipe) if val_data is not None else float("nan")
+                net.train()
+                hist.epoch.append(step / steps_per_epoch)
+                hist.train_loss.append(running / max(n_running, 1))
+                hist.val_loss.append(vl)
+                hist.lr.append(lr)
+                running, n_running = 0.0, 0
+                bar.set_postfix(train=f"{hist.train_loss[-1]:.4f}", val=f"{vl:.4f}")
+                if recipe.patience and val_data is not None:
+                    if vl < best[0] - recipe.threshold:
+                        best = (vl, {k: v.clone() for k, v in net.state_dict().items()})
+                        since_best = 0
+                    else:
+                        since_best += 1
+                        if since_best >= recipe.patience / recipe.validate_every:
+                            done = True
+                            hist.stopped = f"early stop at epoch {step / steps_per_epoch:.1f}"
+                            break
+        if step == 0 and not done:
+            raise ValueError("not enough training data for one batch")
+    bar.close()
+    if recipe.patience and best[1] is not None:
+        net.load_state_dict(best[1])
+    net.eval()
+    hist.seconds = time.perf_counter() - t0
+    hist.steps = step
+    bundle = ModelBundle(
+        network=net, normaliser=norm, target_weights=weights, class_names=list(class_names),
+        feature_key=fs.key, window_seconds=float(window_seconds), rate=float(train.rate),
+        max_points=recipe.max_points,
+    )
+    return bundle, hist
