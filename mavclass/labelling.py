@@ -84,7 +84,8 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
 
     The label is the majority over informative windows (ties broken by mean
     confidence); confidence is the mean probability of that label over those
-    windows; shares count every window, ``ambiguous`` included.
+    windows (all of them, not only those that voted for it); shares count every window,
+    ``ambiguous`` included.
     """
     labels = [str(x) for x in cls.labels]
     probs = np.asarray(cls.probabilities, dtype=float).reshape(len(labels), len(class_names))
@@ -199,6 +200,11 @@ def label_file(path: str | os.PathLike, model: str | None = None, window: float 
                read_log: Callable | None = None, build_windows: Callable | None = None) -> LogResult:
     """Label every vehicle of one log. Never raises: failures become an error row."""
     file = str(path)
+    p = Path(file)
+    if not p.exists():
+        return LogResult([error_row(file, "no such file")])
+    if p.is_dir():
+        return LogResult([error_row(file, "a folder with no .tlog / .bin files")])
     try:
         classifier = _classifier(model)
     except Exception as exc:  # noqa: BLE001 - reported on the row
@@ -210,11 +216,6 @@ def label_file(path: str | os.PathLike, model: str | None = None, window: float 
         if build_windows is None:
             from .telemetry.windows import build_windows as _bw
             build_windows = _bw
-        p = Path(file)
-        if not p.exists():
-            return LogResult([error_row(file, "no such file", class_names)])
-        if p.is_dir():
-            return LogResult([error_row(file, "is a folder with no .tlog/.bin files", class_names)])
         tracks = read_log(p)
     except Exception as exc:  # noqa: BLE001 - damaged files are reported, not raised
         return LogResult([error_row(file, f"unreadable: {_describe(exc)}", class_names)])

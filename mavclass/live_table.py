@@ -19,7 +19,7 @@ STALE_AFTER = 3.0  # seconds without a message before the age turns red
 def _fmt_rate(rates: dict[str, float]) -> str:
     if not rates:
         return "-"
-    short = {"LOCAL_POSITION_NED": "pos", "ATTITUDE": "att", "HEARTBEAT": "hb"}
+    short = {"position": "pos", "attitude": "att", "LOCAL_POSITION_NED": "pos", "ATTITUDE": "att"}
     return " ".join(f"{short.get(k, k.lower()[:4])} {v:.0f}" for k, v in sorted(rates.items()))
 
 

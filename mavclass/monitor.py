@@ -251,7 +251,7 @@ class Monitor:
             window_fill=_window_fill(track, self.window_seconds),
             rates=_rates(track),
             age=_age(vehicle, now),
-            messages=int(_attr(track, "message_count", 0) or 0),
+            messages=int(sum(dict(_attr(track, "message_counts", {}) or {}).values())),
         )
 
     def _maybe_request_streams(self, vehicle: Any, key: tuple[int, int]) -> None:
@@ -345,9 +345,11 @@ def _attr(obj: Any, name: str, default: Any) -> Any:
 
 
 def _newest_sample_time(vehicle: Any) -> float | None:
+    """Vehicle-clock time (ms) of the newest sample in either stream, or None."""
     track = _track_of(vehicle)
-    t = _attr(track, "last_time", None)
-    return None if t is None else float(t)
+    times = [s.last_time for s in (getattr(track, "position", None), getattr(track, "attitude", None))
+             if s is not None and len(s)]
+    return float(max(times)) if times else None
 
 
 def _last_received_wall(vehicle: Any) -> float | None:
@@ -368,7 +370,14 @@ def _rates(track: Any) -> dict[str, float]:
 
 
 def _window_fill(track: Any, seconds: float) -> float:
-    span = _attr(track, "span", None)
-    if span is None:
+    """Share of a window the latest segment of both streams covers (0..1)."""
+    if seconds <= 0:
         return 0.0
-    return float(min(1.0, max(0.0, span / seconds))) if seconds > 0 else 0.0
+    spans = []
+    for stream in (getattr(track, "position", None), getattr(track, "attitude", None)):
+        if stream is None or len(stream) < 2:
+            return 0.0
+        t, seg = stream.time_ms, stream.segment
+        t = t[seg == seg[-1]]
+        spans.append((t[-1] - t[0]) / 1000.0 if len(t) >= 2 else 0.0)
+    return float(min(1.0, max(0.0, min(spans) / seconds)))

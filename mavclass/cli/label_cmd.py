@@ -1,0 +1,67 @@
+"""``mavclass label LOG...``: thin wrapper over :func:`mavclass.labelling.label_logs`."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import click
+
+
+def _write_atomic(path: str, text: str) -> None:
+    """Write a report so an interrupted run never leaves half a file in place of a good one."""
+    tmp = f"{path}.tmp{os.getpid()}"
+    with open(tmp, "w", encoding="utf-8", newline="") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+@click.command()
+@click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=str))
+@click.option("--format", "fmt", type=click.Choice(["table", "csv", "json"]), default="table", show_default=True,
+              help="Output format of the per-log, per-vehicle report (stdout).")
+@click.option("--model", type=click.Path(dir_okay=False), default=None, help="Model file (default: the shipped model).")
+@click.option("--window", type=float, default=None, help="Window length in seconds (default: the model's).")
+@click.option("--hop", type=float, default=None, help="Seconds between window starts (default: one window, no overlap).")
+@click.option("--timeline", type=click.Path(dir_okay=False), default=None, help="Write one CSV row per window here.")
+@click.option("--plot", type=click.Path(dir_okay=False), default=None, help="PNG: flight paths by label and confidences over time.")
+@click.option("--jobs", "-j", type=int, default=1, show_default=True, help="Worker processes (0: one per core).")
+@click.option("--dask", "dask_address", default=None, metavar="ADDRESS", help="Run on a Dask distributed scheduler (tcp://host:8786).")
+@click.option("--progress/--no-progress", default=None, help="Progress bar on stderr (default: when it is a terminal).")
+def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | None, hop: float | None,
+          timeline: str | None, plot: str | None, jobs: int, dask_address: str | None, progress: bool | None) -> None:
+    """Label the vehicles in .tlog / .bin LOGS (files or folders): one row per log and vehicle.
+
+    Exit status 1 when any file could not be read (its row says why).
+    """
+    from ..labelling import format_table, label_logs, plot_report, report_records
+
+    if model is not None and not Path(model).is_file():
+        raise click.ClickException(f"model file not found: {model}")
+    if window is not None and window <= 0:
+        raise click.BadParameter("must be > 0", param_hint="--window")
+    if hop is not None and hop <= 0:
+        raise click.BadParameter("must be > 0", param_hint="--hop")
+    try:
+        report = label_logs(logs, model=model, jobs=jobs, dask=dask_address, window=window, hop=hop,
+                            keep_path=plot is not None, progress=progress)
+    except OSError as exc:  # e.g. a Dask scheduler that cannot be reached
+        raise click.ClickException(f"{type(exc).__name__}: {exc}") from None
+    if report.rows.empty:
+        raise click.ClickException("no .tlog or .bin files found")
+    if fmt == "json":
+        click.echo(json.dumps(report_records(report), indent=2, allow_nan=False))
+    elif fmt == "csv":
+        click.echo(report.rows.to_csv(index=False), nl=False)
+    else:
+        click.echo(format_table(report))
+    if timeline:
+        _write_atomic(timeline, report.timeline.to_csv(index=False))
+    if plot:
+        plot_report(report, plot)
+    if report.failed:
+        n = int(report.rows["error"].notna().sum())
+        click.echo(f"mavclass label: {n} row(s) with errors", err=True)
+        sys.exit(1)

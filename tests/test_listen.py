@@ -1,0 +1,140 @@
+"""``mavclass listen``: the monitor loop and JSON lines (unit, fake link) and over loopback UDP."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+
+from mavclass.live_table import render_table
+from mavclass.monitor import JsonLineSink, Monitor, VehicleStatus, is_mismatch
+from mavclass.telemetry.track import Track
+from mavclass.windowbatch import WindowBatch
+
+CLASSES = ["quadcopter", "fixed-wing", "helicopter"]
+REPO = Path(__file__).resolve().parents[1]
+
+
+# --- unit: mismatch rule, JSON schema, table ----------------------------------------------------
+
+
+def test_mismatch_rule():
+    assert is_mismatch("quadcopter", "fixed-wing", 0.95, CLASSES)
+    assert not is_mismatch("quadcopter", "fixed-wing", 0.85, CLASSES)  # not confident enough
+    assert not is_mismatch("quadcopter", "quadcopter", 0.99, CLASSES)
+    assert not is_mismatch("generic", "fixed-wing", 0.99, CLASSES)  # generic never mismatches
+    assert not is_mismatch(None, "fixed-wing", 0.99, CLASSES)
+    assert not is_mismatch("quadcopter", "ambiguous", 0.99, CLASSES)
+    assert not is_mismatch("quadcopter", "fixed-wing", float("nan"), CLASSES)
+
+
+def test_json_line_has_the_contract_keys_and_no_nan():
+    st = VehicleStatus(time=1.5, system_id=7, component_id=1, declared=None, label="ambiguous",
+                       confidences={c: 1 / 3 for c in CLASSES}, motion=float("nan"), age=float("inf"))
+    buf, buf2 = io.StringIO(), io.StringIO()
+    sink = JsonLineSink([buf, buf2])
+    sink.write(st, {"crc": 3})
+    doc = json.loads(buf.getvalue())
+    assert buf.getvalue() == buf2.getvalue() and buf.getvalue().endswith("\n")
+    for key in ("time", "system_id", "component_id", "declared", "label", "confidences", "mismatch"):
+        assert key in doc
+    assert doc["declared"] is None and doc["mismatch"] is False and doc["motion"] is None and doc["age"] is None
+    assert set(doc["confidences"]) == set(CLASSES) and doc["bad_packets"] == {"crc": 3}
+
+
+def test_table_shows_rows_flags_and_bad_packets():
+    rows = [
+        VehicleStatus(time=0, system_id=1, component_id=1, declared="quadcopter", label="quadcopter",
+                      confidences={"quadcopter": 0.97, "fixed-wing": 0.02, "helicopter": 0.01},
+                      window_fill=1.0, rates={"position": 25.0, "attitude": 25.0}, age=0.1),
+        VehicleStatus(time=0, system_id=2, component_id=1, declared="quadcopter", label="fixed-wing",
+                      confidences={"quadcopter": 0.01, "fixed-wing": 0.98, "helicopter": 0.01},
+                      mismatch=True, window_fill=1.0, age=5.0),
+        VehicleStatus(time=0, system_id=3, component_id=1, declared=None, mav_type=0, window_fill=0.4),
+    ]
+    console = Console(file=io.StringIO(), width=200, color_system=None)
+    console.print(render_table(rows, CLASSES, {"crc": 2, "unknown": 1}))
+    text = console.file.getvalue()
+    assert "MISMATCH" in text and "filling 40%" in text and "type 0" in text
+    assert "bad packets 3" in text and "crc 2" in text and "0.98" in text
+
+
+# --- unit: the monitor loop over real Tracks and the real window builder, fake classifier ---------
+
+
+class FakeClassifier:
+    """Calls a window 'fixed-wing' when it moves faster than 10 m/s, else 'quadcopter'."""
+
+    class_names = CLASSES
+    window_seconds = 2.0
+    rate = 25.0
+
+    def __init__(self):
+        self.calls = []
+
+    def classify(self, windows: WindowBatch):
+        self.calls.append(len(windows))
+        speed = np.linalg.norm(windows.states[:, :, 3:6], axis=-1).mean(axis=1)
+        idx = np.where(speed > 10, 1, 0)
+        probs = np.full((len(windows), 3), 0.02)
+        probs[np.arange(len(windows)), idx] = 0.96
+
+        class C:
+            pass
+
+        c = C()
+        c.probabilities, c.labels = probs, [CLASSES[i] for i in idx]
+        c.informative, c.reasons, c.losses = np.ones(len(windows), bool), [""] * len(windows), -probs
+        return c
+
+
+def moving_track(sysid: int, speed: float, seconds: float, mav_type: int) -> Track:
+    t = np.arange(0, seconds * 1000, 40.0) + 5000
+    pos = np.zeros((len(t), 6))
+    pos[:, 0] = speed * (t - t[0]) / 1000.0
+    pos[:, 3] = speed
+    att = np.zeros((len(t), 6))
+    att[:, 2] = 0.01 * np.arange(len(t))
+    att[:, 5] = 0.25
+    tr = Track.from_arrays(t, pos, t + 7, att, key=(sysid, 1), mav_type=mav_type, autopilot=3, ring=True, capacity=4096)
+    tr.last_seen = 1000.0
+    return tr
+
+
+class FakeLink:
+    def __init__(self, tracks):
+        self.tracks = {tr.key: tr for tr in tracks}
+        self.requests = []
+
+    def snapshot(self):
+        return dict(self.tracks)
+
+    def request_message_interval(self, sysid, compid, rate):
+        self.requests.append((sysid, compid, rate))
+
+
+def test_monitor_batches_vehicles_flags_spoof_and_waits_for_a_full_window():
+    link = FakeLink([moving_track(1, 2.0, 3, 2), moving_track(2, 20.0, 3, 2), moving_track(3, 20.0, 3, 1),
+                     moving_track(4, 2.0, 1.0, 2)])
+    clf = FakeClassifier()
+    mon = Monitor(link, clf, refresh=0.5)
+    fresh = mon.poll(now=1000.5)
+    assert clf.calls == [3]  # one batched call; vehicle 4 has only 1 s of a 2 s window
+    by = {st.system_id: st for st in fresh}
+    assert by[1].label == "quadcopter" and not by[1].mismatch
+    assert by[2].label == "fixed-wing" and by[2].mismatch  # declares a quadrotor, flies like a plane
+    assert by[3].label == "fixed-wing" and not by[3].mismatch
+    assert 4 not in by and mon.status[(4, 1)].label is None and 0.4 < mon.status[(4, 1)].window_fill < 0.6
+    assert by[1].latency is not None and by[1].latency > 0  # wall time from last receipt to label
+    assert sorted(r[0] for r in link.requests) == [1, 2, 3, 4]  # autopilots asked for the streams, once
+    # no new data: nothing re-evaluated, the label is kept
+    assert mon.poll(now=1002.0) == [] and mon.status[(2, 1)].mismatch
+    # a vehicle evicted by the link is forgotten
+    del link.tracks[(3, 1)]
+    mon.poll(now=1003.0)
+    assert (3, 1) not in mon.status
+    assert math.isclose(mon.status[(1, 1)].window_fill, 1.0)
