@@ -37,9 +37,18 @@ class StreamStats:
 
 
 def open_output(to: str) -> PacketSink:
-    """A pymavlink connection for writing (``udpout:127.0.0.1:14550``, ``tcp:...``, a serial device...)."""
+    """A pymavlink connection for writing (``udpout:127.0.0.1:14550``, ``tcp:...``, a serial device, a raw file)."""
+    import os
+    import stat
+
     from pymavlink import mavutil
 
+    if to.endswith(".tlog"):
+        raise ValueError("a .tlog needs timestamps: send to a link and use record=FILE.tlog (--record)")
+    is_device = os.path.exists(to) and stat.S_ISCHR(os.stat(to).st_mode)
+    if ":" not in to and not is_device:
+        # a plain path: raw MAVLink bytes, as pymavlink writes a log file
+        return mavutil.mavlink_connection(to, write=True)
     return mavutil.mavlink_connection(to, source_system=255, autoreconnect=True)
 
 

@@ -1,0 +1,95 @@
+"""``mavclass sim``: simulated vehicles send their MAVLink telemetry to a ground station (thin wrapper)."""
+
+from __future__ import annotations
+
+import threading
+
+import click
+
+DECLARE_CHOICES = ("true", "generic", "spoof")
+
+
+def _positive(ctx: click.Context, param: click.Parameter, value: float) -> float:
+    if value is not None and not value > 0:
+        raise click.BadParameter("must be > 0")
+    return value
+
+
+@click.command("sim")
+@click.option("--vehicles", default="quadcopter:1,fixed-wing:1,helicopter:1", show_default=True,
+              help="CLASS:COUNT,... (classes: quadcopter, fixed-wing, helicopter).")
+@click.option("--to", "to", default="udpout:127.0.0.1:14550", show_default=True,
+              help="Any pymavlink connection string to send to.")
+@click.option("--family", default="missions", show_default=True, help="Scenario family: missions or paper.")
+@click.option("--duration", default=60.0, show_default=True, callback=_positive, help="Seconds of flight.")
+@click.option("--position-rate", default=25.0, show_default=True, callback=_positive,
+              help="LOCAL_POSITION_NED rate (Hz).")
+@click.option("--attitude-rate", default=25.0, show_default=True, callback=_positive,
+              help="ATTITUDE rate (Hz).")
+@click.option("--speed", default=1.0, show_default=True,
+              help="1 = real time, 10 = ten times faster, 0 = as fast as possible.")
+@click.option("--declare", type=click.Choice(DECLARE_CHOICES), default="true", show_default=True,
+              help="HEARTBEAT type: the true one, MAV_TYPE_GENERIC, or a wrong class (spoof).")
+@click.option("--record", type=click.Path(dir_okay=False, writable=True), default=None,
+              help="Also write everything sent to this .tlog.")
+@click.option("--seed", default=0, show_default=True, help="Random seed (trajectories, timing, ids).")
+@click.option("--signing-key", default=None, hidden=True, help="Reserved: MAVLink 2 signing (not yet).")
+def sim(vehicles: str, to: str, family: str, duration: float, position_rate: float, attitude_rate: float,
+        speed: float, declare: str, record: str | None, seed: int, signing_key: str | None) -> None:
+    """Simulate vehicles and stream their MAVLink telemetry (HEARTBEAT, LOCAL_POSITION_NED, ATTITUDE).
+
+    Each vehicle is its own MAVLink 2 system (ids 1..N, component 1).
+    """
+    from sim.mavlink.fleet import fly_fleet, mav_type_name, parse_vehicles
+    from sim.mavlink.streamer import open_output, stream_vehicles
+    from sim.scenarios import FAMILIES
+
+    if signing_key is not None:
+        raise click.BadParameter("MAVLink signing is reserved and not implemented yet", param_hint="--signing-key")
+    if speed < 0:
+        raise click.BadParameter("must be >= 0", param_hint="--speed")
+    if family not in FAMILIES:
+        raise click.BadParameter(f"unknown family {family!r}; known: {', '.join(FAMILIES)}",
+                                 param_hint="--family")
+    try:
+        spec = parse_vehicles(vehicles)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--vehicles") from None
+    try:
+        sink = open_output(to)
+    except Exception as exc:  # pymavlink raises many kinds for bad connection strings
+        raise click.BadParameter(f"cannot open {to!r}: {exc}", param_hint="--to") from None
+    try:
+        fleet = fly_fleet(spec, family, duration, position_rate, attitude_rate, declare, seed)
+    except RuntimeError as exc:  # e.g. a scenario family not available yet
+        raise click.ClickException(str(exc)) from None
+    for f in fleet:
+        v = f.vehicle
+        click.echo(f"sysid {v.sysid:3d}  {v.kind:<11s}  declares {mav_type_name(v.declared_type)}"
+                   f"  ({f.scenario})")
+    pace = "as fast as possible" if speed == 0 else f"{speed:g}x real time"
+    click.echo(f"sending {duration:g} s of telemetry to {to}, {pace}" + (f", recording {record}" if record else ""))
+    stop = threading.Event()
+    result: list = []
+
+    def run() -> None:
+        result.append(stream_vehicles([f.vehicle for f in fleet], sink, speed, stop, record))
+
+    worker = threading.Thread(target=run, name="mavclass-sim", daemon=True)
+    worker.start()
+    try:
+        while worker.is_alive():
+            worker.join(0.2)
+    except KeyboardInterrupt:
+        stop.set()
+        worker.join(5.0)
+        click.echo("interrupted")
+    finally:
+        if hasattr(sink, "close"):
+            sink.close()
+    if not result:
+        raise click.ClickException("streaming failed")
+    stats = result[0]
+    click.echo(f"sent {stats.packets} packets ({stats.bytes} bytes) from {len(fleet)} vehicles, "
+               f"{stats.sim_seconds:.1f} s of flight in {stats.wall_seconds:.1f} s"
+               + (f"; recorded {record}" if record else ""))
