@@ -48,7 +48,7 @@ def open_output(to: str) -> PacketSink:
     is_device = os.path.exists(to) and stat.S_ISCHR(os.stat(to).st_mode)
     if ":" not in to and not is_device:
         # a plain path: raw MAVLink bytes, as pymavlink writes a log file
-        return mavutil.mavlink_connection(to, write=True)
+        return mavutil.mavlogfile(to, write=True, notimestamps=True)
     return mavutil.mavlink_connection(to, source_system=255, autoreconnect=True)
 
 
