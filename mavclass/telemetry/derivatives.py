@@ -1,0 +1,56 @@
+"""Time derivatives of resampled telemetry, estimated numerically (Savitzky-Golay, scipy).
+
+The classifier compares predicted derivatives with observed ones, so the
+observed ones must come from the telemetry alone (the simulator's analytic
+derivatives are an oracle for tests only). A Savitzky-Golay filter fits a
+local polynomial in a sliding window and differentiates it: it smooths the
+float32 / millisecond quantisation and the resampling error while following
+manoeuvres.
+
+Parameters (chosen on 25 Hz telemetry of simulated flights, see
+tests/test_telemetry_derivatives.py): a window of about
+:data:`WINDOW_SECONDS` s and a cubic polynomial. The window length in samples
+follows the grid rate (odd, at least ``polyorder + 2``), so 25 Hz and 100 Hz
+grids smooth over the same time span. Edges use scipy's ``mode="interp"``
+(a polynomial fitted to the edge window), so no sample is invented.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+WINDOW_SECONDS = 0.44
+POLYORDER = 3
+
+
+def savgol_length(rate: float, window_seconds: float = WINDOW_SECONDS, polyorder: int = POLYORDER) -> int:
+    """Odd window length in samples covering about ``window_seconds`` at ``rate`` Hz."""
+    n = int(round(window_seconds * rate))
+    if n % 2 == 0:
+        n += 1
+    return max(n, polyorder + 2 + (polyorder + 2 + 1) % 2)
+
+
+def estimate_derivatives(
+    values: np.ndarray,
+    rate: float,
+    window_seconds: float = WINDOW_SECONDS,
+    polyorder: int = POLYORDER,
+    axis: int = -2,
+) -> np.ndarray:
+    """d/dt of samples on a uniform grid of ``rate`` Hz along ``axis`` (time).
+
+    Angles must already be unwrapped. Series shorter than the filter window
+    get a shorter window, down to central differences (``np.gradient``).
+    """
+    x = np.asarray(values, dtype=np.float64)
+    n = x.shape[axis]
+    wl = savgol_length(rate, window_seconds, polyorder)
+    if n < wl:
+        wl = n if n % 2 else n - 1
+    if wl <= polyorder:
+        if n < 2:
+            return np.zeros_like(x)
+        return np.gradient(x, 1.0 / rate, axis=axis)
+    return savgol_filter(x, wl, polyorder, deriv=1, delta=1.0 / rate, axis=axis, mode="interp")

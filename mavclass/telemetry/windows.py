@@ -1,0 +1,157 @@
+"""The window builder: Track -> WindowBatch on a fixed grid, the one builder for live, files and training.
+
+Steps, for each segment (reboot-free stretch) of a Track:
+
+1. split each stream at gaps longer than ``max_gap`` seconds and intersect
+   the two streams' runs: a window only covers time where both streams are
+   present;
+2. resample both streams onto one grid of ``rate`` Hz starting at the
+   common span's start, with a cubic spline through the samples
+   (scipy ``CubicSpline``; roll and yaw unwrapped first so a crossing of
+   +-180 deg is not a jump). Packet loss only widens the spline's spacing;
+   a spline through irregular, jittered samples is far more accurate than
+   nearest or linear resampling for the derivative estimate that follows;
+3. estimate derivatives of all 12 states on the grid
+   (:mod:`mavclass.telemetry.derivatives`, Savitzky-Golay) over the whole
+   span, then cut windows of ``seconds`` every ``hop`` seconds.
+
+States in a window: yaw unwrapped (continuous, offset arbitrary), roll wrapped
+to [-pi, pi), everything else as sent. ``t_start`` is the window start in
+seconds on the vehicle's ``time_boot_ms`` clock.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from ..windowbatch import WindowBatch
+from .derivatives import estimate_derivatives
+from .track import Track
+
+_ROLL, _YAW = 0, 2  # columns of the attitude stream to unwrap
+
+
+def _runs(t_ms: np.ndarray, max_gap_ms: float) -> list[tuple[int, int]]:
+    """Index ranges [a, b) of samples without a gap longer than max_gap_ms."""
+    if t_ms.shape[0] == 0:
+        return []
+    cut = np.flatnonzero(np.diff(t_ms) > max_gap_ms) + 1
+    edges = np.concatenate(([0], cut, [t_ms.shape[0]]))
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b - a >= 2]
+
+
+def common_spans(track: Track, max_gap: float = 1.0) -> list[tuple[int, float, float]]:
+    """(segment, start ms, end ms) of every stretch where both streams run without long gaps."""
+    out = []
+    pt_all, ps = track.position.time_ms, track.position.segment
+    at_all, as_ = track.attitude.time_ms, track.attitude.segment
+    for seg in track.segments():
+        pt, at = pt_all[ps == seg], at_all[as_ == seg]
+        pr = [(pt[a], pt[b - 1]) for a, b in _runs(pt, max_gap * 1000.0)]
+        ar = [(at[a], at[b - 1]) for a, b in _runs(at, max_gap * 1000.0)]
+        i = j = 0
+        while i < len(pr) and j < len(ar):
+            lo, hi = max(pr[i][0], ar[j][0]), min(pr[i][1], ar[j][1])
+            if hi > lo:
+                out.append((seg, float(lo), float(hi)))
+            if pr[i][1] < ar[j][1]:
+                i += 1
+            else:
+                j += 1
+    return out
+
+
+def _spline_at(t_ms: np.ndarray, v: np.ndarray, grid_ms: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """Cubic spline through the samples around [lo, hi], evaluated at grid_ms."""
+    a = max(int(np.searchsorted(t_ms, lo, side="right")) - 2, 0)
+    b = min(int(np.searchsorted(t_ms, hi, side="left")) + 2, t_ms.shape[0])
+    t, x = t_ms[a:b], v[a:b]
+    if t.shape[0] < 4:  # too few points for a cubic: linear
+        return np.stack([np.interp(grid_ms, t, x[:, c]) for c in range(x.shape[1])], axis=1)
+    return CubicSpline((t - t[0]) / 1000.0, x, axis=0)((grid_ms - t[0]) / 1000.0)
+
+
+def resample_span(track: Track, segment: int, lo_ms: float, hi_ms: float, rate: float) -> tuple[np.ndarray, np.ndarray]:
+    """Grid times (ms) and (n, 12) states of one common span on a ``rate`` Hz grid from ``lo_ms``."""
+    n = int(np.floor((hi_ms - lo_ms) / 1000.0 * rate + 1e-9)) + 1
+    grid = lo_ms + np.arange(n) * (1000.0 / rate)
+    pm = track.position.segment == segment
+    am = track.attitude.segment == segment
+    pt, pv = track.position.time_ms[pm], track.position.values[pm].astype(np.float64)
+    at, av = track.attitude.time_ms[am], track.attitude.values[am].astype(np.float64)
+    av[:, _ROLL] = np.unwrap(av[:, _ROLL])
+    av[:, _YAW] = np.unwrap(av[:, _YAW])
+    states = np.empty((n, 12))
+    states[:, :6] = _spline_at(pt, pv, grid, lo_ms, hi_ms)
+    states[:, 6:] = _spline_at(at, av, grid, lo_ms, hi_ms)
+    return grid, states
+
+
+def _finish(states: np.ndarray, rate: float) -> tuple[np.ndarray, np.ndarray]:
+    """Derivatives of a resampled span, and the states with roll wrapped back."""
+    deriv = estimate_derivatives(states, rate)
+    out = states.copy()
+    out[..., 6] = (out[..., 6] + np.pi) % (2.0 * np.pi) - np.pi
+    return out, deriv
+
+
+def _label(track: Track) -> str:
+    key = f"{track.key[0]}:{track.key[1]}"
+    return f"{track.source}#{key}" if track.source else key
+
+
+def build_windows(
+    track: Track,
+    seconds: float = 10.0,
+    rate: float = 25.0,
+    hop: float | None = None,
+    max_gap: float = 1.0,
+) -> WindowBatch:
+    """All windows of ``seconds`` s on a ``rate`` Hz grid, every ``hop`` s (default: back to back).
+
+    Windows never cross a reboot or a gap longer than ``max_gap`` s; spans
+    shorter than one window give none. Returns an empty WindowBatch if none fit.
+    """
+    if not (seconds > 0 and rate > 0):
+        raise ValueError("window seconds and rate must be positive")
+    size = int(round(seconds * rate))
+    step = size if hop is None else max(1, int(round(hop * rate)))
+    states, derivs, starts = [], [], []
+    for seg, lo, hi in common_spans(track, max_gap):
+        if (hi - lo) / 1000.0 * rate + 1 < size:
+            continue
+        grid, x = resample_span(track, seg, lo, hi, rate)
+        x, dx = _finish(x, rate)
+        for a in range(0, grid.shape[0] - size + 1, step):
+            states.append(x[a:a + size])
+            derivs.append(dx[a:a + size])
+            starts.append(grid[a] / 1000.0)
+    if not states:
+        return WindowBatch(np.zeros((0, size, 12)), np.zeros((0, size, 12)), rate, np.zeros(0), np.zeros(0), [])
+    label = _label(track)
+    return WindowBatch(np.stack(states), np.stack(derivs), rate, np.asarray(starts), None, [label] * len(states))
+
+
+def latest_window(
+    track: Track, seconds: float = 10.0, rate: float = 25.0, max_gap: float = 1.0, context: float = 1.0,
+) -> WindowBatch:
+    """The most recent window of the latest span (live), or an empty batch if the span is too short.
+
+    The grid ends at the span's end; derivatives are estimated over up to
+    ``context`` extra seconds before the window so its first samples are not
+    edge estimates.
+    """
+    size = int(round(seconds * rate))
+    spans = common_spans(track, max_gap)
+    if spans:
+        seg, lo, hi = spans[-1]
+        n_ctx = int(round(context * rate))
+        avail = int(np.floor((hi - lo) / 1000.0 * rate + 1e-9)) + 1
+        if avail >= size:
+            n = min(avail, size + n_ctx)
+            start = hi - (n - 1) * 1000.0 / rate
+            grid, x = resample_span(track, seg, start, hi, rate)
+            x, dx = _finish(x, rate)
+            return WindowBatch(x[None, -size:], dx[None, -size:], rate, np.array([grid[-size] / 1000.0]), None, [_label(track)])
+    return WindowBatch(np.zeros((0, size, 12)), np.zeros((0, size, 12)), rate, np.zeros(0), np.zeros(0), [])
