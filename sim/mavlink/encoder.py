@@ -139,4 +139,6 @@ def encode_stream(vehicles: Sequence[EmittedVehicle]) -> Iterator[tuple[float, b
                 v.declared_type, v.autopilot, BASE_MODE_FLYING, v.custom_mode(),
                 mavlink2.MAV_STATE_ACTIVE, 3,
             )
-        yield tk, msg.pack(link)
+        packet = msg.pack(link)
+        link.seq = (link.seq + 1) % 256  # MAVLink.send() would advance it; we pack without sending
+        yield tk, packet
