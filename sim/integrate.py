@@ -123,3 +123,47 @@ def rollout(
     time = np.arange(n_samples) * (dt * sample_every)
     return Rollout(time=time, states=xs.transpose(2, 0, 1), derivatives=ds.transpose(2, 0, 1),
                    controls=us.transpose(2, 0, 1))
+
+
+def rollout_resolved(
+    airframe: Airframe,
+    x0: np.ndarray,
+    control: np.ndarray,
+    dt: float = 0.01,
+    n_samples: int = 1000,
+    sample_every: int = 1,
+    max_turn_per_step: float = 1.0,
+    max_refine: int = 16,
+) -> Rollout:
+    """:func:`rollout` with constant controls, re-integrating fast-spinning vehicles with finer steps.
+
+    Fixed-step RK4 goes unstable when a body turns by more than ~1 rad per step
+    (open-loop helicopter yaw runs reach ~300 rad/s, i.e. 3 rad per 0.01 s step;
+    their Euler angles then blow up). Body rates themselves stay accurate at the
+    coarse step, so one coarse pass finds the peak rate of each vehicle, and
+    those turning more than ``max_turn_per_step`` rad per step are integrated
+    again, together, with dt / k (k the smallest power of two, at most
+    ``max_refine``, that brings the fastest of them under the limit), sampled on
+    the same time grid. The default limit of 1 rad per step keeps RK4 well inside
+    its stability region; the attitude error left on 300 rad/s spins is then of
+    the order of the reference's own solve_ivp(rtol=1e-3) data. Deterministic:
+    the result depends only on the inputs.
+    """
+    control = np.broadcast_to(np.asarray(control, dtype=float), (np.atleast_2d(x0).shape[0], airframe.n_controls))
+    ro = rollout(airframe, x0, control, dt=dt, n_samples=n_samples, sample_every=sample_every)
+    peak = np.abs(ro.states[:, :, 9:12]).max(axis=(1, 2))
+    peak = np.where(np.isfinite(peak), peak, np.inf)
+    need = np.ceil(np.log2(np.maximum(peak * dt / max_turn_per_step, 1.0)))
+    refine = np.minimum(2.0 ** need, max_refine).astype(int)
+    if (refine == 1).all():
+        return ro
+    # one refined pass at the largest factor needed: per-step cost is dominated by numpy's
+    # per-call overhead for small groups, so one group is cheaper than several
+    k = int(refine.max())
+    idx = np.flatnonzero(refine > 1)
+    x0 = np.atleast_2d(np.asarray(x0, dtype=float))
+    fine = rollout(airframe, x0[idx], control[idx], dt=dt / k, n_samples=n_samples,
+                   sample_every=sample_every * k)
+    states, derivs, controls = (np.array(a) for a in (ro.states, ro.derivatives, ro.controls))
+    states[idx], derivs[idx], controls[idx] = fine.states, fine.derivatives, fine.controls
+    return Rollout(time=ro.time, states=states, derivatives=derivs, controls=controls)

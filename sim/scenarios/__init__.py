@@ -1,0 +1,39 @@
+"""Scenario families: what the simulated vehicles do.
+
+- ``paper``: the paper's open-loop manoeuvre sets (:mod:`sim.scenarios.paper`).
+- ``missions``: closed-loop autopilot missions (:mod:`sim.scenarios.missions`),
+  imported lazily so ``paper`` works on its own.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import numpy as np
+
+from ..trajectory import TrajectoryBatch
+
+# family -> (module, function, one-line description)
+FAMILIES: dict[str, tuple[str, str, str]] = {
+    "paper": ("sim.scenarios.paper", "paper_batch", "the paper's open-loop manoeuvres (10 s, constant inputs)"),
+    "missions": ("sim.scenarios.missions", "mission_batch", "closed-loop autopilot missions with wind"),
+}
+
+
+def generate_batch(family: str, airframe: str, n: int, seconds: float, rate: float,
+                   rng: np.random.Generator, dt: float = 0.01) -> TrajectoryBatch:
+    """n trajectories of one airframe from one scenario family, seeded by ``rng``."""
+    try:
+        module_name, func_name, _ = FAMILIES[family]
+    except KeyError:
+        raise ValueError(f"unknown scenario family {family!r}; known: {', '.join(FAMILIES)}") from None
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        if exc.name != module_name:
+            raise
+        raise RuntimeError(f"scenario family {family!r} is not available yet ({module_name} is missing)") from None
+    func = getattr(module, func_name, None)
+    if func is None:
+        raise RuntimeError(f"scenario family {family!r}: {module_name}.{func_name} is missing")
+    return func(airframe, n, seconds, rate, rng, dt=dt)
