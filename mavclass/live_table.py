@@ -6,8 +6,10 @@ Rendering only: no I/O, no classification, so it can be tested on plain data.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
-from rich.console import Group
+from rich.console import Console, Group
+from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
@@ -76,3 +78,32 @@ def render_table(rows: Sequence[VehicleStatus], class_names: Sequence[str],
         footer += f" | window {window_seconds:g} s"
     footer += f" | bad packets {total}" + (f" ({detail})" if detail else "")
     return Group(table, Text(footer, style="dim"))
+
+
+class LiveDisplay:
+    """The table redrawn in place (rich Live) each time ``update(monitor)`` is called."""
+
+    def __init__(self, console: Console | None, class_names: Sequence[str], window_seconds: float | None = None,
+                 title: str = "mavclass listen") -> None:
+        self.console = console or Console()
+        self.class_names = list(class_names)
+        self.window_seconds = window_seconds
+        self.title = title
+        self._live: Live | None = None
+
+    def start(self) -> None:
+        self._live = Live(console=self.console, auto_refresh=False, transient=False,
+                          redirect_stdout=False, redirect_stderr=False)
+        self._live.start()
+
+    def update(self, monitor: Any) -> None:
+        table = render_table(monitor.rows(), self.class_names, monitor.bad_packets(), self.title, self.window_seconds)
+        if self._live is not None:
+            self._live.update(table, refresh=True)
+        else:
+            self.console.print(table)
+
+    def stop(self) -> None:
+        if self._live is not None:
+            self._live.stop()
+            self._live = None

@@ -174,8 +174,11 @@ class Monitor:
         self._max_latencies = 100_000
 
     # -- one step
-    def poll(self, now: float | None = None) -> list[VehicleStatus]:
-        """Take a snapshot and classify the vehicles that are due; returns the fresh statuses."""
+    def poll(self, now: float | None = None, force: bool = False) -> list[VehicleStatus]:
+        """Take a snapshot and classify the vehicles that are due; returns the fresh statuses.
+
+        ``force`` ignores the refresh interval (vehicles still need new samples), for a last pass.
+        """
         now = time.time() if now is None else now
         snap = self.link.snapshot()
         vehicles = list(_vehicles_of(snap))
@@ -197,7 +200,8 @@ class Monitor:
             self._maybe_request_streams(v, key)
             newest = _newest_sample_time(v)
             last = self._last_eval.get(key)
-            if last is not None and (now - last[0] < self.refresh or newest is None or newest <= last[1]):
+            if last is not None and ((not force and now - last[0] < self.refresh)
+                                     or newest is None or newest <= last[1]):
                 continue
             window = self._window(v)
             if window is None:
@@ -285,10 +289,13 @@ class Monitor:
 def run_monitor(monitor: Monitor, duration: float | None = None, stop: threading.Event | None = None,
                 on_status: Callable[[VehicleStatus], None] | None = None,
                 on_tick: Callable[[Monitor], None] | None = None,
-                tick: float = 1.0, poll_interval: float = 0.1) -> None:
-    """Poll until ``duration`` seconds pass, ``stop`` is set or Ctrl-C; ``on_tick`` about every ``tick`` s.
+                tick: float = 1.0, poll_interval: float = 0.1,
+                until: Callable[[], bool] | None = None) -> None:
+    """Poll until ``duration`` s pass, ``stop`` is set, ``until()`` is true or Ctrl-C.
 
-    KeyboardInterrupt ends the loop normally: callers flush and close in ``finally``.
+    ``on_tick`` runs about every ``tick`` s (the table). A last forced pass
+    labels whatever arrived since the previous evaluation. KeyboardInterrupt
+    ends the loop normally: callers flush and close in ``finally``.
     """
     start = time.monotonic()
     next_tick = start
@@ -297,6 +304,8 @@ def run_monitor(monitor: Monitor, duration: float | None = None, stop: threading
         while not stop.is_set():
             t0 = time.monotonic()
             if duration is not None and t0 - start >= duration:
+                break
+            if until is not None and until():
                 break
             for st in monitor.poll():
                 if on_status is not None:
@@ -311,10 +320,113 @@ def run_monitor(monitor: Monitor, duration: float | None = None, stop: threading
                 wait = min(wait, duration - (time.monotonic() - start))
             if wait > 0:
                 stop.wait(wait)
+        for st in monitor.poll(force=True):
+            if on_status is not None:
+                on_status(st)
     except KeyboardInterrupt:
         pass
     if on_tick is not None:
         on_tick(monitor)
+
+
+@dataclass
+class ListenConfig:
+    """Options of one listening session (``mavclass listen`` and ``mavclass demo``)."""
+
+    connection: str = "udpin:0.0.0.0:14550"
+    window: float | None = None
+    duration: float | None = None
+    refresh: float = 0.5
+    json_stdout: bool = False
+    out: str | None = None
+    record: str | None = None
+    replay: str | None = None
+    speed: float = 1.0
+    table: bool = True
+    title: str = "mavclass listen"
+    request_streams: bool = True
+
+
+def free_udp_port(host: str = "127.0.0.1") -> int:
+    """A UDP port nobody uses right now (bind to port 0 and ask)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
+def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None = None,
+               stdout: IO[str] | None = None, console: Any = None,
+               on_status: Callable[[VehicleStatus], None] | None = None) -> Monitor:
+    """Open the link, classify until done, write JSON lines / the table; always close and flush."""
+    import sys
+
+    from .telemetry.live import LiveLink
+
+    stdout = stdout or sys.stdout
+    connection = cfg.connection
+    replay_thread = None
+    replay_stop = threading.Event()
+    if cfg.replay:
+        port = free_udp_port()
+        connection = f"udpin:127.0.0.1:{port}"
+    link = LiveLink(connection, record=cfg.record) if cfg.record else LiveLink(connection)
+    out_file = None
+    display = None
+    try:
+        if cfg.replay:
+            replay_thread = threading.Thread(
+                target=replay_tlog, args=(cfg.replay, "127.0.0.1", port, cfg.speed, replay_stop),
+                name="mavclass-replay", daemon=True)
+            replay_thread.start()
+        monitor = Monitor(link, classifier, cfg.window, cfg.refresh, request_streams=cfg.request_streams)
+        streams: list[IO[str]] = []
+        if cfg.json_stdout:
+            streams.append(stdout)
+        if cfg.out:
+            out_file = open(cfg.out, "a", encoding="utf-8")  # noqa: SIM115 - closed in finally
+            streams.append(out_file)
+        sink = JsonLineSink(streams)
+
+        def emit(st: VehicleStatus) -> None:
+            if streams:
+                sink.write(st, monitor.bad_packets())
+            if on_status is not None:
+                on_status(st)
+
+        on_tick = None
+        if cfg.table and not cfg.json_stdout:
+            from .live_table import LiveDisplay
+
+            display = LiveDisplay(console, monitor.class_names, monitor.window_seconds, cfg.title)
+            display.start()
+            on_tick = display.update
+
+        until = None
+        if replay_thread is not None:
+            done_at: list[float] = []
+
+            def until() -> bool:  # replay finished and the link had a moment to drain
+                if replay_thread.is_alive():
+                    return False
+                if not done_at:
+                    done_at.append(time.monotonic())
+                return time.monotonic() - done_at[0] > 0.5
+
+        run_monitor(monitor, cfg.duration, stop, emit, on_tick, until=until)
+        return monitor
+    finally:
+        replay_stop.set()
+        if display is not None:
+            display.stop()
+        link.stop()
+        if out_file is not None:
+            out_file.close()
+        try:
+            stdout.flush()
+        except (OSError, ValueError):
+            pass
 
 
 # --- adapters to the LiveLink snapshot / Track (the only place that knows their attribute names)
@@ -381,3 +493,53 @@ def _window_fill(track: Any, seconds: float) -> float:
         t = t[seg == seg[-1]]
         spans.append((t[-1] - t[0]) / 1000.0 if len(t) >= 2 else 0.0)
     return float(min(1.0, max(0.0, min(spans) / seconds)))
+
+
+# --- replay: a .tlog sent back over loopback UDP, paced by its own record stamps -----------------
+
+
+def replay_tlog(path: str, host: str, port: int, speed: float = 1.0,
+                stop: threading.Event | None = None) -> dict[str, float]:
+    """Send the packets of a .tlog to ``host:port`` (UDP) at ``speed`` times the recorded pace.
+
+    Replay goes through the same live link as real telemetry (its reader, its
+    bounded table, its counters); only the bytes' origin differs. Record
+    stamps that jump backwards or far forwards are not waited for.
+    """
+    import socket
+
+    from pymavlink import mavutil
+
+    stop = stop or threading.Event()
+    conn = mavutil.mavlogfile(path, robust_parsing=True)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sent = 0
+    start = time.monotonic()
+    t_first: float | None = None
+    try:
+        while not stop.is_set():
+            try:
+                m = conn.recv_msg()
+            except Exception:  # noqa: BLE001 - a damaged record ends the replay, not the listener
+                break
+            if m is None:
+                break
+            if m.get_type() == "BAD_DATA":
+                continue
+            ts = float(getattr(m, "_timestamp", 0.0) or 0.0)
+            if t_first is None:
+                t_first = ts
+            if speed > 0:
+                due = start + (ts - t_first) / speed
+                delay = due - time.monotonic()
+                if delay > 5.0:  # a gap in the recording: skip ahead instead of waiting it out
+                    start -= delay
+                    delay = 0.0
+                if delay > 0.002 and stop.wait(delay):
+                    break
+            sock.sendto(m.get_msgbuf(), (host, port))
+            sent += 1
+    finally:
+        sock.close()
+        conn.close()
+    return {"packets": sent, "wall_seconds": time.monotonic() - start}

@@ -1,0 +1,65 @@
+"""``mavclass listen [CONNECTION]``: thin wrapper over :func:`mavclass.monitor.run_listen`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+
+def load_classifier(model: str | None):  # -> Classifier (torch imported only here)
+    """The classifier, or a one-line error naming the model file (never a traceback)."""
+    from ..model.classifier import Classifier
+    from ..model.modelfile import ModelFileError
+
+    try:
+        return Classifier.load(model)
+    except ModelFileError as exc:
+        raise click.ClickException(str(exc)) from None
+    except (OSError, ValueError, RuntimeError) as exc:
+        raise click.ClickException(f"cannot load model {model or '(default)'}: {exc}") from None
+
+
+def _positive(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
+    if value is not None and not value > 0:
+        raise click.BadParameter("must be > 0")
+    return value
+
+
+@click.command()
+@click.argument("connection", required=False, default="udpin:0.0.0.0:14550")
+@click.option("--replay", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="Replay a .tlog through the live path instead of listening.")
+@click.option("--speed", type=float, default=1.0, show_default=True, callback=_positive,
+              help="Replay pace (times real time).")
+@click.option("--json", "json_stdout", is_flag=True, help="One JSON object per line per vehicle update on stdout (no table).")
+@click.option("--out", type=click.Path(dir_okay=False), default=None, help="Append the JSON lines to this file (flushed per line).")
+@click.option("--record", type=click.Path(dir_okay=False), default=None, help="Keep the raw telemetry in this .tlog.")
+@click.option("--model", type=click.Path(dir_okay=False), default=None, help="Model file (default: the shipped model).")
+@click.option("--window", type=float, default=None, callback=_positive, help="Window seconds (default: the model's).")
+@click.option("--refresh", type=float, default=0.5, show_default=True, callback=_positive,
+              help="Seconds between re-evaluations of one vehicle.")
+@click.option("--duration", type=float, default=None, callback=_positive, help="Stop after this many seconds.")
+@click.option("--no-request", is_flag=True, help="Do not ask autopilots for stream rates (SET_MESSAGE_INTERVAL).")
+def listen(connection: str, replay: str | None, speed: float, json_stdout: bool, out: str | None,
+           record: str | None, model: str | None, window: float | None, refresh: float,
+           duration: float | None, no_request: bool) -> None:
+    """Classify live MAVLink vehicles (default: udpin:0.0.0.0:14550, where vehicles send to a GCS).
+
+    CONNECTION is any pymavlink connection string (udpin:, udpout:, tcp:, a serial device).
+    Ctrl-C stops cleanly with everything written.
+    """
+    from ..monitor import ListenConfig, run_listen
+
+    if model is not None and not Path(model).is_file():
+        raise click.ClickException(f"model file not found: {model}")
+    classifier = load_classifier(model)
+    cfg = ListenConfig(connection=connection, window=window, duration=duration, refresh=refresh,
+                       json_stdout=json_stdout, out=out, record=record, replay=replay, speed=speed,
+                       request_streams=not no_request)
+    try:
+        run_listen(cfg, classifier)
+    except OSError as exc:  # e.g. port in use, serial device missing
+        raise click.ClickException(f"cannot listen on {connection!r}: {exc}") from None
+    except KeyboardInterrupt:
+        pass
