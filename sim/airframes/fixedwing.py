@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .base import Airframe, AirframeParams
-from .quadcopter import body_to_ned, euler_rates
+from .quadcopter import COS_PITCH_MIN
 
 V_MIN = 1e-3  # airspeed floor (m/s) guarding alpha, beta and the normalised rates
 
@@ -90,11 +90,21 @@ class FixedWing(Airframe):
 
     def __init__(self, params: FixedWingParams | None = None) -> None:
         self.params = P = params or FixedWingParams()
-        inertia = np.array([[P.Ixx, 0.0, -P.Ixz], [0.0, P.Iyy, 0.0], [-P.Ixz, 0.0, P.Izz]])
-        inv = np.linalg.inv(inertia)
-        self._i00, self._i02, self._i11, self._i22 = inv[0, 0], inv[0, 2], inv[1, 1], inv[2, 2]
+        self._inertia = np.array([[P.Ixx, 0.0, -P.Ixz], [0.0, P.Iyy, 0.0], [-P.Ixz, 0.0, P.Izz]])
+        self._inv_inertia = np.linalg.inv(self._inertia)
         omega_max = P.prop_rpm_max * 2.0 * np.pi / 60.0
-        self._k_prop = P.rho * P.prop_diameter**4 / (4.0 * np.pi**2) * omega_max**2 * P.Ct
+        self._k_prop_m = P.rho * P.prop_diameter**4 / (4.0 * np.pi**2) * omega_max**2 * P.Ct / P.m
+        # coefficient table over features (1, alpha, beta, qc/2V, pb/2V, aileron, elevator, rudder);
+        # force rows are divided by m, moment rows multiplied by their reference length
+        coef = np.array([
+            [P.CL0, P.CL_alpha, 0.0, P.CL_q, 0.0, 0.0, P.CL_de, 0.0],
+            [P.CD0, P.CD_alpha, 0.0, P.CD_q, 0.0, 0.0, P.CD_de, 0.0],
+            [P.CY0, 0.0, P.CY_beta, 0.0, P.CY_p, 0.0, 0.0, P.CY_dr],
+            [P.Cl0, 0.0, P.Cl_beta, 0.0, P.Cl_p, P.Cl_da, 0.0, 0.0],
+            [P.Cm0, P.Cm_alpha, 0.0, P.Cm_q, 0.0, 0.0, P.Cm_de, 0.0],
+            [P.Cn0, 0.0, P.Cn_beta, 0.0, P.Cn_p, 0.0, 0.0, P.Cn_dr],
+        ])
+        self._coef = coef * np.array([1 / P.m, 1 / P.m, 1 / P.m, P.b, P.c, P.b])[:, None]
         self._half_rho_S = 0.5 * P.rho * P.S
         self._lo = np.array([0.0, -P.aileron_max, -P.elevator_max, -P.rudder_max])
         self._hi = np.array([1.0, P.aileron_max, P.elevator_max, P.rudder_max])
@@ -102,50 +112,57 @@ class FixedWing(Airframe):
     def rows_derivative(self, x: np.ndarray, u: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
         """d(state)/dt in row layout: x (12, N), u (4, N), wind (3, N) or None -> (12, N)."""
         P = self.params
-        R00, R01, R02, R10, R11, R12, R20, R21, R22, cr, sr, cp, sp = body_to_ned(x[6], x[7], x[8])
-        vn, ve, vd = x[3], x[4], x[5]
-        if wind is not None:
-            vn, ve, vd = vn - wind[0], ve - wind[1], vd - wind[2]
-        ub = R00 * vn + R10 * ve + R20 * vd
-        vb = R01 * vn + R11 * ve + R21 * vd
-        wb = R02 * vn + R12 * ve + R22 * vd
-        V = np.maximum(np.sqrt(ub * ub + vb * vb + wb * wb), V_MIN)
-        alpha = np.arctan2(wb, ub)
-        beta = np.arcsin(np.clip(vb / V, -1.0, 1.0))
-        qS = self._half_rho_S * V * V
-        p, q, r = x[9], x[10], x[11]
-        thr, da, de, dr = u[0], u[1], u[2], u[3]
+        n = x.shape[1]
+        c = np.cos(x[6:9])
+        s = np.sin(x[6:9])
+        cr, cp, cy = c
+        sr, sp, sy = s
+        spcr, spsr = sp * cr, sp * sr
+        R = np.empty((3, 3, n))  # body FRD -> NED, R = Rz(yaw) Ry(pitch) Rx(roll)
+        R[0, 0] = cy * cp
+        R[0, 1] = cy * spsr - sy * cr
+        R[0, 2] = cy * spcr + sy * sr
+        R[1, 0] = sy * cp
+        R[1, 1] = sy * spsr + cy * cr
+        R[1, 2] = sy * spcr - cy * sr
+        R[2, 0] = -sp
+        R[2, 1] = cp * sr
+        R[2, 2] = cp * cr
+        v_air = x[3:6] if wind is None else x[3:6] - wind
+        vb = np.einsum("ijn,in->jn", R, v_air)  # R^T v: air-relative body velocity (u, v, w)
+        V = np.maximum(np.sqrt(np.einsum("in,in->n", vb, vb)), V_MIN)
+        alpha = np.arctan2(vb[2], vb[0])
         inv2V = 0.5 / V
-        qn = q * (P.c * inv2V)
-        pn = p * (P.b * inv2V)
-        CL = P.CL0 + P.CL_alpha * alpha + P.CL_q * qn + P.CL_de * de
-        CD = P.CD0 + P.CD_alpha * alpha + P.CD_q * qn + P.CD_de * de
-        CY = P.CY0 + P.CY_beta * beta + P.CY_p * pn + P.CY_dr * dr
-        Cl = P.Cl0 + P.Cl_beta * beta + P.Cl_p * pn + P.Cl_da * da
-        Cm = P.Cm0 + P.Cm_alpha * alpha + P.Cm_q * qn + P.Cm_de * de
-        Cn = P.Cn0 + P.Cn_beta * beta + P.Cn_p * pn + P.Cn_dr * dr
+        feat = np.empty((8, n))
+        feat[0] = 1.0
+        feat[1] = alpha
+        feat[2] = np.arcsin(np.clip(vb[1] * (2.0 * inv2V), -1.0, 1.0))  # beta
+        feat[3] = x[10] * (P.c * inv2V)  # q c / 2V
+        feat[4] = x[9] * (P.b * inv2V)  # p b / 2V
+        feat[5:8] = u[1:4]
+        C = self._coef @ feat  # rows CL/m, CD/m, CY/m, b Cl, c Cm, b Cn
+        qS = self._half_rho_S * V * V
         ca, sa = np.cos(alpha), np.sin(alpha)
-        # body-frame specific forces (aero + propeller) per unit mass
-        k = qS * (1.0 / P.m)
-        fx = k * (CL * sa - CD * ca) + (self._k_prop / P.m) * thr * thr
-        fy = k * CY
-        fz = -k * (CD * sa + CL * ca)
-        out = np.empty((12, x.shape[1]))
+        F = np.empty((3, n))  # body specific force (aero + propeller), m/s^2
+        F[0] = qS * (C[0] * sa - C[1] * ca) + self._k_prop_m * (u[0] * u[0])
+        F[1] = qS * C[2]
+        F[2] = -qS * (C[1] * sa + C[0] * ca)
+        out = np.empty((12, n))
         out[0:3] = x[3:6]
-        out[3] = R00 * fx + R01 * fy + R02 * fz
-        out[4] = R10 * fx + R11 * fy + R12 * fz
-        out[5] = R20 * fx + R21 * fy + R22 * fz + P.g
-        out[6], out[7], out[8] = euler_rates(p, q, r, cr, sr, cp, sp)
-        # moments minus the gyroscopic term w x I w
-        hx = P.Ixx * p - P.Ixz * r
-        hy = P.Iyy * q
-        hz = P.Izz * r - P.Ixz * p
-        mx = qS * (P.b * Cl) - (q * hz - r * hy)
-        my = qS * (P.c * Cm) - (r * hx - p * hz)
-        mz = qS * (P.b * Cn) - (p * hy - q * hx)
-        out[9] = self._i00 * mx + self._i02 * mz
-        out[10] = self._i11 * my
-        out[11] = self._i02 * mx + self._i22 * mz
+        out[3:6] = np.einsum("ijn,jn->in", R, F)
+        out[5] += P.g
+        p, q, r = x[9], x[10], x[11]
+        inv_c = 1.0 / np.copysign(np.maximum(np.abs(cp), COS_PITCH_MIN), cp)
+        t = q * sr + r * cr
+        out[6] = p + t * sp * inv_c
+        out[7] = q * cr - r * sr
+        out[8] = t * inv_c
+        h = self._inertia @ x[9:12]
+        M = qS * C[3:6]
+        M[0] -= q * h[2] - r * h[1]  # minus w x I w
+        M[1] -= r * h[0] - p * h[2]
+        M[2] -= p * h[1] - q * h[0]
+        out[9:12] = self._inv_inertia @ M
         return out
 
     def derivative(self, state: np.ndarray, control: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:

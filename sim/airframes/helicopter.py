@@ -59,10 +59,15 @@ class Helicopter(RotorcraftBody):
         self._lo = np.array([0.0, -2.0 * mg, -P.cyclic_max, -P.cyclic_max])
         self._hi = np.array([3.0 * mg, 2.0 * mg, P.cyclic_max, P.cyclic_max])
 
-    def _wrenches(self, u: np.ndarray) -> tuple[np.ndarray, ...]:
-        tm = u[0]
-        tml = tm * self.params.l
-        return tm, tml * np.sin(u[2]), tml * np.sin(u[3]), u[1] * self.params.d
+    def _accelerations(self, u: np.ndarray) -> np.ndarray:
+        tml = u[0] * self.params.l
+        out = np.empty((4, u.shape[1]))
+        out[0] = u[0]
+        out[1] = tml * np.sin(u[2])
+        out[2] = tml * np.sin(u[3])
+        out[3] = u[1] * self.params.d
+        out *= self._wrench_scale[:, None]
+        return out
 
     def clip_control(self, control: np.ndarray) -> np.ndarray:
         return np.clip(control, self._lo, self._hi)

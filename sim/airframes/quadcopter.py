@@ -60,14 +60,6 @@ def body_to_ned(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> tuple[n
     )
 
 
-def euler_rates(p: np.ndarray, q: np.ndarray, r: np.ndarray, cr: np.ndarray, sr: np.ndarray,
-                cp: np.ndarray, sp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(roll, pitch, yaw) rates from body rates, with |cos(pitch)| clamped to COS_PITCH_MIN."""
-    cps = np.where(np.abs(cp) < COS_PITCH_MIN, np.copysign(COS_PITCH_MIN, cp), cp)
-    t = q * sr + r * cr
-    return p + t * (sp / cps), q * cr - r * sr, t / cps
-
-
 @dataclass(frozen=True)
 class QuadcopterParams(AirframeParams):
     """Reference quadcopter (DESIGN.md)."""
@@ -95,49 +87,46 @@ class RotorcraftBody(Airframe):
     """Shared rotorcraft equations (paper eqs. for translational and rotational
     acceleration), given a map from controls to (u1, u2, u3, u4) in the z-up sense."""
 
-    m: float
-    g: float
-    k_v: float
-    k_w: float
-    Ixx: float
-    Iyy: float
-    Izz: float
-
     def _init_body(self, m: float, g: float, k_v: float, k_w: float,
                    Ixx: float, Iyy: float, Izz: float) -> None:
-        self.m, self.g, self.k_v, self.k_w = m, g, k_v, k_w
-        self.Ixx, self.Iyy, self.Izz = Ixx, Iyy, Izz
-        self._inv_m = 1.0 / m
+        self.g = g
         self._kv_m = k_v / m
-        # precomputed gyroscopic and inverse-inertia factors (I is diagonal)
+        # scaling of (u1, u2, u3, u4) into NED accelerations: (-u1/m, u2/Ixx, -u3/Iyy, -u4/Izz)
+        self._wrench_scale = np.array([-1.0 / m, 1.0 / Ixx, -1.0 / Iyy, -1.0 / Izz])
+        self._kw_I = (k_w / np.array([Ixx, Iyy, Izz]))[:, None]
+        # gyroscopic factors of -I^-1 (w x I w) for a diagonal I
         self._gx, self._gy, self._gz = (Izz - Iyy) / Ixx, (Ixx - Izz) / Iyy, (Iyy - Ixx) / Izz
-        self._ix, self._iy, self._iz = 1.0 / Ixx, 1.0 / Iyy, 1.0 / Izz
 
-    def _wrenches(self, u: np.ndarray) -> tuple[np.ndarray, ...]:
-        """(u1, u2, u3, u4) of the reference model from control rows (nc, N)."""
+    def _accelerations(self, u: np.ndarray) -> np.ndarray:
+        """(4, N) rows (-u1/m, u2/Ixx, -u3/Iyy, -u4/Izz) from control rows (nc, N)."""
         raise NotImplementedError
 
     def rows_derivative(self, x: np.ndarray, u: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
         """d(state)/dt in row layout: x (12, N), u (nc, N), wind (3, N) or None -> (12, N)."""
-        u1, u2, u3, u4 = self._wrenches(u)
-        R02, R12, R22, cr, sr, cp, sp = _thrust_axis(x[6], x[7], x[8])
-        vx, vy, vz = x[3], x[4], x[5]
-        if wind is not None:
-            ax, ay, az = vx - wind[0], vy - wind[1], vz - wind[2]
-        else:
-            ax, ay, az = vx, vy, vz
-        p, q, r = x[9], x[10], x[11]
+        a = self._accelerations(u)
+        c = np.cos(x[6:9])
+        s = np.sin(x[6:9])
+        cr, cp, cy = c
+        sr, sp, sy = s
         out = np.empty((12, x.shape[1]))
         out[0:3] = x[3:6]
-        f = u1 * self._inv_m
-        out[3] = -f * R02 - self._kv_m * ax
-        out[4] = -f * R12 - self._kv_m * ay
-        out[5] = -f * R22 - self._kv_m * az + self.g
-        out[6], out[7], out[8] = euler_rates(p, q, r, cr, sr, cp, sp)
-        kw = self.k_w
-        out[9] = (u2 - kw * p) * self._ix - self._gx * q * r
-        out[10] = (-u3 - kw * q) * self._iy - self._gy * p * r
-        out[11] = (-u4 - kw * r) * self._iz - self._gz * p * q
+        f = a[0]  # -u1/m: thrust acceleration along body z (down)
+        spcr_f = sp * cr * f
+        out[3] = cy * spcr_f + sy * sr * f
+        out[4] = sy * spcr_f - cy * sr * f
+        out[5] = cp * cr * f + self.g
+        v_air = x[3:6] if wind is None else x[3:6] - wind
+        out[3:6] -= self._kv_m * v_air
+        p, q, r = x[9], x[10], x[11]
+        inv_c = 1.0 / np.copysign(np.maximum(np.abs(cp), COS_PITCH_MIN), cp)
+        t = q * sr + r * cr
+        out[6] = p + t * sp * inv_c
+        out[7] = q * cr - r * sr
+        out[8] = t * inv_c
+        out[9:12] = a[1:4] - self._kw_I * x[9:12]
+        out[9] -= self._gx * q * r
+        out[10] -= self._gy * p * r
+        out[11] -= self._gz * p * q
         return out
 
     def derivative(self, state: np.ndarray, control: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
@@ -145,15 +134,6 @@ class RotorcraftBody(Airframe):
         control = np.atleast_2d(np.asarray(control, dtype=float))
         w = None if wind is None else np.atleast_2d(np.asarray(wind, dtype=float)).T
         return np.ascontiguousarray(self.rows_derivative(state.T, control.T, w).T)
-
-
-def _thrust_axis(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Third column of R (the body z axis in NED) and the attitude sines/cosines."""
-    cr, sr = np.cos(roll), np.sin(roll)
-    cp, sp = np.cos(pitch), np.sin(pitch)
-    cy, sy = np.cos(yaw), np.sin(yaw)
-    spcr = sp * cr
-    return cy * spcr + sy * sr, sy * spcr - cy * sr, cp * cr, cr, sr, cp, sp
 
 
 class Quadcopter(RotorcraftBody):
@@ -167,12 +147,14 @@ class Quadcopter(RotorcraftBody):
         self.params = params or QuadcopterParams()
         P = self.params
         self._init_body(P.m, P.g, P.k_drag_linear, P.k_drag_angular, P.Ixx, P.Iyy, P.Izz)
-        self._kT, self._lkT, self._kD = P.kT, P.l * P.kT, P.kD
+        lkT = P.l * P.kT
+        # rows: u1 = kT sum w^2, u2 = l (T4 - T2), u3 = l (T1 - T3), u4 = kD (w1^2 - w2^2 + w3^2 - w4^2)
+        mixer = np.array([[P.kT, P.kT, P.kT, P.kT], [0.0, -lkT, 0.0, lkT],
+                          [lkT, 0.0, -lkT, 0.0], [P.kD, -P.kD, P.kD, -P.kD]])
+        self._mixer = self._wrench_scale[:, None] * mixer
 
-    def _wrenches(self, u: np.ndarray) -> tuple[np.ndarray, ...]:
-        s1, s2, s3, s4 = u[0] * u[0], u[1] * u[1], u[2] * u[2], u[3] * u[3]
-        return (self._kT * (s1 + s2 + s3 + s4), self._lkT * (s4 - s2), self._lkT * (s1 - s3),
-                self._kD * ((s1 + s3) - (s2 + s4)))
+    def _accelerations(self, u: np.ndarray) -> np.ndarray:
+        return self._mixer @ (u * u)
 
     def clip_control(self, control: np.ndarray) -> np.ndarray:
         return np.clip(control, self.params.omega_min, self.params.omega_max)
