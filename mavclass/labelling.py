@@ -194,6 +194,17 @@ def _describe(exc: BaseException) -> str:
     return f"{name}: {text}" if text else name
 
 
+def _file_reason(file: str, exc: BaseException) -> str:
+    """The reason a file could not be read: the reader's own words, without repeating the path."""
+    if type(exc).__name__ == "TelemetryFileError":
+        text = str(exc).strip()
+        for prefix in (f"{file}: ", f"{Path(file)}: "):
+            if text.startswith(prefix):
+                text = text[len(prefix):]
+        return text
+    return f"unreadable: {_describe(exc)}"
+
+
 def label_file(path: str | os.PathLike, model: str | None = None, window: float | None = None,
                hop: float | None = None, keep_path: bool = False,
                threshold: float = MISMATCH_CONFIDENCE,
@@ -218,7 +229,7 @@ def label_file(path: str | os.PathLike, model: str | None = None, window: float 
             build_windows = _bw
         tracks = read_log(p)
     except Exception as exc:  # noqa: BLE001 - damaged files are reported, not raised
-        return LogResult([error_row(file, f"unreadable: {_describe(exc)}", class_names)])
+        return LogResult([error_row(file, _file_reason(file, exc), class_names)])
     if not tracks:
         return LogResult([error_row(file, "no vehicle telemetry found", class_names)])
     seconds = float(window or classifier.window_seconds)
@@ -234,6 +245,8 @@ def label_file(path: str | os.PathLike, model: str | None = None, window: float 
                 cls = _EmptyClassification(len(class_names))
             row, timeline, fpath = summarise_track(file, key, declared, windows, cls, class_names,
                                                    threshold, keep_path)
+            if not len(windows):
+                row["note"] = _short_track_note(track, seconds)
         except Exception as exc:  # noqa: BLE001
             row = error_row(file, f"vehicle {key[0]}/{key[1]}: {_describe(exc)}", class_names)
             row.update({"system_id": int(key[0]), "component_id": int(key[1]), "declared": declared})
@@ -245,13 +258,23 @@ def label_file(path: str | os.PathLike, model: str | None = None, window: float 
     return result
 
 
-def _import_read_log() -> Callable:
+def _short_track_note(track: Any, seconds: float) -> str:
+    """Why a vehicle has no window: too little telemetry, or samples the Track rejected."""
+    note = f"no complete {seconds:g} s window"
     try:
-        from .telemetry import read_log as rl  # type: ignore[attr-defined]
-        return rl
-    except ImportError:
-        from .telemetry.dataflash import read_log as rl  # type: ignore[no-redef]
-        return rl
+        note += f" ({track.duration():.1f} s of position+attitude)"
+        dropped = {k: v for k, v in track.dropped.items() if v}
+        if dropped:
+            note += "; dropped samples: " + ", ".join(f"{k} {v}" for k, v in sorted(dropped.items()))
+    except Exception:  # noqa: BLE001 - a note must never fail the row
+        pass
+    return note
+
+
+def _import_read_log() -> Callable:
+    from .telemetry.tlog import read_log as rl
+
+    return rl
 
 
 class _EmptyClassification:
