@@ -1,0 +1,77 @@
+"""``mavclass dataset``: simulate a labelled training dataset and write it as one .npz."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import click
+
+
+@click.command("dataset")
+@click.option("--family", type=click.Choice(["paper", "missions"]), default="paper", show_default=True,
+              help="paper: the paper's open-loop manoeuvres; missions: closed-loop autopilot flights.")
+@click.option("--per-class", type=click.IntRange(min=1), default=1000, show_default=True,
+              help="Trajectories per class.")
+@click.option("--seconds", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True,
+              help="Duration of each trajectory.")
+@click.option("--rate", type=click.FloatRange(min=0, min_open=True), default=100.0, show_default=True,
+              help="Sample rate in Hz (must divide the 1/dt integration rate).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed; same seed, same file.")
+@click.option("--classes", default=None, metavar="A,B",
+              help="Comma-separated subset of quadcopter,fixed-wing,helicopter (default: all).")
+@click.option("--dt", type=click.FloatRange(min=0, min_open=True), default=0.01, show_default=True,
+              help="Integration step (s).")
+@click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="Output .npz file.")
+@click.option("--plot", "plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also draw sample trajectories per class into this PNG.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def dataset(family: str, per_class: int, seconds: float, rate: float, seed: int, classes: str | None,
+            dt: float, out: Path, plot: Path | None, quiet: bool) -> None:
+    """Write a simulated training dataset (.npz): states (trajectories, steps, 12), analytic
+    derivatives, time, labels, scenario names, airframe parameters and the seed."""
+    from sim.airframes import CLASS_NAMES
+    from sim.dataset import generate_dataset, save_dataset
+    from sim.scenarios.paper import sampling
+
+    chosen = None
+    if classes:
+        chosen = [c.strip() for c in classes.split(",") if c.strip()]
+        bad = [c for c in chosen if c not in CLASS_NAMES]
+        if bad or not chosen:
+            raise click.BadParameter(f"unknown class(es) {', '.join(bad) or '(none)'}; "
+                                     f"choose from {', '.join(CLASS_NAMES)}", param_hint="--classes")
+    try:
+        sampling(seconds, rate, dt)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--rate") from None
+    if plot is not None and plot.suffix.lower() != ".png":
+        raise click.BadParameter("the plot file must end in .png", param_hint="--plot")
+
+    t0 = time.perf_counter()
+    try:
+        ds = generate_dataset(family, per_class, seconds, rate, seed, classes=chosen, progress=not quiet, dt=dt)
+    except RuntimeError as exc:  # e.g. the missions family is not installed yet
+        raise click.ClickException(str(exc)) from None
+    t_gen = time.perf_counter() - t0
+    try:
+        path = save_dataset(ds, out)
+    except OSError as exc:
+        raise click.ClickException(f"cannot write {out}: {exc}") from None
+    t_total = time.perf_counter() - t0
+
+    click.echo(f"family {family}, seed {seed}: {len(ds)} trajectories x {ds.time.size} samples "
+               f"({seconds:g} s at {rate:g} Hz)")
+    for name, count in ds.counts().items():
+        n_scen = len({s for s, lab in zip(ds.scenarios, ds.labels, strict=True) if ds.class_names[lab] == name})
+        click.echo(f"  {name:<11} {count:6d} trajectories, {n_scen} scenarios")
+    size = path.stat().st_size
+    click.echo(f"wrote {path} ({size / 1e6:.1f} MB) in {t_total:.1f} s (simulation {t_gen:.1f} s)")
+    if plot is not None:
+        from sim.plot import plot_dataset
+
+        try:
+            click.echo(f"plot: {plot_dataset(ds, plot)}")
+        except OSError as exc:
+            raise click.ClickException(f"cannot write {plot}: {exc}") from None

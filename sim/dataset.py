@@ -1,0 +1,184 @@
+"""Simulated training datasets: generation in memory, and one compressed ``.npz`` on disk.
+
+Determinism: ``np.random.SeedSequence(seed)`` is spawned into one child per
+class of :data:`sim.airframes.CLASS_NAMES` (whether or not that class is
+generated), and each class is generated in batches of :data:`CHUNK`
+trajectories from its own generator. The same (family, per_class, seconds,
+rate, seed, dt) therefore gives the same arrays, and a class's data does not
+depend on which other classes are requested.
+
+Storage: in memory the arrays are float64 (what training uses). Files store
+states and derivatives as float32 (half the size, and the precision MAVLink
+itself carries), everything else exactly; strings are fixed-width unicode
+arrays and airframe parameters a JSON string, so ``np.load(...,
+allow_pickle=False)`` reads every field. The zip members carry a fixed
+timestamp, so the same dataset gives a byte-identical file.
+"""
+
+from __future__ import annotations
+
+import json
+import time as _time
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .airframes import CLASS_NAMES
+from .scenarios import FAMILIES, generate_batch
+
+CHUNK = 1000  # trajectories simulated per batch (part of the determinism contract)
+FORMAT_VERSION = 1
+FILE_DTYPE = np.float32
+_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+_KEYS = ("format_version", "states", "derivatives", "time", "labels", "class_names", "scenarios",
+         "params", "seed", "family", "rate", "seconds")
+
+
+class DatasetError(ValueError):
+    """A dataset file that is missing, unreadable or not a mavclass dataset."""
+
+
+@dataclass
+class Dataset:
+    """M labelled trajectories on a common time grid (canonical 12-state, analytic derivatives)."""
+
+    states: np.ndarray  # (M, T, 12)
+    derivatives: np.ndarray  # (M, T, 12)
+    time: np.ndarray  # (T,)
+    labels: np.ndarray  # (M,) int, index into class_names
+    class_names: tuple[str, ...]
+    scenarios: list[str]  # (M,) scenario or mission name of each trajectory
+    params: dict[str, dict[str, float]] = field(default_factory=dict)  # class -> airframe parameters
+    seed: int = 0
+    family: str = "paper"
+    rate: float = 100.0
+    seconds: float = 10.0
+    generation_seconds: float = 0.0  # wall time of generate_dataset (not saved)
+
+    def __len__(self) -> int:
+        return int(self.states.shape[0])
+
+    def counts(self) -> dict[str, int]:
+        """Number of trajectories per class name."""
+        return {name: int((self.labels == i).sum()) for i, name in enumerate(self.class_names)}
+
+
+def _check_classes(classes: tuple[str, ...] | list[str] | None) -> tuple[str, ...]:
+    if classes is None:
+        return CLASS_NAMES
+    unknown = [c for c in classes if c not in CLASS_NAMES]
+    if unknown or not classes:
+        raise ValueError(f"unknown classes {unknown}; known: {', '.join(CLASS_NAMES)}")
+    return tuple(c for c in CLASS_NAMES if c in classes)  # canonical order, no duplicates
+
+
+def generate_dataset(family: str, per_class: int, seconds: float, rate: float, seed: int,
+                     classes: tuple[str, ...] | list[str] | None = None, progress: bool = True,
+                     dt: float = 0.01) -> Dataset:
+    """Simulate ``per_class`` trajectories of each class from one scenario family, in memory."""
+    if family not in FAMILIES:
+        raise ValueError(f"unknown scenario family {family!r}; known: {', '.join(FAMILIES)}")
+    if per_class < 1:
+        raise ValueError("per_class must be at least 1")
+    names = _check_classes(classes)
+    children = np.random.SeedSequence(seed).spawn(len(CLASS_NAMES))
+    start = _time.perf_counter()
+    states = derivs = time = None
+    scenarios: list[str] = []
+    params: dict[str, dict[str, float]] = {}
+    m = per_class * len(names)
+    from tqdm.auto import tqdm
+
+    with tqdm(total=m, unit="traj", desc=f"{family} dataset", disable=not progress) as bar:
+        row = 0
+        for name in names:
+            rng = np.random.default_rng(children[CLASS_NAMES.index(name)])
+            done = 0
+            while done < per_class:
+                n = min(CHUNK, per_class - done)
+                batch = generate_batch(family, name, n, seconds, rate, rng, dt=dt)
+                if states is None:
+                    t = batch.time.shape[0]
+                    states = np.empty((m, t, 12))
+                    derivs = np.empty((m, t, 12))
+                    time = np.array(batch.time, dtype=float)
+                states[row:row + n] = batch.states
+                derivs[row:row + n] = batch.derivatives
+                scenarios.extend(batch.scenarios)
+                params[name] = dict(batch.params)
+                row += n
+                done += n
+                bar.update(n)
+    labels = np.repeat(np.arange(len(names)), per_class)
+    return Dataset(states=states, derivatives=derivs, time=time, labels=labels, class_names=names,
+                   scenarios=scenarios, params=params, seed=int(seed), family=family, rate=float(rate),
+                   seconds=float(seconds), generation_seconds=_time.perf_counter() - start)
+
+
+def _fields(ds: Dataset) -> dict[str, np.ndarray]:
+    return {
+        "format_version": np.array(FORMAT_VERSION, dtype=np.int64),
+        "states": np.ascontiguousarray(ds.states, dtype=FILE_DTYPE),
+        "derivatives": np.ascontiguousarray(ds.derivatives, dtype=FILE_DTYPE),
+        "time": np.asarray(ds.time, dtype=np.float64),
+        "labels": np.asarray(ds.labels, dtype=np.int64),
+        "class_names": np.array(ds.class_names, dtype=str),
+        "scenarios": np.array(ds.scenarios, dtype=str) if ds.scenarios else np.zeros(0, dtype="<U1"),
+        "params": np.array(json.dumps(ds.params, sort_keys=True)),
+        "seed": np.array(ds.seed, dtype=np.int64),
+        "family": np.array(ds.family),
+        "rate": np.array(ds.rate, dtype=np.float64),
+        "seconds": np.array(ds.seconds, dtype=np.float64),
+    }
+
+
+def save_dataset(ds: Dataset, path: str | Path) -> Path:
+    """Write ``ds`` as one compressed .npz (no pickled objects, reproducible bytes); returns the path."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        path = path.with_name(path.name + ".npz")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
+        for key, arr in _fields(ds).items():
+            info = zipfile.ZipInfo(key + ".npy", date_time=_ZIP_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            with zf.open(info, "w", force_zip64=True) as fh:
+                np.lib.format.write_array(fh, arr, allow_pickle=False)
+    tmp.replace(path)
+    return path
+
+
+def load_dataset(path: str | Path) -> Dataset:
+    """Read a file written by :func:`save_dataset` (float32 states/derivatives, as stored)."""
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f"dataset file not found: {path}")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in _KEYS if k not in z.files]
+            if missing:
+                raise DatasetError(f"{path} is not a mavclass dataset (missing {', '.join(missing)})")
+            data = {k: z[k] for k in _KEYS}
+    except DatasetError:
+        raise
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise DatasetError(f"cannot read dataset {path}: {exc}") from None
+    if int(data["format_version"]) != FORMAT_VERSION:
+        raise DatasetError(f"{path}: unsupported dataset format version {int(data['format_version'])}")
+    states, derivs = data["states"], data["derivatives"]
+    if states.ndim != 3 or states.shape[2] != 12 or derivs.shape != states.shape \
+            or data["time"].shape != (states.shape[1],) or data["labels"].shape != (states.shape[0],) \
+            or data["scenarios"].shape != (states.shape[0],):
+        raise DatasetError(f"{path}: inconsistent array shapes")
+    try:
+        params = json.loads(str(data["params"]))
+    except json.JSONDecodeError as exc:
+        raise DatasetError(f"{path}: bad params field: {exc}") from None
+    return Dataset(states=states, derivatives=derivs, time=data["time"], labels=data["labels"],
+                   class_names=tuple(str(c) for c in data["class_names"]),
+                   scenarios=[str(s) for s in data["scenarios"]], params=params,
+                   seed=int(data["seed"]), family=str(data["family"]), rate=float(data["rate"]),
+                   seconds=float(data["seconds"]))
