@@ -107,3 +107,5 @@ class LiveDisplay:
         if self._live is not None:
             self._live.stop()
             self._live = None
+            if not self.console.is_terminal:
+                self.console.line()

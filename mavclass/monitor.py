@@ -180,7 +180,8 @@ class Monitor:
         ``force`` ignores the refresh interval (vehicles still need new samples), for a last pass.
         """
         now = time.time() if now is None else now
-        snap = self.link.snapshot()
+        # copy only what a window needs (plus the derivative context and a margin), not the whole ring
+        snap = self.link.snapshot(last_seconds=self.window_seconds + 3.0)
         vehicles = list(_vehicles_of(snap))
         alive = {_key(v) for v in vehicles}
         for key in list(self.status):

@@ -110,8 +110,8 @@ class FakeLink:
         self.tracks = {tr.key: tr for tr in tracks}
         self.requests = []
 
-    def snapshot(self):
-        return dict(self.tracks)
+    def snapshot(self, last_seconds=None):
+        return {k: t.copy(last_seconds) for k, t in self.tracks.items()}
 
     def request_message_interval(self, sysid, compid, rate):
         self.requests.append((sysid, compid, rate))
