@@ -1,0 +1,91 @@
+#!/usr/bin/env python
+"""Write the small sample logs in logs/ from the simulator, deterministically (fixed seed and start time).
+
+    python scripts/make_sample_logs.py [--out logs] [--family missions] [--seed 2026]
+
+Writes one .tlog per class, one three-vehicle .tlog with a spoofing vehicle,
+one DataFlash .bin per class in the current firmware layout and three in
+older layouts, then prints each file's size. logs/README.md describes them.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from sim.mavlink.dataflash_writer import VARIANTS, write_dataflash
+from sim.mavlink.encoder import declared_mav_type, encode_stream
+from sim.mavlink.fleet import FlownVehicle, fly_fleet, mav_type_name
+from sim.mavlink.tlog_writer import write_tlog
+
+START_UNIX = 1_765_000_000.0  # 2025-12-06 05:46:40 UTC: fixed, so files are byte-for-byte reproducible
+TLOG_SECONDS = 30.0
+TLOG_RATE = 10.0
+MULTI_SECONDS = 20.0
+BIN_SECONDS = 15.0
+GROUND_BEFORE, GROUND_AFTER = 3.0, 2.0
+BIN_RATES = {"att_rate": 10.0, "ekf_rate": 10.0, "imu_rate": 25.0}
+
+# (file name, class, DataFlash variant)
+BIN_FILES = (
+    ("quadcopter.bin", "quadcopter", "xkf1-timeus"),
+    ("fixed-wing.bin", "fixed-wing", "xkf1-timeus"),
+    ("helicopter.bin", "helicopter", "xkf1-timeus"),
+    ("quadcopter-nkf1.bin", "quadcopter", "nkf1-timeus"),
+    ("helicopter-ekf1.bin", "helicopter", "ekf1-timeus"),
+    ("fixed-wing-ekf1-timems.bin", "fixed-wing", "ekf1-timems"),
+)
+
+
+def fly(kind_counts: list[tuple[str, int]], family: str, seconds: float, seed: int,
+        rate: float = TLOG_RATE) -> list[FlownVehicle]:
+    return fly_fleet(kind_counts, family=family, duration=seconds, position_rate=rate, attitude_rate=rate,
+                     declare="true", seed=seed, sim_rate=50.0)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path("logs"))
+    ap.add_argument("--family", default="missions", help="scenario family (missions or paper)")
+    ap.add_argument("--seed", type=int, default=2026)
+    args = ap.parse_args(argv)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    classes = ("quadcopter", "fixed-wing", "helicopter")
+    written: list[tuple[Path, str]] = []
+
+    for i, kind in enumerate(classes):
+        (f,) = fly([(kind, 1)], args.family, TLOG_SECONDS, args.seed + i)
+        path = out / f"{kind}.tlog"
+        write_tlog(path, encode_stream([f.vehicle]), start_unix=START_UNIX)
+        written.append((path, f"sysid 1 {kind} ({f.scenario}), {TLOG_SECONDS:g} s at {TLOG_RATE:g} Hz"))
+
+    fleet = fly([("quadcopter", 1), ("fixed-wing", 1), ("helicopter", 1)], args.family, MULTI_SECONDS,
+                args.seed + 10)
+    spoofer = fleet[1].vehicle
+    spoofer.declared_type = declared_mav_type(spoofer.kind, "spoof", np.random.default_rng(args.seed))
+    path = out / "three-vehicles-spoof.tlog"
+    write_tlog(path, encode_stream([f.vehicle for f in fleet]), start_unix=START_UNIX)
+    who = "; ".join(f"sysid {f.vehicle.sysid} {f.vehicle.kind} declares {mav_type_name(f.vehicle.declared_type)}"
+                    for f in fleet)
+    written.append((path, who))
+
+    for j, (name, kind, variant) in enumerate(BIN_FILES):
+        (f,) = fly([(kind, 1)], args.family, BIN_SECONDS, args.seed + 20 + j)
+        path = out / name
+        info = write_dataflash(path, f.time, f.states, kind, variant, ground_before=GROUND_BEFORE,
+                               ground_after=GROUND_AFTER, **BIN_RATES)
+        written.append((path, f"{kind} ({f.scenario}), {variant}, {VARIANTS[variant].ekf}, '{info.firmware}'"))
+
+    total = 0
+    for path, what in written:
+        size = path.stat().st_size
+        total += size
+        print(f"{path}  {size / 1024:6.1f} KB  {what}")
+    print(f"total {total / 1024:.1f} KB, family {args.family}, seed {args.seed}")
+
+
+if __name__ == "__main__":
+    main()
