@@ -86,6 +86,7 @@ class Stream:
         self._start = 0  # first valid row (ring compaction)
         self._end = 0  # one past the last valid row
         self._stage: list[tuple] = []
+        self.stage = _STAGE  # staged samples before a vectorised check (live links use fewer)
         self.last_time = -np.inf  # last accepted time (ms) of the current segment
         self.current_segment = 0
         self.received = 0  # samples offered
@@ -96,7 +97,7 @@ class Stream:
     def push(self, t_ms: float, v0: float, v1: float, v2: float, v3: float, v4: float, v5: float) -> None:
         """Stage one sample; it is checked and stored with the next block."""
         self._stage.append((t_ms, v0, v1, v2, v3, v4, v5))
-        if len(self._stage) >= _STAGE:
+        if len(self._stage) >= self.stage:
             self.flush()
 
     def flush(self) -> None:

@@ -1,0 +1,401 @@
+"""Live MAVLink link: a reader thread turns packets from any pymavlink connection into Tracks.
+
+Design (why):
+
+- One reader thread owns the pymavlink connection (parsing and sending stay
+  single-threaded, as pymavlink expects). Requests to send (e.g.
+  SET_MESSAGE_INTERVAL) are queued and sent by that thread.
+- The vehicle table is bounded: at most ``max_vehicles`` Tracks keyed
+  (system id, component id), each a ring of the last ``capacity`` samples per
+  stream. A new vehicle beyond the cap evicts the stalest vehicle that has
+  not yet sent ``ESTABLISHED_SAMPLES`` samples (a flood of one-packet ids
+  cannot push out honest vehicles), else the stalest of all. Vehicles silent
+  for ``stale_after`` seconds are dropped.
+- Consumers call :meth:`LiveLink.snapshot`, which copies the recent part of
+  every Track under a short lock; the copy is theirs, so a slow consumer never
+  holds up packet intake (the lock is held only for the copy, the reader holds
+  it for at most one batch of packets).
+- Bad input is counted, never raised: pymavlink's BAD_DATA by reason (CRC,
+  prefix, signature, other), parser exceptions, and the Tracks' own sample
+  drops (non-finite, absurd, duplicate, reordered).
+"""
+
+from __future__ import annotations
+
+import collections
+import socket
+import struct
+import threading
+import time
+from collections import OrderedDict, deque
+from typing import Any
+
+from .track import LIVE_CAPACITY, Track
+
+DEFAULT_CONNECTION = "udpin:0.0.0.0:14550"
+MAX_VEHICLES = 256
+STALE_AFTER_S = 30.0
+ESTABLISHED_SAMPLES = 20
+SNAPSHOT_SECONDS = 60.0
+LIVE_STAGE = 32  # samples staged per stream before a vectorised check
+_BATCH = 512  # packets handled per lock hold
+_MAX_UDP_CLIENTS = 1024
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_TYPE_GCS = 6
+
+_POS, _ATT, _HB, _BAD = 0, 1, 2, 3
+_KIND = {"LOCAL_POSITION_NED": _POS, "ATTITUDE": _ATT, "HEARTBEAT": _HB, "BAD_DATA": _BAD}
+_NAMES = {_POS: "LOCAL_POSITION_NED", _ATT: "ATTITUDE", _HB: "HEARTBEAT"}
+MESSAGE_IDS = {"LOCAL_POSITION_NED": 32, "ATTITUDE": 30, "HEARTBEAT": 0}
+
+
+def _bad_reason(msg: Any) -> str:
+    text = str(getattr(msg, "reason", "")).lower()
+    if "crc" in text:
+        return "bad_crc"
+    if "prefix" in text or "magic" in text:
+        return "bad_prefix"
+    if "sign" in text:
+        return "bad_signature"
+    if "unknown" in text or "invalid msgid" in text:
+        return "unknown_message"
+    return "bad_data"
+
+
+class LiveLink:
+    """A MAVLink connection read by a background thread into a bounded table of Tracks.
+
+    ``connection`` is any pymavlink connection string (``udpin:HOST:PORT``,
+    ``udpout:``, ``tcp:``, a serial device...). ``record`` also writes every
+    good packet received to a .tlog. The reader starts at once unless
+    ``start=False``; :meth:`stop` ends it and closes everything.
+    """
+
+    def __init__(
+        self,
+        connection: str = DEFAULT_CONNECTION,
+        *,
+        max_vehicles: int = MAX_VEHICLES,
+        capacity: int = LIVE_CAPACITY,
+        stale_after: float = STALE_AFTER_S,
+        record: str | None = None,
+        start: bool = True,
+        source_system: int = 255,
+        source_component: int = 190,
+    ) -> None:
+        from pymavlink import mavutil
+        from pymavlink.dialects.v20 import common as mavlink2
+
+        if max_vehicles < 1:
+            raise ValueError("max_vehicles must be at least 1")
+        self.connection = connection
+        self.max_vehicles = int(max_vehicles)
+        self.capacity = int(capacity)
+        self.stale_after = float(stale_after)
+        self._conn = mavutil.mavlink_connection(
+            connection, source_system=source_system, source_component=source_component)
+        port = getattr(self._conn, "port", None)
+        if isinstance(port, socket.socket) and port.type == socket.SOCK_DGRAM:
+            try:  # absorb bursts while a consumer copies a snapshot
+                port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+            except OSError:
+                pass
+        self._encoder = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
+        self._record = open(record, "ab") if record else None  # noqa: SIM115 - closed in stop()
+        self._tracks: OrderedDict[tuple[int, int], Track] = OrderedDict()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._sendq: deque[bytes] = deque(maxlen=1024)
+        self._bad: collections.Counter[str] = collections.Counter()
+        self._removed_drops: collections.Counter[str] = collections.Counter()
+        self.packets = 0
+        self.evicted = 0
+        self.expired = 0
+        self.error: str | None = None
+        self._thread: threading.Thread | None = None
+        if start:
+            self.start()
+
+    # ---- lifecycle ---------------------------------------------------------
+    def start(self) -> LiveLink:
+        """Start the reader thread (once)."""
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name=f"mavclass-live {self.connection}", daemon=True)
+            self._thread.start()
+        return self
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def stop(self, timeout: float = 2.0) -> None:
+        """Stop the reader, close the connection and the recording (safe to call twice)."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout)
+        try:
+            self._conn.close()
+        except Exception:  # noqa: BLE001 - closing twice or a dead socket
+            pass
+        if self._record is not None:
+            try:
+                self._record.close()
+            except OSError:
+                pass
+            self._record = None
+
+    def __enter__(self) -> LiveLink:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # ---- consumer API (any thread) -------------------------------------------
+    def snapshot(self, last_seconds: float | None = SNAPSHOT_SECONDS) -> dict[tuple[int, int], Track]:
+        """Independent copies of every vehicle's Track (the last ``last_seconds`` of each; None: all)."""
+        with self._lock:
+            return {k: t.copy(last_seconds) for k, t in self._tracks.items()}
+
+    def track(self, key: tuple[int, int], last_seconds: float | None = None) -> Track | None:
+        """A copy of one vehicle's Track, or None."""
+        with self._lock:
+            t = self._tracks.get(key)
+            return None if t is None else t.copy(last_seconds)
+
+    def keys(self) -> list[tuple[int, int]]:
+        """(system id, component id) of the vehicles in the table."""
+        with self._lock:
+            return list(self._tracks)
+
+    def bad_packets(self) -> dict[str, int]:
+        """Everything dropped so far, by reason: bad packets and rejected samples."""
+        with self._lock:
+            out = collections.Counter(self._bad)
+            out.update(self._removed_drops)
+            for t in self._tracks.values():
+                out.update(t.dropped)
+        return dict(out)
+
+    def stats(self) -> dict[str, Any]:
+        """Counters: packets, vehicles, evicted / expired vehicles, drops by reason, reader error."""
+        drops = self.bad_packets()
+        with self._lock:
+            n = len(self._tracks)
+        return {"packets": self.packets, "vehicles": n, "evicted": self.evicted, "expired": self.expired,
+                "dropped": drops, "error": self.error, "running": self.running}
+
+    def wait_for(self, count: int = 1, samples: int = 1, timeout: float = 5.0) -> bool:
+        """Wait until ``count`` vehicles each have ``samples`` samples in both streams (tests, tools)."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            with self._lock:
+                ok = sum(1 for t in self._tracks.values()
+                         if len(t.position) >= samples and len(t.attitude) >= samples)
+            if ok >= count:
+                return True
+            time.sleep(0.02)
+        return False
+
+    def send(self, packet: bytes) -> None:
+        """Queue raw MAVLink bytes for the reader thread to send on the link."""
+        self._sendq.append(bytes(packet))
+
+    def request_message_interval(
+        self,
+        target_system: int,
+        target_component: int,
+        rate_hz: float,
+        messages: tuple[str, ...] = ("LOCAL_POSITION_NED", "ATTITUDE"),
+    ) -> None:
+        """Ask an autopilot to stream ``messages`` at ``rate_hz`` (MAV_CMD_SET_MESSAGE_INTERVAL).
+
+        ``rate_hz`` 0 restores the autopilot's default, negative disables the stream.
+        """
+        interval = 0 if rate_hz == 0 else (-1 if rate_hz < 0 else int(round(1e6 / rate_hz)))
+        for name in messages:
+            msg_id = MESSAGE_IDS[name] if isinstance(name, str) else int(name)
+            cmd = self._encoder.command_long_encode(
+                int(target_system), int(target_component), MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                float(msg_id), float(interval), 0, 0, 0, 0, 0)
+            self.send(cmd.pack(self._encoder))
+
+    # ---- reader thread -------------------------------------------------------
+    def _datagrams(self) -> Any:
+        """A reader of whole UDP datagrams for mavudp links, else None.
+
+        pymavlink parses UDP as a byte stream, so a garbage datagram that looks
+        like the start of a long packet would swallow the next valid ones. A
+        MAVLink packet never spans datagrams: each datagram is parsed alone
+        (pymavlink's ``parse_buffer``) and a leftover partial packet is counted
+        as ``truncated`` and discarded.
+        """
+        from pymavlink import mavutil
+
+        conn = self._conn
+        if not isinstance(conn, mavutil.mavudp):
+            return None
+        import sys
+
+        def read_batch(limit: int) -> list:
+            out: list = []
+            while len(out) < limit:
+                data = conn.recv()
+                if not data:
+                    break
+                if conn.first_byte:
+                    conn.auto_mavlink_version(data)
+                mav = conn.mav
+                mav.buf = bytearray()
+                mav.buf_index = 0
+                mav.expected_length = sys.modules[type(mav).__module__].HEADER_LEN_V1 + 2
+                try:
+                    msgs = mav.parse_buffer(data)
+                except Exception:  # noqa: BLE001 - pymavlink raises many kinds on hostile bytes
+                    self._bad["parse_error"] += 1
+                    continue
+                if msgs:
+                    out.extend(msgs)
+                if mav.buf_len() > 0:
+                    self._bad["truncated"] += 1
+                    mav.buf = bytearray()
+                    mav.buf_index = 0
+            return out
+
+        return read_batch
+
+    def _run(self) -> None:
+        conn = self._conn
+        read_batch = self._datagrams() or self._stream_reader()
+        next_housekeeping = time.monotonic() + 1.0
+        while not self._stop.is_set():
+            try:
+                self._drain_sends()
+                got = 0
+                if conn.select(0.05):
+                    now = time.time()
+                    msgs = read_batch(_BATCH)
+                    got = len(msgs)
+                    if msgs:
+                        with self._lock:
+                            for m in msgs:
+                                self._handle(m, now)
+                if got == 0 and getattr(conn, "fd", 1) is None:
+                    time.sleep(0.01)  # connections without a pollable fd
+                if time.monotonic() >= next_housekeeping:
+                    self._housekeeping()
+                    next_housekeeping = time.monotonic() + 1.0
+            except Exception as exc:  # noqa: BLE001 - a dead link ends the reader, recorded
+                if not self._stop.is_set():
+                    self.error = f"{type(exc).__name__}: {exc}"
+                return
+
+    def _stream_reader(self) -> Any:
+        """Batches of messages from a byte-stream link (TCP, serial, file) via pymavlink's recv_msg."""
+        recv = self._conn.recv_msg
+
+        def read_batch(limit: int) -> list:
+            out: list = []
+            errors = 0
+            while len(out) < limit and errors < limit:
+                try:
+                    m = recv()
+                except OSError:
+                    raise
+                except Exception:  # noqa: BLE001 - pymavlink raises many kinds on hostile bytes
+                    self._bad["parse_error"] += 1
+                    errors += 1
+                    continue
+                if m is None:
+                    break
+                out.append(m)
+            return out
+
+        return read_batch
+
+    def _drain_sends(self) -> None:
+        while self._sendq:
+            buf = self._sendq.popleft()
+            try:
+                self._conn.write(buf)
+            except Exception as exc:  # noqa: BLE001 - a failed send is counted, never fatal
+                self._bad["send_error"] += 1
+                self.error = f"send: {type(exc).__name__}: {exc}"
+
+    def _handle(self, m: Any, now: float) -> None:
+        self.packets += 1
+        kind = _KIND.get(m._type)
+        if kind is None:
+            if m._type.startswith("UNKNOWN"):
+                self._bad["unknown_message"] += 1
+            return
+        if kind == _BAD:
+            self._bad[_bad_reason(m)] += 1
+            return
+        h = m._header
+        key = (h.srcSystem, h.srcComponent)
+        tracks = self._tracks
+        tr = tracks.get(key)
+        if tr is None:
+            if kind == _HB and m.type == MAV_TYPE_GCS:
+                return  # another ground station, not a vehicle
+            tr = self._new_track(key, now)
+        else:
+            tracks.move_to_end(key)
+        if kind == _POS:
+            tr.position.push(m.time_boot_ms, m.x, m.y, m.z, m.vx, m.vy, m.vz)
+        elif kind == _ATT:
+            tr.attitude.push(m.time_boot_ms, m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed)
+        else:
+            tr.set_heartbeat(m.type, m.autopilot)
+        name = _NAMES[kind]
+        tr.message_counts[name] = tr.message_counts.get(name, 0) + 1
+        tr.last_seen = now
+        if self._record is not None:
+            try:
+                self._record.write(struct.pack(">Q", int(now * 1e6)) + m.get_msgbuf())
+            except (OSError, ValueError):
+                self._bad["record_error"] += 1
+
+    def _new_track(self, key: tuple[int, int], now: float) -> Track:
+        tracks = self._tracks
+        if len(tracks) >= self.max_vehicles:
+            victim = None
+            for k, t in tracks.items():  # oldest first
+                if len(t.position) + len(t.attitude) < ESTABLISHED_SAMPLES:
+                    victim = k
+                    break
+            if victim is None:
+                victim = next(iter(tracks))
+            self._forget(victim)
+            self.evicted += 1
+        tr = Track(key=key, capacity=self.capacity, ring=True, source=self.connection)
+        tr.position.stage = tr.attitude.stage = LIVE_STAGE
+        tr.first_seen = now
+        tracks[key] = tr
+        return tr
+
+    def _forget(self, key: tuple[int, int]) -> None:
+        t = self._tracks.pop(key)
+        self._removed_drops.update(t.dropped)
+
+    def _housekeeping(self) -> None:
+        """Drop silent vehicles, check staged samples, bound pymavlink's UDP client set."""
+        now = time.time()
+        with self._lock:
+            for key in [k for k, t in self._tracks.items() if t.last_seen is not None and now - t.last_seen > self.stale_after]:
+                self._forget(key)
+                self.expired += 1
+            for t in self._tracks.values():
+                t.position.flush()
+                t.attitude.flush()
+        clients = getattr(self._conn, "clients", None)
+        alive = getattr(self._conn, "clients_last_alive", None)
+        if isinstance(clients, set) and isinstance(alive, dict) and len(clients) > 1:
+            old = [a for a in clients if now - alive.get(a, 0.0) > self.stale_after]
+            if len(clients) - len(old) > _MAX_UDP_CLIENTS:
+                old += sorted(set(clients) - set(old), key=lambda a: alive.get(a, 0.0))[: len(clients) - len(old) - _MAX_UDP_CLIENTS]
+            for a in old:
+                if len(clients) <= 1:
+                    break
+                clients.discard(a)
+                alive.pop(a, None)
