@@ -1,0 +1,139 @@
+"""Missions as padded leg tables, and the vectorised tracker that steps through them.
+
+A mission is a list of legs; each leg flies to a target point (NED) at a speed,
+then optionally holds there (rotorcraft: hover, possibly panning in yaw;
+fixed-wing: circles of a given radius). N missions of different lengths are
+padded into (N, K) arrays so one autopilot call serves the whole batch with no
+Python loop over vehicles. The last leg of every mission holds forever.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+# Phase labels used in scenario names; a leg carries one, "hold"/"loiter" replace it while holding.
+PHASES: tuple[str, ...] = (
+    "takeoff", "climb", "cruise", "descent", "hold", "land", "turn",
+    "launch", "loiter", "approach", "flare", "goaround",
+)
+PHASE_INDEX: dict[str, int] = {name: i for i, name in enumerate(PHASES)}
+
+
+@dataclass
+class Leg:
+    """One leg of one mission, before batching."""
+
+    target: tuple[float, float, float]  # NED m
+    speed: float  # m/s along the leg (ground speed for rotorcraft, airspeed for fixed-wing)
+    phase: str  # what the vehicle is doing on the way (see PHASES)
+    hold: float = 0.0  # s spent at the target after reaching it; 0 flies through, inf stays
+    radius: float = 0.0  # fixed-wing loiter radius while holding, m
+    direction: float = 1.0  # fixed-wing loiter sense: +1 clockwise seen from above, -1 counter
+    yaw_rate: float = 0.0  # rotorcraft yaw pan rate while holding, rad/s (inspection)
+
+
+@dataclass
+class MissionPlan:
+    """N missions padded to K legs; row n is vehicle n."""
+
+    kinds: list[str]
+    start: np.ndarray  # (N, 3) where leg 0 begins (for leg geometry)
+    target: np.ndarray  # (N, K, 3)
+    speed: np.ndarray  # (N, K)
+    hold: np.ndarray  # (N, K)
+    radius: np.ndarray  # (N, K)
+    direction: np.ndarray  # (N, K)
+    yaw_rate: np.ndarray  # (N, K)
+    phase: np.ndarray  # (N, K) int index into PHASES
+    n_legs: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # (N,) real legs per mission
+
+    @classmethod
+    def from_legs(cls, kinds: list[str], starts: np.ndarray, legs: list[list[Leg]]) -> MissionPlan:
+        """Pad per-vehicle leg lists; the last leg of each is made to hold forever."""
+        n = len(legs)
+        k = max(len(ls) for ls in legs)
+        target = np.zeros((n, k, 3))
+        speed = np.zeros((n, k))
+        hold = np.zeros((n, k))
+        radius = np.zeros((n, k))
+        direction = np.ones((n, k))
+        yaw_rate = np.zeros((n, k))
+        phase = np.zeros((n, k), int)
+        for i, ls in enumerate(legs):
+            padded = ls + [ls[-1]] * (k - len(ls))
+            for j, leg in enumerate(padded):
+                target[i, j] = leg.target
+                speed[i, j] = leg.speed
+                hold[i, j] = leg.hold
+                radius[i, j] = leg.radius
+                direction[i, j] = leg.direction
+                yaw_rate[i, j] = leg.yaw_rate
+                phase[i, j] = PHASE_INDEX[leg.phase]
+            hold[i, len(ls) - 1:] = np.inf
+        return cls(list(kinds), np.asarray(starts, float), target, speed, hold, radius,
+                   direction, yaw_rate, phase, np.array([len(ls) for ls in legs]))
+
+    def __len__(self) -> int:
+        return self.target.shape[0]
+
+    @property
+    def n_max(self) -> int:
+        return self.target.shape[1]
+
+
+class MissionProgress:
+    """Which leg each vehicle is on, and whether it is holding at that leg's target.
+
+    ``update`` depends only on the time it is given, so calling it twice at
+    the same ``t`` (or from a controller evaluated more than once per step)
+    changes nothing the second time.
+    """
+
+    def __init__(self, plan: MissionPlan, leg: np.ndarray | None = None) -> None:
+        self.plan = plan
+        n = len(plan)
+        self.rows = np.arange(n)
+        self.leg = np.zeros(n, int) if leg is None else np.asarray(leg, int).copy()
+        self.holding = np.zeros(n, bool)
+        self.hold_until = np.full(n, np.inf)
+        self.reached_at = np.full(n, np.nan)  # time each vehicle last reached a target (for tests)
+
+    def target(self) -> np.ndarray:
+        return self.plan.target[self.rows, self.leg]
+
+    def previous(self) -> np.ndarray:
+        """Start point of the current leg: the previous target, or the mission start."""
+        prev = self.plan.target[self.rows, np.maximum(self.leg - 1, 0)]
+        return np.where((self.leg > 0)[:, None], prev, self.plan.start)
+
+    def next_target(self) -> np.ndarray:
+        nxt = np.minimum(self.leg + 1, self.plan.n_max - 1)
+        return self.plan.target[self.rows, nxt]
+
+    def value(self, table: np.ndarray, offset: int = 0) -> np.ndarray:
+        """Per-vehicle entry of an (N, K) table at the current leg (+ offset, clipped)."""
+        j = np.clip(self.leg + offset, 0, self.plan.n_max - 1)
+        return table[self.rows, j]
+
+    def update(self, t: float, reached: np.ndarray) -> None:
+        """Start holding where a target is reached; move on when the hold time is over."""
+        new = reached & ~self.holding
+        if new.any():
+            self.holding |= new
+            self.hold_until[new] = t + self.value(self.plan.hold)[new]
+            self.reached_at[new] = t
+        done = self.holding & (t >= self.hold_until) & (self.leg < self.plan.n_max - 1)
+        if done.any():
+            self.leg[done] += 1
+            self.holding[done] = False
+            self.hold_until[done] = np.inf
+
+    def phase_names(self) -> list[str]:
+        """Current phase of each vehicle, for scenario names."""
+        codes = self.value(self.plan.phase)
+        names = [PHASES[c] for c in codes]
+        for i in np.flatnonzero(self.holding):
+            names[i] = "loiter" if self.plan.radius[i, self.leg[i]] > 0 else "hold"
+        return names

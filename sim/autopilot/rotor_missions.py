@@ -1,0 +1,144 @@
+"""Random rotorcraft missions (quadcopter and helicopter): what multirotor and helicopter
+operators fly, as leg lists for :class:`sim.autopilot.mission_plan.MissionPlan`.
+
+Every mission starts on the ground (idle at z = 0, then a vertical take-off) and
+most end with a vertical landing back at z = 0 followed by a hold there (the
+simulator has no ground contact: "landed" is a hover at zero height).
+Missions are made at least ``min_seconds`` long (by estimated flight time) so a
+long recording does not run out of mission.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .mission_plan import Leg
+
+KINDS: tuple[str, ...] = ("survey", "patrol", "inspection", "hover", "delivery")
+KIND_WEIGHTS: tuple[float, ...] = (0.25, 0.3, 0.15, 0.1, 0.2)
+
+
+@dataclass(frozen=True)
+class RotorEnvelope:
+    """Speeds, distances and heights that suit one rotorcraft kind."""
+
+    speed: tuple[float, float]  # cruise ground speed range, m/s
+    climb: tuple[float, float]  # vertical speed range for take-off and climbs, m/s
+    altitude: tuple[float, float]  # working height range, m
+    hop: tuple[float, float]  # patrol leg length range, m
+    transit: tuple[float, float]  # delivery transit distance range, m
+
+
+ENVELOPES: dict[str, RotorEnvelope] = {
+    # the reference quadcopter has strong linear drag (k_v/m = 1/s): it cannot fly fast
+    "quadcopter": RotorEnvelope((1.5, 4.5), (0.8, 2.5), (5.0, 40.0), (15.0, 80.0), (60.0, 200.0)),
+    "helicopter": RotorEnvelope((3.0, 10.0), (1.0, 3.0), (10.0, 60.0), (30.0, 200.0), (150.0, 500.0)),
+}
+
+
+def estimated_time(start: np.ndarray, legs: list[Leg]) -> np.ndarray:
+    """Rough seconds each leg takes (distance / speed + hold), for choosing a start phase."""
+    out = []
+    prev = np.asarray(start, float)
+    for leg in legs:
+        tgt = np.asarray(leg.target, float)
+        hold = leg.hold if np.isfinite(leg.hold) else 0.0
+        out.append(np.linalg.norm(tgt - prev) / max(leg.speed, 0.3) + hold + 1.0)
+        prev = tgt
+    return np.array(out)
+
+
+class _Builder:
+    """Appends legs and keeps track of where the vehicle is."""
+
+    def __init__(self, start: np.ndarray) -> None:
+        self.pos = np.asarray(start, float).copy()
+        self.legs: list[Leg] = []
+
+    def go(self, target: np.ndarray, speed: float, hold: float = 0.0, yaw_rate: float = 0.0,
+           phase: str | None = None) -> None:
+        target = np.asarray(target, float)
+        d = target - self.pos
+        if phase is None:
+            horiz, up = float(np.hypot(d[0], d[1])), float(-d[2])
+            phase = "cruise" if abs(up) <= 0.4 * horiz else ("climb" if up > 0 else "descent")
+        self.legs.append(Leg(tuple(target), float(speed), phase, hold=float(hold), yaw_rate=float(yaw_rate)))
+        self.pos = target
+
+
+def rotor_mission(airframe: str, rng: np.random.Generator, min_seconds: float) -> tuple[str, np.ndarray, list[Leg], bool]:
+    """(kind, start point (3,), legs, face_heading) of one random mission."""
+    env = ENVELOPES[airframe]
+    kind = str(rng.choice(KINDS, p=KIND_WEIGHTS))
+    start = np.array([rng.uniform(-50, 50), rng.uniform(-50, 50), 0.0])
+    b = _Builder(start)
+    climb = rng.uniform(*env.climb)
+    alt = rng.uniform(*env.altitude)
+    b.go(start, climb, hold=rng.uniform(0.5, 8.0), phase="takeoff")  # idle on the ground
+    b.go(start + [0, 0, -alt], climb, hold=rng.uniform(0.0, 3.0), phase="takeoff")
+    face = bool(rng.random() < 0.75)
+
+    def budget_left() -> bool:
+        return float(estimated_time(start, b.legs).sum()) < min_seconds
+
+    if kind == "survey":
+        heading = rng.uniform(-np.pi, np.pi)
+        along = np.array([np.cos(heading), np.sin(heading), 0.0])
+        across = np.array([-along[1], along[0], 0.0]) * rng.choice([-1.0, 1.0])
+        length = rng.uniform(3.0, 10.0) * env.hop[0]
+        spacing = rng.uniform(0.15, 0.3) * env.hop[0] * 2
+        speed = rng.uniform(*env.speed)
+        corner = b.pos + rng.uniform(-1, 1, 3) * [30, 30, 0]
+        b.go(corner, speed)
+        i = 0
+        while budget_left() or i < 2:
+            b.go(b.pos + along * length * (1 if i % 2 == 0 else -1), speed)
+            b.go(b.pos + across * spacing, speed)
+            i += 1
+    elif kind == "patrol":
+        while budget_left() or len(b.legs) < 5:
+            hop = rng.uniform(*env.hop)
+            ang = rng.uniform(-np.pi, np.pi)
+            h = rng.uniform(*env.altitude)
+            tgt = np.array([b.pos[0] + hop * np.cos(ang), b.pos[1] + hop * np.sin(ang), -h])
+            hold = rng.uniform(2.0, 15.0) if rng.random() < 0.3 else 0.0
+            b.go(tgt, rng.uniform(*env.speed), hold=hold)
+    elif kind == "inspection":
+        face = True
+        while budget_left() or len(b.legs) < 5:
+            hop = rng.uniform(0.3, 1.0) * env.hop[0] * 2
+            ang = rng.uniform(-np.pi, np.pi)
+            tgt = b.pos + [hop * np.cos(ang), hop * np.sin(ang), 0.0]
+            b.go(tgt, rng.uniform(env.speed[0], np.mean(env.speed)), hold=rng.uniform(2.0, 6.0))
+            pan = rng.choice([-1.0, 1.0]) * rng.uniform(0.15, 0.5)
+            b.go(tgt, 1.0, hold=rng.uniform(8.0, 30.0), yaw_rate=pan)  # pan the camera
+            dz = rng.uniform(3.0, 15.0) * rng.choice([-1.0, 1.0])
+            z = float(np.clip(b.pos[2] + dz, -env.altitude[1], -env.altitude[0]))
+            b.go(b.pos * [1, 1, 0] + [0, 0, z], rng.uniform(*env.climb), hold=rng.uniform(3.0, 10.0))
+    elif kind == "hover":
+        face = False
+        while budget_left() or len(b.legs) < 4:
+            nudge = np.append(rng.uniform(-3.0, 3.0, 2), rng.uniform(-1.0, 1.0))
+            b.go(b.pos + nudge, rng.uniform(0.3, 1.0), hold=rng.uniform(10.0, 60.0))
+    else:  # delivery: out, down to the drop, back up, home
+        dist = rng.uniform(*env.transit)
+        ang = rng.uniform(-np.pi, np.pi)
+        cruise = rng.uniform(*env.altitude)
+        fast = rng.uniform(np.mean(env.speed), env.speed[1])
+        b.go(b.pos * [1, 1, 0] + [0, 0, -cruise], rng.uniform(*env.climb), phase="climb")
+        drop = start + [dist * np.cos(ang), dist * np.sin(ang), -cruise]
+        b.go(drop, fast)
+        b.go(drop * [1, 1, 0] + [0, 0, -rng.uniform(3.0, 6.0)], rng.uniform(*env.climb),
+             hold=rng.uniform(5.0, 15.0))
+        b.go(drop, rng.uniform(*env.climb))
+        b.go(start + [0, 0, -cruise], fast)
+        while budget_left():  # a long recording: wait over home before landing
+            b.go(b.pos, 1.0, hold=rng.uniform(10.0, 40.0))
+
+    home = np.array([start[0], start[1], b.pos[2]])
+    if np.linalg.norm(home - b.pos) > 1.0:
+        b.go(home, rng.uniform(*env.speed))
+    b.go(start, rng.uniform(0.6, 1.5), phase="land")
+    return kind, start, b.legs, face

@@ -1,0 +1,269 @@
+"""The `missions` scenario family: closed-loop flights of what real vehicles do.
+
+Each vehicle gets a random mission of its own kind of aircraft
+(:mod:`sim.autopilot.rotor_missions`, :mod:`sim.autopilot.wing_missions`) and
+is flown by that kind's autopilot, all N vehicles of a batch advancing together.
+
+A recording of ``seconds`` starts at a random point of its mission, so a batch
+of short flights covers every phase (ground idle and take-off, climbs, legs,
+turns, holds, descents, landing), not only take-offs: the vehicle is placed in
+a consistent state for that point (on the leg at the leg's speed, or at the
+hold point, or on the loiter circle) and flown for an unrecorded warm-up of
+``WARMUP_S`` seconds so the recording starts without placement transients.
+Scenario names say the mission kind and the phase at the start of the
+recording, e.g. ``mission:survey@cruise``.
+
+No ground contact is modelled: rotorcraft idle and "land" as a hover at
+z = 0; the fixed-wing is hand/catapult launched at 3-6 m and ~15 m/s and
+"lands" with an approach and flare down to ~1.5-2 m, then goes around.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..airframes import get_airframe
+from ..airframes.fixedwing import FixedWing
+from ..autopilot.fixedwing import FixedWingAutopilot
+from ..autopilot.mission_plan import PHASE_INDEX, MissionPlan, MissionProgress
+from ..autopilot.rotor_missions import estimated_time as rotor_time
+from ..autopilot.rotor_missions import rotor_mission
+from ..autopilot.rotorcraft import RotorcraftAutopilot
+from ..autopilot.wing_missions import estimated_time as wing_time
+from ..autopilot.wing_missions import wing_mission
+from ..integrate import rollout
+from ..trajectory import TrajectoryBatch
+from ..wind import WindField, calm, random_wind
+
+WARMUP_S = 3.0
+# (largest mean wind m/s, gust standard deviation m/s) per airframe. The reference quadcopter's
+# linear drag (k_v/m = 1/s) makes every m/s of wind cost ~6 deg of tilt, so it gets less.
+WIND_LIMITS: dict[str, tuple[float, float]] = {
+    "quadcopter": (3.0, 0.6),
+    "helicopter": (6.0, 1.0),
+    "fixed-wing": (6.0, 1.0),
+}
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def _start_points(times: list[np.ndarray], holds: np.ndarray, seconds: float,
+                  rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Random mission point per vehicle: (leg index, fraction flown, holding?, hold time left)."""
+    n = len(times)
+    leg = np.zeros(n, int)
+    frac = np.zeros(n)
+    holding = np.zeros(n, bool)
+    left = np.zeros(n)
+    for i, est in enumerate(times):
+        total = float(est.sum())
+        tau = rng.uniform(0.0, max(total - seconds, 0.2 * total))
+        cum = np.cumsum(est)
+        k = int(min(np.searchsorted(cum, tau, side="right"), len(est) - 1))
+        into = tau - (cum[k] - est[k])
+        hold = holds[i, k] if np.isfinite(holds[i, k]) else 0.0
+        flying = max(est[k] - hold - 1.0, 1e-6)
+        leg[i] = k
+        if into < flying:
+            frac[i] = into / flying
+        else:
+            holding[i] = True
+            left[i] = max(est[k] - into, 0.0) if np.isfinite(holds[i, k]) else np.inf
+    return leg, frac, holding, left
+
+
+def _leg_geometry(plan: MissionPlan, leg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    rows = np.arange(len(plan))
+    prev = np.where((leg > 0)[:, None], plan.target[rows, np.maximum(leg - 1, 0)], plan.start)
+    return prev, plan.target[rows, leg]
+
+
+def _rotor_start(plan: MissionPlan, pr: MissionProgress, frac: np.ndarray, face: np.ndarray,
+                 yaw_fixed: np.ndarray) -> np.ndarray:
+    """Consistent states on the sampled legs: on the line at the leg speed, or still at a hold point."""
+    prev, tgt = _leg_geometry(plan, pr.leg)
+    d = tgt - prev
+    length = np.linalg.norm(d, axis=1)
+    unit = d / np.maximum(length, 1e-6)[:, None]
+    hold = pr.holding[:, None]
+    x = np.zeros((len(plan), 12))
+    x[:, 0:3] = np.where(hold, tgt, prev + frac[:, None] * d)
+    to_go = (1.0 - frac) * length
+    speed = np.minimum(pr.value(plan.speed), np.sqrt(2.0 * 1.2 * to_go))
+    speed = np.where(pr.holding | (length < 1e-3), 0.0, speed)
+    x[:, 3:6] = unit * speed[:, None]
+    x[:, 5] = np.clip(x[:, 5], -3.0, 2.0)
+    heading = np.arctan2(d[:, 1], d[:, 0])
+    x[:, 8] = np.where(face & (np.hypot(d[:, 0], d[:, 1]) > 3.0), heading, yaw_fixed)
+    return x
+
+
+def _wing_start(plan: MissionPlan, pr: MissionProgress, frac: np.ndarray, ap: FixedWingAutopilot,
+                wind_mean: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Consistent airborne states: on the leg (its heading, climb angle and airspeed) or on the
+    loiter circle in a steady banked turn."""
+    prev, tgt = _leg_geometry(plan, pr.leg)
+    n = len(plan)
+    d = tgt - prev
+    horiz = np.hypot(d[:, 0], d[:, 1])
+    speed = pr.value(plan.speed)
+    radius = pr.value(plan.radius)
+    circling = pr.holding & (radius > 0)
+    x = np.zeros((n, 12))
+    # on the leg
+    x[:, 0:3] = prev + frac[:, None] * d
+    heading = np.where(horiz > 1.0, np.arctan2(d[:, 1], d[:, 0]), rng.uniform(-np.pi, np.pi, n))
+    gamma = np.where(horiz > 1.0, np.clip(np.arctan2(-d[:, 2], np.maximum(horiz, 1e-6)),
+                                          -np.radians(8), np.radians(12)), 0.0)
+    roll = np.zeros(n)
+    # on the circle
+    ang = rng.uniform(-np.pi, np.pi, n)
+    lam = pr.value(plan.direction)
+    r_safe = np.maximum(radius, 1.0)
+    on_circle = tgt + np.stack([r_safe * np.cos(ang), r_safe * np.sin(ang), np.zeros(n)], axis=1)
+    x[:, 0:3] = np.where(circling[:, None], on_circle, x[:, 0:3])
+    heading = np.where(circling, ang + lam * 0.5 * np.pi, heading)
+    gamma = np.where(circling, 0.0, gamma)
+    roll = np.where(circling, lam * np.arctan(speed**2 / (9.81 * r_safe)), roll)
+    holding_straight = pr.holding & ~circling
+    x[:, 0:3] = np.where(holding_straight[:, None], tgt, x[:, 0:3])
+
+    air = speed[:, None] * np.stack([np.cos(gamma) * np.cos(heading), np.cos(gamma) * np.sin(heading),
+                                     -np.sin(gamma)], axis=1)
+    x[:, 3:6] = air + wind_mean
+    alpha = ap.alpha_for_lift(speed, np.cos(gamma) / np.cos(roll))
+    x[:, 6] = roll
+    x[:, 7] = gamma + alpha
+    x[:, 8] = _wrap(heading)
+    turn = 9.81 * np.tan(roll) / speed  # steady turn: body rates of a constant yaw rate
+    x[:, 10] = turn * np.sin(roll) * np.cos(x[:, 7])
+    x[:, 11] = turn * np.cos(roll) * np.cos(x[:, 7])
+    return x
+
+
+def _phase_names(kinds: list[str], pr: MissionProgress, turning: np.ndarray) -> list[str]:
+    names = pr.phase_names()
+    land = PHASE_INDEX["land"]
+    codes = pr.value(pr.plan.phase)
+    for i in range(len(names)):
+        if pr.holding[i] and codes[i] == land:
+            names[i] = "landed"
+        elif turning[i] and not pr.holding[i] and names[i] in ("cruise", "climb", "descent"):
+            names[i] = "turn"
+    return [f"mission:{k}@{p}" for k, p in zip(kinds, names, strict=True)]
+
+
+@dataclass
+class MissionFlight:
+    """A mission batch plus what tests and plots need to check it: the plan, the leg each
+    vehicle was on at each sample (and whether it was holding) and the wind it flew in."""
+
+    batch: TrajectoryBatch
+    plan: MissionPlan
+    leg: np.ndarray  # (N, T) leg index at each sample
+    holding: np.ndarray  # (N, T) bool
+    wind: np.ndarray  # (N, T, 3) true wind at each sample, NED m/s
+    wind_estimate: np.ndarray  # (N, 3) the mean wind the autopilot assumed
+
+
+class _Logged:
+    """Controller wrapper that keeps the mission progress at the recorded sample times."""
+
+    def __init__(self, ap: FixedWingAutopilot | RotorcraftAutopilot, field: WindField | None,
+                 every: int, dt: float) -> None:
+        self.ap, self.field, self.every, self.dt = ap, field, every, dt
+        self.leg: list[np.ndarray] = []
+        self.holding: list[np.ndarray] = []
+        self.wind: list[np.ndarray] = []
+
+    def __call__(self, t: float, state: np.ndarray) -> np.ndarray:
+        u = self.ap(t, state)
+        step = int(round(t / self.dt))
+        if step % self.every == 0 and step // self.every == len(self.leg):
+            pr = self.ap.progress
+            self.leg.append(pr.leg.copy())
+            self.holding.append(pr.holding.copy())
+            if self.field is not None:
+                self.wind.append(self.field(t))
+        return u
+
+
+def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
+                 dt: float = 0.01, wind: bool = True) -> MissionFlight:
+    """:func:`mission_batch` with the mission bookkeeping kept (see :class:`MissionFlight`)."""
+    every = int(round(1.0 / (rate * dt)))
+    if every < 1 or abs(every * rate * dt - 1.0) > 1e-9:
+        raise ValueError(f"rate {rate} Hz must divide the integration rate {1.0 / dt:g} Hz")
+    n_samples = max(int(round(seconds * rate)), 1)
+    frame = get_airframe(airframe)
+    plan_seconds = max(1.3 * seconds, 60.0) + WARMUP_S
+    fixed_wing = isinstance(frame, FixedWing)
+
+    kinds, starts, legs, times, face = [], [], [], [], []
+    for _ in range(n):
+        if fixed_wing:
+            kind, start, ls = wing_mission(rng, plan_seconds)
+            times.append(wing_time(start, ls))
+        else:
+            kind, start, ls, f = rotor_mission(airframe, rng, plan_seconds)
+            times.append(rotor_time(start, ls))
+            face.append(f)
+        kinds.append(kind)
+        starts.append(start)
+        legs.append(ls)
+    plan = MissionPlan.from_legs(kinds, np.array(starts), legs)
+    leg, frac, holding, left = _start_points(times, plan.hold, seconds, rng)
+    pr = MissionProgress(plan, leg)
+    pr.holding[:] = holding
+    pr.hold_until[:] = np.where(holding, left, np.inf)
+
+    max_mean, gust = WIND_LIMITS[airframe]
+    field: WindField = (random_wind(n, WARMUP_S + seconds + 1.0, rng, max_mean, gust) if wind
+                        else calm(n, WARMUP_S + seconds + 1.0))
+    ap: FixedWingAutopilot | RotorcraftAutopilot
+    if fixed_wing:
+        ap = FixedWingAutopilot(frame, pr, wind_estimate=field.mean)
+        x0 = _wing_start(plan, pr, frac, ap, field.mean, rng)
+    else:
+        face_arr = np.array(face, bool)
+        yaw_fixed = rng.uniform(-np.pi, np.pi, n)
+        x0 = _rotor_start(plan, pr, frac, face_arr, yaw_fixed)
+        ap = RotorcraftAutopilot(frame, pr, face_arr, x0[:, 8], wind_estimate=field.mean)
+
+    warm_steps = int(round(WARMUP_S / dt))
+    warm = rollout(frame, x0, ap, dt=dt, n_samples=2, sample_every=warm_steps,
+                   wind=field if wind else None)
+    x_start = np.array(warm.states[:, -1])
+    if fixed_wing:
+        course = np.arctan2(x_start[:, 4], x_start[:, 3])
+        turning = np.abs(_wrap(ap.course_cmd - course)) > 0.4
+    else:
+        turning = ap.face & (np.abs(_wrap(ap.yaw_ref - x_start[:, 8])) > 0.4)
+    names = _phase_names(kinds, pr, turning)
+
+    ap.t_offset = WARMUP_S
+    recorded = field.shifted(WARMUP_S)
+    logged = _Logged(ap, recorded, every, dt)
+    run = rollout(frame, x_start, logged, dt=dt, n_samples=n_samples, sample_every=every,
+                  wind=recorded if wind else None)
+    batch = TrajectoryBatch(
+        airframe=airframe, time=run.time, states=np.ascontiguousarray(run.states),
+        derivatives=np.ascontiguousarray(run.derivatives), scenarios=names,
+        controls=np.ascontiguousarray(run.controls), params=frame.params.as_dict(),
+    )
+    return MissionFlight(batch, plan, np.stack(logged.leg, axis=1), np.stack(logged.holding, axis=1),
+                         np.stack(logged.wind, axis=1), field.mean)
+
+
+def mission_batch(airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
+                  dt: float = 0.01, wind: bool = True) -> TrajectoryBatch:
+    """N closed-loop mission flights of one airframe, ``seconds`` long, sampled at ``rate`` Hz.
+
+    ``rate`` must divide 1/dt (100 Hz at dt = 0.01 records every step). ``wind`` turns on a
+    seeded mean wind and gusts per vehicle (:mod:`sim.wind`). Deterministic for a given ``rng`` state.
+    """
+    return fly_missions(airframe, n, seconds, rate, rng, dt=dt, wind=wind).batch
