@@ -256,7 +256,8 @@ def test_sim_cli_records_and_rejects_bad_options(tmp_path) -> None:
     try:
         res = runner.invoke(cli, ["sim", "--vehicles", "quadcopter:2,helicopter:1", "--family", "paper",
                                   "--duration", "3", "--speed", "0", "--to", f"udpout:127.0.0.1:{port}",
-                                  "--record", str(rec), "--declare", "generic", "--seed", "3"])
+                                  "--record", str(rec), "--declare", "generic", "--seed", "3",
+                                  "--autopilot", "generic"])
     finally:
         done.set()
         rx.join(5)
@@ -272,10 +273,11 @@ def test_sim_cli_records_and_rejects_bad_options(tmp_path) -> None:
     ids = set()
     while (m := conn.recv_match(type="HEARTBEAT")) is not None:
         ids.add(m.get_srcSystem())
-        assert m.type == mavlink2.MAV_TYPE_GENERIC
+        assert m.type == mavlink2.MAV_TYPE_GENERIC and m.autopilot == mavlink2.MAV_AUTOPILOT_GENERIC
+        assert m.custom_mode == 0
     assert ids == {1, 2, 3}
     for bad in (["--vehicles", "boat:2"], ["--speed", "-1"], ["--duration", "0"], ["--declare", "maybe"],
-                ["--family", "nope"], ["--to", "udpout:127.0.0.1:notaport"], ["--position-rate", "-5"]):
+                ["--family", "nope"], ["--autopilot", "px4"], ["--to", "udpout:127.0.0.1:notaport"], ["--position-rate", "-5"]):
         r = runner.invoke(cli, ["sim", *bad])
         assert r.exit_code == 2, (bad, r.output)
         assert "Invalid value" in r.output and "Traceback" not in r.output

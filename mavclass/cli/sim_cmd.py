@@ -30,12 +30,14 @@ def _positive(ctx: click.Context, param: click.Parameter, value: float) -> float
               help="1 = real time, 10 = ten times faster, 0 = as fast as possible.")
 @click.option("--declare", type=click.Choice(DECLARE_CHOICES), default="true", show_default=True,
               help="HEARTBEAT type: the true one, MAV_TYPE_GENERIC, or a wrong class (spoof).")
+@click.option("--autopilot", type=click.Choice(("ardupilotmega", "generic")), default="ardupilotmega",
+              show_default=True, help="HEARTBEAT.autopilot: MAV_AUTOPILOT_ARDUPILOTMEGA or _GENERIC.")
 @click.option("--record", type=click.Path(dir_okay=False, writable=True), default=None,
               help="Also write everything sent to this .tlog.")
 @click.option("--seed", default=0, show_default=True, help="Random seed (trajectories, timing, ids).")
 @click.option("--signing-key", default=None, hidden=True, help="Reserved: MAVLink 2 signing (not yet).")
 def sim(vehicles: str, to: str, family: str, duration: float, position_rate: float, attitude_rate: float,
-        speed: float, declare: str, record: str | None, seed: int, signing_key: str | None) -> None:
+        speed: float, declare: str, autopilot: str, record: str | None, seed: int, signing_key: str | None) -> None:
     """Simulate vehicles and stream their MAVLink telemetry (HEARTBEAT, LOCAL_POSITION_NED, ATTITUDE).
 
     Each vehicle is its own MAVLink 2 system (ids 1..N, component 1).
@@ -60,7 +62,8 @@ def sim(vehicles: str, to: str, family: str, duration: float, position_rate: flo
     except Exception as exc:  # pymavlink raises many kinds for bad connection strings
         raise click.BadParameter(f"cannot open {to!r}: {exc}", param_hint="--to") from None
     try:
-        fleet = fly_fleet(spec, family, duration, position_rate, attitude_rate, declare, seed)
+        fleet = fly_fleet(spec, family, duration, position_rate, attitude_rate, declare, seed,
+                          autopilot=autopilot)
     except RuntimeError as exc:  # e.g. a scenario family not available yet
         raise click.ClickException(str(exc)) from None
     for f in fleet:
