@@ -65,6 +65,11 @@ def test_tlog_round_trip(tmp_path) -> None:
     assert {g[2] for g in got} == {7, 9}
 
 
+def imu_units(logs: dict) -> list[str]:
+    fmt = logs["IMU"][0].fmt
+    return [fmt.units[fmt.colhash[c]] for c in ("GyrX", "GyrY", "GyrZ")]
+
+
 def check_record_times(msgs: list, field: str, start_us: int, t_grid: np.ndarray) -> np.ndarray:
     """The trajectory time of each record, checking the time field against the writer's contract."""
     stamp = np.array([getattr(m, field) for m in msgs], dtype=np.int64)
@@ -129,6 +134,13 @@ def test_dataflash_variants_read_back(tmp_path, variant: str, kind: str) -> None
     else:
         assert "C" not in ekf[0].get_fieldnames()
         ekf0 = ekf
+    if v.units:  # FMTU marks the core as an instance field, as in real logs
+        assert {f"{v.ekf}[0]", f"{v.ekf}[1]", "IMU[0]"} <= set(conn.messages)
+        fmt = ekf[0].fmt
+        assert fmt.units[fmt.colhash["PN"]] == "m" and fmt.units[fmt.colhash["VN"]] == "m/s"
+        assert imu_units(logs) == ["rad/s"] * 3
+    else:
+        assert "FMTU" not in logs
     te = check_record_times(ekf0, tf, info.start_us, t)
     truth = interpolate_states(info.time, info.states, te)
     got = np.array([[m.PN, m.PE, m.PD, m.VN, m.VE, m.VD] for m in ekf0])

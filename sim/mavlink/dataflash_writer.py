@@ -22,7 +22,10 @@ uint16 centidegrees that DFReader scales back to degrees), EKF PN PE PD (m),
 VN VE VD (m/s) and Roll/Pitch/Yaw (deg), IMU GyrX GyrY GyrZ (rad/s, body FRD)
 and AccX AccY AccZ (specific force, m/s^2), RATE R P Y (deg/s) in the
 ``timeus`` variants, a firmware MSG (copters add "Frame: QUAD" or
-"Frame: HELI"), EV armed / disarmed (TimeUS variants). Core 1 of the
+"Frame: HELI"), EV armed / disarmed (TimeUS variants). The two newest
+layouts also carry UNIT / MULT / FMTU metadata, which marks C (EKF core) and
+I (IMU instance) as instance fields, so DFReader keeps ``XKF1[0]`` and
+``XKF1[1]`` apart in its ``messages`` table, as with a real log. Core 1 of the
 two-core variants reads like core 0 plus a small offset (+0.05 m in
 position, +0.01 m/s in velocity), so a reader that mixes cores is caught.
 With ``ground_before`` / ``ground_after`` the log holds the vehicle parked
@@ -107,6 +110,20 @@ def fmt_record(f: LogFormat) -> bytes:
     return FMT_FORMAT.pack([f.type_id, f.length, f.name, f.fmt, ",".join(f.columns)])
 
 
+# Units and multipliers of the newer layouts (UNIT / MULT / FMTU records, as ArduPilot 3.6+ writes them);
+# '#' in a UnitIds string marks the instance field (EKF core C, IMU instance I) for DFReader.
+UNITS: dict[str, str] = {"s": "s", "#": "instance", "d": "deg", "h": "degheading", "m": "m", "n": "m/s",
+                         "k": "deg/s", "E": "rad/s", "o": "m/s/s", "-": ""}
+MULTS: dict[str, float] = {"-": 0.0, "0": 1.0, "B": 1e-2, "F": 1e-6, "C": 1e-3}
+_FMTU_IDS: dict[str, tuple[str, str]] = {  # name -> (UnitIds, MultIds) for the TimeUS layouts
+    "ATT": ("sddddhhdh", "F000000BB"),
+    "XKF1": ("s#ddhnnnnmmmkkk", "F-BBB0000000BBB"),
+    "NKF1": ("s#ddhnnnnmmmkkk", "F-BBB0000000BBB"),
+    "IMU": ("s#EEEooo", "F-000000"),
+    "RATE": ("skkkkkk", "F000000"),
+}
+
+
 @dataclass(frozen=True)
 class Variant:
     """One firmware generation's log layout (see the module docstring)."""
@@ -121,6 +138,7 @@ class Variant:
     att_rate: float
     ekf_rate: float
     imu_rate: float
+    units: bool = False  # UNIT / MULT / FMTU metadata (marks C and I as instance fields)
 
 
 VARIANTS: dict[str, Variant] = {
@@ -128,10 +146,10 @@ VARIANTS: dict[str, Variant] = {
     for v in (
         Variant("xkf1-timeus", "TimeUS", "XKF1", 2, True, True,
                 {"copter": "ArduCopter V4.3.7 (3b7b33c0)", "plane": "ArduPlane V4.3.7 (3b7b33c0)"},
-                25.0, 25.0, 50.0),
+                25.0, 25.0, 50.0, units=True),
         Variant("nkf1-timeus", "TimeUS", "NKF1", 2, False, True,
                 {"copter": "ArduCopter V4.0.7 (0bb18a15)", "plane": "ArduPlane V4.0.9 (d6cb7b7c)"},
-                25.0, 25.0, 50.0),
+                25.0, 25.0, 50.0, units=True),
         Variant("ekf1-timeus", "TimeUS", "EKF1", 1, False, False,
                 {"copter": "APM:Copter V3.4 (a0bd7c0f)", "plane": "ArduPlane V3.5.0 (5dd8a0c3)"},
                 10.0, 10.0, 25.0),
@@ -171,6 +189,10 @@ def _layout(v: Variant) -> dict[str, LogFormat]:
     if v.rate_msg:
         fmts.append(LogFormat(7, "RATE", tc + "ffffff",
                               (tf, "RDes", "R", "PDes", "P", "YDes", "Y")))
+    if v.units:
+        fmts += [LogFormat(8, "UNIT", "QbZ", ("TimeUS", "Id", "Label")),
+                 LogFormat(9, "MULT", "Qbd", ("TimeUS", "Id", "Mult")),
+                 LogFormat(10, "FMTU", "QBNN", ("TimeUS", "FmtType", "UnitIds", "MultIds"))]
     return {f.name: f for f in fmts}
 
 
@@ -291,7 +313,15 @@ def write_dataflash(
         records.append((t, order, f.pack([stamp(t), *values] if timed else list(values))))
         counts[name] = counts.get(name, 0) + 1
 
-    # header: firmware and frame text, a parameter, at the first instant
+    # header: units metadata, firmware and frame text, a parameter, at the first instant
+    if v.units:
+        for uid, label in UNITS.items():
+            add("UNIT", t0, -3, [ord(uid), label])
+        for mid, mult in MULTS.items():
+            add("MULT", t0, -2, [ord(mid), mult])
+        for name, (unit_ids, mult_ids) in _FMTU_IDS.items():
+            if name in fmts:
+                add("FMTU", t0, -1, [fmts[name].type_id, unit_ids, mult_ids])
     add("MSG", t0, 0, [firmware])
     if frame:
         add("MSG", t0, 1, [frame])
