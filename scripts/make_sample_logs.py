@@ -80,11 +80,50 @@ def main(argv: list[str] | None = None) -> None:
         written.append((path, f"{kind} ({f.scenario}), {variant}, {VARIANTS[variant].ekf}, '{info.firmware}'"))
 
     total = 0
+    rows = []
     for path, what in written:
         size = path.stat().st_size
         total += size
+        rows.append((path.name, size, what))
         print(f"{path}  {size / 1024:6.1f} KB  {what}")
     print(f"total {total / 1024:.1f} KB, family {args.family}, seed {args.seed}")
+    write_readme(out / "README.md", rows, args.family, args.seed, total)
+
+
+def write_readme(path: Path, rows: list[tuple[str, int, str]], family: str, seed: int, total: int) -> None:
+    """logs/README.md: what each sample file holds and how to make it again."""
+    cmd = "python scripts/make_sample_logs.py" + ("" if family == "missions" else f" --family {family}") + (
+        "" if seed == 2026 else f" --seed {seed}")
+    lines = [
+        "# Sample logs",
+        "",
+        "Small logs made by the simulator (nothing here comes from a real vehicle), for tests,",
+        "examples and trying `mavclass label`. Regenerate them all, byte for byte, with:",
+        "",
+        "```",
+        cmd,
+        "```",
+        "",
+        f"Scenario family `{family}`, seed {seed}; `.tlog` records are stamped from "
+        f"UNIX time {START_UNIX:.0f} s.",
+        "",
+        f"- `.tlog`: MAVLink 2 HEARTBEAT (1 Hz, MAV_AUTOPILOT_ARDUPILOTMEGA), LOCAL_POSITION_NED and "
+        f"ATTITUDE at {TLOG_RATE:g} Hz each with 10% timing jitter; every vehicle component 1 with its own "
+        "time_boot_ms.",
+        f"- `.bin`: ArduPilot DataFlash, {BIN_SECONDS:g} s of flight with the vehicle parked on the ground "
+        f"(z = 0, still) for {GROUND_BEFORE:g} s before arming and {GROUND_AFTER:g} s after landing; ATT "
+        f"{BIN_RATES['att_rate']:g} Hz, EKF {BIN_RATES['ekf_rate']:g} Hz, IMU (and RATE) "
+        f"{BIN_RATES['imu_rate']:g} Hz. Layouts (`variant`) are described in "
+        "`sim/mavlink/dataflash_writer.py`: `xkf1-timeus` (EKF3, two cores, TimeUS, float ATT, UNIT/FMTU), "
+        "`nkf1-timeus` (EKF2, two cores), `ekf1-timeus` (EKF1, one core), `ekf1-timems` (EKF1, TimeMS, MSG "
+        "without time).",
+        "",
+        "| file | size | holds |",
+        "|---|---:|---|",
+    ]
+    lines += [f"| `{name}` | {size / 1024:.1f} KB | {what} |" for name, size, what in rows]
+    lines += ["", f"Total {total / 1024:.0f} KB.", ""]
+    path.write_text("\n".join(lines))
 
 
 if __name__ == "__main__":
