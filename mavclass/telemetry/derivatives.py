@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.signal import savgol_filter
 
-WINDOW_SECONDS = 0.44
+WINDOW_SECONDS = 0.2
 POLYORDER = 3
 
 
