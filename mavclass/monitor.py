@@ -148,12 +148,14 @@ class Monitor:
     ``link`` is a LiveLink (or anything with ``snapshot()`` returning vehicles); the
     window builder and the classifier are the shared ones. A vehicle is
     re-classified when it has new samples and its last evaluation is at least
-    ``refresh`` wall seconds old.
+    ``refresh`` wall seconds old; the longest-waiting go first, at most
+    ``max_batch`` per poll.
     """
 
     def __init__(self, link: Any, classifier: Any, window_seconds: float | None = None,
                  refresh: float = 0.5, mismatch_threshold: float = MISMATCH_CONFIDENCE,
-                 request_streams: bool = True, latest_window: Callable | None = None) -> None:
+                 request_streams: bool = True, latest_window: Callable | None = None,
+                 max_batch: int | None = None, poll_interval: float = 0.1) -> None:
         self.link = link
         self.classifier = classifier
         self.class_names = list(classifier.class_names)
@@ -162,6 +164,8 @@ class Monitor:
         self.refresh = refresh
         self.mismatch_threshold = mismatch_threshold
         self.request_streams = request_streams
+        self.max_batch = max_batch  # windows per classify call (None: enough for 2x the refresh rate)
+        self.poll_interval = poll_interval  # how often the loop polls (sizes the automatic cap)
         if latest_window is None:
             from .telemetry.windows import latest_window as _lw
             latest_window = _lw
@@ -189,8 +193,8 @@ class Monitor:
                 self.status.pop(key, None)
                 self._last_eval.pop(key, None)
                 self._requested.discard(key)
-        due: list[tuple[Any, Any, VehicleStatus]] = []
-        for v in vehicles:
+        candidates: list[tuple[float, int, Any, VehicleStatus]] = []
+        for n, v in enumerate(vehicles):
             key = _key(v)
             st = self._base_status(v, now)
             prev = self.status.get(key)
@@ -204,10 +208,18 @@ class Monitor:
             if last is not None and ((not force and now - last[0] < self.refresh)
                                      or newest is None or newest <= last[1]):
                 continue
+            candidates.append((-math.inf if last is None else last[0], n, v, st))
+        # the longest-waiting first, at most max_batch per poll: one poll stays short, so a label's
+        # latency stays bounded however many vehicles became due together
+        candidates.sort(key=lambda c: (c[0], c[1]))
+        cap = self.max_batch or max(4, math.ceil(2 * len(vehicles) * self.poll_interval / self.refresh))
+        due: list[tuple[Any, Any, VehicleStatus]] = []
+        for _, _, v, st in candidates:
+            if len(due) >= cap and not force:
+                break
             window = self._window(v)
-            if window is None:
-                continue
-            due.append((v, window, st))
+            if window is not None:
+                due.append((v, window, st))
         if not due:
             return []
         from .windowbatch import WindowBatch

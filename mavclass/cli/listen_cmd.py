@@ -7,13 +7,22 @@ from pathlib import Path
 import click
 
 
-def load_classifier(model: str | None):  # -> Classifier (torch imported only here)
-    """The classifier, or a one-line error naming the model file (never a traceback)."""
+def load_classifier(model: str | None, threads: int | None = 1):  # -> Classifier (torch imported only here)
+    """The classifier, or a one-line error naming the model file (never a traceback).
+
+    Live use gets one torch thread: small batches gain nothing from two, and on a
+    busy 2-core machine a second thread spin-waiting against the packet reader
+    made a 20-window batch 10x slower (measured 580 ms vs 33 ms).
+    """
     from ..model.classifier import Classifier
     from ..model.modelfile import ModelFileError
 
     try:
-        return Classifier.load(model)
+        if threads is not None:
+            import torch
+
+            torch.set_num_threads(threads)
+        return Classifier.load(model, threads=threads)
     except ModelFileError as exc:
         raise click.ClickException(str(exc)) from None
     except (OSError, ValueError, RuntimeError) as exc:
