@@ -27,6 +27,7 @@ import numpy as np
 
 from .airframes import CLASS_NAMES
 from .scenarios import FAMILIES, generate_batch
+from .scenarios.paper import sampling
 
 CHUNK = 1000  # trajectories simulated per batch (part of the determinism contract)
 FORMAT_VERSION = 1
@@ -85,10 +86,13 @@ def generate_dataset(family: str, per_class: int, seconds: float, rate: float, s
     names = _check_classes(classes)
     children = np.random.SeedSequence(seed).spawn(len(CLASS_NAMES))
     start = _time.perf_counter()
-    states = derivs = time = None
+    m = per_class * len(names)
+    n_samples = sampling(seconds, rate, dt)[0]
+    states = np.empty((m, n_samples, 12))
+    derivs = np.empty((m, n_samples, 12))
+    time = np.arange(n_samples) / rate
     scenarios: list[str] = []
     params: dict[str, dict[str, float]] = {}
-    m = per_class * len(names)
     from tqdm.auto import tqdm
 
     with tqdm(total=m, unit="traj", desc=f"{family} dataset", disable=not progress) as bar:
@@ -98,14 +102,10 @@ def generate_dataset(family: str, per_class: int, seconds: float, rate: float, s
             done = 0
             while done < per_class:
                 n = min(CHUNK, per_class - done)
-                batch = generate_batch(family, name, n, seconds, rate, rng, dt=dt)
-                if states is None:
-                    t = batch.time.shape[0]
-                    states = np.empty((m, t, 12))
-                    derivs = np.empty((m, t, 12))
-                    time = np.array(batch.time, dtype=float)
-                states[row:row + n] = batch.states
-                derivs[row:row + n] = batch.derivatives
+                rows = slice(row, row + n)
+                batch = generate_batch(family, name, n, seconds, rate, rng, dt=dt,
+                                       out=(states[rows], derivs[rows]))
+                time = np.array(batch.time, dtype=float)
                 scenarios.extend(batch.scenarios)
                 params[name] = dict(batch.params)
                 row += n

@@ -65,8 +65,14 @@ def rollout(
     n_samples: int = 1000,
     sample_every: int = 1,
     wind: Wind = None,
+    out: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Rollout:
-    """Integrate N vehicles with classic RK4 at step ``dt``; see the module docstring."""
+    """Integrate N vehicles with classic RK4 at step ``dt``; see the module docstring.
+
+    ``out``, if given, is a pair of float64 arrays (N, n_samples, 12) that receive the
+    states and derivatives in place (the returned Rollout then holds them); this
+    saves a copy when filling a larger dataset array.
+    """
     if dt <= 0 or n_samples < 1 or sample_every < 1:
         raise ValueError("dt must be > 0, n_samples >= 1 and sample_every >= 1")
     x0 = np.atleast_2d(np.asarray(x0, dtype=float))
@@ -92,9 +98,15 @@ def rollout(
         w_const = None if wind is None else np.ascontiguousarray(
             np.broadcast_to(np.asarray(wind, dtype=float), (n, 3)).T)
 
-    # sample-major row layout (T, 12, N): each recorded sample is one contiguous block
-    xs = np.empty((n_samples, 12, n))
-    ds = np.empty((n_samples, 12, n))
+    if out is not None:
+        states, derivs = out
+        if states.shape != (n, n_samples, 12) or derivs.shape != (n, n_samples, 12):
+            raise ValueError("out arrays must be shaped (N, n_samples, 12)")
+    else:
+        # sample-major row layout (T, 12, N): each recorded sample is one contiguous block
+        xs = np.empty((n_samples, 12, n))
+        ds = np.empty((n_samples, 12, n))
+        states, derivs = xs.transpose(2, 0, 1), ds.transpose(2, 0, 1)
     us = np.empty((n_samples, nc, n))
     x = np.ascontiguousarray(x0.T)
     h, h2, h6 = dt, 0.5 * dt, dt / 6.0
@@ -106,8 +118,12 @@ def rollout(
         k1 = f(x, u, w)
         if step % sample_every == 0:
             k = step // sample_every
-            xs[k] = x
-            ds[k] = k1
+            if out is None:
+                xs[k] = x
+                ds[k] = k1
+            else:
+                states[:, k, :] = x.T
+                derivs[:, k, :] = k1.T
             us[k] = u
         if step == n_steps:
             break
@@ -121,8 +137,7 @@ def rollout(
         k2 *= h6
         x = x + k2
     time = np.arange(n_samples) * (dt * sample_every)
-    return Rollout(time=time, states=xs.transpose(2, 0, 1), derivatives=ds.transpose(2, 0, 1),
-                   controls=us.transpose(2, 0, 1))
+    return Rollout(time=time, states=states, derivatives=derivs, controls=us.transpose(2, 0, 1))
 
 
 def rollout_resolved(
@@ -134,6 +149,7 @@ def rollout_resolved(
     sample_every: int = 1,
     max_turn_per_step: float = 1.0,
     max_refine: int = 16,
+    out: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Rollout:
     """:func:`rollout` with constant controls, re-integrating fast-spinning vehicles with finer steps.
 
@@ -147,10 +163,10 @@ def rollout_resolved(
     the same time grid. The default limit of 1 rad per step keeps RK4 well inside
     its stability region; the attitude error left on 300 rad/s spins is then of
     the order of the reference's own solve_ivp(rtol=1e-3) data. Deterministic:
-    the result depends only on the inputs.
+    the result depends only on the inputs. ``out`` as for :func:`rollout`.
     """
     control = np.broadcast_to(np.asarray(control, dtype=float), (np.atleast_2d(x0).shape[0], airframe.n_controls))
-    ro = rollout(airframe, x0, control, dt=dt, n_samples=n_samples, sample_every=sample_every)
+    ro = rollout(airframe, x0, control, dt=dt, n_samples=n_samples, sample_every=sample_every, out=out)
     peak = np.abs(ro.states[:, :, 9:12]).max(axis=(1, 2))
     peak = np.where(np.isfinite(peak), peak, np.inf)
     need = np.ceil(np.log2(np.maximum(peak * dt / max_turn_per_step, 1.0)))
@@ -164,6 +180,6 @@ def rollout_resolved(
     x0 = np.atleast_2d(np.asarray(x0, dtype=float))
     fine = rollout(airframe, x0[idx], control[idx], dt=dt / k, n_samples=n_samples,
                    sample_every=sample_every * k)
-    states, derivs, controls = (np.array(a) for a in (ro.states, ro.derivatives, ro.controls))
-    states[idx], derivs[idx], controls[idx] = fine.states, fine.derivatives, fine.controls
-    return Rollout(time=ro.time, states=states, derivatives=derivs, controls=controls)
+    # the coarse arrays are rollout's buffers (or ``out``): overwrite those vehicles in place
+    ro.states[idx], ro.derivatives[idx], ro.controls[idx] = fine.states, fine.derivatives, fine.controls
+    return ro

@@ -21,8 +21,12 @@ FAMILIES: dict[str, tuple[str, str, str]] = {
 
 
 def generate_batch(family: str, airframe: str, n: int, seconds: float, rate: float,
-                   rng: np.random.Generator, dt: float = 0.01) -> TrajectoryBatch:
-    """n trajectories of one airframe from one scenario family, seeded by ``rng``."""
+                   rng: np.random.Generator, dt: float = 0.01,
+                   out: tuple[np.ndarray, np.ndarray] | None = None) -> TrajectoryBatch:
+    """n trajectories of one airframe from one scenario family, seeded by ``rng``.
+
+    ``out``: optional (states, derivatives) arrays (n, T, 12) that receive the result
+    (the paper family writes into them directly, others are copied in)."""
     try:
         module_name, func_name, _ = FAMILIES[family]
     except KeyError:
@@ -36,4 +40,14 @@ def generate_batch(family: str, airframe: str, n: int, seconds: float, rate: flo
     func = getattr(module, func_name, None)
     if func is None:
         raise RuntimeError(f"scenario family {family!r}: {module_name}.{func_name} is missing")
-    return func(airframe, n, seconds, rate, rng, dt=dt)
+    if out is not None and family == "paper":
+        return func(airframe, n, seconds, rate, rng, dt=dt, out=out)
+    batch = func(airframe, n, seconds, rate, rng, dt=dt)
+    if out is None:
+        return batch
+    if batch.states.shape != out[0].shape:
+        raise ValueError(f"{family} batch shaped {batch.states.shape}, expected {out[0].shape}")
+    out[0][...] = batch.states
+    out[1][...] = batch.derivatives
+    return TrajectoryBatch(airframe=batch.airframe, time=batch.time, states=out[0], derivatives=out[1],
+                           scenarios=batch.scenarios, controls=batch.controls, params=batch.params)

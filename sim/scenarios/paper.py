@@ -284,12 +284,13 @@ def sampling(seconds: float, rate: float, dt: float) -> tuple[int, int]:
 
 
 def paper_batch(airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
-                dt: float = 0.01) -> TrajectoryBatch:
+                dt: float = 0.01, out: tuple[np.ndarray, np.ndarray] | None = None) -> TrajectoryBatch:
     """n open-loop paper trajectories of ``airframe``, sampled at ``rate`` Hz for ``seconds``
-    (samples at k / rate, k = 0 .. seconds * rate - 1, like the reference's arange(0, 10, 0.01))."""
+    (samples at k / rate, k = 0 .. seconds * rate - 1, like the reference's arange(0, 10, 0.01)).
+    ``out``: optional (states, derivatives) arrays (n, T, 12) filled in place."""
     af = get_airframe(airframe)
     n_samples, every = sampling(seconds, rate, dt)
     x0, u, names = sample_initial(af, n, rng)
-    ro = rollout_resolved(af, x0, u, dt=dt, n_samples=n_samples, sample_every=every)
+    ro = rollout_resolved(af, x0, u, dt=dt, n_samples=n_samples, sample_every=every, out=out)
     return TrajectoryBatch(airframe=af.name, time=ro.time, states=ro.states, derivatives=ro.derivatives,
                            scenarios=names, controls=ro.controls, params=af.params.as_dict())
