@@ -1,0 +1,240 @@
+"""ArduPilot DataFlash ``.bin`` logs -> a Track, decoded by pymavlink's DFReader.
+
+One log is one vehicle. What each firmware generation logs (DESIGN.md) and
+how it becomes the canonical streams:
+
+- position stream: ``XKF1`` (EKF3), ``NKF1`` (EKF2) or ``EKF1`` (older) PN, PE,
+  PD (m) and VN, VE, VD (m/s). Several EKF cores log the same message with a
+  core field ``C``: only the lowest core present is used (mixing cores would
+  make a saw-tooth of their small disagreements). If several EKF messages are
+  present, the newest generation wins (XKF1 > NKF1 > EKF1).
+- attitude stream: ``ATT`` Roll, Pitch, Yaw in degrees (yaw 0..360), converted
+  to radians with yaw wrapped to [-pi, pi) as MAVLink ATTITUDE sends it.
+- body rates (p, q, r): ``IMU`` GyrX..Z (rad/s; instance ``I`` 0, else the
+  lowest; ``IMU2`` if there is no ``IMU``), else ``RATE`` R, P, Y (deg/s).
+  The gyro is logged at its own rate, not at ATT's: its samples are
+  interpolated linearly onto ATT's timestamps (the gyro rate is usually
+  higher, so linear interpolation loses nothing the window grid keeps); ATT
+  samples outside the gyro's time range are left out rather than extrapolated.
+  A log with neither gets body rates from the Euler-angle derivatives
+  (p = phi' - psi' sin theta, ...), noted in ``stats["warnings"]``.
+- time: ``TimeUS`` (µs) or ``TimeMS`` (ms) since boot, stored as ms.
+- declared kind: ``MSG`` texts ("ArduCopter V3.3", "APM:Copter V3.4",
+  "ArduPlane V3.1.2", "Frame: QUAD", "Frame: HELI", TradHeli ...), and the
+  copter parameter ``FRAME_CLASS`` if logged.
+- key: (``SYSID_THISMAV`` parameter if logged, else 1; component 1).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from .declared import CLASS_MAV_TYPE, combine_kinds, firmware_kind
+from .tlog import TelemetryFileError, read_log  # noqa: F401 - read_log re-exported for callers of this module
+from .track import FILE_CAPACITY, Track
+
+EKF_MESSAGES = ("XKF1", "NKF1", "EKF1")
+GYRO_MESSAGES = ("IMU", "IMU2")
+# ArduCopter FRAME_CLASS -> declared name
+FRAME_CLASS = {1: "quadcopter", 2: "hexarotor", 3: "octorotor", 4: "octorotor", 5: "hexarotor", 6: "helicopter",
+               7: "tricopter", 11: "helicopter", 12: "dodecarotor", 13: "helicopter", 14: "decarotor"}
+_TYPES = ["ATT", *EKF_MESSAGES, *GYRO_MESSAGES, "RATE", "MSG", "PARM"]
+
+
+def _time_ms(m) -> float | None:
+    t = getattr(m, "TimeUS", None)
+    if t is not None:
+        return t / 1000.0
+    t = getattr(m, "TimeMS", None)
+    return None if t is None else float(t)
+
+
+class _quiet:
+    """Silence DFReader's per-byte "bad header" prints on damaged logs (it writes them to stderr).
+
+    This swaps ``sys.stderr`` for the duration, process-wide: file readers run
+    in the main thread or in worker processes, where nothing else prints then.
+    """
+
+    def __enter__(self) -> _quiet:
+        import io
+        import sys
+
+        self._saved = sys.stderr
+        sys.stderr = io.StringIO()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        import sys
+
+        sys.stderr = self._saved
+
+
+def open_dataflash(path: str | os.PathLike):
+    """DFReader over a binary DataFlash log (or a text .log), with clean errors."""
+    from pymavlink import DFReader
+
+    p = str(path)
+    if not os.path.isfile(p):
+        raise TelemetryFileError(f"{p}: no such file")
+    if os.path.getsize(p) == 0:
+        raise TelemetryFileError(f"{p}: empty file")
+    try:
+        with open(p, "rb") as f:
+            head = f.read(8000)
+        if not head.startswith(b"\xa3\x95"):
+            if b"FMT," in head:
+                return DFReader.DFReader_text(p)
+            raise TelemetryFileError(f"{p}: not a DataFlash log (no 0xA3 0x95 record header at the start)")
+        with _quiet():
+            return DFReader.DFReader_binary(p)
+    except TelemetryFileError:
+        raise
+    except Exception as exc:  # DFReader raises many kinds on damaged files
+        raise TelemetryFileError(f"{p}: not a readable DataFlash log ({type(exc).__name__}: {exc})") from exc
+
+
+def _interp_rates(t_att: np.ndarray, t_src: np.ndarray, rates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rates interpolated at ATT times inside the source's span; returns (mask of ATT kept, rates)."""
+    order = np.argsort(t_src, kind="stable")
+    t_src, rates = t_src[order], rates[order]
+    keep_src = np.concatenate(([True], np.diff(t_src) > 0))
+    t_src, rates = t_src[keep_src], rates[keep_src]
+    inside = (t_att >= t_src[0]) & (t_att <= t_src[-1])
+    out = np.stack([np.interp(t_att[inside], t_src, rates[:, k]) for k in range(3)], axis=1)
+    return inside, out
+
+
+def _euler_rates(t_ms: np.ndarray, att: np.ndarray) -> np.ndarray:
+    """Body rates from Euler angles (ZYX): p = phi' - psi' sin(theta), q = theta' cos(phi) + psi' sin(phi) cos(theta),
+    r = -theta' sin(phi) + psi' cos(phi) cos(theta)."""
+    if t_ms.shape[0] < 3:
+        return np.zeros((t_ms.shape[0], 3))
+    t = t_ms / 1000.0
+    phi, th, psi = np.unwrap(att[:, 0]), att[:, 1], np.unwrap(att[:, 2])
+    dphi, dth, dpsi = (np.gradient(a, t) for a in (phi, th, psi))
+    p = dphi - dpsi * np.sin(th)
+    q = dth * np.cos(phi) + dpsi * np.sin(phi) * np.cos(th)
+    r = -dth * np.sin(phi) + dpsi * np.cos(phi) * np.cos(th)
+    return np.stack([p, q, r], axis=1)
+
+
+def read_dataflash(
+    path: str | os.PathLike,
+    capacity: int = FILE_CAPACITY,
+    stats: dict | None = None,
+) -> dict[tuple[int, int], Track]:
+    """Read a DataFlash log into ``{(sysid, 1): Track}`` (see the module docstring for the mapping).
+
+    Raises :class:`TelemetryFileError` if DFReader cannot read the file; a log
+    without ATT / EKF messages gives a Track with empty streams.
+    """
+    log = open_dataflash(path)
+    source = str(path)
+    att: list[tuple] = []
+    ekf: dict[str, list[tuple]] = {name: [] for name in EKF_MESSAGES}
+    gyro: dict[str, list[tuple]] = {name: [] for name in GYRO_MESSAGES}
+    rate: list[tuple] = []
+    kinds: list[str] = []
+    texts: list[str] = []
+    frame_class: int | None = None
+    sysid = 1
+    warnings: list[str] = []
+    n = 0
+    quiet = _quiet().__enter__()
+    try:
+        while True:
+            m = log.recv_match(type=_TYPES)
+            if m is None:
+                break
+            n += 1
+            name = m.get_type()
+            if name == "ATT":
+                t = _time_ms(m)
+                if t is not None:
+                    att.append((t, m.Roll, m.Pitch, m.Yaw))
+            elif name in ekf:
+                t = _time_ms(m)
+                if t is not None:
+                    ekf[name].append((t, getattr(m, "C", 0), m.PN, m.PE, m.PD, m.VN, m.VE, m.VD))
+            elif name in gyro:
+                t = _time_ms(m)
+                if t is not None:
+                    gyro[name].append((t, getattr(m, "I", 0), m.GyrX, m.GyrY, m.GyrZ))
+            elif name == "RATE":
+                t = _time_ms(m)
+                if t is not None:
+                    rate.append((t, m.R, m.P, m.Y))
+            elif name == "MSG":
+                text = str(getattr(m, "Message", ""))
+                texts.append(text)
+                kind = firmware_kind(text)
+                if kind:
+                    kinds.append(kind)
+            elif name == "PARM":
+                pname = str(getattr(m, "Name", ""))
+                if pname == "FRAME_CLASS":
+                    frame_class = int(m.Value)
+                elif pname == "SYSID_THISMAV" and 1 <= int(m.Value) <= 255:
+                    sysid = int(m.Value)
+    except Exception as exc:  # damaged log: keep what was read before the damage
+        if n == 0:
+            raise TelemetryFileError(f"{source}: not a readable DataFlash log ({type(exc).__name__}: {exc})") from exc
+        warnings.append(f"stopped at a damaged record ({type(exc).__name__}: {exc})")
+    finally:
+        quiet.__exit__()
+        try:
+            log.close()
+        except Exception:  # noqa: BLE001 - some DFReader versions have no close()
+            pass
+
+    tr = Track(key=(sysid, 1), capacity=capacity, source=source)
+    tr.autopilot = 3  # MAV_AUTOPILOT_ARDUPILOTMEGA: DataFlash logs come from ArduPilot
+    # position stream: newest EKF generation present, lowest core
+    for name in EKF_MESSAGES:
+        rows = ekf[name]
+        if rows:
+            a = np.asarray(rows, dtype=np.float64)
+            core = np.nanmin(a[:, 1])
+            a = a[a[:, 1] == core]
+            tr.position.extend(a[:, 0], a[:, 2:8])
+            tr.message_counts[name] = len(rows)
+            break
+    # attitude stream: ATT angles + body rates merged onto ATT times
+    if att:
+        a = np.asarray(att, dtype=np.float64)
+        t_att = a[:, 0]
+        ang = np.radians(a[:, 1:4])
+        ang[:, 2] = (ang[:, 2] + np.pi) % (2.0 * np.pi) - np.pi
+        src = None
+        for name in GYRO_MESSAGES:
+            if gyro[name]:
+                g = np.asarray(gyro[name], dtype=np.float64)
+                inst = 0 if (g[:, 1] == 0).any() else np.nanmin(g[:, 1])
+                g = g[g[:, 1] == inst]
+                src = (name, g[:, 0], g[:, 2:5])
+                break
+        if src is None and rate:
+            r = np.asarray(rate, dtype=np.float64)
+            src = ("RATE", r[:, 0], np.radians(r[:, 1:4]))
+        if src is not None and src[1].shape[0] >= 2:
+            inside, rates = _interp_rates(t_att, src[1], src[2])
+            t_att, ang = t_att[inside], ang[inside]
+        else:
+            warnings.append("no IMU or RATE body rates: p, q, r derived from the ATT angles")
+            rates = _euler_rates(t_att, ang)
+        tr.attitude.extend(t_att, np.concatenate([ang, rates], axis=1))
+        tr.message_counts["ATT"] = len(att)
+    if not [k for k in kinds if k != "copter"] and frame_class in FRAME_CLASS:
+        declared = FRAME_CLASS[frame_class]  # a bare "ArduCopter" text: the frame parameter says which
+    else:
+        declared = combine_kinds(kinds)
+    tr.declared = declared
+    tr.mav_type = CLASS_MAV_TYPE.get(declared) if declared else None
+    if stats is not None:
+        stats["messages"] = n
+        stats["firmware"] = texts
+        stats["warnings"] = warnings
+    return {tr.key: tr}
