@@ -26,6 +26,7 @@ TLOG_RATE = 10.0
 MULTI_SECONDS = 20.0
 BIN_SECONDS = 15.0
 GROUND_BEFORE, GROUND_AFTER = 3.0, 2.0
+BIN_CANDIDATES = 48
 BIN_RATES = {"att_rate": 10.0, "ekf_rate": 10.0, "imu_rate": 25.0}
 
 # (file name, class, DataFlash variant)
@@ -73,11 +74,20 @@ def main(argv: list[str] | None = None) -> None:
     written.append((path, who))
 
     for j, (name, kind, variant) in enumerate(BIN_FILES):
-        (f,) = fly([(kind, 1)], args.family, BIN_SECONDS, args.seed + 20 + j)
+        # The log is parked on the ground (z = 0, still) before arming. Mission recordings start at
+        # a random phase, so of a few candidate flights keep the one that starts lowest and slowest
+        # (smallest jump from the parked stretch); park after landing only if the flight ends on the
+        # ground (within 1 m), so the log never jumps down from altitude.
+        candidates = fly([(kind, BIN_CANDIDATES)], args.family, BIN_SECONDS, args.seed + 20 + j)
+        f = min(candidates, key=lambda c: abs(c.states[0, 2]) + 0.05 * np.abs(c.states[0, 3:6]).sum())
+        after = GROUND_AFTER if abs(f.states[-1, 2]) < 1.0 else 0.0
         path = out / name
         info = write_dataflash(path, f.time, f.states, kind, variant, ground_before=GROUND_BEFORE,
-                               ground_after=GROUND_AFTER, **BIN_RATES)
-        written.append((path, f"{kind} ({f.scenario}), {variant}, {VARIANTS[variant].ekf}, '{info.firmware}'"))
+                               ground_after=after, **BIN_RATES)
+        parked = f"parked {GROUND_BEFORE:g} s before (flight starts at z = {f.states[0, 2]:.1f} m)" + (
+            f" and {after:g} s after" if after else "")
+        written.append((path, f"{kind} ({f.scenario}), {variant}, {VARIANTS[variant].ekf}, "
+                              f"'{info.firmware}'; {parked}"))
 
     total = 0
     rows = []
@@ -111,7 +121,10 @@ def write_readme(path: Path, rows: list[tuple[str, int, str]], family: str, seed
         f"ATTITUDE at {TLOG_RATE:g} Hz each with 10% timing jitter; every vehicle component 1 with its own "
         "time_boot_ms.",
         f"- `.bin`: ArduPilot DataFlash, {BIN_SECONDS:g} s of flight with the vehicle parked on the ground "
-        f"(z = 0, still) for {GROUND_BEFORE:g} s before arming and {GROUND_AFTER:g} s after landing; ATT "
+        f"(z = 0, still, level) for {GROUND_BEFORE:g} s before arming and, if the flight ends on the ground, "
+        f"{GROUND_AFTER:g} s after landing. The simulated flight starts where its mission recording starts, "
+        "so the log steps from the parked state to the flight's first state (the table gives its height); "
+        "windows across that step are not physical. ATT "
         f"{BIN_RATES['att_rate']:g} Hz, EKF {BIN_RATES['ekf_rate']:g} Hz, IMU (and RATE) "
         f"{BIN_RATES['imu_rate']:g} Hz. Layouts (`variant`) are described in "
         "`sim/mavlink/dataflash_writer.py`: `xkf1-timeus` (EKF3, two cores, TimeUS, float ATT, UNIT/FMTU), "

@@ -79,8 +79,8 @@ def fly_fleet(
     """Simulate every vehicle and give each its own system id (first_sysid, first_sysid + 1, ...).
 
     Trajectories come from ``sim.scenarios.generate_batch(family, class, n,
-    duration, sim_rate, rng)``; ``sim_rate`` defaults to 100 Hz or twice the
-    fastest telemetry rate, so messages interpolate between finer samples.
+    duration, sim_rate, rng)``; ``sim_rate`` defaults to 100 Hz, the
+    integration rate, and messages interpolate between those samples.
     """
     from sim.scenarios import generate_batch
 
@@ -88,7 +88,7 @@ def fly_fleet(
         raise ValueError("duration must be positive")
     if autopilot not in AUTOPILOTS:
         raise ValueError(f"autopilot must be one of {', '.join(AUTOPILOTS)}")
-    rate = sim_rate or max(100.0, 2.0 * max(position_rate, attitude_rate))
+    rate = sim_rate or 100.0
     rng = np.random.default_rng(seed)
     traj_rng, tel_rng, id_rng = (np.random.default_rng(s) for s in rng.integers(2**63, size=3))
     fleet: list[FlownVehicle] = []
