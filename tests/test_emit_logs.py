@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pytest
 from pymavlink import mavutil
 
+from sim.airframes import MAV_TYPES
 from sim.mavlink.dataflash_writer import (
     CORE1_POS_OFFSET,
     CORE1_VEL_OFFSET,
@@ -190,3 +194,54 @@ def test_dataflash_without_imu_keeps_rates_in_rate(tmp_path) -> None:
     logs = read_all(tmp_path / "r.bin")
     assert "IMU" not in logs and "RATE" in logs
     assert max(abs(m.Y - np.degrees(0.4)) for m in logs["RATE"]) < 1e-3
+
+
+LOGS = Path(__file__).resolve().parent.parent / "logs"
+
+
+def readme_rows() -> dict[str, str]:
+    rows = {}
+    for line in (LOGS / "README.md").read_text().splitlines():
+        m = re.match(r"\| `([^`]+)` \| [\d.]+ KB \| (.*) \|$", line)
+        if m:
+            rows[m.group(1)] = m.group(2)
+    return rows
+
+
+@pytest.mark.skipif(not (LOGS / "README.md").exists(), reason="no sample logs")
+def test_sample_logs_are_listed_and_readable() -> None:
+    rows = readme_rows()
+    on_disk = {p.name for p in LOGS.iterdir() if p.suffix in (".tlog", ".bin")}
+    assert set(rows) == on_disk, "logs/README.md lists exactly the sample files"
+    assert sum((LOGS / n).stat().st_size for n in on_disk) < 700 * 1024, "sample logs stay small"
+    names = {v: k for k, v in MAV_TYPES.items()}
+    for name, what in rows.items():
+        if name.endswith(".tlog"):
+            conn = mavutil.mavlink_connection(str(LOGS / name))
+            declared: dict[int, int] = {}
+            counts: dict[tuple[int, str], int] = {}
+            while (m := conn.recv_match(type=["HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE"])) is not None:
+                key = (m.get_srcSystem(), m.get_type())
+                counts[key] = counts.get(key, 0) + 1
+                if m.get_type() == "HEARTBEAT":
+                    declared[m.get_srcSystem()] = m.type
+            for sysid in declared:
+                assert counts[(sysid, "LOCAL_POSITION_NED")] > 100 and counts[(sysid, "ATTITUDE")] > 100
+                assert f"sysid {sysid} " in what
+            if "spoof" in name:
+                # the README names each vehicle's class and what it declares; exactly one lies
+                claims = re.findall(r"sysid (\d+) (\S+) declares (MAV_TYPE_\w+)", what)
+                assert len(claims) == 3
+                lies = [c for c in claims if getattr(mavutil.mavlink, c[2]) != MAV_TYPES[c[1]]]
+                assert len(lies) == 1
+                for sysid, _, claim in claims:
+                    assert declared[int(sysid)] == getattr(mavutil.mavlink, claim)
+            else:
+                kind = name.removesuffix(".tlog")
+                assert declared == {1: MAV_TYPES[kind]} and names[declared[1]] == kind
+        else:
+            variant = re.search(r"(\w+-time\w+)", what).group(1)
+            logs = read_all(LOGS / name)
+            logs.pop("_conn")
+            assert VARIANTS[variant].ekf in logs and "ATT" in logs and "IMU" in logs
+            assert logs["MSG"][0].Message in what
