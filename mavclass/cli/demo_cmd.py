@@ -16,14 +16,29 @@ def _positive(ctx: click.Context, param: click.Parameter, value: float | None) -
 
 
 def build_demo_fleet(vehicles: str, spoof: str | None, duration: float, seed: int) -> list:
-    """Honest vehicles (``vehicles`` spec, true types) plus one spoofer of class ``spoof``."""
+    """Honest vehicles (``vehicles`` spec, true types) plus one spoofer of class ``spoof``.
+
+    All are flown in one call (one batch per class: the flying is what takes
+    time); the spoofer is the last vehicle of its class, given a false type.
+    """
+    import dataclasses
+
+    import numpy as np
+
+    from sim.mavlink.encoder import declared_mav_type
     from sim.mavlink.fleet import fly_fleet, parse_vehicles
 
     spec = parse_vehicles(vehicles)
+    if spoof:
+        (kind, _), = parse_vehicles(spoof)
+        counts = dict(spec)
+        counts[kind] = counts.get(kind, 0) + 1
+        spec = list(counts.items())
     fleet = fly_fleet(spec, "missions", duration, declare="true", seed=seed)
     if spoof:
-        fleet += fly_fleet(parse_vehicles(spoof), "missions", duration, declare="spoof", seed=seed + 1,
-                           first_sysid=len(fleet) + 1)
+        i = max(j for j, f in enumerate(fleet) if f.vehicle.kind == kind)
+        false_type = declared_mav_type(kind, "spoof", np.random.default_rng(seed))
+        fleet[i] = dataclasses.replace(fleet[i], vehicle=dataclasses.replace(fleet[i].vehicle, declared_type=false_type))
     return fleet
 
 
@@ -51,12 +66,13 @@ def demo(duration: float, port: int, vehicles: str, spoof: str, speed: float, se
 
     classifier = load_classifier(model)
     port = port or free_udp_port()
+    err = click.get_text_stream("stderr")
+    click.echo(f"sim: flying {duration * speed + 5.0:g} s of closed-loop missions (takes a few seconds)...", file=err)
     try:
         # a little more flight than listening time, so the table never shows the end of telemetry
         fleet = build_demo_fleet(vehicles, spoof or None, duration * speed + 5.0, seed)
     except ValueError as exc:
         raise click.BadParameter(str(exc)) from None
-    err = click.get_text_stream("stderr")
     for f in fleet:
         v = f.vehicle
         click.echo(f"sim: sysid {v.sysid}  {v.kind:<11s} declares {mav_type_name(v.declared_type)}", file=err)
