@@ -7,12 +7,19 @@ local polynomial in a sliding window and differentiates it: it smooths the
 float32 / millisecond quantisation and the resampling error while following
 manoeuvres.
 
-Parameters (chosen on 25 Hz telemetry of simulated flights, see
-tests/test_telemetry_derivatives.py): a window of about
-:data:`WINDOW_SECONDS` s and a cubic polynomial. The window length in samples
-follows the grid rate (odd, at least ``polyorder + 2``), so 25 Hz and 100 Hz
-grids smooth over the same time span. Edges use scipy's ``mode="interp"``
-(a polynomial fitted to the edge window), so no sample is invented.
+Parameters: a window of :data:`WINDOW_SECONDS` = 0.2 s and a cubic
+(5 samples at 25 Hz, 21 at 100 Hz: the window length in samples follows the
+grid rate, odd and at least ``polyorder + 2``, so every rate smooths over the
+same time span). Chosen on 25 Hz telemetry of the simulator's mission and
+paper flights against the analytic derivatives (tests/test_telemetry_derivatives.py):
+0.2 s cubic beat 0.28 / 0.36 / 0.44 s and quadratic fits on every state for
+every airframe (relative RMS error of linear accelerations 0.6-3 % on
+missions, 2-4 % on paper fixed-wing flights; with 0.44 s it was 5-20 %). The
+simulated telemetry carries no sensor noise beyond float32, so the shortest
+cubic window wins; angular accelerations stay poor (40-70 % RMS error) because
+much of their content lies above the 12.5 Hz Nyquist limit of 25 Hz
+telemetry. Edges use scipy's ``mode="interp"`` (a polynomial fitted to the
+edge window), so no sample is invented.
 """
 
 from __future__ import annotations
