@@ -1,0 +1,155 @@
+"""``mavclass evaluate``: score a model on fresh simulated flights it never saw (thin wrapper)."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import click
+
+WINDOW_SWEEP = (1.0, 2.0, 4.0, 6.0, 8.0, 10.0)
+RATE_SWEEP = (4.0, 8.0, 12.5, 25.0, 50.0)
+LOSS_SWEEP = (0.0, 0.1, 0.2, 0.3, 0.5)
+
+
+def _pct(x: float | None) -> str:
+    return "n/a" if x is None or x != x else f"{100 * x:.2f}%"
+
+
+def _headline(s: dict) -> str:
+    return (f"informative accuracy {_pct(s['accuracy_informative'])} of {s['informative_windows']} informative windows "
+            f"(ambiguous {_pct(s['ambiguous_share'])}) | paper-style accuracy {_pct(s['accuracy_paper_style'])} "
+            f"of {s['windows']} (static windows: {s['static_windows']}, "
+            f"labelled ambiguous {_pct(s['static_labelled_ambiguous'])})")
+
+
+@click.command("evaluate")
+@click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
+              help="Model file (default: models/default.pt).")
+@click.option("--family", type=click.Choice(["paper", "missions"]), default="paper", show_default=True)
+@click.option("--per-class", default=100, show_default=True, type=click.IntRange(1), help="Test flights per class.")
+@click.option("--seed", default=1, show_default=True, type=int,
+              help="Seed of the test flights (simulated with seed + 7777777, apart from any training seed).")
+@click.option("--noise", type=click.Choice(["paper"]), default=None, help="Also run the paper's four noise levels (Table V).")
+@click.option("--rate", default=None, type=click.FloatRange(min=0.1),
+              help="Hz: simulator rate on the analytic path (default 100), telemetry rate on the estimated path (default 25).")
+@click.option("--window", default=None, type=click.FloatRange(min=0.1), help="Window seconds (default: the model's).")
+@click.option("--loss", default=0.0, show_default=True, type=click.FloatRange(0, 1, max_open=True),
+              help="Packet loss fraction (estimated path).")
+@click.option("--derivatives", type=click.Choice(["analytic", "estimated"]), default=None,
+              help="analytic = paper protocol (default for --family paper); estimated = telemetry path (default for missions).")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None, help="Write the results as JSON.")
+@click.option("--plots", type=click.Path(file_okay=False), default=None,
+              help="Write confusion matrix and accuracy-vs-window/rate/loss PNGs here.")
+@click.option("--gamma", default=None, type=click.FloatRange(min=0, min_open=True), help="Override the model's gamma.")
+def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, derivatives, json_path, plots, gamma) -> None:
+    """Report like the paper's Tables IV and V on fresh flights (seeds printed)."""
+
+    import pandas as pd
+
+    from ..model.classifier import Classifier
+    from ..model.evaluation import evaluate as run_eval
+    from ..model.evaluation import noise_table, summarise, to_jsonable
+    from ..model.modelfile import ModelFileError
+    from ..model.sources import EVAL_SEED_OFFSET, simulate, test_windows
+
+    try:
+        clf = Classifier.load(model_path)
+    except ModelFileError as exc:
+        raise click.ClickException(str(exc)) from None
+    if gamma:
+        clf.gamma = gamma
+    derivatives = derivatives or ("analytic" if family == "paper" else "estimated")
+    if derivatives == "analytic" and loss:
+        raise click.BadParameter("packet loss needs the telemetry path (--derivatives estimated)", param_hint="--loss")
+    window = window or clf.window_seconds
+    sim_rate = rate or 100.0
+    tel_rate = rate or 25.0
+    names = clf.class_names
+    train_seed = clf.bundle.training.get("seed")
+    click.echo(f"model {clf.path} (trained with seed {train_seed}); test flights: family {family}, {per_class} per class, "
+               f"seed {seed} (data seed {seed + EVAL_SEED_OFFSET}); derivatives {derivatives}; window {window:g} s; "
+               + (f"{sim_rate:g} Hz" if derivatives == "analytic" else f"telemetry {tel_rate:g} Hz, loss {loss:g}, grid {clf.rate:g} Hz"))
+    t0 = time.perf_counter()
+    kw = dict(sim_rate=sim_rate, grid_rate=clf.rate, telemetry_rate=tel_rate, loss=loss)
+    try:
+        lw = test_windows(family, per_class, seed, derivatives, window, names, **kw)
+    except (ValueError, RuntimeError) as exc:
+        raise click.ClickException(str(exc)) from None
+    summary, _ = run_eval(clf, lw)
+    pd.set_option("display.precision", 3)
+    click.echo("\nTable IV (paper-style: every window labelled by argmin):")
+    click.echo(summary["report_paper_style"].to_string())
+    click.echo("\ninformative windows (static ones excluded, 'ambiguous' counts as wrong):")
+    click.echo(summary["report_informative"].to_string())
+    click.echo("\nconfusion (rows true):")
+    click.echo(summary["confusion"].to_string())
+    click.echo("\n" + _headline(summary))
+    out: dict = {
+        "model": str(clf.path), "model_training_seed": train_seed, "seed": seed, "data_seed": seed + EVAL_SEED_OFFSET,
+        "family": family, "per_class": per_class, "derivatives": derivatives, "window_seconds": window,
+        "rate": sim_rate if derivatives == "analytic" else tel_rate, "grid_rate": clf.rate if derivatives == "estimated" else sim_rate,
+        "loss": loss, "gamma": clf.gamma,
+        **{k: summary[k] for k in ("windows", "informative_windows", "static_windows", "accuracy_informative",
+                                    "ambiguous_share", "accuracy_paper_style", "static_labelled_ambiguous")},
+        "report": summary["report_paper_style"], "report_informative": summary["report_informative"],
+        "confusion": summary["confusion"],
+    }
+    if noise:
+        table = noise_table(clf, lw, seed)
+        click.echo("\nTable V (paper's noise levels on standardised states / derivatives):")
+        click.echo(table.to_string(index=False))
+        out["noise"] = table.to_dict(orient="records")
+    if plots:
+        from ..model.plots import plot_confusion, plot_sweep
+
+        pdir = Path(plots)
+        pdir.mkdir(parents=True, exist_ok=True)
+        plot_confusion(summary["confusion"], pdir / "confusion.png", f"{family}, {derivatives}, {window:g} s")
+        sweeps = {}
+        longest = max(WINDOW_SWEEP)
+        flights_secs = longest if derivatives == "analytic" else longest + 2.0
+        flights = simulate(family, per_class, flights_secs, sim_rate if derivatives == "analytic" else 100.0,
+                           seed + EVAL_SEED_OFFSET, names)
+        rows = []
+        for w in WINDOW_SWEEP:
+            s = summarise(clf.classify((lw2 := test_windows(family, per_class, seed, derivatives, w, names,
+                                                            flight_seconds=flights_secs, batches=flights, **kw)).windows), lw2)
+            rows.append({"window_seconds": w, **{k: s[k] for k in ("accuracy_informative", "ambiguous_share", "accuracy_paper_style")}})
+        sweeps["window"] = pd.DataFrame(rows)
+        plot_sweep(sweeps["window"], "window_seconds", pdir / "accuracy_vs_window.png", "window (s)",
+                   f"accuracy vs window length ({derivatives})")
+        try:
+            est = simulate(family, per_class, window + 2.0, 100.0, seed + EVAL_SEED_OFFSET, names)
+            rows = []
+            for r in RATE_SWEEP:
+                lw2 = test_windows(family, per_class, seed, "estimated", window, names, grid_rate=clf.rate,
+                                   telemetry_rate=r, loss=loss, batches=est)
+                s = summarise(clf.classify(lw2.windows), lw2)
+                rows.append({"telemetry_rate": r, **{k: s[k] for k in ("accuracy_informative", "ambiguous_share", "accuracy_paper_style")}})
+            sweeps["rate"] = pd.DataFrame(rows)
+            plot_sweep(sweeps["rate"], "telemetry_rate", pdir / "accuracy_vs_rate.png", "telemetry rate (Hz)",
+                       "accuracy vs telemetry rate (estimated derivatives)")
+            rows = []
+            for p in LOSS_SWEEP:
+                lw2 = test_windows(family, per_class, seed, "estimated", window, names, grid_rate=clf.rate,
+                                   telemetry_rate=tel_rate, loss=p, batches=est)
+                s = summarise(clf.classify(lw2.windows), lw2)
+                rows.append({"packet_loss": p, **{k: s[k] for k in ("accuracy_informative", "ambiguous_share", "accuracy_paper_style")}})
+            sweeps["loss"] = pd.DataFrame(rows)
+            plot_sweep(sweeps["loss"], "packet_loss", pdir / "accuracy_vs_loss.png", "packet loss (fraction)",
+                       "accuracy vs packet loss (estimated derivatives)")
+        except (ImportError, RuntimeError, ValueError) as exc:
+            click.echo(f"telemetry sweeps skipped: {exc}")
+        for name, table in sweeps.items():
+            click.echo(f"\naccuracy vs {name}:")
+            click.echo(table.to_string(index=False))
+        out["sweeps"] = {k: v.to_dict(orient="records") for k, v in sweeps.items()}
+        click.echo(f"\nplots in {pdir}")
+    out["seconds"] = round(time.perf_counter() - t0, 1)
+    if json_path:
+        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
+        Path(json_path).write_text(json.dumps(to_jsonable(out), indent=2))
+        click.echo(f"wrote {json_path}")
+

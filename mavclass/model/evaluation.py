@@ -1,0 +1,109 @@
+"""Scores of a classifier on labelled windows: the paper's tables and the two headline numbers.
+
+- ``accuracy_informative``: share of informative windows (motion in the data)
+  labelled with their true class; ``ambiguous_share``: share of informative
+  windows the classifier left ambiguous (counted as not correct above).
+- ``accuracy_paper_style``: every window gets argmin of its losses, as in the
+  paper, static or not.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from .classifier import AMBIGUOUS, Classification, Classifier
+from .noise import PAPER_LEVELS, add_paper_noise, component_std
+from .sources import LabelledWindows
+
+
+def classification_report(truth: list[str], pred: list[str], class_names: list[str]) -> pd.DataFrame:
+    """Precision, recall, F1 and support per class plus an accuracy row (the paper's Table IV)."""
+    truth_a = np.asarray(truth, dtype=object)
+    pred_a = np.asarray(pred, dtype=object)
+    rows = {}
+    for name in class_names:
+        tp = np.sum((pred_a == name) & (truth_a == name))
+        n_pred = np.sum(pred_a == name)
+        n_true = np.sum(truth_a == name)
+        prec = tp / n_pred if n_pred else 0.0
+        rec = tp / n_true if n_true else 0.0
+        f1 = 2 * prec * rec / (prec + rec) if prec + rec else 0.0
+        rows[name] = {"precision": prec, "recall": rec, "f1": f1, "support": int(n_true)}
+    acc = float(np.mean(pred_a == truth_a)) if len(truth_a) else float("nan")
+    rows["accuracy"] = {"precision": np.nan, "recall": np.nan, "f1": acc, "support": int(len(truth_a))}
+    return pd.DataFrame(rows).T[["precision", "recall", "f1", "support"]]
+
+
+def confusion_matrix(truth: list[str], pred: list[str], class_names: list[str]) -> pd.DataFrame:
+    """Counts, rows = true class, columns = predicted (plus 'ambiguous' when present)."""
+    cols = list(class_names) + ([AMBIGUOUS] if AMBIGUOUS in pred else [])
+    m = pd.DataFrame(0, index=list(class_names), columns=cols)
+    for t, p in zip(truth, pred, strict=True):
+        m.loc[t, p] += 1
+    return m
+
+
+def summarise(result: Classification, lw: LabelledWindows) -> dict:
+    """The headline numbers and per-class reports for one classified set."""
+    names = lw.class_names
+    truth = [names[i] for i in lw.labels]
+    labels = np.asarray(result.labels, dtype=object)
+    paper = np.asarray(result.paper_labels, dtype=object)
+    truth_a = np.asarray(truth, dtype=object)
+    inf = np.asarray(result.informative, dtype=bool)
+    n_inf = int(inf.sum())
+    amb = labels == AMBIGUOUS
+    return {
+        "windows": int(len(truth)),
+        "informative_windows": n_inf,
+        "static_windows": int(len(truth) - n_inf),
+        "accuracy_informative": float(np.mean(labels[inf] == truth_a[inf])) if n_inf else float("nan"),
+        "ambiguous_share": float(np.mean(amb[inf])) if n_inf else float("nan"),
+        "accuracy_paper_style": float(np.mean(paper == truth_a)) if len(truth) else float("nan"),
+        "static_labelled_ambiguous": float(np.mean(amb[~inf])) if n_inf < len(truth) else float("nan"),
+        "report_paper_style": classification_report(truth, list(paper), names),
+        "report_informative": classification_report(list(truth_a[inf]), list(labels[inf]), names),
+        "confusion_paper_style": confusion_matrix(truth, list(paper), names),
+        "confusion": confusion_matrix(truth, list(labels), names),
+    }
+
+
+def evaluate(classifier: Classifier, lw: LabelledWindows) -> tuple[dict, Classification]:
+    """Classify ``lw`` and summarise it."""
+    result = classifier.classify(lw.windows)
+    return summarise(result, lw), result
+
+
+def noise_table(classifier: Classifier, lw: LabelledWindows, seed: int,
+                levels: tuple[tuple[float, float], ...] = PAPER_LEVELS) -> pd.DataFrame:
+    """The paper's Table V: accuracies at each (state, derivative) noise level."""
+    stds = component_std(lw.windows)
+    rows = []
+    for k, (sx, sd) in enumerate(levels):
+        noisy = add_paper_noise(lw.windows, sx, sd, np.random.default_rng(seed + 1000 + k), stds)
+        s = summarise(classifier.classify(noisy), LabelledWindows(noisy, lw.labels, lw.groups, lw.class_names))
+        rep = s["report_paper_style"]
+        row = {"noise_states": sx, "noise_derivatives": sd, "accuracy_paper_style": s["accuracy_paper_style"],
+               "accuracy_informative": s["accuracy_informative"], "ambiguous_share": s["ambiguous_share"]}
+        for name in lw.class_names:
+            row[f"recall_{name}"] = float(rep.loc[name, "recall"])
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def to_jsonable(value):
+    """pandas / numpy values as plain JSON types (NaN as null)."""
+    if isinstance(value, pd.DataFrame):
+        return {str(k): to_jsonable(v) for k, v in value.to_dict(orient="index").items()}
+    if isinstance(value, dict):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return None if not np.isfinite(value) else float(value)
+    if isinstance(value, np.ndarray):
+        return to_jsonable(value.tolist())
+    return value
