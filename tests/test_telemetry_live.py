@@ -22,10 +22,10 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
-def fleet(kinds: list[tuple[str, int]], seconds: float = 10.0, seed: int = 0):
+def fleet(kinds: list[tuple[str, int]], seconds: float = 10.0, seed: int = 0, family: str = "missions"):
     from sim.mavlink.fleet import fly_fleet
 
-    return fly_fleet(kinds, family="paper", duration=seconds, seed=seed)
+    return fly_fleet(kinds, family=family, duration=seconds, seed=seed)
 
 
 def send_all(vehicles, port: int, speed: float = 10.0) -> int:
@@ -44,7 +44,7 @@ def send_all(vehicles, port: int, speed: float = 10.0) -> int:
 
 
 def test_round_trip_gives_back_simulator_states() -> None:
-    flown = fleet([("fixed-wing", 2), ("helicopter", 1)], seconds=10.0, seed=3)
+    flown = fleet([("fixed-wing", 1), ("helicopter", 1), ("quadcopter", 1)], seconds=10.0, seed=3)
     port = free_udp_port()
     link = LiveLink(f"udpin:127.0.0.1:{port}")
     try:
@@ -76,9 +76,9 @@ def test_round_trip_gives_back_simulator_states() -> None:
         d = tr.attitude.values - truth
         d[:, 2] = (d[:, 2] + np.pi) % (2 * np.pi) - np.pi  # yaw is sent wrapped
         assert np.abs(d).max() < 1e-5
+        assert tr.dropped == {}
         wb = build_windows(tr, seconds=9.0, rate=25.0)
-        if f.vehicle.kind == "fixed-wing":
-            assert len(wb) == 1
+        assert len(wb) == 1 and wb.motion[0] > 1.0
 
 
 def test_vehicles_kept_apart_by_system_id() -> None:
@@ -226,3 +226,26 @@ def test_set_message_interval_reaches_the_autopilot() -> None:
     vehicle.close()
     assert {int(m.param1) for m in got} == {32, 30}
     assert all(m.command == 511 and m.target_system == 7 and m.param2 == pytest.approx(40_000) for m in got)
+
+
+def test_reboot_over_udp_starts_a_new_segment() -> None:
+    port = free_udp_port()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    with LiveLink(f"udpin:127.0.0.1:{port}") as link:
+        mav = mavlink2.MAVLink(None, srcSystem=3, srcComponent=1)
+        for boot, n in ((500_000, 300), (2_000, 300)):  # the autopilot reboots: time_boot_ms restarts
+            for k in range(n):
+                ms = boot + 40 * k
+                yaw = float((0.05 * k + 3.0 + np.pi) % (2 * np.pi) - np.pi)  # crosses +-180 deg
+                sock.sendto(mav.local_position_ned_encode(ms, k * 0.1, 0, -10, 2.5, 0, 0).pack(mav), ("127.0.0.1", port))
+                sock.sendto(mav.attitude_encode(ms + 3, 0, 0, yaw, 0, 0, 1.25).pack(mav), ("127.0.0.1", port))
+                if k % 20 == 0:
+                    time.sleep(0.002)
+        assert link.wait_for(count=1, samples=600, timeout=5)
+        tr = link.track((3, 1))
+    sock.close()
+    assert tr.segments() == [0, 1]
+    wb = build_windows(tr, seconds=10.0, rate=25.0)
+    assert len(wb) == 2 and sorted(np.round(wb.t_start)) == [2.0, 500.0]
+    np.testing.assert_allclose(wb.derivatives[..., 8], 1.25, atol=1e-3)  # yaw unwrapped across +-180 deg
+    np.testing.assert_allclose(wb.derivatives[..., 0], 2.5, atol=1e-3)
