@@ -263,7 +263,7 @@ def test_sim_cli_records_and_rejects_bad_options(tmp_path) -> None:
         rx.join(5)
         sock.close()
     assert res.exit_code == 0, res.output
-    lines = res.output.splitlines()
+    lines = res.stdout.splitlines()
     assert lines[0].split()[:3] == ["sysid", "1", "quadcopter"] and "MAV_TYPE_GENERIC" in lines[0]
     assert lines[2].split()[:3] == ["sysid", "3", "helicopter"]
     assert lines[-1].startswith("sent ")

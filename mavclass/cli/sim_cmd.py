@@ -61,6 +61,8 @@ def sim(vehicles: str, to: str, family: str, duration: float, position_rate: flo
         sink = open_output(to)
     except Exception as exc:  # pymavlink raises many kinds for bad connection strings
         raise click.BadParameter(f"cannot open {to!r}: {exc}", param_hint="--to") from None
+    n_total = sum(n for _, n in spec)
+    click.echo(f"simulating {n_total} vehicles ({family}, {duration:g} s)...", err=True)
     try:
         fleet = fly_fleet(spec, family, duration, position_rate, attitude_rate, declare, seed,
                           autopilot=autopilot)
