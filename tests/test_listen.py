@@ -5,13 +5,16 @@ from __future__ import annotations
 import io
 import json
 import math
+import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from rich.console import Console
 
 from mavclass.live_table import render_table
 from mavclass.monitor import JsonLineSink, Monitor, VehicleStatus, is_mismatch
+from mavclass.telemetry.declared import MAV_TYPE_CLASS
 from mavclass.telemetry.track import Track
 from mavclass.windowbatch import WindowBatch
 
@@ -138,3 +141,74 @@ def test_monitor_batches_vehicles_flags_spoof_and_waits_for_a_full_window():
     mon.poll(now=1003.0)
     assert (3, 1) not in mon.status
     assert math.isclose(mon.status[(1, 1)].window_fill, 1.0)
+
+
+def test_monitor_caps_the_batch_and_serves_the_longest_waiting_first():
+    link = FakeLink([moving_track(i, 2.0, 3, 2) for i in range(1, 11)])
+    clf = FakeClassifier()
+    mon = Monitor(link, clf, refresh=0.5, max_batch=3)
+    first = [st.system_id for st in mon.poll(now=1000.0)]
+    for tr in link.tracks.values():  # new data for everyone
+        tr.position.extend(np.array([tr.position.last_time + 40.0]), np.zeros((1, 6)))
+    second = [st.system_id for st in mon.poll(now=1000.1)]
+    assert len(first) == 3 and len(second) == 3 and not set(first) & set(second)
+    assert clf.calls == [3, 3]
+
+
+# --- loopback: the simulator streaming to `mavclass listen --json` --------------------------------
+
+SPEED = 3.0
+
+
+@pytest.fixture(scope="module")
+def fleet():
+    """Three honest vehicles and a fixed-wing declaring another type, 30 s of missions."""
+    from mavclass.cli.demo_cmd import build_demo_fleet
+
+    return build_demo_fleet("quadcopter:1,fixed-wing:1,helicopter:1", "fixed-wing", 30.0, seed=3)
+
+
+def _lines(text: str) -> list[dict]:
+    return [json.loads(line) for line in text.splitlines() if line.strip().startswith("{")]
+
+
+def test_listen_json_labels_every_simulated_vehicle_and_flags_the_spoofer(fleet, tmp_path):
+    from click.testing import CliRunner
+
+    from mavclass.cli.main import cli
+    from mavclass.monitor import free_udp_port
+    from sim.mavlink.streamer import start_streaming
+
+    port = free_udp_port()
+    out = tmp_path / "out.jsonl"
+    thread, stop, _ = start_streaming([f.vehicle for f in fleet], f"udpout:127.0.0.1:{port}", SPEED)
+    t0 = time.time()
+    try:
+        res = CliRunner().invoke(cli, ["listen", f"udpin:127.0.0.1:{port}", "--json", "--duration", "9",
+                                       "--out", str(out)])
+    finally:
+        stop.set()
+        thread.join(5)
+    assert res.exit_code == 0, res.output
+    lines = _lines(res.output)
+    assert lines and out.read_text().splitlines() == [ln for ln in res.output.splitlines() if ln.startswith("{")]
+    truth = {f.vehicle.sysid: f.vehicle.kind for f in fleet}
+    spoofer = next(f.vehicle.sysid for f in fleet if MAV_TYPE_CLASS.get(f.vehicle.declared_type) != f.vehicle.kind)
+    window_wall = 10.0 / SPEED
+    problems = []
+    for sysid, kind in truth.items():
+        mine = [ln for ln in lines if ln["system_id"] == sysid]
+        if not mine:
+            problems.append(f"no update for vehicle {sysid}")
+            continue
+        for key in ("time", "component_id", "declared", "label", "confidences", "mismatch"):
+            assert key in mine[0]
+        if mine[0]["time"] - t0 > window_wall + 3.0:
+            problems.append(f"vehicle {sysid}: first label {mine[0]['time'] - t0:.1f} s after start")
+        labels = [ln["label"] for ln in mine]
+        if labels[0] != kind or labels[-1] != kind:
+            problems.append(f"vehicle {sysid} is a {kind}, labelled {labels}")
+        if mine[-1]["mismatch"] is not (sysid == spoofer):
+            problems.append(f"vehicle {sysid} (spoofer: {sysid == spoofer}) mismatch={mine[-1]['mismatch']} "
+                            f"declared {mine[-1]['declared']} confidences {mine[-1]['confidences']}")
+    assert not problems, "\n".join(problems)
