@@ -131,6 +131,8 @@ def test_encoded_packets_decode_to_what_was_scheduled(declare: str) -> None:
             assert hb[0].type != MAV_TYPES[v.kind] and hb[0].type in MAV_TYPES.values()
         assert hb[0].autopilot == mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA
         assert hb[0].base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+        assert hb[0].base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        assert hb[0].custom_mode == (10 if hb[0].type == mavlink2.MAV_TYPE_FIXED_WING else 3), "ArduPilot AUTO"
         assert hb[0].system_status == mavlink2.MAV_STATE_ACTIVE
         assert abs(len(hb) - 10) <= 1, "HEARTBEAT at 1 Hz"
         pos = seen[(sysid, "LOCAL_POSITION_NED")]
@@ -274,7 +276,7 @@ def test_sim_cli_records_and_rejects_bad_options(tmp_path) -> None:
     while (m := conn.recv_match(type="HEARTBEAT")) is not None:
         ids.add(m.get_srcSystem())
         assert m.type == mavlink2.MAV_TYPE_GENERIC and m.autopilot == mavlink2.MAV_AUTOPILOT_GENERIC
-        assert m.custom_mode == 0
+        assert m.custom_mode == 0 and not m.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     assert ids == {1, 2, 3}
     for bad in (["--vehicles", "boat:2"], ["--speed", "-1"], ["--duration", "0"], ["--declare", "maybe"],
                 ["--family", "nope"], ["--autopilot", "px4"], ["--to", "udpout:127.0.0.1:notaport"], ["--position-rate", "-5"]):

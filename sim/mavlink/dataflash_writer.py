@@ -116,7 +116,7 @@ UNITS: dict[str, str] = {"s": "s", "#": "instance", "d": "deg", "h": "degheading
                          "k": "deg/s", "E": "rad/s", "o": "m/s/s", "-": ""}
 MULTS: dict[str, float] = {"-": 0.0, "0": 1.0, "B": 1e-2, "F": 1e-6, "C": 1e-3}
 _FMTU_IDS: dict[str, tuple[str, str]] = {  # name -> (UnitIds, MultIds) for the TimeUS layouts
-    "ATT": ("sddddhhdh", "F000000BB"),
+    "ATT": ("sddddhh---", "F000000---"),
     "XKF1": ("s#ddhnnnnmmmkkk", "F-BBB0000000BBB"),
     "NKF1": ("s#ddhnnnnmmmkkk", "F-BBB0000000BBB"),
     "IMU": ("s#EEEooo", "F-000000"),
@@ -178,8 +178,9 @@ def _layout(v: Variant) -> dict[str, LogFormat]:
         # old firmware logged MSG without a time field
         LogFormat(2, "MSG", "QZ", ("TimeUS", "Message")) if tf == "TimeUS" else LogFormat(2, "MSG", "Z", ("Message",)),
         LogFormat(3, "EV", tc + "B", (tf, "Id")),
-        LogFormat(4, "ATT", tc + ang[0] * 2 + ang[1] * 2 + yaw * 2 + "ff",
-                  (tf, "DesRoll", "Roll", "DesPitch", "Pitch", "DesYaw", "Yaw", "ErrRP", "ErrYaw")),
+        LogFormat(4, "ATT", tc + ang[0] * 2 + ang[1] * 2 + yaw * 2 + "ff" + ("B" if v.cores > 1 else ""),
+                  (tf, "DesRoll", "Roll", "DesPitch", "Pitch", "DesYaw", "Yaw", "ErrRP", "ErrYaw",
+                   *(("AEKF",) if v.cores > 1 else ()))),
         LogFormat(5, v.ekf, tc + core_f + "ccCfff" + ("f" if v.ekf != "EKF1" else "") + "fffccc",
                   (tf, *core_c, "Roll", "Pitch", "Yaw", "VN", "VE", "VD",
                    *(("dPD",) if v.ekf != "EKF1" else ()), "PN", "PE", "PD", "GX", "GY", "GZ")),
@@ -336,10 +337,11 @@ def write_dataflash(
         d[:, 2] %= 360.0
         return d
 
+    aekf = [{"XKF1": 3, "NKF1": 2}[v.ekf]] if v.cores > 1 else []  # active EKF type
     t_att = _grid(t0, t1, att_rate or v.att_rate, 0.0)
     att = interpolate_states(ext_t, ext_x, t_att, slice(6, 12))
     for t, (r, p, y) in zip(t_att.tolist(), angles_deg(att).tolist(), strict=True):
-        add("ATT", t, 4, [r, r, p, p, y, y, 0.0, 0.0])
+        add("ATT", t, 4, [r, r, p, p, y, y, 0.0, 0.0, *aekf])
 
     t_ekf = _grid(t0, t1, ekf_rate or v.ekf_rate, 0.3)
     ekf = interpolate_states(ext_t, ext_x, t_ekf)

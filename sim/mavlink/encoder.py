@@ -78,6 +78,12 @@ class EmittedVehicle:
         if not 1 <= self.sysid <= 255 or not 0 <= self.compid <= 255:
             raise ValueError(f"system id must be 1..255 and component 0..255, got {self.sysid}/{self.compid}")
 
+    def base_mode(self) -> int:
+        """Armed and flying in AUTO; the custom-mode flag only where custom_mode means something."""
+        if self.autopilot == mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA:
+            return BASE_MODE_FLYING
+        return BASE_MODE_FLYING & ~mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+
     def custom_mode(self) -> int:
         """custom_mode an ArduPilot in AUTO would send for the declared type (0 for other autopilots)."""
         if self.autopilot != mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA:
@@ -136,8 +142,7 @@ def encode_stream(vehicles: Sequence[EmittedVehicle]) -> Iterator[tuple[float, b
             msg = link.attitude_encode(int(tel.attitude_time_ms[j]), *a)
         else:
             msg = link.heartbeat_encode(
-                v.declared_type, v.autopilot, BASE_MODE_FLYING, v.custom_mode(),
-                mavlink2.MAV_STATE_ACTIVE, 3,
+                v.declared_type, v.autopilot, v.base_mode(), v.custom_mode(), mavlink2.MAV_STATE_ACTIVE, 3,
             )
         packet = msg.pack(link)
         link.seq = (link.seq + 1) % 256  # MAVLink.send() would advance it; we pack without sending
