@@ -266,21 +266,21 @@ class LiveLink:
     def _run(self) -> None:
         conn = self._conn
         read_batch = self._datagrams() or self._stream_reader()
+        pollable = getattr(conn, "fd", None) is not None
         next_housekeeping = time.monotonic() + 1.0
         while not self._stop.is_set():
             try:
                 self._drain_sends()
-                got = 0
-                if conn.select(0.05):
+                # mavfile.select() just sleeps on links without a pollable fd (files): do not wait there
+                if (pollable and conn.select(0.05)) or not pollable:
                     now = time.time()
                     msgs = read_batch(_BATCH)
-                    got = len(msgs)
                     if msgs:
                         with self._lock:
                             for m in msgs:
                                 self._handle(m, now)
-                if got == 0 and getattr(conn, "fd", 1) is None:
-                    time.sleep(0.01)  # connections without a pollable fd
+                    else:
+                        time.sleep(0.005)  # ready but nothing parsed (end of a file, a partial packet)
                 if time.monotonic() >= next_housekeeping:
                     self._housekeeping()
                     next_housekeeping = time.monotonic() + 1.0

@@ -23,6 +23,12 @@ _POS, _ATT, _HB, _BAD = 0, 1, 2, 3
 _KIND = {"LOCAL_POSITION_NED": _POS, "ATTITUDE": _ATT, "HEARTBEAT": _HB, "BAD_DATA": _BAD}
 
 
+# MAV_TYPEs of components that are not vehicles: GCS, antenna tracker, onboard controller, gimbal,
+# ADS-B, camera, charging station, FLARM, servo, OpenDroneID, battery, parachute, log, OSD, IMU, GPS,
+# winch, illuminator, gripper.
+NON_VEHICLE_TYPES = frozenset({5, 6, 18, 26, 27, 30, 31, 32, 33, 34, 36, 37, 38, 39, 40, 41, 42, 44, 48})
+
+
 class TelemetryFileError(ValueError):
     """A log that cannot be read as telemetry; the message names the file and the reason."""
 
@@ -124,6 +130,9 @@ def read_tlog(
         if key in heartbeat:
             tr.set_heartbeat(*heartbeat[key])
         tr.first_seen, tr.last_seen = first_wall.get(key), last_wall.get(key)
+    for key in [k for k, t in tracks.items()
+                if t.mav_type in NON_VEHICLE_TYPES and not len(t.position) and not len(t.attitude)]:
+        del tracks[key]  # a camera, gimbal, companion computer... announcing itself, not a vehicle
     if stats is not None:
         stats["messages"] = n_msgs
         stats["bad_data"] = n_bad
