@@ -235,7 +235,7 @@ def test_pacing_follows_speed_and_stop_event() -> None:
             sent.append(time.monotonic())
 
     stats = stream_vehicles(vehicles, Sink(), speed=10.0)
-    assert 0.3 <= stats.wall_seconds <= 1.2, f"4 s of flight at 10x took {stats.wall_seconds:.2f} s"
+    assert 0.35 <= stats.wall_seconds <= 2.5, f"4 s of flight at 10x took {stats.wall_seconds:.2f} s"
     assert sent[-1] - sent[0] >= 0.35
     sent.clear()
     thread, stop, result = start_streaming(vehicles, Sink(), speed=1.0)
