@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
+from io import StringIO
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from mavclass import labelling
@@ -151,3 +154,129 @@ def test_files_are_labelled_and_a_bad_one_gets_its_error_row(tmp_path, fake_mode
 
 
 # --- real sample logs -------------------------------------------------------------------------
+
+# truth of the shipped sample logs (logs/README.md): class by file name, and the multi-vehicle spoof log
+SPOOF_LOG = "three-vehicles-spoof.tlog"
+SPOOF_TRUTH = {1: ("quadcopter", False), 2: ("fixed-wing", True), 3: ("helicopter", False)}
+
+
+def _truth(file: str, sysid: int) -> tuple[str, bool]:
+    name = Path(file).name
+    if name == SPOOF_LOG:
+        return SPOOF_TRUTH[sysid]
+    return next(c for c in CLASSES if name.startswith(c)), False
+
+
+def _run(args: list[str]):
+    from click.testing import CliRunner
+
+    from mavclass.cli.main import cli
+
+    return CliRunner(mix_stderr=False).invoke(cli, ["label", *args]) if _has_mix_stderr() else \
+        CliRunner().invoke(cli, ["label", *args])
+
+
+def _has_mix_stderr() -> bool:
+    import inspect
+
+    from click.testing import CliRunner
+
+    return "mix_stderr" in inspect.signature(CliRunner.__init__).parameters
+
+
+needs_logs = pytest.mark.skipif(not any(LOGS.glob("*.tlog")), reason="sample logs not generated")
+
+
+@pytest.fixture(scope="module")
+def json_rows():
+    res = _run([str(LOGS), "--format", "json"])
+    assert res.exit_code == 0, res.output
+    return json.loads(res.stdout)
+
+
+@needs_logs
+def test_label_json_gives_the_right_class_for_every_sample_log_and_flags_the_spoofer(json_rows):
+    files = {Path(r["file"]).name for r in json_rows}
+    assert {p.name for p in LOGS.iterdir() if p.suffix in (".tlog", ".bin")} <= files
+    wrong = []
+    for r in json_rows:
+        for key in ("file", "system_id", "label", "confidence", "windows", "declared", "mismatch", "error"):
+            assert key in r
+        assert r["error"] is None and r["windows"] >= 1
+        kind, spoofed = _truth(r["file"], r["system_id"])
+        if r["label"] != kind or r["mismatch"] is not spoofed:
+            wrong.append(f"{Path(r['file']).name} sys {r['system_id']}: truth {kind}{' (spoofed)' if spoofed else ''}, "
+                         f"got {r['label']} conf {r['confidence']} mismatch {r['mismatch']} shares {r['shares']}")
+        if not spoofed:
+            assert r["declared"] == kind, r
+    assert not wrong, "\n".join(wrong)
+
+
+@needs_logs
+def test_label_table_and_csv_agree_with_json(json_rows):
+    res = _run([str(LOGS), "--format", "csv"])
+    assert res.exit_code == 0
+    df = pd.read_csv(StringIO(res.stdout))
+    assert list(zip(df["file"], df["system_id"], df["label"], strict=True)) == \
+        [(r["file"], r["system_id"], r["label"]) for r in json_rows]
+    res = _run([str(LOGS)])
+    assert res.exit_code == 0
+    table = res.stdout.splitlines()
+    assert table[0].split()[:5] == ["file", "system_id", "component_id", "declared", "label"]
+    for line, r in zip(table[1:], json_rows, strict=True):
+        cells = line.split()
+        assert cells[0] == Path(r["file"]).name and int(cells[1]) == r["system_id"] and cells[4] == r["label"]
+
+
+@needs_logs
+def test_damaged_and_unreadable_files_get_error_rows_and_exit_1(tmp_path):
+    good = LOGS / "quadcopter.tlog"
+    data = good.read_bytes()
+    (tmp_path / "truncated.tlog").write_bytes(data[:40])
+    (tmp_path / "empty.tlog").write_bytes(b"")
+    (tmp_path / "picture.tlog").write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(range(256)) * 4)
+    (tmp_path / "random.bin").write_bytes(np.random.default_rng(0).bytes(5000))
+    res = _run([str(good), str(tmp_path), str(tmp_path / "missing.tlog"), "--format", "json"])
+    assert res.exit_code == 1
+    assert "Traceback" not in res.output and "Traceback" not in (res.stderr if _has_mix_stderr() else "")
+    rows = {Path(r["file"]).name: r for r in json.loads(res.stdout)}
+    assert rows["quadcopter.tlog"]["error"] is None and rows["quadcopter.tlog"]["label"] in CLASSES
+    for name in ("empty.tlog", "picture.tlog", "random.bin", "missing.tlog"):
+        assert rows[name]["error"], rows[name]
+    assert "empty" in rows["empty.tlog"]["error"] and "no such file" in rows["missing.tlog"]["error"]
+    # a log cut after a few records is readable but too short: a row with a note, not a crash
+    assert "truncated.tlog" in rows
+
+
+@needs_logs
+def test_jobs_and_dask_give_the_same_table_as_one_process(json_rows, tmp_path):
+    from dask.distributed import LocalCluster
+
+    local = _run([str(LOGS), "--format", "csv", "--timeline", str(tmp_path / "t1.csv")])
+    pooled = _run([str(LOGS), "--format", "csv", "--jobs", "2"])
+    assert local.exit_code == 0 and pooled.exit_code == 0
+    _same_table(pooled.stdout, local.stdout)
+    with LocalCluster(n_workers=1, processes=False, threads_per_worker=1, dashboard_address=None) as cluster:
+        dasked = _run([str(LOGS), "--format", "csv", "--dask", cluster.scheduler_address,
+                       "--timeline", str(tmp_path / "t2.csv")])
+    assert dasked.exit_code == 0, dasked.output
+    _same_table(dasked.stdout, local.stdout)
+    _same_table((tmp_path / "t2.csv").read_text(), (tmp_path / "t1.csv").read_text())
+
+
+def _same_table(got: str, want: str) -> None:
+    """Same rows, same text cells, floats equal up to torch thread-count rounding (1e-9)."""
+    a, b = pd.read_csv(StringIO(got)), pd.read_csv(StringIO(want))
+    pd.testing.assert_frame_equal(a, b, check_exact=False, rtol=1e-9, atol=1e-12)
+
+
+@needs_logs
+def test_timeline_and_plot(tmp_path):
+    tl, png = tmp_path / "timeline.csv", tmp_path / "plot.png"
+    res = _run([str(LOGS / SPOOF_LOG), "--timeline", str(tl), "--plot", str(png)])
+    assert res.exit_code == 0, res.output
+    df = pd.read_csv(tl)
+    assert set(df["system_id"]) == {1, 2, 3}
+    assert {"t_start", "t_end", "label", "informative", *[f"p_{c}" for c in CLASSES]} <= set(df.columns)
+    assert np.allclose(df[[f"p_{c}" for c in CLASSES]].sum(axis=1), 1.0)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
