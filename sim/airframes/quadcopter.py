@@ -147,14 +147,20 @@ class Quadcopter(RotorcraftBody):
         self.params = params or QuadcopterParams()
         P = self.params
         self._init_body(P.m, P.g, P.k_drag_linear, P.k_drag_angular, P.Ixx, P.Iyy, P.Izz)
-        lkT = P.l * P.kT
-        # rows: u1 = kT sum w^2, u2 = l (T4 - T2), u3 = l (T1 - T3), u4 = kD (w1^2 - w2^2 + w3^2 - w4^2)
-        mixer = np.array([[P.kT, P.kT, P.kT, P.kT], [0.0, -lkT, 0.0, lkT],
-                          [lkT, 0.0, -lkT, 0.0], [P.kD, -P.kD, P.kD, -P.kD]])
-        self._mixer = self._wrench_scale[:, None] * mixer
+        # u1 = kT sum w^2, u2 = l kT (w4^2 - w2^2), u3 = l kT (w1^2 - w3^2),
+        # u4 = kD (w1^2 - w2^2 + w3^2 - w4^2), each times its factor of _wrench_scale
+        self._scale = self._wrench_scale * np.array([P.kT, P.l * P.kT, P.l * P.kT, P.kD])
 
     def _accelerations(self, u: np.ndarray) -> np.ndarray:
-        return self._mixer @ (u * u)
+        # explicit differences (not a mixer matrix product): equal motor speeds give exactly zero torque
+        s = u * u
+        out = np.empty_like(s)
+        out[0] = (s[0] + s[2]) + (s[1] + s[3])
+        out[1] = s[3] - s[1]
+        out[2] = s[0] - s[2]
+        out[3] = (s[0] + s[2]) - (s[1] + s[3])
+        out *= self._scale[:, None]
+        return out
 
     def clip_control(self, control: np.ndarray) -> np.ndarray:
         return np.clip(control, self.params.omega_min, self.params.omega_max)
