@@ -111,3 +111,18 @@ def test_savgol_length_adapts_to_rate() -> None:
     assert savgol_length(100.0) / 100.0 == pytest.approx(savgol_length(25.0) / 25.0, abs=0.05)
     x = np.linspace(0, 1, 7)[:, None] ** 2
     np.testing.assert_allclose(estimate_derivatives(x, 6.0), 2 * np.linspace(0, 1, 7)[:, None], atol=1e-9)
+
+
+def test_long_spans_in_blocks_equal_one_pass(monkeypatch) -> None:
+    import mavclass.telemetry.windows as w
+
+    tr = telemetry(1300.0, 25.0, np.random.default_rng(5), loss=0.1)
+    blocks = build_windows(tr, 10.0, 25.0, hop=3.0)
+    monkeypatch.setattr(w, "_BLOCK_S", 10**9)
+    whole = build_windows(tr, 10.0, 25.0, hop=3.0)
+    assert len(blocks) == len(whole) == 430
+    np.testing.assert_array_equal(blocks.t_start, whole.t_start)
+    np.testing.assert_allclose(blocks.states, whole.states, atol=1e-8)
+    np.testing.assert_allclose(blocks.derivatives, whole.derivatives, atol=1e-8)
+    y0 = blocks.states[:, 0, 8]
+    assert (y0 >= -np.pi).all() and (y0 < np.pi).all()

@@ -12,11 +12,13 @@ Steps, for each segment (reboot-free stretch) of a Track:
    a spline through irregular, jittered samples is far more accurate than
    nearest or linear resampling for the derivative estimate that follows;
 3. estimate derivatives of all 12 states on the grid
-   (:mod:`mavclass.telemetry.derivatives`, Savitzky-Golay) over the whole
-   span, then cut windows of ``seconds`` every ``hop`` seconds.
+   (:mod:`mavclass.telemetry.derivatives`, Savitzky-Golay) over the span
+   (long spans in blocks of about 10 min with 2 s of context on each side,
+   so memory stays bounded), then cut windows of ``seconds`` every ``hop`` s.
 
-States in a window: yaw unwrapped (continuous, offset arbitrary), roll wrapped
-to [-pi, pi), everything else as sent. ``t_start`` is the window start in
+States in a window: yaw unwrapped (continuous; shifted by whole turns so the
+window's first sample lies in [-pi, pi)), roll wrapped to [-pi, pi),
+everything else as sent. ``t_start`` is the window start in
 seconds on the vehicle's ``time_boot_ms`` clock.
 """
 
@@ -30,6 +32,8 @@ from .derivatives import estimate_derivatives
 from .track import Track
 
 _ROLL, _YAW = 0, 2  # columns of the attitude stream to unwrap
+_BLOCK_S = 600  # long spans are resampled in blocks of about this many seconds (bounded memory)
+_CONTEXT_S = 2.0  # grid seconds kept on each side of a block so its windows see no edge effects
 
 
 def _runs(t_ms: np.ndarray, max_gap_ms: float) -> list[tuple[int, int]]:
@@ -41,13 +45,19 @@ def _runs(t_ms: np.ndarray, max_gap_ms: float) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b - a >= 2]
 
 
+def _segment_rows(stream, seg: int) -> tuple[int, int]:
+    """Rows [a, b) of one segment: segments are stored in order, so a binary search finds them."""
+    segs = stream.segment
+    return int(np.searchsorted(segs, seg, side="left")), int(np.searchsorted(segs, seg, side="right"))
+
+
 def common_spans(track: Track, max_gap: float = 1.0) -> list[tuple[int, float, float]]:
     """(segment, start ms, end ms) of every stretch where both streams run without long gaps."""
     out = []
-    pt_all, ps = track.position.time_ms, track.position.segment
-    at_all, as_ = track.attitude.time_ms, track.attitude.segment
     for seg in track.segments():
-        pt, at = pt_all[ps == seg], at_all[as_ == seg]
+        pa, pb = _segment_rows(track.position, seg)
+        aa, ab = _segment_rows(track.attitude, seg)
+        pt, at = track.position.time_ms[pa:pb], track.attitude.time_ms[aa:ab]
         pr = [(pt[a], pt[b - 1]) for a, b in _runs(pt, max_gap * 1000.0)]
         ar = [(at[a], at[b - 1]) for a, b in _runs(at, max_gap * 1000.0)]
         i = j = 0
@@ -62,30 +72,34 @@ def common_spans(track: Track, max_gap: float = 1.0) -> list[tuple[int, float, f
     return out
 
 
-def _spline_at(t_ms: np.ndarray, v: np.ndarray, grid_ms: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """Cubic spline through the samples around [lo, hi], evaluated at grid_ms."""
-    a = max(int(np.searchsorted(t_ms, lo, side="right")) - 2, 0)
-    b = min(int(np.searchsorted(t_ms, hi, side="left")) + 2, t_ms.shape[0])
-    t, x = t_ms[a:b], v[a:b]
+def _spline_at(stream, seg: int, grid_ms: np.ndarray, unwrap: tuple[int, ...] = ()) -> np.ndarray:
+    """Cubic spline through the stream's samples around the grid (same segment), evaluated on it."""
+    sa, sb = _segment_rows(stream, seg)
+    t_all = stream.time_ms[sa:sb]
+    a = sa + max(int(np.searchsorted(t_all, grid_ms[0], side="right")) - 3, 0)
+    b = sa + min(int(np.searchsorted(t_all, grid_ms[-1], side="left")) + 3, sb - sa)
+    t = stream.time_ms[a:b]
+    x = stream.values[a:b].astype(np.float64)
+    for c in unwrap:
+        x[:, c] = np.unwrap(x[:, c])
     if t.shape[0] < 4:  # too few points for a cubic: linear
         return np.stack([np.interp(grid_ms, t, x[:, c]) for c in range(x.shape[1])], axis=1)
     return CubicSpline((t - t[0]) / 1000.0, x, axis=0)((grid_ms - t[0]) / 1000.0)
+
+
+def resample_grid(track: Track, segment: int, grid_ms: np.ndarray) -> np.ndarray:
+    """(n, 12) states of one segment on the given grid times (ms, inside a common span)."""
+    states = np.empty((grid_ms.shape[0], 12))
+    states[:, :6] = _spline_at(track.position, segment, grid_ms)
+    states[:, 6:] = _spline_at(track.attitude, segment, grid_ms, unwrap=(_ROLL, _YAW))
+    return states
 
 
 def resample_span(track: Track, segment: int, lo_ms: float, hi_ms: float, rate: float) -> tuple[np.ndarray, np.ndarray]:
     """Grid times (ms) and (n, 12) states of one common span on a ``rate`` Hz grid from ``lo_ms``."""
     n = int(np.floor((hi_ms - lo_ms) / 1000.0 * rate + 1e-9)) + 1
     grid = lo_ms + np.arange(n) * (1000.0 / rate)
-    pm = track.position.segment == segment
-    am = track.attitude.segment == segment
-    pt, pv = track.position.time_ms[pm], track.position.values[pm].astype(np.float64)
-    at, av = track.attitude.time_ms[am], track.attitude.values[am].astype(np.float64)
-    av[:, _ROLL] = np.unwrap(av[:, _ROLL])
-    av[:, _YAW] = np.unwrap(av[:, _YAW])
-    states = np.empty((n, 12))
-    states[:, :6] = _spline_at(pt, pv, grid, lo_ms, hi_ms)
-    states[:, 6:] = _spline_at(at, av, grid, lo_ms, hi_ms)
-    return grid, states
+    return grid, resample_grid(track, segment, grid)
 
 
 def _finish(states: np.ndarray, rate: float) -> tuple[np.ndarray, np.ndarray]:
@@ -118,19 +132,32 @@ def build_windows(
     size = int(round(seconds * rate))
     step = size if hop is None else max(1, int(round(hop * rate)))
     states, derivs, starts = [], [], []
+    ctx = int(np.ceil(_CONTEXT_S * rate))
+    per_block = max(1, (_BLOCK_S * rate - size) // step)  # windows resampled together
     for seg, lo, hi in common_spans(track, max_gap):
-        if (hi - lo) / 1000.0 * rate + 1 < size:
-            continue
-        grid, x = resample_span(track, seg, lo, hi, rate)
-        x, dx = _finish(x, rate)
-        for a in range(0, grid.shape[0] - size + 1, step):
-            states.append(x[a:a + size])
-            derivs.append(dx[a:a + size])
-            starts.append(grid[a] / 1000.0)
+        n = int(np.floor((hi - lo) / 1000.0 * rate + 1e-9)) + 1
+        first = list(range(0, n - size + 1, step))
+        for k in range(0, len(first), int(per_block)):
+            group = first[k:k + int(per_block)]
+            i0, i1 = max(group[0] - ctx, 0), min(group[-1] + size + ctx, n)
+            grid = lo + np.arange(i0, i1) * (1000.0 / rate)
+            x, dx = _finish(resample_grid(track, seg, grid), rate)
+            for a in group:
+                states.append(x[a - i0:a - i0 + size])
+                derivs.append(dx[a - i0:a - i0 + size])
+                starts.append(grid[a - i0] / 1000.0)
     if not states:
         return WindowBatch(np.zeros((0, size, 12)), np.zeros((0, size, 12)), rate, np.zeros(0), np.zeros(0), [])
     label = _label(track)
-    return WindowBatch(np.stack(states), np.stack(derivs), rate, np.asarray(starts), None, [label] * len(states))
+    return WindowBatch(_yaw_from_pi(np.stack(states)), np.stack(derivs), rate, np.asarray(starts), None,
+                       [label] * len(states))
+
+
+def _yaw_from_pi(states: np.ndarray) -> np.ndarray:
+    """Shift each window's unwrapped yaw by whole turns so its first sample lies in [-pi, pi)."""
+    y0 = states[:, :1, 8]
+    states[..., 8] -= 2.0 * np.pi * np.floor((y0 + np.pi) / (2.0 * np.pi))
+    return states
 
 
 def latest_window(
@@ -153,5 +180,6 @@ def latest_window(
             start = hi - (n - 1) * 1000.0 / rate
             grid, x = resample_span(track, seg, start, hi, rate)
             x, dx = _finish(x, rate)
-            return WindowBatch(x[None, -size:], dx[None, -size:], rate, np.array([grid[-size] / 1000.0]), None, [_label(track)])
+            return WindowBatch(_yaw_from_pi(x[None, -size:].copy()), dx[None, -size:], rate,
+                               np.array([grid[-size] / 1000.0]), None, [_label(track)])
     return WindowBatch(np.zeros((0, size, 12)), np.zeros((0, size, 12)), rate, np.zeros(0), np.zeros(0), [])
