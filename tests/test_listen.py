@@ -212,3 +212,37 @@ def test_listen_json_labels_every_simulated_vehicle_and_flags_the_spoofer(fleet,
             problems.append(f"vehicle {sysid} (spoofer: {sysid == spoofer}) mismatch={mine[-1]['mismatch']} "
                             f"declared {mine[-1]['declared']} confidences {mine[-1]['confidences']}")
     assert not problems, "\n".join(problems)
+
+
+# --- replay: a .tlog through the live path gives the labels `label` gives -------------------------
+
+SPOOF_LOG = REPO / "logs" / "three-vehicles-spoof.tlog"
+
+
+@pytest.mark.skipif(not SPOOF_LOG.exists(), reason="sample logs not generated")
+def test_replay_gives_the_same_labels_as_label_and_records_the_telemetry(tmp_path):
+    from collections import Counter
+
+    from click.testing import CliRunner
+
+    from mavclass.cli.main import cli
+    from mavclass.telemetry.tlog import read_tlog
+
+    runner = CliRunner()
+    rec = tmp_path / "rec.tlog"
+    res = runner.invoke(cli, ["listen", "--replay", str(SPOOF_LOG), "--speed", "10", "--json", "--record", str(rec)])
+    assert res.exit_code == 0, res.output
+    lines = _lines(res.output)
+    lab = runner.invoke(cli, ["label", str(SPOOF_LOG), "--format", "json"])
+    assert lab.exit_code == 0, lab.output
+    expected = {r["system_id"]: (r["label"], r["mismatch"]) for r in json.loads(lab.output)}
+    got = {}
+    for sysid in expected:
+        votes = Counter(ln["label"] for ln in lines if ln["system_id"] == sysid and ln["label"] != "ambiguous")
+        got[sysid] = votes.most_common(1)[0][0] if votes else None
+    assert got == {k: v[0] for k, v in expected.items()}, (got, expected)
+    recorded = read_tlog(rec)
+    assert sorted(k[0] for k in recorded) == sorted(expected)
+    original = read_tlog(SPOOF_LOG)
+    for key, tr in original.items():  # loopback UDP: nothing lost
+        assert len(recorded[key].position) == len(tr.position)

@@ -1,0 +1,35 @@
+"""``mavclass demo``: simulator and listener on 127.0.0.1 with the shipped model, no setup."""
+
+from __future__ import annotations
+
+import re
+
+from click.testing import CliRunner
+
+from mavclass.cli.main import cli
+
+
+def test_demo_shows_every_vehicle_labelled_and_the_spoofer_flagged():
+    # 8 s at 3x real time: the 10 s windows fill after ~3.3 s, so every vehicle gets labels
+    res = CliRunner().invoke(cli, ["demo", "--duration", "8", "--speed", "3", "--seed", "1"],
+                             env={"COLUMNS": "200"})
+    assert res.exit_code == 0, res.output
+    out = res.output
+    assert "mavclass demo (udp 127.0.0.1:" in out
+    kinds = re.findall(r"sim: sysid (\d+)\s+(\S+)\s+declares (MAV_TYPE_\w+)", out)
+    assert len(kinds) == 4
+    declared_of = {"MAV_TYPE_QUADROTOR": "quadcopter", "MAV_TYPE_FIXED_WING": "fixed-wing",
+                   "MAV_TYPE_HELICOPTER": "helicopter"}
+    spoofers = {int(s) for s, kind, decl in kinds if declared_of.get(decl) != kind}
+    assert len(spoofers) == 1
+    final = out[out.rindex("mavclass demo (udp"):]  # the last table drawn
+    rows = {int(m.group(1)): m.group(0) for m in re.finditer(r"│\s+(\d+) │\s+1 │[^\n]*", final)}
+    assert sorted(rows) == [1, 2, 3, 4], final
+    problems = []
+    for sysid, kind, _ in kinds:
+        row = rows[int(sysid)]
+        if "filling" in row or f" {kind} " not in row.split("│")[4]:
+            problems.append(f"vehicle {sysid} ({kind}): {row}")
+        if ("MISMATCH" in row) is not (int(sysid) in spoofers):
+            problems.append(f"vehicle {sysid} flag wrong: {row}")
+    assert not problems, "\n".join(problems)
