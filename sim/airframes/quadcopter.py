@@ -95,7 +95,7 @@ class RotorcraftBody(Airframe):
         self._wrench_scale = np.array([-1.0 / m, 1.0 / Ixx, -1.0 / Iyy, -1.0 / Izz])
         self._kw_I = (k_w / np.array([Ixx, Iyy, Izz]))[:, None]
         # gyroscopic factors of -I^-1 (w x I w) for a diagonal I
-        self._gx, self._gy, self._gz = (Izz - Iyy) / Ixx, (Ixx - Izz) / Iyy, (Iyy - Ixx) / Izz
+        self._gyro = np.array([(Izz - Iyy) / Ixx, (Ixx - Izz) / Iyy, (Iyy - Ixx) / Izz])[:, None]
 
     def _accelerations(self, u: np.ndarray) -> np.ndarray:
         """(4, N) rows (-u1/m, u2/Ixx, -u3/Iyy, -u4/Izz) from control rows (nc, N)."""
@@ -112,8 +112,9 @@ class RotorcraftBody(Airframe):
         out[0:3] = x[3:6]
         f = a[0]  # -u1/m: thrust acceleration along body z (down)
         spcr_f = sp * cr * f
-        out[3] = cy * spcr_f + sy * sr * f
-        out[4] = sy * spcr_f - cy * sr * f
+        sr_f = sr * f
+        out[3] = cy * spcr_f + sy * sr_f
+        out[4] = sy * spcr_f - cy * sr_f
         out[5] = cp * cr * f + self.g
         v_air = x[3:6] if wind is None else x[3:6] - wind
         out[3:6] -= self._kv_m * v_air
@@ -123,10 +124,9 @@ class RotorcraftBody(Airframe):
         out[6] = p + t * sp * inv_c
         out[7] = q * cr - r * sr
         out[8] = t * inv_c
-        out[9:12] = a[1:4] - self._kw_I * x[9:12]
-        out[9] -= self._gx * q * r
-        out[10] -= self._gy * p * r
-        out[11] -= self._gz * p * q
+        w = x[9:12]
+        # I^-1 (tau - k_w w - w x I w) for diagonal I: gyroscopic terms g_i * (q r, p r, p q)
+        out[9:12] = a[1:4] - self._kw_I * w - self._gyro * (w[[1, 0, 0]] * w[[2, 2, 1]])
         return out
 
     def derivative(self, state: np.ndarray, control: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
