@@ -33,7 +33,7 @@ class WingGains:
     chi_inf: float = np.radians(60.0)  # approach angle to the leg far from it
     k_orbit: float = 2.0
     k_course: float = 0.5
-    k_h: float = 0.03  # rad/m
+    k_h: float = 0.04  # rad/m
     k_gamma: float = 1.0
     k_airspeed: float = 0.6  # m/s^2 per m/s
     k_roll: float = 3.0
@@ -51,6 +51,11 @@ class WingGains:
     r_max: float = 1.0
     reach: float = 30.0  # m: along-track distance at which a fly-through target counts as reached
     reach_loiter: float = 25.0  # m beyond the circle radius at which a loiter target counts as reached
+
+
+def _clip(a: np.ndarray, lo: float | np.ndarray, hi: float | np.ndarray) -> np.ndarray:
+    """np.clip without its per-call overhead (this runs ~50 times per integration step)."""
+    return np.minimum(np.maximum(a, lo), hi)
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -82,7 +87,7 @@ class FixedWingAutopilot:
         P = self.P
         qs = 0.5 * P.rho * P.S * airspeed**2
         cl = load * P.m * G0 / qs
-        return np.clip((cl - self.cl_trim0) / self.cl_trim_a, -0.1, 0.25)
+        return _clip((cl - self.cl_trim0) / self.cl_trim_a, -0.1, 0.25)
 
     def guidance(self, t: float, x: np.ndarray) -> tuple[np.ndarray, ...]:
         """Course command, bank feed-forward, altitude reference, climb-angle feed-forward and
@@ -90,47 +95,40 @@ class FixedWingAutopilot:
         G, pr = self.g, self.progress
         pos = x[:, 0:3]
 
-        def geometry() -> tuple[np.ndarray, ...]:
-            tgt, prev = pr.target(), pr.previous()
-            leg = tgt[:, :2] - prev[:, :2]
-            length = np.linalg.norm(leg, axis=1)
-            unit = leg / np.maximum(length, 1e-6)[:, None]
-            rel = pos[:, :2] - prev[:, :2]
-            along = rel[:, 0] * unit[:, 0] + rel[:, 1] * unit[:, 1]
-            cross = -rel[:, 0] * unit[:, 1] + rel[:, 1] * unit[:, 0]  # > 0: right of the leg
-            return tgt, prev, unit, length, along, cross
+        def geometry() -> tuple:
+            c = pr.current()
+            rel_x, rel_y = pos[:, 0] - c.prev[:, 0], pos[:, 1] - c.prev[:, 1]
+            ux, uy = c.unit_h[:, 0], c.unit_h[:, 1]
+            along = rel_x * ux + rel_y * uy
+            cross = rel_y * ux - rel_x * uy  # > 0: right of the leg
+            d_c = np.hypot(pos[:, 0] - c.target[:, 0], pos[:, 1] - c.target[:, 1])
+            return c, along, cross, d_c
 
-        tgt, prev, unit, length, along, cross = geometry()
-        radius = pr.value(pr.plan.radius)
-        d_c = np.linalg.norm(pos[:, :2] - tgt[:, :2], axis=1)
-        loiter = radius > 0
-        reached = np.where(loiter, d_c < radius + G.reach_loiter, length - along < G.reach)
+        c, along, cross, d_c = geometry()
+        reached = np.where(c.radius > 0, d_c < c.radius + G.reach_loiter, c.length_h - along < G.reach)
         pr.update(t, reached)
         if reached.any():
-            tgt, prev, unit, length, along, cross = geometry()
-            radius = pr.value(pr.plan.radius)
-            d_c = np.linalg.norm(pos[:, :2] - tgt[:, :2], axis=1)
+            c, along, cross, d_c = geometry()
 
         # straight-leg course: bend towards the leg line
-        chi_leg = np.arctan2(unit[:, 1], unit[:, 0])
-        chi_line = chi_leg - G.chi_inf * (2.0 / np.pi) * np.arctan(G.k_path * cross)
+        chi_line = c.heading - G.chi_inf * (2.0 / np.pi) * np.arctan(G.k_path * cross)
         # loiter course: orbit vector field around the target
-        lam = pr.value(pr.plan.direction)
-        ang = np.arctan2(pos[:, 1] - tgt[:, 1], pos[:, 0] - tgt[:, 0])
-        r_safe = np.maximum(radius, 1.0)
+        lam = c.direction
+        ang = np.arctan2(pos[:, 1] - c.target[:, 1], pos[:, 0] - c.target[:, 0])
+        r_safe = np.maximum(c.radius, 1.0)
         chi_orbit = ang + lam * (0.5 * np.pi + np.arctan(G.k_orbit * (d_c - r_safe) / r_safe))
-        circling = pr.holding & (radius > 0)
+        circling = pr.holding & (c.radius > 0)
         chi_c = np.where(circling, chi_orbit, chi_line)
 
-        v_c = pr.value(pr.plan.speed)
-        bank_ff = np.where(circling & (d_c < 2.0 * r_safe), lam * np.arctan(v_c**2 / (G0 * r_safe)), 0.0)
+        v_c = c.speed
+        bank_ff = np.where(circling & (d_c < 2.0 * r_safe), lam * np.arctan(v_c * v_c / (G0 * r_safe)), 0.0)
 
         # altitude: linear along the leg (climb or glide path), the target's altitude while holding
-        frac = np.clip(along / np.maximum(length, 1e-6), 0.0, 1.0)
-        h_tgt, h_prev = -tgt[:, 2], -prev[:, 2]
-        h_ref = np.where(pr.holding | (length < 1e-3), h_tgt, h_prev + frac * (h_tgt - h_prev))
-        gamma_ff = np.where(pr.holding | (length < 1e-3), 0.0,
-                            np.arctan2(h_tgt - h_prev, np.maximum(length, 1e-6)))
+        frac = _clip(along / np.maximum(c.length_h, 1e-6), 0.0, 1.0)
+        h_tgt, h_prev = -c.target[:, 2], -c.prev[:, 2]
+        level = pr.holding | (c.length_h < 1e-3)
+        h_ref = np.where(level, h_tgt, h_prev + frac * (h_tgt - h_prev))
+        gamma_ff = np.where(level, 0.0, np.arctan2(h_tgt - h_prev, np.maximum(c.length_h, 1e-6)))
         self.course_cmd = chi_c
         return chi_c, bank_ff, h_ref, gamma_ff, v_c
 
@@ -154,34 +152,34 @@ class FixedWingAutopilot:
               + cp * cr * va[:, 2])
         V = np.maximum(np.sqrt(ub * ub + vb * vb + wb * wb), 5.0)
         alpha = np.arctan2(wb, ub)
-        beta = np.arcsin(np.clip(vb / V, -1.0, 1.0))
+        beta = np.arcsin(_clip(vb / V, -1.0, 1.0))
         qs = 0.5 * P.rho * P.S * V * V
 
         # course -> bank (coordinated turn), altitude -> flight path angle -> pitch
         chi = np.arctan2(vel[:, 1], vel[:, 0])
         v_g = np.maximum(np.hypot(vel[:, 0], vel[:, 1]), 1.0)
         turn_rate = G.k_course * _wrap(chi_c - chi)
-        bank_c = np.clip(np.arctan(v_g * turn_rate / G0) + bank_ff, -G.bank_max, G.bank_max)
+        bank_c = _clip(np.arctan(v_g * turn_rate / G0) + bank_ff, -G.bank_max, G.bank_max)
         h = -x[:, 2]
-        gamma_c = np.clip(gamma_ff + G.k_h * (h_ref - h), -G.gamma_down, G.gamma_up)
-        gamma = np.arcsin(np.clip(-va[:, 2] / V, -1.0, 1.0))
+        gamma_c = _clip(gamma_ff + G.k_h * (h_ref - h), -G.gamma_down, G.gamma_up)
+        gamma = np.arcsin(_clip(-va[:, 2] / V, -1.0, 1.0))
         load = np.cos(gamma_c) / np.maximum(np.cos(bank_c), 0.5)
         alpha_c = self.alpha_for_lift(V, load)
         pitch_c = gamma_c + alpha_c + G.k_gamma * (gamma_c - gamma)
-        pitch_c = np.clip(pitch_c, -G.pitch_max, G.pitch_max)
+        pitch_c = _clip(pitch_c, -G.pitch_max, G.pitch_max)
 
         # throttle: drag + climb + airspeed error, through the propeller law T = k throttle^2
         cd = P.CD0 + P.CD_alpha * alpha
         thrust = qs * cd + P.m * G0 * np.sin(gamma_c) + P.m * G.k_airspeed * (v_c - V)
-        throttle = np.sqrt(np.clip(thrust, 0.0, self.k_prop) / self.k_prop)
+        throttle = np.sqrt(_clip(thrust, 0.0, self.k_prop) / self.k_prop)
 
         # Euler-rate commands -> body-rate commands (plus sideslip feedback on yaw)
         droll = G.k_roll * (bank_c - roll)
         dpitch = G.k_pitch * (pitch_c - pitch)
         dyaw = G0 * np.tan(roll) / V
-        p_c = np.clip(droll - sp * dyaw, -G.p_max, G.p_max)
-        q_c = np.clip(cr * dpitch + sr * cp * dyaw, -G.q_max, G.q_max)
-        r_c = np.clip(-sr * dpitch + cr * cp * dyaw + G.k_beta * beta, -G.r_max, G.r_max)
+        p_c = _clip(droll - sp * dyaw, -G.p_max, G.p_max)
+        q_c = _clip(cr * dpitch + sr * cp * dyaw, -G.q_max, G.q_max)
+        r_c = _clip(-sr * dpitch + cr * cp * dyaw + G.k_beta * beta, -G.r_max, G.r_max)
 
         # rate loop: moments for the wanted angular accelerations, then invert the coefficients
         pd, qd, rd = G.k_p * (p_c - p), G.k_q * (q_c - q), G.k_r * (r_c - r)

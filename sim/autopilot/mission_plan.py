@@ -83,6 +83,25 @@ class MissionPlan:
         return self.target.shape[1]
 
 
+@dataclass
+class CurrentLegs:
+    """Each vehicle's current leg, gathered from the plan once per leg change (not per step)."""
+
+    leg: np.ndarray  # (N,) the leg indices these rows were gathered for
+    target: np.ndarray  # (N, 3)
+    prev: np.ndarray  # (N, 3) start of the leg
+    unit: np.ndarray  # (N, 3) unit vector along the leg (0 for a zero-length leg)
+    length: np.ndarray  # (N,)
+    length_h: np.ndarray  # (N,) horizontal length
+    unit_h: np.ndarray  # (N, 2) unit vector along the horizontal leg (0 if it has none)
+    heading: np.ndarray  # (N,) direction of the horizontal leg, rad
+    speed: np.ndarray
+    hold: np.ndarray
+    radius: np.ndarray
+    direction: np.ndarray
+    yaw_rate: np.ndarray
+
+
 class MissionProgress:
     """Which leg each vehicle is on, and whether it is holding at that leg's target.
 
@@ -99,6 +118,29 @@ class MissionProgress:
         self.holding = np.zeros(n, bool)
         self.hold_until = np.full(n, np.inf)
         self.reached_at = np.full(n, np.nan)  # time each vehicle last reached a target (for tests)
+        self._current: CurrentLegs | None = None
+
+    def current(self) -> CurrentLegs:
+        """The current legs' data; recomputed only when some vehicle has changed leg."""
+        c = self._current
+        if c is not None and np.array_equal(c.leg, self.leg):
+            return c
+        p = self.plan
+        tgt, prev = self.target(), self.previous()
+        d = tgt - prev
+        length = np.sqrt(np.sum(d * d, axis=1))
+        unit = d / np.maximum(length, 1e-9)[:, None]
+        unit[length < 1e-9] = 0.0
+        j = self.leg
+        length_h = np.hypot(d[:, 0], d[:, 1])
+        unit_h = d[:, :2] / np.maximum(length_h, 1e-9)[:, None]
+        unit_h[length_h < 1e-9] = 0.0
+        self._current = c = CurrentLegs(
+            leg=j.copy(), target=tgt, prev=prev, unit=unit, length=length,
+            length_h=length_h, unit_h=unit_h, heading=np.arctan2(d[:, 1], d[:, 0]),
+            speed=p.speed[self.rows, j], hold=p.hold[self.rows, j], radius=p.radius[self.rows, j],
+            direction=p.direction[self.rows, j], yaw_rate=p.yaw_rate[self.rows, j])
+        return c
 
     def target(self) -> np.ndarray:
         return self.plan.target[self.rows, self.leg]

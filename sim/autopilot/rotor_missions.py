@@ -1,9 +1,11 @@
 """Random rotorcraft missions (quadcopter and helicopter): what multirotor and helicopter
 operators fly, as leg lists for :class:`sim.autopilot.mission_plan.MissionPlan`.
 
-Every mission starts on the ground (idle at z = 0, then a vertical take-off) and
-most end with a vertical landing back at z = 0 followed by a hold there (the
-simulator has no ground contact: "landed" is a hover at zero height).
+Every mission starts on the ground (idle, then a vertical take-off) and ends
+with a vertical landing followed by a hold there. The simulator has no ground
+contact: "on the ground" is a hover with the centre of mass at GROUND_Z
+(0.2 m up, about where a landed vehicle's centre sits), which also keeps
+gust-driven height wobbles above z = 0.
 Missions are made at least ``min_seconds`` long (by estimated flight time) so a
 long recording does not run out of mission.
 """
@@ -16,6 +18,7 @@ import numpy as np
 
 from .mission_plan import Leg
 
+GROUND_Z = -0.2  # NED z of a vehicle standing on the ground, m
 KINDS: tuple[str, ...] = ("survey", "patrol", "inspection", "hover", "delivery")
 KIND_WEIGHTS: tuple[float, ...] = (0.25, 0.3, 0.15, 0.1, 0.2)
 
@@ -72,7 +75,7 @@ def rotor_mission(airframe: str, rng: np.random.Generator, min_seconds: float) -
     """(kind, start point (3,), legs, face_heading) of one random mission."""
     env = ENVELOPES[airframe]
     kind = str(rng.choice(KINDS, p=KIND_WEIGHTS))
-    start = np.array([rng.uniform(-50, 50), rng.uniform(-50, 50), 0.0])
+    start = np.array([rng.uniform(-50, 50), rng.uniform(-50, 50), GROUND_Z])
     b = _Builder(start)
     climb = rng.uniform(*env.climb)
     alt = rng.uniform(*env.altitude)

@@ -32,6 +32,8 @@ class RotorGains:
     k_cross: float = 0.8  # cross-track pull towards the leg line
     k_vel_h: float = 2.0
     k_vel_z: float = 3.0
+    k_vel_i: float = 1.0
+    i_acc_max: float = 2.0
     k_att: float = 5.0
     k_rate: float = 20.0
     k_yaw: float = 1.5
@@ -48,8 +50,16 @@ class RotorGains:
     reach_pass: float = 1.5  # m: a fly-through target
 
 
+def _clip(a: np.ndarray, lo: float | np.ndarray, hi: float | np.ndarray) -> np.ndarray:
+    """np.clip without its per-call overhead (this runs ~50 times per integration step)."""
+    return np.minimum(np.maximum(a, lo), hi)
+
+
 def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+_YAW_SIGNS = np.array([1.0, -1.0, 1.0, -1.0])  # rotor drag-torque directions of the mixer
 
 
 def quad_motor_speeds(frame: Quadcopter, thrust: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -61,27 +71,30 @@ def quad_motor_speeds(frame: Quadcopter, thrust: np.ndarray, tau: np.ndarray) ->
     """
     P = frame.params
     u2, u3, u4 = tau[:, 0], -tau[:, 1], -tau[:, 2]
-    base = np.stack([thrust / 4 + u3 / (2 * P.l), thrust / 4 - u2 / (2 * P.l),
-                     thrust / 4 - u3 / (2 * P.l), thrust / 4 + u2 / (2 * P.l)], axis=1)
     t_min, t_max = P.kT * P.omega_min**2, P.kT * P.omega_max**2
-    base = np.clip(base, t_min, t_max)
-    yaw = (u4 * P.kT / (4 * P.kD))[:, None] * np.array([1.0, -1.0, 1.0, -1.0])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        room = np.where(yaw > 0, (t_max - base) / yaw, np.where(yaw < 0, (t_min - base) / yaw, np.inf))
-    scale = np.clip(room.min(axis=1), 0.0, 1.0)
-    per_motor = np.clip(base + scale[:, None] * yaw, t_min, t_max)
-    return np.sqrt(per_motor / P.kT)
+    quarter, roll_d, pitch_d = 0.25 * thrust, u2 / (2 * P.l), u3 / (2 * P.l)
+    base = np.empty((len(thrust), 4))
+    base[:, 0] = quarter + pitch_d
+    base[:, 1] = quarter - roll_d
+    base[:, 2] = quarter - pitch_d
+    base[:, 3] = quarter + roll_d
+    base = _clip(base, t_min, t_max)
+    y = u4 * (P.kT / (4 * P.kD))
+    y = np.where(np.abs(y) < 1e-12, 1e-12, y)[:, None] * _YAW_SIGNS  # per-motor yaw share, never 0
+    room = np.where(y > 0, t_max - base, t_min - base) / y  # >= 0: how much of the yaw share fits
+    scale = _clip(room.min(axis=1), 0.0, 1.0)
+    return np.sqrt(_clip(base + scale[:, None] * y, t_min, t_max) * (1.0 / P.kT))
 
 
 def heli_controls(frame: Helicopter, thrust: np.ndarray, tau: np.ndarray) -> np.ndarray:
     """Main thrust, tail thrust and cyclic angles from the torque equations
     u2 = Tm l sin(cyclic roll), u3 = Tm l sin(cyclic pitch), u4 = Tr d, FRD torque (u2, -u3, -u4)."""
     P = frame.params
-    tm = np.clip(thrust, 0.2 * P.m * P.g, 2.5 * P.m * P.g)
+    tm = _clip(thrust, 0.2 * P.m * P.g, 2.5 * P.m * P.g)
     s_max = np.sin(P.cyclic_max)
-    roll_c = np.arcsin(np.clip(tau[:, 0] / (tm * P.l), -s_max, s_max))
-    pitch_c = np.arcsin(np.clip(-tau[:, 1] / (tm * P.l), -s_max, s_max))
-    tail = np.clip(-tau[:, 2] / P.d, -2.0 * P.m * P.g, 2.0 * P.m * P.g)
+    roll_c = np.arcsin(_clip(tau[:, 0] / (tm * P.l), -s_max, s_max))
+    pitch_c = np.arcsin(_clip(-tau[:, 1] / (tm * P.l), -s_max, s_max))
+    tail = _clip(-tau[:, 2] / P.d, -2.0 * P.m * P.g, 2.0 * P.m * P.g)
     return np.stack([tm, tail, roll_c, pitch_c], axis=1)
 
 
@@ -114,57 +127,64 @@ class RotorcraftAutopilot:
         self.g = gains or RotorGains()
         self.t_offset = 0.0
         self.yaw_ref = self.yaw_fixed.copy()
+        self.i_acc = np.zeros((n, 2))  # velocity-loop integrator: gusts and wind-estimate errors
+        self._t_last = 0.0
         plan = progress.plan
         self._corner = _corner_speeds(plan.start, plan.target, plan.speed, plan.hold)
+
+    def _airspeed_scale(self, v_h: np.ndarray) -> np.ndarray:
+        """Factor in [0, 1] on a horizontal velocity command so the airspeed it implies stays
+        flyable within the tilt limit (drag k_v * airspeed must fit in m g tan(tilt)), keeping
+        its direction: into a headwind the vehicle flies slower but stays on its line."""
+        a_max = 0.75 * self.grav * np.tan(self.g.tilt_max) * self.m / self.k_v
+        w = self.wind[:, :2]
+        vv = np.sum(v_h * v_h, axis=1)
+        vw = np.sum(v_h * w, axis=1)
+        disc = np.maximum(vw * vw - vv * (np.sum(w * w, axis=1) - a_max**2), 0.0)
+        s = (vw + np.sqrt(disc)) / np.maximum(vv, 1e-12)
+        return _clip(s, 0.0, 1.0)
+
+    def _leg_frame(self, pos: np.ndarray) -> tuple:
+        """Current legs and where each vehicle is relative to its leg line."""
+        c = self.progress.current()
+        rel = pos - c.prev
+        along = rel[:, 0] * c.unit[:, 0] + rel[:, 1] * c.unit[:, 1] + rel[:, 2] * c.unit[:, 2]
+        cross = rel - along[:, None] * c.unit
+        off = c.target - pos
+        err = np.sqrt(np.sum(off * off, axis=1))
+        to_go = np.where(c.length > 1e-3, c.length - along, err)
+        return c, cross, off, err, to_go
 
     def guidance(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Desired NED velocity (N, 3), yaw (N,) and yaw-rate feed-forward (N,); advances the mission."""
         G, pr = self.g, self.progress
         pos = x[:, 0:3]
-        tgt, prev = pr.target(), pr.previous()
-        leg = tgt - prev
-        length = np.linalg.norm(leg, axis=1)
-        unit = leg / np.maximum(length, 1e-6)[:, None]
-        rel = pos - prev
-        along = np.einsum("ij,ij->i", rel, unit)
-        cross = rel - along[:, None] * unit
-        to_go = np.where(length > 1e-3, length - along, np.linalg.norm(tgt - pos, axis=1))
-        err = np.linalg.norm(tgt - pos, axis=1)
-        passing = pr.value(pr.plan.hold) == 0.0
-        reached = np.where(passing, (to_go < G.reach_pass) & (err < 3.0 * G.reach_pass),
+        c, cross, off, err, to_go = self._leg_frame(pos)
+        reached = np.where(c.hold == 0.0, (to_go < G.reach_pass) & (err < 3.0 * G.reach_pass),
                            err < G.reach_hold)
         pr.update(t, reached)
         if reached.any():  # the leg may have changed: recompute its geometry
-            tgt, prev = pr.target(), pr.previous()
-            leg = tgt - prev
-            length = np.linalg.norm(leg, axis=1)
-            unit = leg / np.maximum(length, 1e-6)[:, None]
-            rel = pos - prev
-            along = np.einsum("ij,ij->i", rel, unit)
-            cross = rel - along[:, None] * unit
-            to_go = np.where(length > 1e-3, length - along, np.linalg.norm(tgt - pos, axis=1))
+            c, cross, off, err, to_go = self._leg_frame(pos)
 
-        speed = pr.value(pr.plan.speed)
         corner = pr.value(self._corner)
-        stop = np.sqrt(corner**2 + 2.0 * G.a_brake * np.abs(to_go))
-        v_along = np.sign(to_go) * np.minimum(np.minimum(speed, stop), corner + G.k_pos * np.abs(to_go))
-        v_leg = v_along[:, None] * unit - G.k_cross * cross
-        v_hold = G.k_pos * (tgt - pos)
-        v_cmd = np.where(pr.holding[:, None], v_hold, v_leg)
-        v_h = np.linalg.norm(v_cmd[:, :2], axis=1)
-        v_h_max = np.maximum(speed, 0.5)
-        v_cmd[:, :2] *= np.minimum(1.0, v_h_max / np.maximum(v_h, 1e-9))[:, None]
-        v_cmd[:, 2] = np.clip(v_cmd[:, 2], -G.v_up_max, G.v_down_max)
+        dist = np.abs(to_go)
+        stop = np.sqrt(corner * corner + 2.0 * G.a_brake * dist)
+        v_along = np.sign(to_go) * np.minimum(np.minimum(c.speed, stop), corner + G.k_pos * dist)
+        # steep legs: slow down along the line rather than leave it when the climb rate limits
+        vz = v_along * c.unit[:, 2]
+        v_along *= np.minimum(1.0, np.where(vz < 0, G.v_up_max, G.v_down_max) / np.maximum(np.abs(vz), 1e-9))
+        v_cmd = np.where(pr.holding[:, None], G.k_pos * off, v_along[:, None] * c.unit - G.k_cross * cross)
+        v_h = np.hypot(v_cmd[:, 0], v_cmd[:, 1])
+        scale = np.minimum(1.0, np.maximum(c.speed, 0.5) / np.maximum(v_h, 1e-9))
+        v_cmd[:, :2] *= scale[:, None]
+        v_cmd[:, :2] *= self._airspeed_scale(v_cmd[:, :2])[:, None]
+        v_cmd[:, 2] = _clip(v_cmd[:, 2], -G.v_up_max, G.v_down_max)
 
         # yaw: along the leg when it is mostly horizontal and long enough, pan or hold while holding
-        horiz = np.linalg.norm(leg[:, :2], axis=1)
-        heading = np.arctan2(leg[:, 1], leg[:, 0])
-        use_leg = self.face & (horiz > 3.0) & ~pr.holding
-        pan = pr.value(pr.plan.yaw_rate)
-        panning = pr.holding & (pan != 0.0)
-        self.yaw_ref = np.where(use_leg, heading, self.yaw_ref)
-        self.yaw_ref = np.where(panning, x[:, 8], self.yaw_ref)
-        yaw_ff = np.where(panning, pan, 0.0)
+        use_leg = self.face & (c.length_h > 3.0) & ~pr.holding
+        panning = pr.holding & (c.yaw_rate != 0.0)
+        self.yaw_ref = np.where(use_leg, c.heading, np.where(panning, x[:, 8], self.yaw_ref))
+        yaw_ff = np.where(panning, c.yaw_rate, 0.0)
         return v_cmd, self.yaw_ref, yaw_ff
 
     def __call__(self, t: float, state: np.ndarray) -> np.ndarray:
@@ -177,49 +197,51 @@ class RotorcraftAutopilot:
         rates = x[:, 9:12]
 
         # velocity loop -> acceleration -> thrust vector (NED, per unit mass)
-        acc = np.empty_like(vel)
-        acc[:, :2] = G.k_vel_h * (v_cmd[:, :2] - vel[:, :2])
-        a_h = np.linalg.norm(acc[:, :2], axis=1)
-        acc[:, :2] *= np.minimum(1.0, G.a_h_max / np.maximum(a_h, 1e-9))[:, None]
-        acc[:, 2] = np.clip(G.k_vel_z * (v_cmd[:, 2] - vel[:, 2]), -G.a_up_max, G.a_down_max)
-        acc += (self.k_v / self.m) * (vel - self.wind)  # cancel the drag the airframe will feel
-        f = acc.copy()
-        f[:, 2] -= self.grav  # thrust per unit mass must supply a - g
-        f[:, 2] = np.minimum(f[:, 2], -0.3 * self.grav)  # always push upwards
-        f_h = np.linalg.norm(f[:, :2], axis=1)
-        f_h_max = -f[:, 2] * np.tan(G.tilt_max)
-        f[:, :2] *= np.minimum(1.0, f_h_max / np.maximum(f_h, 1e-9))[:, None]
+        err_h = v_cmd[:, :2] - vel[:, :2]
+        step = max(t - self._t_last, 0.0)  # 0 if called again at the same time
+        self._t_last = max(t, self._t_last)
+        self.i_acc = _clip(self.i_acc + step * G.k_vel_i * err_h, -G.i_acc_max, G.i_acc_max)
+        acc_h = G.k_vel_h * err_h + self.i_acc
+        acc_h *= np.minimum(1.0, G.a_h_max / np.maximum(np.hypot(acc_h[:, 0], acc_h[:, 1]), 1e-9))[:, None]
+        acc_z = _clip(G.k_vel_z * (v_cmd[:, 2] - vel[:, 2]), -G.a_up_max, G.a_down_max)
+        drag = (self.k_v / self.m) * (vel - self.wind)  # cancel the drag the airframe will feel
+        fx = acc_h[:, 0] + drag[:, 0]
+        fy = acc_h[:, 1] + drag[:, 1]
+        fz = np.minimum(acc_z + drag[:, 2] - self.grav, -0.3 * self.grav)  # thrust supplies a - g, upwards
+        shrink = np.minimum(1.0, -fz * np.tan(G.tilt_max) / np.maximum(np.hypot(fx, fy), 1e-9))
+        fx *= shrink
+        fy *= shrink
 
         # desired body z axis (down) = -f/|f|, expressed in the heading frame
         cy, sy = np.cos(yaw_cmd), np.sin(yaw_cmd)
-        bx = -(cy * f[:, 0] + sy * f[:, 1])
-        by = -(-sy * f[:, 0] + cy * f[:, 1])
-        bz = -f[:, 2]
+        bx = -(cy * fx + sy * fy)
+        by = sy * fx - cy * fy
+        bz = -fz
         norm = np.sqrt(bx * bx + by * by + bz * bz)
-        roll_d = np.arcsin(np.clip(-by / norm, -1.0, 1.0))
+        roll_d = np.arcsin(_clip(-by / norm, -1.0, 1.0))
         pitch_d = np.arctan2(bx, bz)
 
         # thrust along the actual body z axis, so a transient tilt does not drop the vehicle
         cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
         cyaw, syaw = np.cos(yaw), np.sin(yaw)
-        b3 = np.stack([cyaw * sp * cr + syaw * sr, syaw * sp * cr - cyaw * sr, cp * cr], axis=1)
-        thrust = self.m * np.maximum(-np.einsum("ij,ij->i", f, b3), 0.3 * self.grav)
+        along_b3 = (fx * (cyaw * sp * cr + syaw * sr) + fy * (syaw * sp * cr - cyaw * sr) + fz * (cp * cr))
+        thrust = self.m * np.maximum(-along_b3, 0.3 * self.grav)
 
         # attitude loop (Euler-rate commands) -> body-rate commands
         droll = G.k_att * (roll_d - roll)
         dpitch = G.k_att * (pitch_d - pitch)
-        dyaw = np.clip(G.k_yaw * _wrap(yaw_cmd - yaw) + yaw_ff, -0.8 * G.yaw_rate_max, 0.8 * G.yaw_rate_max)
-        p_c = droll - sp * dyaw
-        q_c = cr * dpitch + sr * cp * dyaw
-        r_c = -sr * dpitch + cr * cp * dyaw
-        w_c = np.stack([np.clip(p_c, -G.rate_max, G.rate_max), np.clip(q_c, -G.rate_max, G.rate_max),
-                        np.clip(r_c, -G.yaw_rate_max, G.yaw_rate_max)], axis=1)
+        dyaw = _clip(G.k_yaw * _wrap(yaw_cmd - yaw) + yaw_ff, -0.8 * G.yaw_rate_max, 0.8 * G.yaw_rate_max)
+        p_c = _clip(droll - sp * dyaw, -G.rate_max, G.rate_max)
+        q_c = _clip(cr * dpitch + sr * cp * dyaw, -G.rate_max, G.rate_max)
+        r_c = _clip(-sr * dpitch + cr * cp * dyaw, -G.yaw_rate_max, G.yaw_rate_max)
 
         # rate loop: torque that gives the wanted angular acceleration, with drag and gyroscopic terms
         p, q, r = rates[:, 0], rates[:, 1], rates[:, 2]
-        wdot = G.k_rate * (w_c - rates)
-        gyro = np.stack([q * r, p * r, p * q], axis=1) * self.gyro
-        tau = self.inertia * (wdot + gyro) + self.k_w * rates
+        (ix, iy, iz), (gx, gy, gz), kr, kw = self.inertia, self.gyro, G.k_rate, self.k_w
+        tau = np.empty((len(p), 3))
+        tau[:, 0] = ix * (kr * (p_c - p) + gx * q * r) + kw * p
+        tau[:, 1] = iy * (kr * (q_c - q) + gy * p * r) + kw * q
+        tau[:, 2] = iz * (kr * (r_c - r) + gz * p * q) + kw * r
         if isinstance(F, Quadcopter):
             return quad_motor_speeds(F, thrust, tau)
         return heli_controls(F, thrust, tau)
@@ -234,5 +256,5 @@ def _corner_speeds(start: np.ndarray, target: np.ndarray, speed: np.ndarray, hol
     n_out = np.linalg.norm(leg_out, axis=2)
     cos_turn = np.einsum("nkj,nkj->nk", leg_in, leg_out) / np.maximum(n_in * n_out, 1e-9)
     next_speed = np.concatenate([speed[:, 1:], speed[:, -1:]], axis=1)
-    corner = np.minimum(speed, next_speed) * np.clip(cos_turn, 0.0, 1.0) ** 2
+    corner = np.minimum(speed, next_speed) * _clip(cos_turn, 0.0, 1.0) ** 2
     return np.where((hold > 0) | (n_out < 1e-6), 0.0, corner)

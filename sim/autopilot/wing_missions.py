@@ -2,9 +2,9 @@
 
 The fixed-wing model has no ground contact, so take-off is a hand or catapult
 launch: the mission starts airborne at 3-6 m and about 15 m/s and climbs out.
-Landing is an approach down a glide path to about 3 m, a flare that floats a
-few hundred metres at 1.5-2 m and 14 m/s (where the wheels would touch), then
-a go-around (touch-and-go) and a loiter. Loiter radii follow from the airspeed
+Landing is an approach down a glide path to 5 m, a flare that floats a few
+hundred metres at 2.5-3 m and 15 m/s (where the wheels would touch; lower
+would put gusty flights below ground), then a go-around (touch-and-go) and a loiter. Loiter radii follow from the airspeed
 and a bank of 15-28 deg, inside the autopilot's 35 deg bank limit.
 """
 
@@ -19,6 +19,8 @@ KIND_WEIGHTS: tuple[float, ...] = (0.25, 0.35, 0.2, 0.2)
 CLIMB_SLOPE = np.radians(7.0)  # leg slopes the planner uses (the autopilot allows 12 up, 8 down)
 DESCENT_SLOPE = np.radians(5.0)
 GLIDE_SLOPE = np.radians(4.5)
+FLARE_START_M = 5.0  # height where the glide path ends and the flare begins
+FLARE_HEIGHT_M = (2.5, 3.0)  # float height: gusts move it by up to ~1.5 m, it must stay airborne
 
 
 def loiter_radius(speed: float, rng: np.random.Generator) -> float:
@@ -71,18 +73,18 @@ class _Builder:
         """Approach down the glide path to ``runway``, flare, go around and climb away."""
         u = np.array([np.cos(direction), np.sin(direction), 0.0])
         h_app = rng.uniform(30.0, 50.0)
-        app_len = (h_app - 3.0) / np.tan(GLIDE_SLOPE)
+        app_len = (h_app - FLARE_START_M) / np.tan(GLIDE_SLOPE)
         entry = runway - u * app_len
         entry[2] = -h_app
         b_side = np.array([-u[1], u[0], 0.0]) * rng.choice([-1.0, 1.0]) * 250.0
         self.go(entry - u * 300.0 + b_side, rng.uniform(17.0, 20.0), phase="descent")  # base leg
         self.go(entry, rng.uniform(16.0, 18.0), phase="descent")
         touch = runway.copy()
-        touch[2] = -3.0
-        self.go(touch, rng.uniform(15.0, 16.0), phase="approach")
+        touch[2] = -FLARE_START_M
+        self.go(touch, rng.uniform(16.0, 17.0), phase="approach")
         flare_end = touch + u * rng.uniform(150.0, 300.0)
-        flare_end[2] = -rng.uniform(1.5, 2.0)
-        self.go(flare_end, 14.0, phase="flare")
+        flare_end[2] = -rng.uniform(*FLARE_HEIGHT_M)
+        self.go(flare_end, 15.0, phase="flare")
         climb_out = flare_end + u * 500.0
         climb_out[2] = -40.0
         self.go(climb_out, 17.0, phase="goaround")
