@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mavclass.telemetry.track import REBOOT_TOLERANCE_MS, Track, attitude_stream, position_stream
 
@@ -93,3 +95,33 @@ def test_from_arrays_copy_and_summary() -> None:
     s = tr.summary()
     assert s["system_id"] == 7 and s["position_samples"] == 500 and s["dropped"] == {}
     assert tr.duration() == pytest.approx((t[-1] - t[0] - 3) / 1000.0)
+
+
+_times = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=32),
+                   st.integers(-10, 2**33).map(float), st.sampled_from([0.0, 40.0, 40.0, 80.0, 5e9]))
+_vals = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-10, 10), st.just(1e7))
+
+
+@settings(max_examples=150, deadline=None)
+@given(rows=st.lists(st.tuples(_times, st.lists(_vals, min_size=6, max_size=6)), max_size=120),
+       capacity=st.integers(1, 60), ring=st.booleans(), chunk=st.integers(1, 50))
+def test_stream_invariants_under_hostile_input(rows, capacity, ring, chunk) -> None:
+    """Whatever arrives: no exception, bounded, every offered sample stored or counted, order kept."""
+    s = attitude_stream(capacity=capacity, ring=ring) if chunk % 2 else position_stream(capacity=capacity, ring=ring)
+    for i in range(0, len(rows), chunk):
+        part = rows[i:i + chunk]
+        if chunk % 3 == 0:
+            for t, v in part:
+                s.push(t, *v)
+        else:
+            s.extend(np.array([t for t, _ in part]), np.array([v for _, v in part], dtype=np.float64).reshape(-1, 6))
+    t, v, seg = s.time_ms, s.values, s.segment
+    assert len(t) <= capacity and s._time.shape[0] <= 2 * capacity + 256
+    assert np.isfinite(t).all() and np.isfinite(v).all()
+    assert s.received == len(rows)
+    assert s.received == s.accepted + sum(s.dropped.values())
+    if not ring:
+        assert len(t) == s.accepted
+    assert (np.diff(seg) >= 0).all()
+    for k in np.unique(seg):
+        assert (np.diff(t[seg == k]) > 0).all()
