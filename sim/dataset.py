@@ -83,6 +83,8 @@ def generate_dataset(family: str, per_class: int, seconds: float, rate: float, s
         raise ValueError(f"unknown scenario family {family!r}; known: {', '.join(FAMILIES)}")
     if per_class < 1:
         raise ValueError("per_class must be at least 1")
+    if seed < 0:
+        raise ValueError("seed must be a non-negative integer")
     names = _check_classes(classes)
     children = np.random.SeedSequence(seed).spawn(len(CLASS_NAMES))
     start = _time.perf_counter()

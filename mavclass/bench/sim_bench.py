@@ -9,6 +9,7 @@ scenarios, in the same process, and is extrapolated per class.
 
 from __future__ import annotations
 
+import os
 import statistics
 import time
 
@@ -45,6 +46,17 @@ def _baseline(per_class: int, seconds: float, rate: float, n_probe: int, seed: i
     return total, probed
 
 
+def _load() -> float | None:
+    try:
+        return os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return None
+
+
+def _cores() -> int:
+    return os.cpu_count() or 1
+
+
 @click.command("sim")
 @click.option("--per-class", type=click.IntRange(min=1), default=1000, show_default=True)
 @click.option("--seconds", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True)
@@ -60,16 +72,20 @@ def bench_sim(per_class: int, seconds: float, rate: float, repeat: int, n_probe:
     n_total = 3 * per_class
     steps = int(round(seconds * rate))
     click.echo(f"paper family: {n_total} trajectories x {steps} samples, {repeat} repeats")
-    times = []
+    times, cpu = [], []
     for r in range(repeat):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         ds = generate_dataset("paper", per_class, seconds, rate, seed + r, progress=False)
         times.append(time.perf_counter() - start)
-        click.echo(f"  run {r + 1}: {times[-1]:.2f} s")
+        cpu.append(time.process_time() - start_cpu)
+        click.echo(f"  run {r + 1}: {times[-1]:.2f} s wall, {cpu[-1]:.2f} s CPU")
         del ds
     med = statistics.median(times)
-    click.echo(f"mavclass (batched RK4, dt 0.01): median {med:.2f} s, {n_total / med:,.0f} trajectories/s "
-               f"(target <= 5 s for 3000 x 1000)")
+    click.echo(f"mavclass (batched RK4, dt 0.01): median {med:.2f} s wall ({statistics.median(cpu):.2f} s CPU), "
+               f"{n_total / med:,.0f} trajectories/s (target <= 5 s for 3000 x 1000)")
+    load = _load()
+    if load is not None:
+        click.echo(f"  1-minute load average {load:.1f} on {_cores()} cores (other work inflates wall time)")
     if n_probe:
         base, probed = _baseline(per_class, seconds, rate, n_probe, seed)
         click.echo(f"solve_ivp baseline (RK45 per trajectory, measured on {probed}): "

@@ -17,7 +17,7 @@ import click
               help="Duration of each trajectory.")
 @click.option("--rate", type=click.FloatRange(min=0, min_open=True), default=100.0, show_default=True,
               help="Sample rate in Hz (must divide the 1/dt integration rate).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed; same seed, same file.")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed; same seed, same file.")
 @click.option("--classes", default=None, metavar="A,B",
               help="Comma-separated subset of quadcopter,fixed-wing,helicopter (default: all).")
 @click.option("--dt", type=click.FloatRange(min=0, min_open=True), default=0.01, show_default=True,
@@ -52,7 +52,7 @@ def dataset(family: str, per_class: int, seconds: float, rate: float, seed: int,
     t0 = time.perf_counter()
     try:
         ds = generate_dataset(family, per_class, seconds, rate, seed, classes=chosen, progress=not quiet, dt=dt)
-    except RuntimeError as exc:  # e.g. the missions family is not installed yet
+    except (RuntimeError, ValueError) as exc:  # e.g. the missions family is not installed yet
         raise click.ClickException(str(exc)) from None
     t_gen = time.perf_counter() - t0
     try:

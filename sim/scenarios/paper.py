@@ -9,7 +9,8 @@ the reference's frames and mapped into the canonical NED/FRD state:
 - rotorcraft (z-up world, FLU body; z in [10, 100] is altitude): north = x,
   east = -y, down = -z, roll = phi, pitch = -theta, yaw = -psi, p, -q, -r.
   Controls are used unchanged (the airframe modules keep the reference's
-  control meaning, see :mod:`sim.airframes.quadcopter`).
+  control meaning, see :mod:`sim.airframes.quadcopter`). Initial yaw is wrapped
+  to [-pi, pi) like MAVLink's ATTITUDE.yaw (the physics does not depend on it).
 - fixed-wing (state [u, v, w, p, q, r, phi, theta, psi, x, y, z], already NED):
   the body velocity is rotated into NED velocity with R(phi, theta, psi).
 
