@@ -128,15 +128,14 @@ def _take(batch, idx: np.ndarray):
 
 
 def _window_groups(wb: WindowBatch, n_traj: int, offset: int) -> np.ndarray:
-    """Trajectory id per window from the fast path's ``source`` strings (trajectory index first)."""
-    if wb.source and len(wb.source) == len(wb):
-        ids = []
-        for s in wb.source:
-            digits = "".join(ch if ch.isdigit() else " " for ch in str(s)).split()
-            ids.append(int(digits[0]) if digits else 0)
-        return np.asarray(ids) + offset
-    per = max(1, len(wb) // max(1, n_traj))
-    return np.arange(len(wb)) // per + offset
+    """Trajectory id per window from the fast path's ``source`` (``sim:<airframe>:<index>:<scenario>``)."""
+    ids = []
+    for s in wb.source:
+        parts = str(s).split(":")
+        ids.append(int(parts[2]) if len(parts) > 2 and parts[2].isdigit() else -1)
+    if len(ids) != len(wb) or min(ids, default=0) < 0:
+        raise ValueError("fast-path windows carry no trajectory index in their source; cannot split by trajectory")
+    return np.asarray(ids) + offset
 
 
 def telemetry_windows(batches: list, class_names: list[str], settings: TelemetrySettings,

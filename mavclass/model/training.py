@@ -215,6 +215,7 @@ def train_network(
     val_data = _fixed_chunks(val, norm, chunk, 20000, np.random.default_rng(seed + 1)) if val is not None and len(val) else None
 
     n_chunks_epoch = len(train) * (train.x.shape[1] // chunk)
+    per_batch = max(1, min(per_batch, n_chunks_epoch))  # small data: one smaller batch per epoch
     steps_per_epoch = max(1, n_chunks_epoch // per_batch)
     total_steps = steps_per_epoch * recipe.epochs
     val_every = max(1, int(round(steps_per_epoch * recipe.validate_every)))

@@ -1,0 +1,43 @@
+"""train / evaluate commands through click's CliRunner: files written, JSON keys, clean user errors."""
+
+import json
+
+import torch
+from click.testing import CliRunner
+
+from mavclass.cli.main import cli
+
+torch.set_num_threads(1)
+
+
+def test_train_then_evaluate(tmp_path):
+    runner = CliRunner()
+    model = tmp_path / "tiny.pt"
+    res = runner.invoke(cli, ["train", "--family", "paper", "--per-class", "12", "--rate", "20", "--window", "3",
+                              "--epochs", "3", "--seed", "5", "-o", str(model), "--no-progress"])
+    assert res.exit_code == 0, res.output
+    assert "seed 5" in res.output and model.is_file() and (tmp_path / "tiny.loss.png").is_file()
+    out = tmp_path / "eval.json"
+    res = runner.invoke(cli, ["evaluate", "--model", str(model), "--family", "paper", "--per-class", "4", "--seed", "9",
+                              "--rate", "20", "--noise", "paper", "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "seed 9" in res.output and "paper-style accuracy" in res.output
+    data = json.loads(out.read_text())
+    for key in ("accuracy_informative", "ambiguous_share", "accuracy_paper_style", "report", "noise", "seed"):
+        assert key in data, key
+    assert data["seed"] == 9 and data["windows"] == 12 and len(data["noise"]) == 4
+    assert set(data["report"]) >= {"quadcopter", "fixed-wing", "helicopter", "accuracy"}
+    assert {"precision", "recall", "f1", "support"} <= set(data["report"]["quadcopter"])
+    assert 0.0 <= data["accuracy_paper_style"] <= 1.0
+
+
+def test_user_errors_are_clean(tmp_path):
+    runner = CliRunner()
+    res = runner.invoke(cli, ["evaluate", "--model", str(tmp_path / "missing.pt")])
+    assert res.exit_code != 0 and "missing.pt" in res.output and "Traceback" not in res.output
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a model")
+    res = runner.invoke(cli, ["evaluate", "--model", str(bad)])
+    assert res.exit_code != 0 and "bad.pt" in res.output and res.exception is None or isinstance(res.exception, SystemExit)
+    res = runner.invoke(cli, ["train", "--loss", "0,1.5", "-o", str(tmp_path / "x.pt")])
+    assert res.exit_code == 2 and "--loss" in res.output
