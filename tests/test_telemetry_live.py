@@ -249,3 +249,28 @@ def test_reboot_over_udp_starts_a_new_segment() -> None:
     assert len(wb) == 2 and sorted(np.round(wb.t_start)) == [2.0, 500.0]
     np.testing.assert_allclose(wb.derivatives[..., 8], 1.25, atol=1e-3)  # yaw unwrapped across +-180 deg
     np.testing.assert_allclose(wb.derivatives[..., 0], 2.5, atol=1e-3)
+
+
+def test_record_keeps_every_good_packet(tmp_path) -> None:
+    from mavclass.telemetry.tlog import read_tlog
+
+    port = free_udp_port()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    path = tmp_path / "rec.tlog"
+    link = LiveLink(f"udpin:127.0.0.1:{port}", record=str(path))
+    mav = mavlink2.MAVLink(None, srcSystem=4, srcComponent=1)
+    try:
+        for k in range(50):
+            sock.sendto(mav.local_position_ned_encode(100 + 40 * k, k, 0, 0, 0, 0, 0).pack(mav), ("127.0.0.1", port))
+            sock.sendto(mav.attitude_encode(100 + 40 * k, 0, 0, 0, 0, 0, 0).pack(mav), ("127.0.0.1", port))
+            sock.sendto(mav.sys_status_encode(0, 0, 0, 500, 12000, 0, 80, 0, 0, 0, 0, 0, 0).pack(mav),
+                        ("127.0.0.1", port))
+            sock.sendto(b"\xfe\x05garbage", ("127.0.0.1", port))
+        assert link.wait_for(count=1, samples=50, timeout=5)
+    finally:
+        link.stop()
+        sock.close()
+    stats: dict = {}
+    tr = read_tlog(path, stats=stats)[(4, 1)]
+    assert stats["messages"] == 150 and stats["bad_data"] == 0
+    assert len(tr.position) == len(tr.attitude) == 50

@@ -324,12 +324,17 @@ class LiveLink:
     def _handle(self, m: Any, now: float) -> None:
         self.packets += 1
         kind = _KIND.get(m._type)
+        if kind == _BAD:
+            self._bad[_bad_reason(m)] += 1
+            return
+        if self._record is not None:  # every good packet, whatever its type
+            try:
+                self._record.write(struct.pack(">Q", int(now * 1e6)) + m.get_msgbuf())
+            except (OSError, ValueError):
+                self._bad["record_error"] += 1
         if kind is None:
             if m._type.startswith("UNKNOWN"):
                 self._bad["unknown_message"] += 1
-            return
-        if kind == _BAD:
-            self._bad[_bad_reason(m)] += 1
             return
         h = m._header
         key = (h.srcSystem, h.srcComponent)
@@ -350,11 +355,6 @@ class LiveLink:
         name = _NAMES[kind]
         tr.message_counts[name] = tr.message_counts.get(name, 0) + 1
         tr.last_seen = now
-        if self._record is not None:
-            try:
-                self._record.write(struct.pack(">Q", int(now * 1e6)) + m.get_msgbuf())
-            except (OSError, ValueError):
-                self._bad["record_error"] += 1
 
     def _new_track(self, key: tuple[int, int], now: float) -> Track:
         tracks = self._tracks
@@ -379,8 +379,13 @@ class LiveLink:
         self._removed_drops.update(t.dropped)
 
     def _housekeeping(self) -> None:
-        """Drop silent vehicles, check staged samples, bound pymavlink's UDP client set."""
+        """Drop silent vehicles, check staged samples, bound pymavlink's UDP client set, flush the recording."""
         now = time.time()
+        if self._record is not None:
+            try:
+                self._record.flush()
+            except (OSError, ValueError):
+                self._bad["record_error"] += 1
         with self._lock:
             for key in [k for k, t in self._tracks.items() if t.last_seen is not None and now - t.last_seen > self.stale_after]:
                 self._forget(key)
