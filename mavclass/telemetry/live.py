@@ -30,6 +30,7 @@ import time
 from collections import OrderedDict, deque
 from typing import Any
 
+from .tlog import NON_VEHICLE_TYPES
 from .track import LIVE_CAPACITY, Track
 
 DEFAULT_CONNECTION = "udpin:0.0.0.0:14550"
@@ -41,7 +42,6 @@ LIVE_STAGE = 32  # samples staged per stream before a vectorised check
 _BATCH = 512  # packets handled per lock hold
 _MAX_UDP_CLIENTS = 1024
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
-MAV_TYPE_GCS = 6
 
 _POS, _ATT, _HB, _BAD = 0, 1, 2, 3
 _KIND = {"LOCAL_POSITION_NED": _POS, "ATTITUDE": _ATT, "HEARTBEAT": _HB, "BAD_DATA": _BAD}
@@ -341,8 +341,8 @@ class LiveLink:
         tracks = self._tracks
         tr = tracks.get(key)
         if tr is None:
-            if kind == _HB and m.type == MAV_TYPE_GCS:
-                return  # another ground station, not a vehicle
+            if kind == _HB and m.type in NON_VEHICLE_TYPES:
+                return  # a ground station, camera, gimbal, companion computer...: not a vehicle
             tr = self._new_track(key, now)
         else:
             tracks.move_to_end(key)
