@@ -159,11 +159,19 @@ _CLASSIFIERS: dict[str | None, Any] = {}
 
 
 def _classifier(model: str | None) -> Any:
-    """One classifier per process and model path (workers reuse it across files)."""
+    """One classifier per process and model path (workers reuse it across files).
+
+    One torch thread: per-log batches are small, parallelism comes from
+    ``jobs``, and a second intra-op thread spin-waiting on a busy 2-core
+    machine made classification up to 10x slower than one thread.
+    """
     if model not in _CLASSIFIERS:
+        import torch
+
         from .model.classifier import Classifier
 
-        _CLASSIFIERS[model] = Classifier.load(model)
+        torch.set_num_threads(1)
+        _CLASSIFIERS[model] = Classifier.load(model, threads=1)
     return _CLASSIFIERS[model]
 
 
@@ -309,7 +317,7 @@ def label_logs(paths: Iterable[str | os.PathLike], model: str | None = None, job
     if dask:
         results = _run_dask(dask, work, files)
     elif jobs != 1 and len(files) > 1:
-        results = _run_pool(work, files, jobs, progress)
+        results = _run_pool(work, files, jobs, progress, model)
     else:
         results = [work(f) for f in _progress(files, progress)]
     class_names = _class_names(model, results)
@@ -324,22 +332,49 @@ def _progress(files: list[str], enabled: bool | None) -> Iterable[str]:
     return tqdm(files, unit="log", disable=None if enabled is None else not enabled, leave=False)
 
 
-def _run_pool(work: Callable, files: list[str], jobs: int, progress: bool | None) -> list[LogResult]:
+def _run_pool(work: Callable, files: list[str], jobs: int, progress: bool | None,
+              model: str | None = None) -> list[LogResult]:
+    """``work`` over ``files`` in ``jobs`` processes, results in file order.
+
+    A worker that dies (out of memory, a crash in a native library) costs its
+    file an error row, not the whole run.
+    """
     import multiprocessing as mp
     import sys
+    from concurrent.futures import as_completed
 
     n = jobs if jobs > 0 else (os.cpu_count() or 1)
     n = min(n, len(files))
-    # fork is cheap and safe while this process has not started torch threads; otherwise spawn.
-    method = "fork" if "torch" not in sys.modules and "fork" in mp.get_all_start_methods() else "spawn"
+    # fork is cheapest: the workers inherit the loaded model and imported libraries. It is safe
+    # while torch has never run with more than one thread here (no OpenMP pool to inherit);
+    # otherwise start clean workers from a forkserver.
+    methods = mp.get_all_start_methods()
+    single = "torch" not in sys.modules or sys.modules["torch"].get_num_threads() == 1
+    if single and "fork" in methods:
+        method = "fork"
+        try:
+            _classifier(model)  # sets one torch thread; children inherit the loaded model
+            from .telemetry import tlog, windows  # noqa: F401 - imported once, inherited
+        except Exception:  # noqa: BLE001 - each worker will report the failure on its rows
+            pass
+    else:
+        method = "forkserver" if "forkserver" in methods else "spawn"
+    results: list[LogResult | None] = [None] * len(files)
     with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context(method),
                              initializer=_init_worker, initargs=(1,)) as pool:
-        it = pool.map(work, files)
+        futures = {pool.submit(work, f): i for i, f in enumerate(files)}
+        done = as_completed(futures)
         if progress is not False:
             from tqdm import tqdm
 
-            it = tqdm(it, total=len(files), unit="log", disable=None if progress is None else not progress, leave=False)
-        return list(it)
+            done = tqdm(done, total=len(files), unit="log", disable=None if progress is None else not progress, leave=False)
+        for fut in done:
+            i = futures[fut]
+            try:
+                results[i] = fut.result()
+            except Exception as exc:  # noqa: BLE001 - a dead worker: report the file, keep going
+                results[i] = LogResult([error_row(files[i], f"worker failed: {_describe(exc)}")])
+    return [r for r in results if r is not None]
 
 
 def _run_dask(address: str, work: Callable, files: list[str]) -> list[LogResult]:

@@ -13,8 +13,6 @@ from pathlib import Path
 
 import click
 
-REPO = Path(__file__).resolve().parents[2]
-
 
 def pymavlink_iterate(path: str) -> int:
     """Messages in a log, counted by pymavlink's own iteration (the baseline)."""
@@ -31,6 +29,27 @@ def pymavlink_iterate(path: str) -> int:
     return n
 
 
+def generate_bench_logs(folder: Path, seconds: float, seed: int = 0) -> list[str]:
+    """Bench logs from the simulator: 4 three-vehicle .tlog (25 Hz) and 3 DataFlash .bin, ``seconds`` each."""
+    from sim.mavlink.dataflash_writer import write_dataflash
+    from sim.mavlink.encoder import encode_stream
+    from sim.mavlink.fleet import fly_fleet
+    from sim.mavlink.tlog_writer import write_tlog
+
+    fleet = fly_fleet([("quadcopter", 1), ("fixed-wing", 1), ("helicopter", 1)], "missions", seconds, seed=seed)
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for i in range(4):
+        path = folder / f"fleet-{i}.tlog"
+        write_tlog(path, encode_stream([f.vehicle for f in fleet]), start_unix=1.7e9 + i * 1000)
+        out.append(str(path))
+    for f in fleet:
+        path = folder / f"{f.vehicle.kind}.bin"
+        write_dataflash(path, f.time, f.states, f.vehicle.kind, "xkf1-timeus", ground_before=3.0, ground_after=2.0)
+        out.append(str(path))
+    return out
+
+
 def _median(values: list[float]) -> float:
     s = sorted(values)
     return s[len(s) // 2]
@@ -42,14 +61,33 @@ def _median(values: list[float]) -> float:
 @click.option("--copies", type=int, default=2, show_default=True,
               help="Label each file this many times per run (more work per run, steadier figures).")
 @click.option("--jobs", type=int, default=2, show_default=True, help="Processes for the parallel run.")
+@click.option("--seconds", type=float, default=120.0, show_default=True,
+              help="Flight time of each generated log (when no LOGS are given).")
 @click.option("--model", type=click.Path(exists=True, dir_okay=False), default=None)
-def bench_label(logs: tuple[str, ...], repeat: int, copies: int, jobs: int, model: str | None) -> None:
-    """Label LOGS (default: logs/) and compare with pymavlink's own message iteration."""
+def bench_label(logs: tuple[str, ...], repeat: int, copies: int, jobs: int, seconds: float, model: str | None) -> None:
+    """Label LOGS (default: simulated logs generated in a temporary folder) against pymavlink iterating them."""
+    import tempfile
+
     from ..labelling import _classifier, find_logs, label_logs
 
-    files = [str(p) for p in find_logs(logs or [REPO / "logs"])]
+    tmp = None
+    if logs:
+        files = [str(p) for p in find_logs(logs)]
+    else:
+        tmp = tempfile.TemporaryDirectory(prefix="mavclass-bench-label-")
+        click.echo(f"generating bench logs ({seconds:g} s flights) in {tmp.name} ...")
+        files = generate_bench_logs(Path(tmp.name), seconds)
     if not files:
-        raise click.ClickException("no .tlog / .bin files to benchmark (give LOGS or run in the repository)")
+        raise click.ClickException("no .tlog / .bin files to benchmark")
+    try:
+        _bench(files, repeat, copies, jobs, model, _classifier, label_logs)
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+
+
+def _bench(files: list[str], repeat: int, copies: int, jobs: int, model: str | None, _classifier, label_logs) -> None:
+    """The timed part of ``bench label``."""
     work = files * max(1, copies)
     size = sum(Path(f).stat().st_size for f in files) * max(1, copies)
     click.echo(f"{len(files)} file(s) x {copies} = {len(work)} labelled per run, {size / 1e6:.1f} MB")
