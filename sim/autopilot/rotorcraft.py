@@ -38,6 +38,7 @@ class RotorGains:
     k_rate: float = 20.0
     k_yaw: float = 1.5
     a_brake: float = 1.2  # deceleration used for the approach speed profile
+    a_slew: float = 2.0  # horizontal acceleration of the velocity reference
     a_h_max: float = 4.0
     a_up_max: float = 3.0
     a_down_max: float = 3.0
@@ -129,6 +130,7 @@ class RotorcraftAutopilot:
         self.yaw_ref = self.yaw_fixed.copy()
         self.i_acc = np.zeros((n, 2))  # velocity-loop integrator: gusts and wind-estimate errors
         self._t_last = 0.0
+        self.v_ref: np.ndarray | None = None  # (N, 2) slewed horizontal velocity reference
         plan = progress.plan
         self._corner = _corner_speeds(plan.start, plan.target, plan.speed, plan.hold)
 
@@ -197,11 +199,17 @@ class RotorcraftAutopilot:
         rates = x[:, 9:12]
 
         # velocity loop -> acceleration -> thrust vector (NED, per unit mass)
-        err_h = v_cmd[:, :2] - vel[:, :2]
         step = max(t - self._t_last, 0.0)  # 0 if called again at the same time
         self._t_last = max(t, self._t_last)
+        if self.v_ref is None:
+            self.v_ref = np.array(vel[:, :2])
+        # horizontal velocity reference slews towards the command at a comfortable acceleration
+        dv = v_cmd[:, :2] - self.v_ref
+        dv *= np.minimum(1.0, G.a_slew * step / np.maximum(np.hypot(dv[:, 0], dv[:, 1]), 1e-9))[:, None]
+        self.v_ref = self.v_ref + dv
+        err_h = self.v_ref - vel[:, :2]
         self.i_acc = _clip(self.i_acc + step * G.k_vel_i * err_h, -G.i_acc_max, G.i_acc_max)
-        acc_h = G.k_vel_h * err_h + self.i_acc
+        acc_h = G.k_vel_h * err_h + self.i_acc + dv / max(step, 1e-9) * (step > 0)
         acc_h *= np.minimum(1.0, G.a_h_max / np.maximum(np.hypot(acc_h[:, 0], acc_h[:, 1]), 1e-9))[:, None]
         acc_z = _clip(G.k_vel_z * (v_cmd[:, 2] - vel[:, 2]), -G.a_up_max, G.a_down_max)
         drag = (self.k_v / self.m) * (vel - self.wind)  # cancel the drag the airframe will feel
