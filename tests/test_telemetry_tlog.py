@@ -107,3 +107,20 @@ def test_truncated_tlog_keeps_what_was_read(tmp_path: Path) -> None:
     path.write_bytes(data[: len(data) // 2 + 7])
     tracks = read_log(path)
     assert 100 < len(tracks[(1, 1)].position) < 200
+
+
+def test_mavlink1_and_2_mixed_in_one_tlog(tmp_path: Path) -> None:
+    from pymavlink.dialects.v10 import common as mavlink1
+
+    v1 = mavlink1.MAVLink(None, srcSystem=7, srcComponent=1)
+    v2 = mavlink2.MAVLink(None, srcSystem=8, srcComponent=1)
+    path = tmp_path / "mixed.tlog"
+    with open(path, "wb") as f:
+        for k in range(100):
+            for mav in (v1, v2):
+                for pkt in (mav.local_position_ned_encode(1000 + 40 * k, k, 0, 0, 0, 0, 0).pack(mav),
+                            mav.attitude_encode(1000 + 40 * k, 0, 0, 0.01 * k, 0, 0, 0).pack(mav)):
+                    f.write(struct.pack(">Q", 1_700_000_000_000_000 + 40_000 * k) + pkt)
+    tracks = read_log(path)
+    assert {k: (len(t.position), len(t.attitude)) for k, t in tracks.items()} == {(7, 1): (100, 100), (8, 1): (100, 100)}
+    np.testing.assert_array_equal(tracks[(7, 1)].position.values[:, 0], np.arange(100))
