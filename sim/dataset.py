@@ -7,6 +7,10 @@ trajectories from its own generator. The same (family, per_class, seconds,
 rate, seed, dt) therefore gives the same arrays, and a class's data does not
 depend on which other classes are requested.
 
+Parallelism: on request, classes are simulated in forked worker processes
+that write straight into shared anonymous memory; the arrays are the same as
+a serial run.
+
 Storage: in memory the arrays are float64 (what training uses). Files store
 states and derivatives as float32 (half the size, and the precision MAVLink
 itself carries), everything else exactly; strings are fixed-width unicode
@@ -18,8 +22,12 @@ timestamp, so the same dataset gives a byte-identical file.
 from __future__ import annotations
 
 import json
+import mmap
+import multiprocessing
+import os
 import time as _time
 import zipfile
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -75,10 +83,58 @@ def _check_classes(classes: tuple[str, ...] | list[str] | None) -> tuple[str, ..
     return tuple(c for c in CLASS_NAMES if c in classes)  # canonical order, no duplicates
 
 
+def _simulate_class(family: str, name: str, per_class: int, seconds: float, rate: float, dt: float,
+                    seed: np.random.SeedSequence, states: np.ndarray, derivs: np.ndarray,
+                    on_chunk=None) -> tuple[list[str], dict[str, float]]:
+    """Fill ``states``/``derivs`` (per_class, T, 12) with one class, in CHUNK-sized batches."""
+    rng = np.random.default_rng(seed)
+    scenarios: list[str] = []
+    params: dict[str, float] = {}
+    for done in range(0, per_class, CHUNK):
+        n = min(CHUNK, per_class - done)
+        rows = slice(done, done + n)
+        batch = generate_batch(family, name, n, seconds, rate, rng, dt=dt, out=(states[rows], derivs[rows]))
+        scenarios.extend(batch.scenarios)
+        params = dict(batch.params)
+        if on_chunk is not None:
+            on_chunk(n)
+    return scenarios, params
+
+
+# shared anonymous mappings handed to forked workers, by job token (set before the fork)
+_SHARED: dict[int, tuple[mmap.mmap, mmap.mmap, tuple[int, int, int]]] = {}
+
+
+def _worker(token: int, k: int, family: str, name: str, per_class: int, seconds: float, rate: float,
+            dt: float, seed: np.random.SeedSequence) -> tuple[list[str], dict[str, float]]:
+    """Worker-process entry: simulate class slot ``k`` straight into the shared arrays."""
+    mm_s, mm_d, shape = _SHARED[token]
+    states = np.frombuffer(mm_s, dtype=np.float64).reshape(shape)
+    derivs = np.frombuffer(mm_d, dtype=np.float64).reshape(shape)
+    rows = slice(k * per_class, (k + 1) * per_class)
+    return _simulate_class(family, name, per_class, seconds, rate, dt, seed, states[rows], derivs[rows])
+
+
+def _can_fork() -> bool:
+    """Forked workers need the fork start method and a non-daemonic parent process."""
+    return "fork" in multiprocessing.get_all_start_methods() and not multiprocessing.current_process().daemon
+
+
+def default_workers(n_classes: int) -> int:
+    """Worker processes used by default: one per core, at most one per class (1 where fork is unavailable)."""
+    return max(1, min(os.cpu_count() or 1, n_classes)) if _can_fork() else 1
+
+
 def generate_dataset(family: str, per_class: int, seconds: float, rate: float, seed: int,
                      classes: tuple[str, ...] | list[str] | None = None, progress: bool = True,
-                     dt: float = 0.01) -> Dataset:
-    """Simulate ``per_class`` trajectories of each class from one scenario family, in memory."""
+                     dt: float = 0.01, workers: int = 1) -> Dataset:
+    """Simulate ``per_class`` trajectories of each class from one scenario family, in memory.
+
+    ``workers`` > 1 simulates classes in parallel forked processes that write into
+    shared memory (like scikit-learn's n_jobs, serial unless asked; the CLI and
+    the benchmark use :func:`default_workers`). The arrays are identical to a
+    serial run because each class has its own generator.
+    """
     if family not in FAMILIES:
         raise ValueError(f"unknown scenario family {family!r}; known: {', '.join(FAMILIES)}")
     if per_class < 1:
@@ -87,36 +143,50 @@ def generate_dataset(family: str, per_class: int, seconds: float, rate: float, s
         raise ValueError("seed must be a non-negative integer")
     names = _check_classes(classes)
     children = np.random.SeedSequence(seed).spawn(len(CLASS_NAMES))
+    seeds = [children[CLASS_NAMES.index(name)] for name in names]
+    workers = max(1, min(int(workers), len(names)))
+    if workers > 1 and not _can_fork():
+        workers = 1
     start = _time.perf_counter()
     m = per_class * len(names)
     n_samples = sampling(seconds, rate, dt)[0]
-    states = np.empty((m, n_samples, 12))
-    derivs = np.empty((m, n_samples, 12))
-    time = np.arange(n_samples) / rate
-    scenarios: list[str] = []
-    params: dict[str, dict[str, float]] = {}
+    shape = (m, n_samples, 12)
+    results: list[tuple[list[str], dict[str, float]]] = []
     from tqdm.auto import tqdm
 
-    with tqdm(total=m, unit="traj", desc=f"{family} dataset", disable=not progress) as bar:
-        row = 0
-        for name in names:
-            rng = np.random.default_rng(children[CLASS_NAMES.index(name)])
-            done = 0
-            while done < per_class:
-                n = min(CHUNK, per_class - done)
-                rows = slice(row, row + n)
-                batch = generate_batch(family, name, n, seconds, rate, rng, dt=dt,
-                                       out=(states[rows], derivs[rows]))
-                time = np.array(batch.time, dtype=float)
-                scenarios.extend(batch.scenarios)
-                params[name] = dict(batch.params)
-                row += n
-                done += n
-                bar.update(n)
+    if workers == 1:
+        states, derivs = np.empty(shape), np.empty(shape)
+        with tqdm(total=m, unit="traj", desc=f"{family} dataset", disable=not progress) as bar:
+            for k, name in enumerate(names):
+                rows = slice(k * per_class, (k + 1) * per_class)
+                results.append(_simulate_class(family, name, per_class, seconds, rate, dt, seeds[k],
+                                               states[rows], derivs[rows], on_chunk=bar.update))
+    else:
+        nbytes = 8 * m * n_samples * 12
+        mm_s, mm_d = mmap.mmap(-1, nbytes), mmap.mmap(-1, nbytes)  # anonymous, shared with children
+        token = id(mm_s)
+        _SHARED[token] = (mm_s, mm_d, shape)
+        try:
+            ctx = multiprocessing.get_context("fork")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                # submit the last classes first: the helicopter (refined spinning runs) is the slowest
+                futures = {k: pool.submit(_worker, token, k, family, names[k], per_class, seconds, rate, dt,
+                                          seeds[k]) for k in reversed(range(len(names)))}
+                with tqdm(total=m, unit="traj", desc=f"{family} dataset", disable=not progress) as bar:
+                    for fut in as_completed(futures.values()):
+                        fut.result()
+                        bar.update(per_class)
+                results = [futures[k].result() for k in range(len(names))]
+        finally:
+            del _SHARED[token]
+        states = np.frombuffer(mm_s, dtype=np.float64).reshape(shape)
+        derivs = np.frombuffer(mm_d, dtype=np.float64).reshape(shape)
+    scenarios = [s for scen, _ in results for s in scen]
+    params = {name: p for name, (_, p) in zip(names, results, strict=True)}
     labels = np.repeat(np.arange(len(names)), per_class)
-    return Dataset(states=states, derivatives=derivs, time=time, labels=labels, class_names=names,
-                   scenarios=scenarios, params=params, seed=int(seed), family=family, rate=float(rate),
-                   seconds=float(seconds), generation_seconds=_time.perf_counter() - start)
+    return Dataset(states=states, derivatives=derivs, time=np.arange(n_samples) / rate, labels=labels,
+                   class_names=names, scenarios=scenarios, params=params, seed=int(seed), family=family,
+                   rate=float(rate), seconds=float(seconds), generation_seconds=_time.perf_counter() - start)
 
 
 def _fields(ds: Dataset) -> dict[str, np.ndarray]:

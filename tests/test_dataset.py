@@ -150,3 +150,11 @@ def test_dataset_cli_user_errors(tmp_path: Path, args: list[str], hint: str) -> 
     res = CliRunner().invoke(cli, ["dataset", "--out", str(tmp_path / "x.npz"), "--quiet", *args])
     assert res.exit_code == 2 and hint in res.output
     assert "Traceback" not in res.output and not (tmp_path / "x.npz").exists()
+
+
+def test_parallel_workers_give_the_same_arrays(small) -> None:
+    par = generate_dataset("paper", 5, 2.0, 50.0, seed=42, progress=False, workers=2)
+    np.testing.assert_array_equal(par.states, small.states)
+    np.testing.assert_array_equal(par.derivatives, small.derivatives)
+    assert par.scenarios == small.scenarios and par.params == small.params
+    np.testing.assert_array_equal(par.labels, small.labels)

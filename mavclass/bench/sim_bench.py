@@ -46,6 +46,16 @@ def _baseline(per_class: int, seconds: float, rate: float, n_probe: int, seed: i
     return total, probed
 
 
+def _cpu_seconds() -> float:
+    """User + system CPU of this process and its finished (reaped) worker processes."""
+    try:
+        import resource
+    except ImportError:  # not POSIX
+        return time.process_time()
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def _load() -> float | None:
     try:
         return os.getloadavg()[0]
@@ -65,24 +75,30 @@ def _cores() -> int:
 @click.option("--baseline", "n_probe", type=click.IntRange(min=0), default=3, show_default=True,
               help="solve_ivp baseline trajectories per class (0 skips the baseline).")
 @click.option("--seed", type=int, default=0, show_default=True)
-def bench_sim(per_class: int, seconds: float, rate: float, repeat: int, n_probe: int, seed: int) -> None:
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Worker processes for generation (default: one per core, at most 3).")
+def bench_sim(per_class: int, seconds: float, rate: float, repeat: int, n_probe: int, seed: int,
+              workers: int | None) -> None:
     """Time generating the paper-scale dataset (3 classes x --per-class trajectories) in memory."""
-    from sim.dataset import generate_dataset
+    from sim.dataset import default_workers, generate_dataset
 
     n_total = 3 * per_class
     steps = int(round(seconds * rate))
-    click.echo(f"paper family: {n_total} trajectories x {steps} samples, {repeat} repeats")
+    workers = default_workers(3) if workers is None else workers
+    click.echo(f"paper family: {n_total} trajectories x {steps} samples, {repeat} repeats, "
+               f"{workers} worker process(es)")
     times, cpu = [], []
     for r in range(repeat):
-        start, start_cpu = time.perf_counter(), time.process_time()
-        ds = generate_dataset("paper", per_class, seconds, rate, seed + r, progress=False)
+        start, start_cpu = time.perf_counter(), _cpu_seconds()
+        ds = generate_dataset("paper", per_class, seconds, rate, seed + r, progress=False, workers=workers)
         times.append(time.perf_counter() - start)
-        cpu.append(time.process_time() - start_cpu)
-        click.echo(f"  run {r + 1}: {times[-1]:.2f} s wall, {cpu[-1]:.2f} s CPU")
+        cpu.append(_cpu_seconds() - start_cpu)
+        click.echo(f"  run {r + 1}: {times[-1]:.2f} s wall, {cpu[-1]:.2f} s CPU (this process and its workers)")
         del ds
     med = statistics.median(times)
-    click.echo(f"mavclass (batched RK4, dt 0.01): median {med:.2f} s wall ({statistics.median(cpu):.2f} s CPU), "
-               f"{n_total / med:,.0f} trajectories/s (target <= 5 s for 3000 x 1000)")
+    click.echo(f"mavclass (batched RK4, dt 0.01, {workers} worker(s)): median {med:.2f} s wall, "
+               f"{statistics.median(cpu):.2f} s CPU, {n_total / med:,.0f} trajectories/s "
+               f"(target <= 5 s for 3000 x 1000)")
     load = _load()
     if load is not None:
         click.echo(f"  1-minute load average {load:.1f} on {_cores()} cores (other work inflates wall time)")

@@ -26,13 +26,15 @@ import click
               help="Output .npz file.")
 @click.option("--plot", "plot", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also draw sample trajectories per class into this PNG.")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Worker processes (default: one per core, at most one per class).")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def dataset(family: str, per_class: int, seconds: float, rate: float, seed: int, classes: str | None,
-            dt: float, out: Path, plot: Path | None, quiet: bool) -> None:
+            dt: float, out: Path, plot: Path | None, workers: int | None, quiet: bool) -> None:
     """Write a simulated training dataset (.npz): states (trajectories, steps, 12), analytic
     derivatives, time, labels, scenario names, airframe parameters and the seed."""
     from sim.airframes import CLASS_NAMES
-    from sim.dataset import generate_dataset, save_dataset
+    from sim.dataset import default_workers, generate_dataset, save_dataset
     from sim.scenarios.paper import sampling
 
     chosen = None
@@ -51,7 +53,8 @@ def dataset(family: str, per_class: int, seconds: float, rate: float, seed: int,
 
     t0 = time.perf_counter()
     try:
-        ds = generate_dataset(family, per_class, seconds, rate, seed, classes=chosen, progress=not quiet, dt=dt)
+        ds = generate_dataset(family, per_class, seconds, rate, seed, classes=chosen, progress=not quiet,
+                              dt=dt, workers=workers or default_workers(len(chosen or CLASS_NAMES)))
     except (RuntimeError, ValueError) as exc:  # e.g. the missions family is not installed yet
         raise click.ClickException(str(exc)) from None
     t_gen = time.perf_counter() - t0
