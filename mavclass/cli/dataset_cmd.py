@@ -58,6 +58,8 @@ def dataset(family: str, per_class: int, seconds: float, rate: float, seed: int,
     except (RuntimeError, ValueError) as exc:  # e.g. the missions family is not installed yet
         raise click.ClickException(str(exc)) from None
     t_gen = time.perf_counter() - t0
+    if not quiet:
+        click.echo(f"simulated in {t_gen:.1f} s; writing {out} ...", err=True)
     try:
         path = save_dataset(ds, out)
     except OSError as exc:
