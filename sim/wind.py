@@ -1,9 +1,11 @@
 """Wind for simulated flights: a constant mean wind per vehicle plus a smooth gust process.
 
 Gusts are white noise through two cascaded first-order lags (a Dryden-like,
-band-limited process whose derivative is continuous), generated once on a
-coarse time grid with exact discrete updates and linearly interpolated, so the
-integrator can ask for any ``t`` and a given seed always gives the same wind.
+band-limited process, smoother than a single lag), generated once on a coarse
+time grid (0.1 s; the first lag updated exactly, the second by its discrete
+step) and linearly interpolated, so the integrator can ask for any ``t`` and a
+given seed always gives the same wind. The gust level is per vehicle; the
+mean wind is horizontal and constant over a flight.
 """
 
 from __future__ import annotations

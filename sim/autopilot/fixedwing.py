@@ -72,7 +72,7 @@ class FixedWingAutopilot:
         self.progress = progress
         n = len(progress.plan)
         self.wind = np.zeros((n, 3)) if wind_estimate is None else np.asarray(wind_estimate, float)
-        self.g = gains or WingGains()
+        self.gains = gains or WingGains()
         self.t_offset = 0.0
         P = self.P
         omega_max = P.prop_rpm_max * 2.0 * np.pi / 60.0
@@ -92,7 +92,7 @@ class FixedWingAutopilot:
     def guidance(self, t: float, x: np.ndarray) -> tuple[np.ndarray, ...]:
         """Course command, bank feed-forward, altitude reference, climb-angle feed-forward and
         airspeed command for each vehicle; advances the mission."""
-        G, pr = self.g, self.progress
+        G, pr = self.gains, self.progress
         pos = x[:, 0:3]
 
         def geometry() -> tuple:
@@ -133,7 +133,7 @@ class FixedWingAutopilot:
         return chi_c, bank_ff, h_ref, gamma_ff, v_c
 
     def __call__(self, t: float, state: np.ndarray) -> np.ndarray:
-        G, P = self.g, self.P
+        G, P = self.gains, self.P
         t = t + self.t_offset
         x = np.asarray(state)
         chi_c, bank_ff, h_ref, gamma_ff, v_c = self.guidance(t, x)

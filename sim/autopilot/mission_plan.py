@@ -117,7 +117,6 @@ class MissionProgress:
         self.leg = np.zeros(n, int) if leg is None else np.asarray(leg, int).copy()
         self.holding = np.zeros(n, bool)
         self.hold_until = np.full(n, np.inf)
-        self.reached_at = np.full(n, np.nan)  # time each vehicle last reached a target (for tests)
         self._current: CurrentLegs | None = None
 
     def current(self) -> CurrentLegs:
@@ -150,10 +149,6 @@ class MissionProgress:
         prev = self.plan.target[self.rows, np.maximum(self.leg - 1, 0)]
         return np.where((self.leg > 0)[:, None], prev, self.plan.start)
 
-    def next_target(self) -> np.ndarray:
-        nxt = np.minimum(self.leg + 1, self.plan.n_max - 1)
-        return self.plan.target[self.rows, nxt]
-
     def value(self, table: np.ndarray, offset: int = 0) -> np.ndarray:
         """Per-vehicle entry of an (N, K) table at the current leg (+ offset, clipped)."""
         j = np.clip(self.leg + offset, 0, self.plan.n_max - 1)
@@ -165,7 +160,6 @@ class MissionProgress:
         if new.any():
             self.holding |= new
             self.hold_until[new] = t + self.value(self.plan.hold)[new]
-            self.reached_at[new] = t
         done = self.holding & (t >= self.hold_until) & (self.leg < self.plan.n_max - 1)
         if done.any():
             self.leg[done] += 1

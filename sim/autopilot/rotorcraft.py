@@ -2,9 +2,11 @@
 
 The loops are the usual multirotor cascade, written in NED/FRD:
 
-    mission leg -> desired velocity (along-track speed profile + cross-track pull)
-      -> desired acceleration (velocity P loop, plus drag feed-forward on the
-         wind estimate) -> thrust vector -> desired roll/pitch for the yaw wanted
+    mission leg -> desired velocity (along-track speed profile + cross-track pull,
+         capped to what the tilt limit can fly against the wind estimate)
+      -> slewed velocity reference -> desired acceleration (PI velocity loop, plus
+         drag feed-forward on the wind estimate) -> thrust vector -> desired
+         roll/pitch for the yaw wanted
       -> attitude P loop -> body-rate commands -> rate loop with the airframe's
          inertia, drag and gyroscopic terms -> FRD torques -> actuators.
 
@@ -125,10 +127,10 @@ class RotorcraftAutopilot:
         self.yaw_fixed = np.asarray(yaw_fixed, float)
         n = len(progress.plan)
         self.wind = np.zeros((n, 3)) if wind_estimate is None else np.asarray(wind_estimate, float)
-        self.g = gains or RotorGains()
+        self.gains = gains or RotorGains()
         self.t_offset = 0.0
         self.yaw_ref = self.yaw_fixed.copy()
-        self.i_acc = np.zeros((n, 2))  # velocity-loop integrator: gusts and wind-estimate errors
+        self.i_acc = np.zeros((n, 3))  # velocity-loop integrator: gusts and wind-estimate errors
         self._t_last = 0.0
         self.v_ref: np.ndarray | None = None  # (N, 2) slewed horizontal velocity reference
         plan = progress.plan
@@ -138,7 +140,7 @@ class RotorcraftAutopilot:
         """Factor in [0, 1] on a horizontal velocity command so the airspeed it implies stays
         flyable within the tilt limit (drag k_v * airspeed must fit in m g tan(tilt)), keeping
         its direction: into a headwind the vehicle flies slower but stays on its line."""
-        a_max = 0.75 * self.grav * np.tan(self.g.tilt_max) * self.m / self.k_v
+        a_max = 0.75 * self.grav * np.tan(self.gains.tilt_max) * self.m / self.k_v
         w = self.wind[:, :2]
         vv = np.sum(v_h * v_h, axis=1)
         vw = np.sum(v_h * w, axis=1)
@@ -159,7 +161,7 @@ class RotorcraftAutopilot:
 
     def guidance(self, t: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Desired NED velocity (N, 3), yaw (N,) and yaw-rate feed-forward (N,); advances the mission."""
-        G, pr = self.g, self.progress
+        G, pr = self.gains, self.progress
         pos = x[:, 0:3]
         c, cross, off, err, to_go = self._leg_frame(pos)
         reached = np.where(c.hold == 0.0, (to_go < G.reach_pass) & (err < 3.0 * G.reach_pass),
@@ -190,7 +192,7 @@ class RotorcraftAutopilot:
         return v_cmd, self.yaw_ref, yaw_ff
 
     def __call__(self, t: float, state: np.ndarray) -> np.ndarray:
-        G, F = self.g, self.frame
+        G, F = self.gains, self.frame
         t = t + self.t_offset
         x = np.asarray(state)
         v_cmd, yaw_cmd, yaw_ff = self.guidance(t, x)
@@ -208,10 +210,12 @@ class RotorcraftAutopilot:
         dv *= np.minimum(1.0, G.a_slew * step / np.maximum(np.hypot(dv[:, 0], dv[:, 1]), 1e-9))[:, None]
         self.v_ref = self.v_ref + dv
         err_h = self.v_ref - vel[:, :2]
-        self.i_acc = _clip(self.i_acc + step * G.k_vel_i * err_h, -G.i_acc_max, G.i_acc_max)
-        acc_h = G.k_vel_h * err_h + self.i_acc + dv / max(step, 1e-9) * (step > 0)
+        err_z = v_cmd[:, 2] - vel[:, 2]
+        self.i_acc[:, :2] = _clip(self.i_acc[:, :2] + step * G.k_vel_i * err_h, -G.i_acc_max, G.i_acc_max)
+        self.i_acc[:, 2] = _clip(self.i_acc[:, 2] + step * G.k_vel_i * err_z, -G.i_acc_max, G.i_acc_max)
+        acc_h = G.k_vel_h * err_h + self.i_acc[:, :2] + dv / max(step, 1e-9) * (step > 0)
         acc_h *= np.minimum(1.0, G.a_h_max / np.maximum(np.hypot(acc_h[:, 0], acc_h[:, 1]), 1e-9))[:, None]
-        acc_z = _clip(G.k_vel_z * (v_cmd[:, 2] - vel[:, 2]), -G.a_up_max, G.a_down_max)
+        acc_z = _clip(G.k_vel_z * err_z + self.i_acc[:, 2], -G.a_up_max, G.a_down_max)
         drag = (self.k_v / self.m) * (vel - self.wind)  # cancel the drag the airframe will feel
         fx = acc_h[:, 0] + drag[:, 0]
         fy = acc_h[:, 1] + drag[:, 1]
