@@ -58,10 +58,35 @@ def test_duplicates_reordered_and_reboot() -> None:
     assert s.time_ms.tolist() == [1000, 1040, 1080, 1120, 20, 60, 100]
     assert s.segment.tolist() == [0, 0, 0, 0, 1, 1, 1]
     assert s.dropped == {"duplicate": 2, "reordered": 1}
-    # older by more than the tolerance is a reboot, not a late packet
+    # older by more than the tolerance is a reboot, not a late packet, once the next sample confirms it
     s2 = position_stream()
     s2.extend(np.array([5000.0, 5040.0, 5040.0 - REBOOT_TOLERANCE_MS - 1]), np.zeros((3, 6)))
-    assert s2.segment.tolist() == [0, 0, 1]
+    assert s2.segment.tolist() == [0, 0] and s2.received == 2  # the candidate waits
+    s2.push(5040.0 - REBOOT_TOLERANCE_MS - 1 - 400, *row)  # not the new clock going on: a stray
+    s2.flush()
+    assert s2.dropped == {"stray_time": 1} and s2.segment.tolist() == [0, 0]
+    s2.push(5040.0 - REBOOT_TOLERANCE_MS - 1 - 360, *row)  # now it goes on: a reboot
+    assert s2.segment.tolist() == [0, 0, 1, 1] and s2.received == 5 and s2.dropped == {"stray_time": 1}
+
+
+def test_stray_packets_do_not_split_a_stream() -> None:
+    """One packet from the past or the future (delayed, spoofed) is dropped; real jumps are kept."""
+    row = [0.0] * 6
+    s = position_stream()
+    for t in [100_000, 100_040, 3_000, 100_080, 900_000, 100_120, 100_160]:
+        s.push(t, *row)
+    assert s.time_ms.tolist() == [100_000, 100_040, 100_080, 100_120, 100_160]
+    assert s.segment.tolist() == [0] * 5 and s.dropped == {"stray_time": 2}
+    # a real gap (the link was down 30 s) is kept once the next sample confirms it
+    g = position_stream()
+    g.extend(np.array([1000.0, 1040.0, 31_040.0, 31_080.0, 31_120.0]), np.zeros((5, 6)))
+    assert g.time_ms.tolist() == [1000, 1040, 31_040, 31_080, 31_120] and g.segment.tolist() == [0] * 5
+    # a reboot whose first new packets come with late old ones still splits once
+    r = position_stream()
+    for t in [50_000, 50_040, 200, 49_990, 240, 280]:
+        r.push(t, *row)
+    assert r.time_ms.tolist() == [50_000, 50_040, 200, 240, 280] and r.segment.tolist() == [0, 0, 1, 1, 1]
+    assert r.dropped == {"reordered": 1}
 
 
 def test_file_cap_counts_drops_and_ring_keeps_latest() -> None:
@@ -118,7 +143,8 @@ def test_stream_invariants_under_hostile_input(rows, capacity, ring, chunk) -> N
     t, v, seg = s.time_ms, s.values, s.segment
     assert len(t) <= capacity and s._time.shape[0] <= 2 * capacity + 256
     assert np.isfinite(t).all() and np.isfinite(v).all()
-    assert s.received == len(rows)
+    assert s.received + (0 if s._carry_t is None else len(s._carry_t)) == len(rows)
+    assert s._carry_t is None or len(s._carry_t) == 1  # at most one sample waits for confirmation
     assert s.received == s.accepted + sum(s.dropped.values())
     if not ring:
         assert len(t) == s.accepted

@@ -16,12 +16,17 @@ raised:
 - ``duplicate``: same timestamp as the last accepted sample of the stream;
 - ``reordered``: older than the last accepted sample by at most
   :data:`REBOOT_TOLERANCE_MS` (dropped, not inserted: windows resample anyway);
+- ``stray_time``: a single sample more than the tolerance in the past or
+  future of the stream's clock that the next sample does not confirm (a
+  delayed or spoofed packet);
 - ``capacity``: a file stream beyond its cap (the ring of a live Track
   forgets its oldest samples instead, which is not a drop).
 
-Time going back by more than :data:`REBOOT_TOLERANCE_MS` is a reboot: the
-stream starts a new segment (``segment`` counts reboots per stream) and
-nothing is ever differenced across it.
+Time going back by more than :data:`REBOOT_TOLERANCE_MS`, confirmed by the
+next sample, is a reboot (a forward jump, once confirmed, is a gap the
+window builder splits at): the stream starts a new segment (``segment``
+counts reboots per stream; the window builder pairs the two streams'
+segments by index) and nothing is ever differenced across it.
 
 Appends are cheap: single samples are staged in a small list of tuples and
 checked and copied into the numpy buffers in blocks (vectorised); the
@@ -38,6 +43,8 @@ import numpy as np
 
 REBOOT_TOLERANCE_MS = 1000.0
 """Time going back by more than this (ms) is a reboot; less is a late (reordered) packet."""
+REBOOT_CONFIRM_MS = 5000.0
+"""A reboot is confirmed by a next sample at most this much later on the new clock."""
 
 MAX_TIME_MS = float(2**32)
 POSITION_LIMIT_M = 1e6
@@ -86,6 +93,8 @@ class Stream:
         self._start = 0  # first valid row (ring compaction)
         self._end = 0  # one past the last valid row
         self._stage: list[tuple] = []
+        self._carry_t: np.ndarray | None = None  # an unconfirmed reboot sample (see _order)
+        self._carry_v: np.ndarray | None = None
         self.stage = _STAGE  # staged samples before a vectorised check (live links use fewer)
         self.last_time = -np.inf  # last accepted time (ms) of the current segment
         self.current_segment = 0
@@ -118,6 +127,10 @@ class Stream:
             block = np.array(staged, dtype=np.float64)
             t = np.concatenate([block[:, 0], t])
             v = np.concatenate([block[:, 1:], v])
+        if self._carry_t is not None:  # a reboot candidate waiting for its next sample
+            t = np.concatenate([self._carry_t, t])
+            v = np.concatenate([self._carry_v, v])
+            self._carry_t = self._carry_v = None
         k = t.shape[0]
         if k == 0:
             return
@@ -137,37 +150,77 @@ class Stream:
         if t.shape[0] == 0:
             return
         seg = self._order(t)
+        undecided = seg == -2
+        if undecided.any():  # kept aside, checked again with the next samples
+            self._carry_t, self._carry_v = t[undecided], v[undecided]
+            self.received -= int(undecided.sum())
         ok = seg >= 0
         if not ok.all():
             t, v, seg = t[ok], v[ok], seg[ok]
-        self._store(t, v, seg)
+        if t.shape[0]:
+            self._store(t, v, seg)
 
     def _order(self, t: np.ndarray) -> np.ndarray:
-        """Segment of each sample in arrival order, -1 for duplicates and late packets."""
-        d = np.diff(t, prepend=self.last_time)
-        if (d > 0).all():  # the common case: strictly increasing, no reboot
-            self.last_time = float(t[-1])
+        """Segment of each sample in arrival order; -1 for dropped samples, -2 for a jump not yet confirmed.
+
+        A jump of the clock by more than :data:`REBOOT_TOLERANCE_MS` (back: a
+        reboot; forward: a gap) counts only once the next sample continues
+        the new clock (within :data:`REBOOT_CONFIRM_MS`). If the old clock
+        goes on instead, the jumped sample was a stray (a delayed or spoofed
+        packet) and is dropped as ``stray_time``: one bad packet must not
+        split a stream into segments its other stream lacks.
+        """
+        d = np.diff(t) if self.last_time == -np.inf else np.diff(t, prepend=self.last_time)
+        if ((d > 0) & (d <= REBOOT_TOLERANCE_MS)).all():
+            self.last_time = float(t[-1])  # the common case: regular, increasing
             return np.full(t.shape[0], self.current_segment, np.int32)
+        tol, confirm = REBOOT_TOLERANCE_MS, REBOOT_CONFIRM_MS
         seg = np.empty(t.shape[0], np.int32)
         last, cur = self.last_time, self.current_segment
-        dup = late = 0
+        dup = late = stray = 0
+        pend = -1  # index of a jumped sample waiting for confirmation
+        new = 0.0  # its time
+        back = False  # jumped back (a reboot) rather than forward (a gap)
         for i, ti in enumerate(t.tolist()):
+            if pend >= 0:
+                if new < ti <= new + confirm and (not back or ti < last - tol):
+                    if back:
+                        cur += 1
+                    seg[pend] = seg[i] = cur
+                    last = ti
+                    pend = -1
+                    continue
+                if ti == new:
+                    seg[i] = -1
+                    dup += 1
+                    continue
+                if back and last - tol <= ti <= last:  # a late packet of the old clock
+                    seg[i] = -1
+                    late += 1
+                    continue
+                seg[pend] = -1  # neither clock continues the jump: it was a stray
+                stray += 1
+                pend = -1
             if ti > last:
-                last = ti
-                seg[i] = cur
-            elif ti < last - REBOOT_TOLERANCE_MS:
-                cur += 1
-                last = ti
-                seg[i] = cur
+                if ti > last + tol and last != -np.inf:
+                    pend, new, back = i, ti, False
+                else:
+                    last = ti
+                    seg[i] = cur
+            elif ti < last - tol:
+                pend, new, back = i, ti, True
             else:
                 seg[i] = -1
                 if ti == last:
                     dup += 1
                 else:
                     late += 1
+        if pend >= 0:
+            seg[pend] = -2  # decided by the next sample
         self.last_time, self.current_segment = last, cur
         self._count("duplicate", dup)
         self._count("reordered", late)
+        self._count("stray_time", stray)
         return seg
 
     def _store(self, t: np.ndarray, v: np.ndarray, seg: np.ndarray) -> None:
@@ -265,6 +318,8 @@ class Stream:
         out._segment = self._segment[s:e].copy()
         out._start, out._end = 0, e - s
         out.last_time, out.current_segment = self.last_time, self.current_segment
+        if self._carry_t is not None:
+            out._carry_t, out._carry_v = self._carry_t.copy(), self._carry_v.copy()
         out.received, out.accepted, out.dropped = self.received, self.accepted, dict(self.dropped)
         return out
 
