@@ -126,3 +126,19 @@ def test_long_spans_in_blocks_equal_one_pass(monkeypatch) -> None:
     np.testing.assert_allclose(blocks.derivatives, whole.derivatives, atol=1e-8)
     y0 = blocks.states[:, 0, 8]
     assert (y0 >= -np.pi).all() and (y0 < np.pi).all()
+
+
+def test_one_stray_packet_does_not_cost_windows() -> None:
+    """A delayed or spoofed packet with a far-off time in one stream only: same windows as without it."""
+    clean = telemetry(40.0, 25.0, np.random.default_rng(6))
+    pt, pv = clean.position.time_ms.copy(), clean.position.values.copy()
+    at, av = clean.attitude.time_ms, clean.attitude.values
+    for stray in (pt[0] - 20_000.0, pt[-1] + 600_000.0):  # from the past, from the future
+        i = len(pt) // 2
+        t2 = np.insert(pt, i, stray)
+        v2 = np.insert(pv, i, pv[i], axis=0)
+        tr = Track.from_arrays(t2, v2, at, av)
+        assert tr.segments() == [0] and tr.dropped == {"stray_time": 1}
+        a, b = build_windows(tr, 10.0, 25.0), build_windows(clean, 10.0, 25.0)
+        assert len(a) == len(b) == 3
+        np.testing.assert_array_equal(a.states, b.states)
