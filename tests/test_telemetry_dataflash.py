@@ -134,3 +134,15 @@ def test_firmware_text_and_frame_class() -> None:
     assert {k: firmware_kind(k) for k in cases} == cases
     assert combine_kinds(["copter", "helicopter"]) == "helicopter"
     assert combine_kinds(["copter"]) == "quadcopter" and combine_kinds([]) is None
+
+
+def test_capacity_bounds_a_long_log(tmp_path: Path) -> None:
+    from sim.mavlink.dataflash_writer import write_dataflash
+
+    t, s = smooth_flight()
+    path = tmp_path / "long.bin"
+    write_dataflash(path, t, s, "quadcopter", "xkf1-timeus")
+    stats: dict = {}
+    tr = read_dataflash(path, capacity=100, stats=stats)[(1, 1)]
+    assert len(tr.position) == 100 and len(tr.attitude) <= 100
+    assert any("cap" in w for w in stats["warnings"])

@@ -143,6 +143,7 @@ def read_dataflash(
     sysid = 1
     warnings: list[str] = []
     n = 0
+    raw_cap = 8 * capacity  # several EKF cores / IMU instances, gyros faster than ATT: bounded all the same
     quiet = _quiet().__enter__()
     try:
         while True:
@@ -153,19 +154,19 @@ def read_dataflash(
             name = m.get_type()
             if name == "ATT":
                 t = _time_ms(m)
-                if t is not None:
+                if t is not None and len(att) < capacity:
                     att.append((t, m.Roll, m.Pitch, m.Yaw))
             elif name in ekf:
                 t = _time_ms(m)
-                if t is not None:
+                if t is not None and len(ekf[name]) < raw_cap:
                     ekf[name].append((t, getattr(m, "C", 0), m.PN, m.PE, m.PD, m.VN, m.VE, m.VD))
             elif name in gyro:
                 t = _time_ms(m)
-                if t is not None:
+                if t is not None and len(gyro[name]) < raw_cap:
                     gyro[name].append((t, getattr(m, "I", 0), m.GyrX, m.GyrY, m.GyrZ))
             elif name == "RATE":
                 t = _time_ms(m)
-                if t is not None:
+                if t is not None and len(rate) < raw_cap:
                     rate.append((t, m.R, m.P, m.Y))
             elif name == "MSG":
                 text = str(getattr(m, "Message", ""))
@@ -190,6 +191,8 @@ def read_dataflash(
         except Exception:  # noqa: BLE001 - some DFReader versions have no close()
             pass
 
+    if len(att) >= capacity or max(len(r) for r in (*ekf.values(), *gyro.values(), rate)) >= raw_cap:
+        warnings.append(f"log longer than the cap of {capacity} samples per stream: later records ignored")
     tr = Track(key=(sysid, 1), capacity=capacity, source=source)
     tr.autopilot = 3  # MAV_AUTOPILOT_ARDUPILOTMEGA: DataFlash logs come from ArduPilot
     # position stream: newest EKF generation present, lowest core
