@@ -135,13 +135,22 @@ def test_short_flights_cover_mission_phases(airframe: str) -> None:
     kinds = {name.split("@")[0] for name in b.scenarios}
     assert all(name.startswith("mission:") and len(name) <= 32 for name in b.scenarios)
     assert len(kinds) >= 4
+    phase = np.array([name.split("@")[1] for name in b.scenarios])
+    s0 = b.states[:, 0]
+    h_speed0 = np.hypot(s0[:, 3], s0[:, 4])
     if airframe in ROTORCRAFT:
         assert {"takeoff", "cruise", "hold", "land"} <= phases, phases
         speed = np.linalg.norm(b.states[..., 3:6], axis=-1).max(axis=1)
         still = np.mean(speed < 0.3)
         assert 0.0 < still < 0.3, still
+        # the names match what the vehicles are doing when the recording starts
+        assert (h_speed0[np.isin(phase, ["takeoff", "hold", "landed"])] < 1.0).all()
+        assert (-s0[phase == "landed", 2] < 1.0).all()  # within reach_hold of the ground point
+        assert np.median(h_speed0[phase == "cruise"]) > 1.0
     else:
         assert {"launch", "climb", "cruise", "loiter", "approach"} <= phases, phases
+        assert np.median(np.abs(s0[phase == "loiter", 6])) > 10 * DEG
+        assert (-s0[np.isin(phase, ["launch", "approach", "flare"]), 2] < 60.0).all()
     assert len(phases) >= 6
 
 
