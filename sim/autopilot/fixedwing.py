@@ -6,11 +6,16 @@ command bends towards the leg line), holds are circles flown with the orbit
 vector field plus the bank that the circle needs; the altitude reference runs
 linearly along each leg (a glide or climb path), turned into a flight-path-angle
 command. Control: coordinated-turn Euler-rate commands become body-rate
-commands, and the surfaces come from inverting the airframe's own linear
-moment coefficients (the autopilot knows its aircraft), with a sideslip term
-on the yaw-rate command so the rudder keeps turns coordinated and damps the
-otherwise lightly damped Dutch roll. The autopilot sees the mean wind (an
-estimator's value) but not the gusts.
+commands; rate loops ask for moments (with the inertia, Ixz coupling and
+gyroscopic terms), and the surfaces come from inverting the airframe's own
+linear moment coefficients *at the commanded state* (commanded rates and angle
+of attack, zero sideslip; the autopilot knows its aircraft). The aircraft's
+natural stiffness and damping (Cm_alpha, Cn_beta, Cl_p, Cm_q) thus still act on
+the errors: cancelling them on measured values made gust-induced sideslip run
+away. The rudder tracks the coordinated-turn yaw rate plus a sideslip term
+(coordination) and damps the lightly damped Dutch roll. Throttle comes from
+the drag, climb and airspeed-error force through the propeller law. The
+autopilot sees the mean wind (an estimator's value) but not the gusts.
 """
 
 from __future__ import annotations
@@ -183,7 +188,6 @@ class FixedWingAutopilot:
 
         # rate loop: moments for the wanted angular accelerations, then invert the coefficients
         pd, qd, rd = G.k_p * (p_c - p), G.k_q * (q_c - q), G.k_r * (r_c - r)
-        self.wanted_wdot = np.stack([pd, qd, rd], axis=1)  # for tests of the inversion
         hx = P.Ixx * p - P.Ixz * r
         hy = P.Iyy * q
         hz = P.Izz * r - P.Ixz * p
