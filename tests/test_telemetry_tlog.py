@@ -124,3 +124,17 @@ def test_mavlink1_and_2_mixed_in_one_tlog(tmp_path: Path) -> None:
     tracks = read_log(path)
     assert {k: (len(t.position), len(t.attitude)) for k, t in tracks.items()} == {(7, 1): (100, 100), (8, 1): (100, 100)}
     np.testing.assert_array_equal(tracks[(7, 1)].position.values[:, 0], np.arange(100))
+
+
+def test_vehicle_cap_and_non_vehicle_components(tmp_path: Path) -> None:
+    path = tmp_path / "many.tlog"
+    with open(path, "wb") as f:
+        cam = mavlink2.MAVLink(None, srcSystem=1, srcComponent=100)
+        f.write(struct.pack(">Q", 1) + cam.heartbeat_encode(30, 8, 0, 0, 4).pack(cam))  # a camera
+        for i in range(1100):
+            mav = mavlink2.MAVLink(None, srcSystem=1 + i % 250, srcComponent=1 + i // 250)
+            f.write(struct.pack(">Q", 2 + i) + mav.attitude_encode(100, 0, 0, 0, 0, 0, 0).pack(mav))
+    stats: dict = {}
+    tracks = read_tlog(path, stats=stats, max_vehicles=1000)
+    assert len(tracks) == 1000 and stats["ignored_vehicles"] == 100
+    assert (1, 100) not in tracks

@@ -27,6 +27,8 @@ _KIND = {"LOCAL_POSITION_NED": _POS, "ATTITUDE": _ATT, "HEARTBEAT": _HB, "BAD_DA
 # ADS-B, camera, charging station, FLARM, servo, OpenDroneID, battery, parachute, log, OSD, IMU, GPS,
 # winch, illuminator, gripper.
 NON_VEHICLE_TYPES = frozenset({5, 6, 18, 26, 27, 30, 31, 32, 33, 34, 36, 37, 38, 39, 40, 41, 42, 44, 48})
+MAX_FILE_VEHICLES = 1024
+"""Vehicles (system, component ids) read from one file; more is hostile, not a flight log."""
 
 
 class TelemetryFileError(ValueError):
@@ -46,16 +48,24 @@ def open_tlog(path: str | os.PathLike):
         raise TelemetryFileError(f"{p}: cannot open as a MAVLink log ({exc})") from exc
 
 
+def _ignore(*_: object) -> None:
+    """Stream stand-in for vehicles beyond the cap."""
+
+
 def read_tlog(
     path: str | os.PathLike,
     capacity: int = FILE_CAPACITY,
     stats: dict | None = None,
+    max_vehicles: int = MAX_FILE_VEHICLES,
 ) -> dict[tuple[int, int], Track]:
     """Read a .tlog into Tracks keyed (system id, component id).
 
     Bad packets (CRC errors, unknown ids, garbage between records) are skipped
     and counted in ``stats["bad_data"]`` if a dict is passed; ``stats`` also
-    receives ``messages`` (all messages pymavlink returned). Raises
+    receives ``messages`` (all messages pymavlink returned) and
+    ``ignored_vehicles`` (ids beyond ``max_vehicles``, whose packets are skipped).
+    Heartbeat-only components that are not vehicles (GCS, camera, gimbal...)
+    get no Track. Raises
     :class:`TelemetryFileError` if pymavlink cannot iterate the file at all.
     """
     conn = open_tlog(path)
@@ -70,13 +80,18 @@ def read_tlog(
     recv = conn.recv_msg
     n_msgs = n_bad = 0
 
-    def new_track(key: tuple[int, int], m) -> Track:
+    ignored: set[tuple[int, int]] = set()  # (sys, comp) beyond the vehicle cap
+
+    def new_track(key: tuple[int, int], m) -> None:
+        if len(tracks) >= max_vehicles:
+            ignored.add(key)
+            streams[(key[0], key[1], _POS)] = streams[(key[0], key[1], _ATT)] = _ignore
+            return
         tr = Track(key=key, capacity=capacity, source=source)
         tracks[key] = tr
         first_wall[key] = m._timestamp
         streams[(key[0], key[1], _POS)] = tr.position.push
         streams[(key[0], key[1], _ATT)] = tr.attitude.push
-        return tr
 
     try:
         while True:
@@ -106,11 +121,13 @@ def read_tlog(
                 push(m.time_boot_ms, m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed)
             else:
                 key = (sk[0], sk[1])
-                if m.type == 6:  # a ground station's heartbeat is not a vehicle
-                    continue
-                heartbeat[key] = (m.type, m.autopilot)
                 if key not in tracks:
+                    if m.type in NON_VEHICLE_TYPES or key in ignored:
+                        continue  # a ground station, camera, gimbal...: not a vehicle
                     new_track(key, m)
+                    if key in ignored:
+                        continue
+                heartbeat[key] = (m.type, m.autopilot)
             counts[sk] = counts.get(sk, 0) + 1
             last_wall[(sk[0], sk[1])] = m._timestamp
     except Exception as exc:  # a parser failure mid-file: keep what was read
@@ -123,18 +140,17 @@ def read_tlog(
 
     names = {_POS: "LOCAL_POSITION_NED", _ATT: "ATTITUDE", _HB: "HEARTBEAT"}
     for (sysid, compid, kind), n in counts.items():
-        tracks[(sysid, compid)].message_counts[names[kind]] = n
+        if (sysid, compid) in tracks:
+            tracks[(sysid, compid)].message_counts[names[kind]] = n
     for key, tr in tracks.items():
         tr.position.flush()
         tr.attitude.flush()
         if key in heartbeat:
             tr.set_heartbeat(*heartbeat[key])
         tr.first_seen, tr.last_seen = first_wall.get(key), last_wall.get(key)
-    for key in [k for k, t in tracks.items()
-                if t.mav_type in NON_VEHICLE_TYPES and not len(t.position) and not len(t.attitude)]:
-        del tracks[key]  # a camera, gimbal, companion computer... announcing itself, not a vehicle
     if stats is not None:
         stats["messages"] = n_msgs
+        stats["ignored_vehicles"] = len(ignored)
         stats["bad_data"] = n_bad
     return tracks
 
