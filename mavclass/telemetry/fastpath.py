@@ -80,6 +80,7 @@ def windows_from_batch(
     hop: float | None = None,
     max_gap: float = 1.0,
     boot_ms: int | None = None,
+    savgol_seconds: float | None = None,
 ) -> WindowBatch:
     """Windows of every trajectory, through the same builder as live and file data (training).
 
@@ -90,7 +91,7 @@ def windows_from_batch(
     (split train / test by trajectory with it).
     """
     tracks = tracks_from_batch(batch, position_rate, attitude_rate, loss, jitter, rng, boot_ms)
-    batches = [build_windows(t, seconds, rate, hop, max_gap) for t in tracks]
+    batches = [build_windows(t, seconds, rate, hop, max_gap, savgol_seconds) for t in tracks]
     batches = [b for b in batches if len(b)]
     if not batches:
         size = int(round(seconds * rate))

@@ -102,9 +102,10 @@ def resample_span(track: Track, segment: int, lo_ms: float, hi_ms: float, rate: 
     return grid, resample_grid(track, segment, grid)
 
 
-def _finish(states: np.ndarray, rate: float) -> tuple[np.ndarray, np.ndarray]:
+def _finish(states: np.ndarray, rate: float, savgol_seconds: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Derivatives of a resampled span, and the states with roll wrapped back."""
-    deriv = estimate_derivatives(states, rate)
+    deriv = estimate_derivatives(states, rate) if savgol_seconds is None else \
+        estimate_derivatives(states, rate, savgol_seconds)
     out = states.copy()
     out[..., 6] = (out[..., 6] + np.pi) % (2.0 * np.pi) - np.pi
     return out, deriv
@@ -121,11 +122,15 @@ def build_windows(
     rate: float = 25.0,
     hop: float | None = None,
     max_gap: float = 1.0,
+    savgol_seconds: float | None = None,
 ) -> WindowBatch:
     """All windows of ``seconds`` s on a ``rate`` Hz grid, every ``hop`` s (default: back to back).
 
     Windows never cross a reboot or a gap longer than ``max_gap`` s; spans
     shorter than one window give none. Returns an empty WindowBatch if none fit.
+    ``savgol_seconds`` overrides the derivative filter's window (default
+    :data:`mavclass.telemetry.derivatives.WINDOW_SECONDS`); training and
+    classification must use the same value.
     """
     if not (seconds > 0 and rate > 0):
         raise ValueError("window seconds and rate must be positive")
@@ -141,7 +146,7 @@ def build_windows(
             group = first[k:k + int(per_block)]
             i0, i1 = max(group[0] - ctx, 0), min(group[-1] + size + ctx, n)
             grid = lo + np.arange(i0, i1) * (1000.0 / rate)
-            x, dx = _finish(resample_grid(track, seg, grid), rate)
+            x, dx = _finish(resample_grid(track, seg, grid), rate, savgol_seconds)
             for a in group:
                 states.append(x[a - i0:a - i0 + size])
                 derivs.append(dx[a - i0:a - i0 + size])
@@ -162,6 +167,7 @@ def _yaw_from_pi(states: np.ndarray) -> np.ndarray:
 
 def latest_window(
     track: Track, seconds: float = 10.0, rate: float = 25.0, max_gap: float = 1.0, context: float = 1.0,
+    savgol_seconds: float | None = None,
 ) -> WindowBatch:
     """The most recent window of the latest span (live), or an empty batch if the span is too short.
 
@@ -179,7 +185,7 @@ def latest_window(
             n = min(avail, size + n_ctx)
             start = hi - (n - 1) * 1000.0 / rate
             grid, x = resample_span(track, seg, start, hi, rate)
-            x, dx = _finish(x, rate)
+            x, dx = _finish(x, rate, savgol_seconds)
             return WindowBatch(_yaw_from_pi(x[None, -size:].copy()), dx[None, -size:], rate,
                                np.array([grid[-size] / 1000.0]), None, [_label(track)])
     return WindowBatch(np.zeros((0, size, 12)), np.zeros((0, size, 12)), rate, np.zeros(0), np.zeros(0), [])
