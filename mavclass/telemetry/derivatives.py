@@ -20,6 +20,14 @@ cubic window wins; angular accelerations stay poor (40-70 % RMS error) because
 much of their content lies above the 12.5 Hz Nyquist limit of 25 Hz
 telemetry. Edges use scipy's ``mode="interp"`` (a polynomial fitted to the
 edge window), so no sample is invented.
+
+Noise trade-off (measured, missions, 25 Hz, with white noise of 1 cm on
+position, 2 cm/s on velocity, 0.002 rad on angles, 0.01 rad/s on rates added
+to every message): linear-acceleration relative RMS error is 30-100 % with
+0.2 s, 8-27 % with 0.4 s, 7-21 % with 0.52 s; without noise 0.4 s costs
+2.2-5 % instead of 1.2-2.7 %, and Euler-rate error grows from 4-6 % to
+11-13 %. For noisy real logs pass ``savgol_seconds=0.4`` to the window
+builder (the model must be trained with the same value).
 """
 
 from __future__ import annotations
