@@ -274,3 +274,23 @@ def test_record_keeps_every_good_packet(tmp_path) -> None:
     tr = read_tlog(path, stats=stats)[(4, 1)]
     assert stats["messages"] == 150 and stats["bad_data"] == 0
     assert len(tr.position) == len(tr.attitude) == 50
+
+
+def test_udpout_link_announces_itself_and_reads_replies() -> None:
+    """On udpout the link speaks first (GCS HEARTBEAT at 1 Hz), the vehicle answers to that address."""
+    vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    vehicle.bind(("127.0.0.1", 0))
+    vehicle.settimeout(3.0)
+    port = vehicle.getsockname()[1]
+    with LiveLink(f"udpout:127.0.0.1:{port}") as link:
+        data, gcs_addr = vehicle.recvfrom(1024)
+        hb = [m for m in (mavlink2.MAVLink(None).parse_buffer(data) or []) if m.get_type() == "HEARTBEAT"]
+        assert hb and hb[0].type == 6
+        mav = mavlink2.MAVLink(None, srcSystem=11, srcComponent=1)
+        for k in range(20):
+            vehicle.sendto(mav.attitude_encode(100 + 40 * k, 0, 0, 0, 0, 0, 0).pack(mav), gcs_addr)
+        deadline = time.monotonic() + 3
+        while link.packets < 20 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert (11, 1) in link.keys()
+    vehicle.close()

@@ -67,7 +67,8 @@ class LiveLink:
 
     ``connection`` is any pymavlink connection string (``udpin:HOST:PORT``,
     ``udpout:``, ``tcp:``, a serial device...). ``record`` also writes every
-    good packet received to a .tlog. The reader starts at once unless
+    good packet received to a .tlog. ``heartbeat`` sends a GCS HEARTBEAT at
+    1 Hz (default: on for every link but ``udpin:``, where vehicles speak first). The reader starts at once unless
     ``start=False``; :meth:`stop` ends it and closes everything.
     """
 
@@ -82,6 +83,7 @@ class LiveLink:
         start: bool = True,
         source_system: int = 255,
         source_component: int = 190,
+        heartbeat: bool | None = None,
     ) -> None:
         from pymavlink import mavutil
         from pymavlink.dialects.v20 import common as mavlink2
@@ -102,6 +104,9 @@ class LiveLink:
                 pass
         self._encoder = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         self._record = open(record, "ab") if record else None  # noqa: SIM115 - closed in stop()
+        # a ground station announces itself at 1 Hz; on links where we speak first (udpout, tcp,
+        # serial) the autopilot would otherwise never learn where to send
+        self.heartbeat = (not connection.startswith("udpin:")) if heartbeat is None else bool(heartbeat)
         self._tracks: OrderedDict[tuple[int, int], Track] = OrderedDict()
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -267,7 +272,7 @@ class LiveLink:
         conn = self._conn
         read_batch = self._datagrams() or self._stream_reader()
         pollable = getattr(conn, "fd", None) is not None
-        next_housekeeping = time.monotonic() + 1.0
+        next_housekeeping = time.monotonic()  # at once: the first heartbeat goes out immediately
         while not self._stop.is_set():
             try:
                 self._drain_sends()
@@ -379,8 +384,12 @@ class LiveLink:
         self._removed_drops.update(t.dropped)
 
     def _housekeeping(self) -> None:
-        """Drop silent vehicles, check staged samples, bound pymavlink's UDP client set, flush the recording."""
+        """Drop silent vehicles, check staged samples, bound pymavlink's UDP client set, flush the
+        recording, send our GCS heartbeat."""
         now = time.time()
+        if self.heartbeat:
+            hb = self._encoder.heartbeat_encode(6, 8, 0, 0, 4)  # MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, ACTIVE
+            self._sendq.append(hb.pack(self._encoder))
         if self._record is not None:
             try:
                 self._record.flush()
