@@ -52,7 +52,7 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
     from ..model.evaluation import evaluate as run_eval
     from ..model.evaluation import noise_table, summarise, to_jsonable
     from ..model.modelfile import ModelFileError
-    from ..model.sources import EVAL_SEED_OFFSET, simulate, test_windows
+    from ..model.sources import EVAL_SEED_OFFSET, evaluation_windows, simulate
 
     try:
         clf = Classifier.load(model_path)
@@ -74,7 +74,7 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
     t0 = time.perf_counter()
     kw = dict(sim_rate=sim_rate, grid_rate=clf.rate, telemetry_rate=tel_rate, loss=loss)
     try:
-        lw = test_windows(family, per_class, seed, derivatives, window, names, **kw)
+        lw = evaluation_windows(family, per_class, seed, derivatives, window, names, **kw)
     except (ValueError, RuntimeError) as exc:
         raise click.ClickException(str(exc)) from None
     summary, _ = run_eval(clf, lw)
@@ -114,7 +114,7 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
                            seed + EVAL_SEED_OFFSET, names)
         rows = []
         for w in WINDOW_SWEEP:
-            s = summarise(clf.classify((lw2 := test_windows(family, per_class, seed, derivatives, w, names,
+            s = summarise(clf.classify((lw2 := evaluation_windows(family, per_class, seed, derivatives, w, names,
                                                             flight_seconds=flights_secs, batches=flights, **kw)).windows), lw2)
             rows.append({"window_seconds": w, **{k: s[k] for k in ("accuracy_informative", "ambiguous_share", "accuracy_paper_style")}})
         sweeps["window"] = pd.DataFrame(rows)
@@ -124,7 +124,7 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
             est = simulate(family, per_class, window + 2.0, 100.0, seed + EVAL_SEED_OFFSET, names)
             rows = []
             for r in RATE_SWEEP:
-                lw2 = test_windows(family, per_class, seed, "estimated", window, names, grid_rate=clf.rate,
+                lw2 = evaluation_windows(family, per_class, seed, "estimated", window, names, grid_rate=clf.rate,
                                    telemetry_rate=r, loss=loss, batches=est)
                 s = summarise(clf.classify(lw2.windows), lw2)
                 rows.append({"telemetry_rate": r, **{k: s[k] for k in ("accuracy_informative", "ambiguous_share", "accuracy_paper_style")}})
@@ -133,7 +133,7 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
                        "accuracy vs telemetry rate (estimated derivatives)")
             rows = []
             for p in LOSS_SWEEP:
-                lw2 = test_windows(family, per_class, seed, "estimated", window, names, grid_rate=clf.rate,
+                lw2 = evaluation_windows(family, per_class, seed, "estimated", window, names, grid_rate=clf.rate,
                                    telemetry_rate=tel_rate, loss=p, batches=est)
                 s = summarise(clf.classify(lw2.windows), lw2)
                 rows.append({"packet_loss": p, **{k: s[k] for k in ("accuracy_informative", "ambiguous_share", "accuracy_paper_style")}})

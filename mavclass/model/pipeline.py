@@ -69,7 +69,7 @@ def run_training(
     test = None
     if len(te):
         test = summarise(Classifier(bundle).classify(data.windows.subset(te)), data.subset(te))
-    sizes = {"train_windows": int(len(tr)), "val_windows": int(len(va)), "test_windows": int(len(te)),
+    sizes = {"train_windows": int(len(tr)), "val_windows": int(len(va)), "evaluation_windows": int(len(te)),
              "trajectories": int(len(np.unique(data.groups)))}
     bundle.training = {
         "recipe": recipe.as_dict(),

@@ -193,7 +193,7 @@ def split_by_group(lw: LabelledWindows, fractions: tuple[float, float, float], r
 EVAL_SEED_OFFSET = 7_777_777  # evaluation flights use seed + this, never a training seed derivation
 
 
-def test_windows(family: str, per_class: int, seed: int, derivatives: str, window_seconds: float,
+def evaluation_windows(family: str, per_class: int, seed: int, derivatives: str, window_seconds: float,
                  class_names: list[str], sim_rate: float = 100.0, grid_rate: float = 25.0,
                  telemetry_rate: float = 25.0, loss: float = 0.0, flight_seconds: float | None = None,
                  batches: list | None = None) -> LabelledWindows:
