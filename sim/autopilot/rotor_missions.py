@@ -125,20 +125,21 @@ def rotor_mission(airframe: str, rng: np.random.Generator, min_seconds: float) -
         while budget_left() or len(b.legs) < 4:
             nudge = np.append(rng.uniform(-3.0, 3.0, 2), rng.uniform(-1.0, 1.0))
             b.go(b.pos + nudge, rng.uniform(0.3, 1.0), hold=rng.uniform(10.0, 60.0))
-    else:  # delivery: out, down to the drop, back up, home
-        dist = rng.uniform(*env.transit)
-        ang = rng.uniform(-np.pi, np.pi)
+    else:  # delivery: out, down to each drop, back up, on to the next; then home
         cruise = rng.uniform(*env.altitude)
         fast = rng.uniform(np.mean(env.speed), env.speed[1])
         b.go(b.pos * [1, 1, 0] + [0, 0, -cruise], rng.uniform(*env.climb), phase="climb")
-        drop = start + [dist * np.cos(ang), dist * np.sin(ang), -cruise]
-        b.go(drop, fast)
-        b.go(drop * [1, 1, 0] + [0, 0, -rng.uniform(3.0, 6.0)], rng.uniform(*env.climb),
-             hold=rng.uniform(5.0, 15.0))
-        b.go(drop, rng.uniform(*env.climb))
+        while True:
+            dist = rng.uniform(*env.transit)
+            ang = rng.uniform(-np.pi, np.pi)
+            drop = np.array([b.pos[0] + dist * np.cos(ang), b.pos[1] + dist * np.sin(ang), -cruise])
+            b.go(drop, fast)
+            b.go(drop * [1, 1, 0] + [0, 0, -rng.uniform(3.0, 6.0)], rng.uniform(*env.climb),
+                 hold=rng.uniform(5.0, 15.0))
+            b.go(drop, rng.uniform(*env.climb))
+            if not budget_left():
+                break
         b.go(start + [0, 0, -cruise], fast)
-        while budget_left():  # a long recording: wait over home before landing
-            b.go(b.pos, 1.0, hold=rng.uniform(10.0, 40.0))
 
     home = np.array([start[0], start[1], b.pos[2]])
     if np.linalg.norm(home - b.pos) > 1.0:
