@@ -13,9 +13,18 @@ hold point, or on the loiter circle) and flown for an unrecorded warm-up of
 Scenario names say the mission kind and the phase at the start of the
 recording, e.g. ``mission:survey@cruise``.
 
-No ground contact is modelled: rotorcraft idle and "land" as a hover at
-z = 0; the fixed-wing is hand/catapult launched at 3-6 m and ~15 m/s and
-"lands" with an approach and flare down to ~1.5-2 m, then goes around.
+Phases in names: rotorcraft takeoff (includes idle on the ground), climb,
+cruise, descent, turn, hold, land, landed; fixed-wing launch, climb, cruise,
+descent, turn, loiter, approach, flare, goaround.
+
+No ground contact is modelled: rotorcraft idle and "land" as a hover with the
+centre of mass 0.2 m up (GROUND_Z); the fixed-wing is hand/catapult launched
+at 3-6 m and ~15 m/s and "lands" with an approach down a 4.5 deg glide path
+and a flare floating at 2.5-3 m, then goes around (touch-and-go).
+
+Cost: about 1-3 ms per integration step for 1000 vehicles (1000 ten-second
+flights of one class take ~3 s of CPU), dominated by the airframe derivative
+and the autopilot's numpy calls.
 """
 
 from __future__ import annotations
@@ -195,6 +204,8 @@ class _Logged:
 def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
                  dt: float = 0.01, wind: bool = True) -> MissionFlight:
     """:func:`mission_batch` with the mission bookkeeping kept (see :class:`MissionFlight`)."""
+    if n < 1 or seconds <= 0:
+        raise ValueError("need n >= 1 vehicles and seconds > 0")
     every = int(round(1.0 / (rate * dt)))
     if every < 1 or abs(every * rate * dt - 1.0) > 1e-9:
         raise ValueError(f"rate {rate} Hz must divide the integration rate {1.0 / dt:g} Hz")
