@@ -556,3 +556,43 @@ def replay_tlog(path: str, host: str, port: int, speed: float = 1.0,
         sock.close()
         conn.close()
     return {"packets": sent, "wall_seconds": time.monotonic() - start}
+
+
+class stop_on_signals:
+    """Context manager: SIGINT (Ctrl-C) and SIGTERM set ``stop`` instead of killing mid-write.
+
+    The loop then ends at its next check, runs its last pass and the callers'
+    ``finally`` blocks flush and close everything. A second Ctrl-C interrupts
+    at once. Outside the main thread (signals unavailable) it does nothing.
+    """
+
+    def __init__(self, stop: threading.Event) -> None:
+        self.stop = stop
+        self._old: dict[int, Any] = {}
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        import signal
+
+        if self.stop.is_set() and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.stop.set()
+
+    def __enter__(self) -> stop_on_signals:
+        import signal
+
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                try:
+                    self._old[sig] = signal.signal(sig, self._handle)
+                except (ValueError, OSError):
+                    pass
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        import signal
+
+        for sig, old in self._old.items():
+            try:
+                signal.signal(sig, old)
+            except (ValueError, OSError):
+                pass

@@ -246,3 +246,25 @@ def test_replay_gives_the_same_labels_as_label_and_records_the_telemetry(tmp_pat
     original = read_tlog(SPOOF_LOG)
     for key, tr in original.items():  # loopback UDP: nothing lost
         assert len(recorded[key].position) == len(tr.position)
+
+
+@pytest.mark.skipif(not SPOOF_LOG.exists(), reason="sample logs not generated")
+def test_ctrl_c_exits_cleanly_with_every_line_written(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    out = tmp_path / "out.jsonl"
+    proc = subprocess.Popen([sys.executable, "-c", "from mavclass.cli.main import cli; cli()", "listen", "--replay", str(SPOOF_LOG),
+                             "--speed", "2", "--json", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and not (out.exists() and out.read_text().count("\n") >= 3):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=20)
+    assert proc.returncode == 0, stderr
+    assert "Traceback" not in stderr
+    lines = out.read_text().splitlines()
+    assert len(lines) >= 3 and lines == stdout.splitlines()
+    assert all(json.loads(line)["system_id"] in (1, 2, 3) for line in lines)

@@ -58,7 +58,9 @@ def listen(connection: str, replay: str | None, speed: float, json_stdout: bool,
     CONNECTION is any pymavlink connection string (udpin:, udpout:, tcp:, a serial device).
     Ctrl-C stops cleanly with everything written.
     """
-    from ..monitor import ListenConfig, run_listen
+    import threading
+
+    from ..monitor import ListenConfig, run_listen, stop_on_signals
 
     if model is not None and not Path(model).is_file():
         raise click.ClickException(f"model file not found: {model}")
@@ -66,8 +68,10 @@ def listen(connection: str, replay: str | None, speed: float, json_stdout: bool,
     cfg = ListenConfig(connection=connection, window=window, duration=duration, refresh=refresh,
                        json_stdout=json_stdout, out=out, record=record, replay=replay, speed=speed,
                        request_streams=not no_request)
+    stop = threading.Event()
     try:
-        run_listen(cfg, classifier)
+        with stop_on_signals(stop):
+            run_listen(cfg, classifier, stop=stop)
     except OSError as exc:  # e.g. port in use, serial device missing
         raise click.ClickException(f"cannot listen on {connection!r}: {exc}") from None
     except KeyboardInterrupt:
