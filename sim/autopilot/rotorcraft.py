@@ -53,6 +53,10 @@ class RotorGains:
     reach_pass: float = 1.5  # m: a fly-through target
 
 
+# A helicopter's rotor and cyclic make it a slower, gentler platform than a small quadcopter.
+HELI_GAINS = RotorGains(k_att=4.0, k_rate=14.0, yaw_rate_max=1.0)
+
+
 def _clip(a: np.ndarray, lo: float | np.ndarray, hi: float | np.ndarray) -> np.ndarray:
     """np.clip without its per-call overhead (this runs ~50 times per integration step)."""
     return np.minimum(np.maximum(a, lo), hi)
@@ -127,7 +131,7 @@ class RotorcraftAutopilot:
         self.yaw_fixed = np.asarray(yaw_fixed, float)
         n = len(progress.plan)
         self.wind = np.zeros((n, 3)) if wind_estimate is None else np.asarray(wind_estimate, float)
-        self.gains = gains or RotorGains()
+        self.gains = gains or (HELI_GAINS if isinstance(frame, Helicopter) else RotorGains())
         self.t_offset = 0.0
         self.yaw_ref = self.yaw_fixed.copy()
         self.i_acc = np.zeros((n, 3))  # velocity-loop integrator: gusts and wind-estimate errors
