@@ -18,6 +18,14 @@ Design (why):
 - Bad input is counted, never raised: pymavlink's BAD_DATA by reason (CRC,
   prefix, signature, other), parser exceptions, and the Tracks' own sample
   drops (non-finite, absurd, duplicate, reordered).
+- With ``signing_key`` the link accepts only MAVLink 2 packets signed with
+  that key (:mod:`mavclass.telemetry.signing`); the others are counted as
+  ``unsigned``, ``bad_signature``, ``replay`` or ``stale_timestamp``.
+- Flood resistance: a vehicle is *established* once it has sent
+  ``ESTABLISHED_SAMPLES`` samples over at least ``ESTABLISHED_SECONDS`` of
+  wall time. A burst of new ids, however fast, can then only evict vehicles
+  that are not established, so honest vehicles keep their Tracks; the link
+  cannot tell a patient forger from a vehicle (that is what signing is for).
 """
 
 from __future__ import annotations
@@ -25,11 +33,13 @@ from __future__ import annotations
 import collections
 import socket
 import struct
+import sys
 import threading
 import time
 from collections import OrderedDict, deque
 from typing import Any
 
+from .signing import SignatureVerifier, reject_reason
 from .tlog import NON_VEHICLE_TYPES
 from .track import LIVE_CAPACITY, Track
 
@@ -37,6 +47,7 @@ DEFAULT_CONNECTION = "udpin:0.0.0.0:14550"
 MAX_VEHICLES = 256
 STALE_AFTER_S = 30.0
 ESTABLISHED_SAMPLES = 20
+ESTABLISHED_SECONDS = 2.0
 SNAPSHOT_SECONDS = 60.0
 LIVE_STAGE = 256  # samples staged per stream before a vectorised check (flushed every second anyway)
 _BATCH = 512  # packets handled per lock hold
@@ -51,6 +62,9 @@ MESSAGE_IDS = {"LOCAL_POSITION_NED": 32, "ATTITUDE": 30, "HEARTBEAT": 0}
 
 def _bad_reason(msg: Any) -> str:
     text = str(getattr(msg, "reason", "")).lower()
+    signing = reject_reason(text)
+    if signing is not None:
+        return signing
     if "crc" in text:
         return "bad_crc"
     if "prefix" in text or "magic" in text:
@@ -62,13 +76,21 @@ def _bad_reason(msg: Any) -> str:
     return "bad_data"
 
 
+def _established(t: Track, now: float) -> bool:
+    """A vehicle that has sent enough samples over enough wall time not to be evicted by a burst."""
+    return (len(t.position) + len(t.attitude) >= ESTABLISHED_SAMPLES and t.first_seen is not None
+            and now - t.first_seen >= ESTABLISHED_SECONDS)
+
+
 class LiveLink:
     """A MAVLink connection read by a background thread into a bounded table of Tracks.
 
     ``connection`` is any pymavlink connection string (``udpin:HOST:PORT``,
     ``udpout:``, ``tcp:``, a serial device...). ``record`` also writes every
     good packet received to a .tlog. ``heartbeat`` sends a GCS HEARTBEAT at
-    1 Hz (default: on for every link but ``udpin:``, where vehicles speak first). The reader starts at once unless
+    1 Hz (default: on for every link but ``udpin:``, where vehicles speak first). ``signing_key`` (a
+    passphrase or 64 hex characters, see :func:`mavclass.telemetry.signing.signing_key`) accepts only
+    packets signed with that key. The reader starts at once unless
     ``start=False``; :meth:`stop` ends it and closes everything.
     """
 
@@ -84,6 +106,7 @@ class LiveLink:
         source_system: int = 255,
         source_component: int = 190,
         heartbeat: bool | None = None,
+        signing_key: str | bytes | None = None,
     ) -> None:
         from pymavlink import mavutil
         from pymavlink.dialects.v20 import common as mavlink2
@@ -103,6 +126,12 @@ class LiveLink:
             except OSError:
                 pass
         self._encoder = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
+        self.verifier = SignatureVerifier(signing_key) if signing_key is not None else None
+        if self.verifier is not None:
+            from .signing import enable_signing
+
+            enable_signing(self._encoder, self.verifier.key)  # what we send is signed too
+            self.verifier.install(self._conn.mav)
         self._record = open(record, "ab") if record else None  # noqa: SIM115 - closed in stop()
         # a ground station announces itself at 1 Hz; on links where we speak first (udpout, tcp,
         # serial) the autopilot would otherwise never learn where to send
@@ -186,8 +215,11 @@ class LiveLink:
         drops = self.bad_packets()
         with self._lock:
             n = len(self._tracks)
-        return {"packets": self.packets, "vehicles": n, "evicted": self.evicted, "expired": self.expired,
-                "dropped": drops, "error": self.error, "running": self.running}
+        out = {"packets": self.packets, "vehicles": n, "evicted": self.evicted, "expired": self.expired,
+               "dropped": drops, "error": self.error, "running": self.running}
+        if self.verifier is not None:
+            out["signed_accepted"] = self.verifier.accepted
+        return out
 
     def wait_for(self, count: int = 1, samples: int = 1, timeout: float = 5.0) -> bool:
         """Wait until ``count`` vehicles each have ``samples`` samples in both streams (tests, tools)."""
@@ -239,7 +271,7 @@ class LiveLink:
         conn = self._conn
         if not isinstance(conn, mavutil.mavudp):
             return None
-        import sys
+        parse = self._parse_datagram
 
         def read_batch(limit: int) -> list:
             out: list = []
@@ -247,26 +279,46 @@ class LiveLink:
                 data = conn.recv()
                 if not data:
                     break
-                if conn.first_byte:
-                    conn.auto_mavlink_version(data)
-                mav = conn.mav
-                mav.buf = bytearray()
-                mav.buf_index = 0
-                mav.expected_length = sys.modules[type(mav).__module__].HEADER_LEN_V1 + 2
-                try:
-                    msgs = mav.parse_buffer(data)
-                except Exception:  # noqa: BLE001 - pymavlink raises many kinds on hostile bytes
-                    self._bad["parse_error"] += 1
-                    continue
-                if msgs:
-                    out.extend(msgs)
-                if mav.buf_len() > 0:
-                    self._bad["truncated"] += 1
-                    mav.buf = bytearray()
-                    mav.buf_index = 0
+                out.extend(parse(data))
             return out
 
         return read_batch
+
+    def _parse_datagram(self, data: bytes) -> list:
+        """The messages of one whole datagram (pymavlink's parse_buffer), bad ones as BAD_DATA."""
+        conn = self._conn
+        if getattr(conn, "first_byte", False):
+            conn.auto_mavlink_version(data)
+        mav = conn.mav
+        if self.verifier is not None:
+            self.verifier.install(mav)  # pymavlink may have replaced the parser
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = sys.modules[type(mav).__module__].HEADER_LEN_V1 + 2
+        try:
+            msgs = mav.parse_buffer(data)
+        except Exception:  # noqa: BLE001 - pymavlink raises many kinds on hostile bytes
+            self._bad["parse_error"] += 1
+            msgs = None
+        else:
+            if mav.buf_len() > 0:
+                self._bad["truncated"] += 1
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        return msgs or []
+
+    def feed(self, data: bytes, now: float | None = None) -> int:
+        """Handle one datagram as if it had arrived on the link; returns the messages it held.
+
+        The same parse and handling as the reader thread (tests, fuzzing,
+        benchmarks); use it on a link made with ``start=False``.
+        """
+        msgs = self._parse_datagram(bytes(data))
+        t = time.time() if now is None else now
+        with self._lock:
+            for m in msgs:
+                self._handle(m, t)
+        return len(msgs)
 
     def _run(self) -> None:
         conn = self._conn
@@ -296,12 +348,16 @@ class LiveLink:
 
     def _stream_reader(self) -> Any:
         """Batches of messages from a byte-stream link (TCP, serial, file) via pymavlink's recv_msg."""
-        recv = self._conn.recv_msg
+        conn = self._conn
+        recv = conn.recv_msg
+        verifier = self.verifier
 
         def read_batch(limit: int) -> list:
             out: list = []
             errors = 0
             while len(out) < limit and errors < limit:
+                if verifier is not None:
+                    verifier.install(conn.mav)
                 try:
                     m = recv()
                 except OSError:
@@ -365,8 +421,8 @@ class LiveLink:
         tracks = self._tracks
         if len(tracks) >= self.max_vehicles:
             victim = None
-            for k, t in tracks.items():  # oldest first
-                if len(t.position) + len(t.attitude) < ESTABLISHED_SAMPLES:
+            for k, t in tracks.items():  # stalest first
+                if not _established(t, now):
                     victim = k
                     break
             if victim is None:
