@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import signal
 import socket
+import subprocess
+import sys
 import threading
 import time
 
@@ -283,3 +286,35 @@ def test_sim_cli_records_and_rejects_bad_options(tmp_path) -> None:
         r = runner.invoke(cli, ["sim", *bad])
         assert r.exit_code == 2, (bad, r.output)
         assert "Invalid value" in r.output and "Traceback" not in r.output
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_sim_cli_stops_cleanly_on_signal(tmp_path, sig: int) -> None:
+    rec = tmp_path / "stopped.tlog"
+    port = udp_receiver()  # nobody reads it: packets only need somewhere to go
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "from mavclass.cli.main import cli; cli()", "sim", "--family", "paper", "--duration", "60",
+         "--vehicles", "quadcopter:1", "--to", f"udpout:127.0.0.1:{port[1]}", "--record", str(rec)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 30
+        while not (rec.exists() and rec.stat().st_size > 0):  # streaming has started
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.05)
+        time.sleep(0.5)
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        port[0].close()
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err
+    lines = out.splitlines()
+    assert lines[-2] == "stopped" and lines[-1].startswith("sent ")
+    n_sent = int(lines[-1].split()[1])
+    conn = mavutil.mavlink_connection(str(rec))
+    n = 0
+    while conn.recv_match() is not None:
+        n += 1
+    assert 0 < n == n_sent, "the recording is complete up to the stop"

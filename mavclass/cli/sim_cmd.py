@@ -2,11 +2,22 @@
 
 from __future__ import annotations
 
+import signal
 import threading
+from collections.abc import Callable
 
 import click
 
 DECLARE_CHOICES = ("true", "generic", "spoof")
+
+
+def _stop_on_sigterm(stop: threading.Event) -> Callable[[], None]:
+    """SIGTERM sets ``stop`` (like Ctrl-C) so the recording is closed; returns a function that restores the old handler."""
+    try:
+        previous = signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
+    except ValueError:  # not the main thread (e.g. invoked from a test runner thread)
+        return lambda: None
+    return lambda: signal.signal(signal.SIGTERM, previous)
 
 
 def _positive(ctx: click.Context, param: click.Parameter, value: float) -> float:
@@ -81,6 +92,7 @@ def sim(vehicles: str, to: str, family: str, duration: float, position_rate: flo
         result.append(stream_vehicles([f.vehicle for f in fleet], sink, speed, stop, record))
 
     worker = threading.Thread(target=run, name="mavclass-sim", daemon=True)
+    restore = _stop_on_sigterm(stop)
     worker.start()
     try:
         while worker.is_alive():
@@ -88,10 +100,12 @@ def sim(vehicles: str, to: str, family: str, duration: float, position_rate: flo
     except KeyboardInterrupt:
         stop.set()
         worker.join(5.0)
-        click.echo("interrupted")
     finally:
+        restore()
         if hasattr(sink, "close"):
             sink.close()
+    if stop.is_set():
+        click.echo("stopped")
     if not result:
         raise click.ClickException("streaming failed")
     stats = result[0]
