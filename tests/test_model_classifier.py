@@ -128,3 +128,21 @@ def test_gamma_sharpens(classifier):
         classifier.gamma = old
     inf = classifier.classify(wb).informative
     assert (sharp[inf] >= soft[inf] - 1e-9).all()
+
+
+def test_smoothing_averages_noise_and_respects_angle_wraps():
+    from mavclass.model.features import smooth_windows, smoothing_length
+
+    assert smoothing_length(100, 0.1) == 11 and smoothing_length(25, 0.1) == 3 and smoothing_length(4, 0.1) == 1
+    rng = np.random.default_rng(0)
+    t = np.arange(200) / 100.0
+    st = np.zeros((1, 200, 12))
+    st[0, :, 3] = 2.0 * t + rng.normal(0, 0.1, 200)  # ramp plus white noise
+    roll = np.pi - 0.2 + 0.4 * t / t[-1]  # crosses +pi...
+    st[0, :, 6] = np.angle(np.exp(1j * roll))  # ...wrapped to -pi
+    sm, _ = smooth_windows(st, np.zeros_like(st), 100.0, 0.1)
+    inner = slice(10, 190)
+    assert np.std(sm[0, inner, 3] - 2.0 * t[inner]) < 0.5 * 0.1
+    np.testing.assert_allclose(np.sin(sm[0, inner, 6]), np.sin(roll[inner]), atol=1e-3)
+    same, _ = smooth_windows(st, st, 100.0, 0.0)
+    assert same is st

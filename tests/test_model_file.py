@@ -21,7 +21,8 @@ def _bundle() -> ModelBundle:
     fs = get_feature_set("body-v1")
     norm = Normaliser(torch.randn(fs.n_inputs), torch.rand(fs.n_inputs) + 0.5, torch.randn(12), torch.rand(12) + 0.5)
     return ModelBundle(PIRNN(fs.n_inputs, 3), norm, torch.ones(12), ["quadcopter", "fixed-wing", "helicopter"],
-                       fs.key, 10.0, 25.0, gamma=7.0, max_points=32, training={"seed": 3, "recipe": {"name": "x"}})
+                       fs.key, 10.0, 25.0, gamma=7.0, max_points=32, smoothing_seconds=0.12,
+                       training={"seed": 3, "recipe": {"name": "x"}})
 
 
 def _windows() -> WindowBatch:
@@ -36,6 +37,7 @@ def test_round_trip(tmp_path):
     loaded = load_model(path)
     assert loaded.class_names == b.class_names and loaded.feature_key == "body-v1"
     assert (loaded.window_seconds, loaded.rate, loaded.gamma, loaded.max_points) == (10.0, 25.0, 7.0, 32)
+    assert loaded.smoothing_seconds == 0.12
     assert loaded.training["seed"] == 3
     wb = _windows()
     np.testing.assert_allclose(Classifier(loaded).classify(wb).losses, Classifier(b).classify(wb).losses, rtol=1e-6)

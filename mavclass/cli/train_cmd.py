@@ -55,9 +55,11 @@ def _pair(text: str | None, name: str) -> tuple[float, float] | None:
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of data, split and training.")
 @click.option("--output", "-o", default="models/model.pt", show_default=True, type=click.Path(dir_okay=False))
 @click.option("--plots", default=None, type=click.Path(file_okay=False), help="Directory for the loss curve PNG (default: next to --output).")
+@click.option("--threads", default=2, show_default=True, type=click.IntRange(1), help="torch threads for training.")
 @click.option("--progress/--no-progress", default=True, show_default=True)
 def train(families, per_class, seconds, derivatives, rate, window, telemetry_rates, loss, datasets, logs, manifest,
-          recipe, budget, epochs, targets, feature_key, noise_augment, init, seed, output, plots, progress) -> None:
+          recipe, budget, epochs, targets, feature_key, noise_augment, init, seed, output, plots, threads,
+          progress) -> None:
     """Train a PIRNN model and write it (with its training record) to --output."""
     import numpy as np
 
@@ -124,7 +126,7 @@ def train(families, per_class, seconds, derivatives, rate, window, telemetry_rat
         if logs or manifest:
             from ..model.logs import labelled_log_windows
 
-            grid = rate or (parts[0].windows.rate if parts else 25.0)
+            grid = rate or (parts[0].windows.rate if parts else (init_bundle.rate if init_bundle else 25.0))
             parts.append(labelled_log_windows(list(logs), manifest, window, grid,
                                               init_bundle.class_names if init_bundle else None))
     except (ValueError, RuntimeError, OSError) as exc:
@@ -139,7 +141,7 @@ def train(families, per_class, seconds, derivatives, rate, window, telemetry_rat
                f"(prepared in {prep:.1f} s)")
     try:
         run = run_training(data, r, seed, budget=budget, init=init_bundle, progress=progress, data_info=info,
-                           noise_augment=augment)
+                           noise_augment=augment, threads=threads)
     except ValueError as exc:
         raise click.ClickException(str(exc)) from None
     run.bundle.training["data_seconds"] = round(prep, 1)

@@ -1,6 +1,7 @@
 """Classify windows: predict the derivatives once per class, keep the class whose dynamics fit.
 
-For each window and class i, L_i = mean over the window's samples of the
+Each window is first smoothed with the model's moving average (if any),
+then for each class i, L_i = mean over the window's samples of the
 weighted mean squared error between predicted and observed standardised
 targets; p_i = softmax(-gamma * L_i); the label is argmin L_i.
 
@@ -24,7 +25,7 @@ import torch
 
 from ..motion import STATIC_THRESHOLD
 from ..windowbatch import WindowBatch
-from .features import make_inputs_targets
+from .features import make_inputs_targets, smooth_windows
 from .modelfile import ModelBundle, ModelFileError, load_model
 
 AMBIGUOUS = "ambiguous"
@@ -121,10 +122,13 @@ class Classifier:
     def gamma(self, value: float) -> None:
         self.bundle.gamma = float(value)
 
-    def window_losses(self, states: np.ndarray, derivatives: np.ndarray, max_points: int | None = None) -> np.ndarray:
-        """Per-class losses (W, C) for windows of states and derivatives (W, S, 12)."""
+    def window_losses(self, states: np.ndarray, derivatives: np.ndarray, max_points: int | None = None,
+                      rate: float | None = None) -> np.ndarray:
+        """Per-class losses (W, C) for windows of states and derivatives (W, S, 12) on a ``rate`` Hz grid."""
         states = np.asarray(states)
         derivatives = np.asarray(derivatives)
+        if self.bundle.smoothing_seconds > 0:
+            states, derivatives = smooth_windows(states, derivatives, rate or self.rate, self.bundle.smoothing_seconds)
         n_win, n_samp = states.shape[:2]
         n_cls = len(self.bundle.class_names)
         if n_win == 0:
@@ -152,7 +156,7 @@ class Classifier:
         """Label every window of ``windows`` (batched: all classes in one forward pass)."""
         names = self.class_names
         n_cls = len(names)
-        losses = self.window_losses(windows.states, windows.derivatives, max_points)
+        losses = self.window_losses(windows.states, windows.derivatives, max_points, windows.rate)
         motion = np.asarray(windows.motion, dtype=np.float64)
         informative = motion >= STATIC_THRESHOLD
         finite = np.isfinite(losses).all(1)

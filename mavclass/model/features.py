@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import uniform_filter1d
 
 GRAVITY_NED = np.array([0.0, 0.0, 9.81])
 
@@ -147,3 +148,29 @@ def make_inputs_targets(
     else:  # pragma: no cover - registry and branches are kept together
         raise ValueError(f"feature set {fs.key} has no implementation")
     return inputs.astype(np.float32), targets.astype(np.float32)
+
+
+def smoothing_length(rate: float, seconds: float) -> int:
+    """Odd number of samples of a centred moving average of ``seconds`` at ``rate`` Hz (1 = none)."""
+    n = int(round(seconds * rate))
+    return n + 1 if n % 2 == 0 and n > 0 else max(1, n)
+
+
+def smooth_windows(states: np.ndarray, derivatives: np.ndarray, rate: float, seconds: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Centred moving average over time (axis -2) of states and derivatives, angles unwrapped first.
+
+    White sensor noise averages out while the slow dynamics the network
+    reads stay; training and classification use the same filter (the model
+    file records its length). ``seconds`` = 0 returns the inputs.
+    """
+    k = smoothing_length(rate, seconds)
+    if k <= 1 or states.shape[-2] < 2:
+        return states, derivatives
+    st = np.array(states, dtype=np.float64)
+    finite = np.isfinite(st[..., 6:9]).all()
+    if finite:
+        st[..., 6:9] = np.unwrap(st[..., 6:9], axis=-2)
+    st = uniform_filter1d(st, k, axis=-2, mode="nearest")
+    de = uniform_filter1d(np.asarray(derivatives, dtype=np.float64), k, axis=-2, mode="nearest")
+    return st, de

@@ -68,6 +68,7 @@ class ModelBundle:
     gamma: float = 10.0
     max_points: int = 64  # samples per window used to classify (evenly spaced); 0 = all
     ambiguity_margin: float = 0.0  # relative loss gap under which an informative window is ambiguous
+    smoothing_seconds: float = 0.0  # centred moving average applied to every window before the features
     training: dict = field(default_factory=dict)  # recipe, seed, data, time, metrics
 
     def metadata(self) -> dict:
@@ -80,6 +81,7 @@ class ModelBundle:
             "gamma": float(self.gamma),
             "max_points": int(self.max_points),
             "ambiguity_margin": float(self.ambiguity_margin),
+            "smoothing_seconds": float(self.smoothing_seconds),
             "training": self.training,
         }
 
@@ -181,6 +183,7 @@ def load_model(path: str | os.PathLike) -> ModelBundle:
             gamma=float(meta.get("gamma", 10.0)),
             max_points=int(meta.get("max_points", 0)),
             ambiguity_margin=float(meta.get("ambiguity_margin", 0.0)),
+            smoothing_seconds=float(meta.get("smoothing_seconds", 0.0)),
             training=dict(meta.get("training", {})),
         )
     except (KeyError, TypeError, ValueError) as exc:

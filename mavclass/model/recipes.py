@@ -35,6 +35,7 @@ class Recipe:
     feature_key: str = "body-v1"
     skip: str = "outside"
     max_points: int = 64  # samples per window the classifier uses
+    smoothing_seconds: float = 0.1  # moving average on windows before the features (train and classify)
     split: tuple[float, float, float] = (0.8, 0.1, 0.1)
     validate_every: float = 1.0  # epochs between validation passes
 

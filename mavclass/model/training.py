@@ -17,7 +17,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from .features import DYNAMIC_TARGETS, get_feature_set, make_inputs_targets
+from .features import DYNAMIC_TARGETS, get_feature_set, make_inputs_targets, smooth_windows
 from .modelfile import ModelBundle, Normaliser
 from .network import PIRNN
 from .recipes import Recipe
@@ -34,7 +34,8 @@ class Sequences:
 
     @classmethod
     def from_states(cls, states: np.ndarray, derivatives: np.ndarray, labels: np.ndarray, rate: float,
-                    feature_key: str) -> Sequences:
+                    feature_key: str, smoothing_seconds: float = 0.0) -> Sequences:
+        states, derivatives = smooth_windows(states, derivatives, rate, smoothing_seconds)
         x, y = make_inputs_targets(states, derivatives, feature_key)
         return cls(x, y, np.asarray(labels, dtype=np.int64), float(rate))
 
@@ -291,6 +292,6 @@ def train_network(
     bundle = ModelBundle(
         network=net, normaliser=norm, target_weights=weights, class_names=list(class_names),
         feature_key=fs.key, window_seconds=float(window_seconds), rate=float(train.rate),
-        max_points=recipe.max_points,
+        max_points=recipe.max_points, smoothing_seconds=recipe.smoothing_seconds if init is None else init.smoothing_seconds,
     )
     return bundle, hist
