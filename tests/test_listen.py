@@ -268,3 +268,32 @@ def test_ctrl_c_exits_cleanly_with_every_line_written(tmp_path):
     lines = out.read_text().splitlines()
     assert len(lines) >= 3 and lines == stdout.splitlines()
     assert all(json.loads(line)["system_id"] in (1, 2, 3) for line in lines)
+
+
+@pytest.mark.skipif(not SPOOF_LOG.exists(), reason="sample logs not generated")
+def test_replay_windows_match_the_label_timeline_window_by_window(tmp_path):
+    """The live path and the file path build the same windows: each replayed label agrees with
+    the label timeline's window ending at (nearly) the same time, whatever the model's quality."""
+    import pandas as pd
+    from click.testing import CliRunner
+
+    from mavclass.cli.main import cli
+
+    runner = CliRunner()
+    res = runner.invoke(cli, ["listen", "--replay", str(SPOOF_LOG), "--speed", "10", "--json"])
+    assert res.exit_code == 0, res.output
+    lines = _lines(res.output)
+    tl_path = tmp_path / "tl.csv"
+    lab = runner.invoke(cli, ["label", str(SPOOF_LOG), "--hop", "0.1", "--timeline", str(tl_path)])
+    assert lab.exit_code == 0, lab.output
+    tl = pd.read_csv(tl_path)
+    same, diffs = 0, []
+    for ln in lines:
+        rows = tl[tl["system_id"] == ln["system_id"]]
+        row = rows.iloc[int(np.argmin(np.abs(rows["t_end"].to_numpy() - ln["t_window_end"])))]
+        assert abs(row["t_end"] - ln["t_window_end"]) <= 0.1
+        same += row["label"] == ln["label"]
+        diffs.append(max(abs(row[f"p_{c}"] - ln["confidences"][c]) for c in CLASSES))
+    assert len(lines) >= 6
+    assert same / len(lines) >= 0.9, (same, len(lines))  # a flip allowed right at a decision boundary
+    assert float(np.median(diffs)) < 0.02 and max(diffs) < 0.15, diffs
