@@ -342,6 +342,10 @@ def run_monitor(monitor: Monitor, duration: float | None = None, stop: threading
         on_tick(monitor)
 
 
+class ListenError(RuntimeError):
+    """The link could not be opened (bad connection string, port in use, no such device)."""
+
+
 @dataclass
 class ListenConfig:
     """Options of one listening session (``mavclass listen`` and ``mavclass demo``)."""
@@ -358,6 +362,8 @@ class ListenConfig:
     table: bool = True
     title: str = "mavclass listen"
     request_streams: bool = True
+    signing_key: str | None = None  # MAVLink 2 signing: reject unsigned / wrongly signed packets
+    max_vehicles: int | None = None  # cap of the link's vehicle table (None: the link's default)
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
@@ -384,7 +390,17 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
     if cfg.replay:
         port = free_udp_port()
         connection = f"udpin:127.0.0.1:{port}"
-    link = LiveLink(connection, record=cfg.record) if cfg.record else LiveLink(connection)
+    options: dict[str, Any] = {}
+    if cfg.record:
+        options["record"] = cfg.record
+    if cfg.signing_key:
+        options["signing_key"] = cfg.signing_key
+    if cfg.max_vehicles:
+        options["max_vehicles"] = cfg.max_vehicles
+    try:
+        link = LiveLink(connection, **options)
+    except Exception as exc:  # noqa: BLE001 - pymavlink raises many kinds for a bad string / port / device
+        raise ListenError(f"cannot open {cfg.connection!r}: {type(exc).__name__}: {exc}") from None
     out_file = None
     display = None
     try:

@@ -297,3 +297,20 @@ def test_replay_windows_match_the_label_timeline_window_by_window(tmp_path):
     assert len(lines) >= 6
     assert same / len(lines) >= 0.9, (same, len(lines))  # a flip allowed right at a decision boundary
     assert float(np.median(diffs)) < 0.02 and max(diffs) < 0.15, diffs
+
+
+def test_user_mistakes_give_one_line_errors_not_tracebacks(tmp_path):
+    from click.testing import CliRunner
+
+    from mavclass.cli.main import cli
+
+    runner = CliRunner()
+    for args in (["udpin:127.0.0.1:99999", "--duration", "1"], ["/dev/ttyNOPE", "--duration", "1"],
+                 ["--model", str(tmp_path / "none.pt")], ["--duration", "-1"]):
+        res = runner.invoke(cli, ["listen", *args])
+        assert res.exit_code != 0 and res.exception is None or isinstance(res.exception, SystemExit), args
+        assert "Traceback" not in res.output and "Error" in res.output, (args, res.output)
+    bad_model = tmp_path / "bad.pt"
+    bad_model.write_bytes(b"not a model")
+    res = runner.invoke(cli, ["listen", "--model", str(bad_model), "--duration", "1"])
+    assert res.exit_code == 1 and str(bad_model) in res.output, res.output

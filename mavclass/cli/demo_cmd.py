@@ -61,7 +61,7 @@ def demo(duration: float, port: int, vehicles: str, spoof: str, speed: float, se
     from sim.mavlink.fleet import mav_type_name
     from sim.mavlink.streamer import start_streaming
 
-    from ..monitor import ListenConfig, free_udp_port, run_listen, stop_on_signals
+    from ..monitor import ListenConfig, ListenError, free_udp_port, run_listen, stop_on_signals
     from .listen_cmd import load_classifier
 
     classifier = load_classifier(model)
@@ -82,8 +82,8 @@ def demo(duration: float, port: int, vehicles: str, spoof: str, speed: float, se
     try:
         with stop_on_signals(stop):
             run_listen(cfg, classifier, stop=stop)
-    except OSError as exc:
-        raise click.ClickException(f"cannot listen on 127.0.0.1:{port}: {exc}") from None
+    except ListenError as exc:
+        raise click.ClickException(str(exc)) from None
     finally:
         stop.set()
         thread.join(timeout=5)

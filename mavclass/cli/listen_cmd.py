@@ -50,9 +50,13 @@ def _positive(ctx: click.Context, param: click.Parameter, value: float | None) -
               help="Seconds between re-evaluations of one vehicle.")
 @click.option("--duration", type=float, default=None, callback=_positive, help="Stop after this many seconds.")
 @click.option("--no-request", is_flag=True, help="Do not ask autopilots for stream rates (SET_MESSAGE_INTERVAL).")
+@click.option("--signing-key", default=None, metavar="KEY",
+              help="MAVLink 2 signing key: unsigned and wrongly signed packets are rejected and counted.")
+@click.option("--max-vehicles", type=click.IntRange(1, 65536), default=None,
+              help="Cap on tracked vehicles (the stalest is evicted).")
 def listen(connection: str, replay: str | None, speed: float, json_stdout: bool, out: str | None,
            record: str | None, model: str | None, window: float | None, refresh: float,
-           duration: float | None, no_request: bool) -> None:
+           duration: float | None, no_request: bool, signing_key: str | None, max_vehicles: int | None) -> None:
     """Classify live MAVLink vehicles (default: udpin:0.0.0.0:14550, where vehicles send to a GCS).
 
     CONNECTION is any pymavlink connection string (udpin:, udpout:, tcp:, a serial device).
@@ -60,19 +64,19 @@ def listen(connection: str, replay: str | None, speed: float, json_stdout: bool,
     """
     import threading
 
-    from ..monitor import ListenConfig, run_listen, stop_on_signals
+    from ..monitor import ListenConfig, ListenError, run_listen, stop_on_signals
 
     if model is not None and not Path(model).is_file():
         raise click.ClickException(f"model file not found: {model}")
     classifier = load_classifier(model)
     cfg = ListenConfig(connection=connection, window=window, duration=duration, refresh=refresh,
                        json_stdout=json_stdout, out=out, record=record, replay=replay, speed=speed,
-                       request_streams=not no_request)
+                       request_streams=not no_request, signing_key=signing_key, max_vehicles=max_vehicles)
     stop = threading.Event()
     try:
         with stop_on_signals(stop):
             run_listen(cfg, classifier, stop=stop)
-    except OSError as exc:  # e.g. port in use, serial device missing
-        raise click.ClickException(f"cannot listen on {connection!r}: {exc}") from None
+    except ListenError as exc:  # e.g. port in use, serial device missing, bad key
+        raise click.ClickException(str(exc)) from None
     except KeyboardInterrupt:
         pass
