@@ -450,7 +450,7 @@ def format_table(report: LabelReport) -> str:
     df["mismatch"] = df["mismatch"].map(lambda v: "MISMATCH" if v else "")
     df = df.rename(columns={c: c.replace("share_", "%") for c in df.columns})
     df["declared"] = df["declared"].fillna("?")
-    df = df.fillna("")
+    df = df.astype(object).where(df.notna(), "")  # Int64 ids of error rows have no "" of their own
     return df.to_string(index=False)
 
 

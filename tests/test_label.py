@@ -246,6 +246,17 @@ def test_damaged_and_unreadable_files_get_error_rows_and_exit_1(tmp_path):
     assert "empty" in rows["empty.tlog"]["error"] and "no such file" in rows["missing.tlog"]["error"]
     # a log cut after a few records is readable but too short: a row with a note, not a crash
     assert "truncated.tlog" in rows
+    for fmt in ("table", "csv"):
+        res = _run([str(good), str(tmp_path), str(tmp_path / "missing.tlog"), "--format", fmt])
+        assert res.exit_code == 1 and res.exception is None or isinstance(res.exception, SystemExit), res.output
+        assert "no such file" in res.stdout and "quadcopter.tlog" in res.stdout
+
+
+def test_a_bad_model_file_is_one_clear_error(tmp_path):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"junk")
+    res = _run([str(LOGS), "--model", str(bad)])
+    assert res.exit_code == 1 and str(bad) in res.output and "Traceback" not in res.output
 
 
 @needs_logs

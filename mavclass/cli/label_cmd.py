@@ -40,6 +40,14 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
 
     if model is not None and not Path(model).is_file():
         raise click.ClickException(f"model file not found: {model}")
+    if not dask_address:  # fail fast on a bad model (a Dask cluster loads it where it runs)
+        from ..labelling import _classifier
+
+        try:
+            _classifier(model)
+        except Exception as exc:  # noqa: BLE001 - ModelFileError names the file; anything else too
+            raise click.ClickException(str(exc) if type(exc).__name__ == "ModelFileError"
+                                       else f"cannot load model {model or '(default)'}: {exc}") from None
     if window is not None and window <= 0:
         raise click.BadParameter("must be > 0", param_hint="--window")
     if hop is not None and hop <= 0:
