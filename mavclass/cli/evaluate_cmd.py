@@ -46,13 +46,14 @@ def _headline(s: dict) -> str:
 def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, derivatives, json_path, plots, gamma) -> None:
     """Report like the paper's Tables IV and V on fresh flights (seeds printed)."""
 
+    import numpy as np
     import pandas as pd
 
     from ..model.classifier import Classifier
     from ..model.evaluation import evaluate as run_eval
     from ..model.evaluation import noise_table, summarise, to_jsonable
     from ..model.modelfile import ModelFileError
-    from ..model.sources import EVAL_SEED_OFFSET, evaluation_windows, simulate
+    from ..model.sources import EVAL_SEED_OFFSET, evaluation_windows, moved_flights, simulate
 
     try:
         clf = Classifier.load(model_path)
@@ -73,11 +74,14 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
                + (f"{sim_rate:g} Hz" if derivatives == "analytic" else f"telemetry {tel_rate:g} Hz, loss {loss:g}, grid {clf.rate:g} Hz"))
     t0 = time.perf_counter()
     kw = dict(sim_rate=sim_rate, grid_rate=clf.rate, telemetry_rate=tel_rate, loss=loss)
+    flight_secs = window if derivatives == "analytic" else window + 2.0
     try:
-        lw = evaluation_windows(family, per_class, seed, derivatives, window, names, **kw)
+        flights = simulate(family, per_class, flight_secs, sim_rate if derivatives == "analytic" else 100.0,
+                           seed + EVAL_SEED_OFFSET, names)
+        lw = evaluation_windows(family, per_class, seed, derivatives, window, names, batches=flights, **kw)
     except (ValueError, RuntimeError) as exc:
         raise click.ClickException(str(exc)) from None
-    summary, _ = run_eval(clf, lw)
+    summary, result = run_eval(clf, lw)
     pd.set_option("display.precision", 3)
     click.echo("\nTable IV (paper-style: every window labelled by argmin):")
     click.echo(summary["report_paper_style"].to_string())
@@ -96,6 +100,19 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
         "report": summary["report_paper_style"], "report_informative": summary["report_informative"],
         "confusion": summary["confusion"],
     }
+    # invariance: the same flights 10 km north, 10 km west, 1 km higher, and each turned by a random yaw
+    yaw = np.random.default_rng(seed + 2).uniform(-np.pi, np.pi, per_class)
+    inv = {}
+    for what, shift, turn in (("translated", np.array([10e3, -10e3, -1e3]), 0.0), ("rotated", np.zeros(3), yaw)):
+        moved = evaluation_windows(family, per_class, seed, derivatives, window, names,
+                                   batches=moved_flights(flights, shift, turn), **kw)
+        res = clf.classify(moved.windows)
+        same = len(res.labels) == len(result.labels) and all(a == b for a, b in zip(res.labels, result.labels, strict=True))
+        inv[f"{what}_labels_unchanged"] = float(np.mean([a == b for a, b in zip(res.labels, result.labels, strict=False)]))
+        inv[f"{what}_all_unchanged"] = bool(same)
+    click.echo(f"invariance: labels unchanged after moving every flight by (10 km, -10 km, -1 km): "
+               f"{_pct(inv['translated_labels_unchanged'])}; after a random yaw turn per flight: {_pct(inv['rotated_labels_unchanged'])}")
+    out["invariance"] = inv
     if noise:
         table = noise_table(clf, lw, seed)
         click.echo("\nTable V (paper's noise levels on standardised states / derivatives):")

@@ -216,3 +216,29 @@ def evaluation_windows(family: str, per_class: int, seed: int, derivatives: str,
     # one window per flight keeps the support equal to the flights (the first window of each)
     _, first = np.unique(lw.groups, return_index=True)
     return lw.subset(np.sort(first))
+
+
+def moved_flights(batches: list, shift: np.ndarray, yaw: np.ndarray | float) -> list:
+    """The same flights translated by ``shift`` (NED m) and turned by ``yaw`` (rad, one per flight or one)."""
+    from sim.trajectory import TrajectoryBatch
+
+    out = []
+    for b in batches:
+        n = len(b)
+        ang = np.broadcast_to(np.asarray(yaw, dtype=float), (n,))
+        c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
+
+        def rot(v: np.ndarray, c=c, s=s) -> np.ndarray:
+            r = v.copy()
+            r[..., 0] = c * v[..., 0] - s * v[..., 1]
+            r[..., 1] = s * v[..., 0] + c * v[..., 1]
+            return r
+
+        st, de = b.states.copy(), b.derivatives.copy()
+        st[..., 0:3] = rot(b.states[..., 0:3]) + np.asarray(shift, dtype=float)
+        st[..., 3:6] = rot(b.states[..., 3:6])
+        st[..., 8] = b.states[..., 8] + ang[:, None]
+        de[..., 0:3] = rot(b.derivatives[..., 0:3])
+        de[..., 3:6] = rot(b.derivatives[..., 3:6])
+        out.append(TrajectoryBatch(b.airframe, b.time, st, de, list(b.scenarios), None, dict(b.params)))
+    return out
