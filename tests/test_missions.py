@@ -82,7 +82,7 @@ def test_rotorcraft_follow_legs_and_hold(flights: MissionFlight) -> None:
     flying = settled & ~f.holding
     holding = settled & f.holding
     assert flying.sum() > 1000 and holding.sum() > 500
-    assert off_leg[flying].max() < 2.5, off_leg[flying].max()
+    assert off_leg[flying].max() < 1.5, off_leg[flying].max()
     assert np.linalg.norm(s[..., 0:3] - tgt, axis=-1)[holding].max() < 1.0
 
     # every target left behind was actually reached: hold points closely, fly-through points nearby
@@ -120,11 +120,17 @@ def test_fixed_wing_follows_legs_and_circles(flights: MissionFlight) -> None:
     # altitude is held while circling
     assert np.abs(-s[..., 2] + tgt[..., 2])[circling].max() < 10.0
     adv = np.nonzero(f.leg[:, 1:] != f.leg[:, :-1])
+    passed = []
     for i, k in zip(*adv, strict=True):
         old = f.leg[i, k]
         d = np.linalg.norm(s[i, k, 0:2] - f.plan.target[i, old, :2])
-        assert d < max(60.0, f.plan.radius[i, old] + 40.0), (i, k, d)
-    assert adv[0].size >= 15
+        # most pass 30 m away (the switching distance); after a sharp turn onto a short leg the
+        # turn radius (up to ~85 m at 35 deg bank) can leave them further out; loiters end on the circle
+        tol = f.plan.radius[i, old] + 40.0 if f.plan.radius[i, old] > 0 else 100.0
+        assert d < tol, (i, k, d)
+        passed.append(d)
+    assert len(passed) >= 15
+    assert np.median(passed) < 40.0
 
 
 @pytest.mark.parametrize("airframe", AIRFRAMES)

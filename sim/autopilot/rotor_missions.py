@@ -104,7 +104,7 @@ def rotor_mission(airframe: str, rng: np.random.Generator, min_seconds: float) -
         while budget_left() or len(b.legs) < 5:
             hop = rng.uniform(*env.hop)
             ang = rng.uniform(-np.pi, np.pi)
-            h = rng.uniform(*env.altitude)
+            h = rng.uniform(*env.altitude) if rng.random() < 0.5 else -b.pos[2]
             tgt = np.array([b.pos[0] + hop * np.cos(ang), b.pos[1] + hop * np.sin(ang), -h])
             hold = rng.uniform(2.0, 15.0) if rng.random() < 0.3 else 0.0
             b.go(tgt, rng.uniform(*env.speed), hold=hold)

@@ -228,8 +228,10 @@ class RotorcraftAutopilot:
         fx *= shrink
         fy *= shrink
 
-        # desired body z axis (down) = -f/|f|, expressed in the heading frame
-        cy, sy = np.cos(yaw_cmd), np.sin(yaw_cmd)
+        # desired body z axis (down) = -f/|f|, expressed in the frame of the *current* heading
+        # (the yaw loop turns the nose on its own; tilting for the commanded heading would push
+        # the wrong way while a big heading change is under way)
+        cy, sy = np.cos(yaw), np.sin(yaw)
         bx = -(cy * fx + sy * fy)
         by = sy * fx - cy * fy
         bz = -fz
@@ -239,8 +241,7 @@ class RotorcraftAutopilot:
 
         # thrust along the actual body z axis, so a transient tilt does not drop the vehicle
         cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
-        cyaw, syaw = np.cos(yaw), np.sin(yaw)
-        along_b3 = (fx * (cyaw * sp * cr + syaw * sr) + fy * (syaw * sp * cr - cyaw * sr) + fz * (cp * cr))
+        along_b3 = (fx * (cy * sp * cr + sy * sr) + fy * (sy * sp * cr - cy * sr) + fz * (cp * cr))
         thrust = self.m * np.maximum(-along_b3, 0.3 * self.grav)
 
         # attitude loop (Euler-rate commands) -> body-rate commands

@@ -119,7 +119,7 @@ def wing_mission(rng: np.random.Generator, min_seconds: float) -> tuple[str, np.
         while budget_left() or len(b.legs) < 6:
             hop = rng.uniform(400.0, 1500.0)
             tgt = b.ahead(hop, rng.uniform(-2.5, 2.5))
-            tgt[2] = -rng.uniform(50.0, 200.0)
+            tgt[2] = -rng.uniform(50.0, 200.0) if rng.random() < 0.4 else b.pos[2]  # altitude changes
             speed = rng.uniform(15.0, 26.0)
             if rng.random() < 0.25:
                 b.go(tgt, speed, hold=rng.uniform(30.0, 120.0), radius=loiter_radius(speed, rng),
