@@ -212,7 +212,7 @@ class Monitor:
         # the longest-waiting first, at most max_batch per poll: one poll stays short, so a label's
         # latency stays bounded however many vehicles became due together
         candidates.sort(key=lambda c: (c[0], c[1]))
-        cap = self.max_batch or max(4, math.ceil(2 * len(vehicles) * self.poll_interval / self.refresh))
+        cap = self.max_batch or max(4, math.ceil(1.5 * len(vehicles) * self.poll_interval / self.refresh))
         due: list[tuple[Any, Any, VehicleStatus]] = []
         for _, _, v, st in candidates:
             if len(due) >= cap and not force:
@@ -418,9 +418,13 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
             streams.append(out_file)
         sink = JsonLineSink(streams)
 
+        bad_cache: list[Any] = [0.0, {}]  # (monotonic time, counters): one link query per poll, not per line
+
         def emit(st: VehicleStatus) -> None:
             if streams:
-                sink.write(st, monitor.bad_packets())
+                if time.monotonic() - bad_cache[0] > 0.2:
+                    bad_cache[:] = [time.monotonic(), monitor.bad_packets()]
+                sink.write(st, bad_cache[1])
             if on_status is not None:
                 on_status(st)
 
