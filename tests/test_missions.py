@@ -172,6 +172,20 @@ def test_same_seed_same_flights(airframe: str) -> None:
 
 
 @pytest.mark.parametrize("airframe", AIRFRAMES)
+def test_recorded_derivatives_match_the_recorded_states(airframe: str) -> None:
+    """Sample k's analytic derivative belongs to sample k (no shift between warm-up and recording)."""
+    b = mission_batch(airframe, 10, 3.0, 100.0, np.random.default_rng(8))
+    dt = b.time[1] - b.time[0]
+    slope = np.diff(b.states[..., 0:3], axis=1) / dt
+    mid = 0.5 * (b.derivatives[:, 1:, 0:3] + b.derivatives[:, :-1, 0:3])
+    # the trapezoid rule on positions is good to ~1e-3 m/s here; a one-sample shift between
+    # states and derivatives would show as |acceleration| * dt, up to ~0.05 m/s
+    assert np.abs(slope - mid).max() < 2e-3
+    shifted = np.abs(slope[:, 1:] - b.derivatives[:, 1:-1, 0:3]).max()
+    assert shifted > 5e-3  # the check above can tell
+
+
+@pytest.mark.parametrize("airframe", AIRFRAMES)
 def test_wind_on_and_off(airframe: str) -> None:
     calm = fly_missions(airframe, 20, 5.0, 50.0, np.random.default_rng(5), wind=False)
     windy = fly_missions(airframe, 20, 5.0, 50.0, np.random.default_rng(5), wind=True)
