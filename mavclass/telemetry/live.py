@@ -7,10 +7,8 @@ Design (why):
   SET_MESSAGE_INTERVAL) are queued and sent by that thread.
 - The vehicle table is bounded: at most ``max_vehicles`` Tracks keyed
   (system id, component id), each a ring of the last ``capacity`` samples per
-  stream. A new vehicle beyond the cap evicts the stalest vehicle that has
-  not yet sent ``ESTABLISHED_SAMPLES`` samples (a flood of one-packet ids
-  cannot push out honest vehicles), else the stalest of all. Vehicles silent
-  for ``stale_after`` seconds are dropped.
+  stream. A new vehicle beyond the cap evicts another (see flood resistance
+  below). Vehicles silent for ``stale_after`` seconds are dropped.
 - Consumers call :meth:`LiveLink.snapshot`, which copies the recent part of
   every Track under a short lock; the copy is theirs, so a slow consumer never
   holds up packet intake (the lock is held only for the copy, the reader holds
@@ -21,11 +19,18 @@ Design (why):
 - With ``signing_key`` the link accepts only MAVLink 2 packets signed with
   that key (:mod:`mavclass.telemetry.signing`); the others are counted as
   ``unsigned``, ``bad_signature``, ``replay`` or ``stale_timestamp``.
-- Flood resistance: a vehicle is *established* once it has sent
-  ``ESTABLISHED_SAMPLES`` samples over at least ``ESTABLISHED_SECONDS`` of
-  wall time. A burst of new ids, however fast, can then only evict vehicles
-  that are not established, so honest vehicles keep their Tracks; the link
-  cannot tell a patient forger from a vehicle (that is what signing is for).
+- Flood resistance. The first data sample of an unknown id does not enter
+  the table: it waits on *probation* (at most ``PROBATION_PER_VEHICLE *
+  max_vehicles`` ids, oldest forgotten first, cheap: one sample each) and the
+  id joins the table with its second message, so a flood of one-packet ids
+  never touches the table. A HEARTBEAT from a vehicle type joins at once.
+  When the table is full, the victim is the one that entered the lowest
+  sample-count level first (levels: < 2, < 4, < 8, < ``ESTABLISHED_SAMPLES``
+  samples), so ids with k packets only push out ids with fewer; then the
+  stalest vehicle seen for less than ``ESTABLISHED_SECONDS`` (a quick burst
+  of valid samples cannot push out vehicles that have flown for a while);
+  then the stalest of all. The link cannot tell a patient forger from a
+  vehicle: that is what signing is for.
 """
 
 from __future__ import annotations
@@ -48,6 +53,9 @@ MAX_VEHICLES = 256
 STALE_AFTER_S = 30.0
 ESTABLISHED_SAMPLES = 20
 ESTABLISHED_SECONDS = 2.0
+_LEVELS = (2, 4, 8, ESTABLISHED_SAMPLES)  # sample-count levels of vehicles not yet established
+_LEVEL_UP = frozenset(_LEVELS)
+PROBATION_PER_VEHICLE = 4  # ids with a single data sample kept aside, per table slot
 SNAPSHOT_SECONDS = 60.0
 LIVE_STAGE = 256  # samples staged per stream before a vectorised check (flushed every second anyway)
 _BATCH = 512  # packets handled per lock hold
@@ -74,12 +82,6 @@ def _bad_reason(msg: Any) -> str:
     if "unknown" in text or "invalid msgid" in text:
         return "unknown_message"
     return "bad_data"
-
-
-def _established(t: Track, now: float) -> bool:
-    """A vehicle that has sent enough samples over enough wall time not to be evicted by a burst."""
-    return (len(t.position) + len(t.attitude) >= ESTABLISHED_SAMPLES and t.first_seen is not None
-            and now - t.first_seen >= ESTABLISHED_SECONDS)
 
 
 class LiveLink:
@@ -137,12 +139,19 @@ class LiveLink:
         # serial) the autopilot would otherwise never learn where to send
         self.heartbeat = (not connection.startswith("udpin:")) if heartbeat is None else bool(heartbeat)
         self._tracks: OrderedDict[tuple[int, int], Track] = OrderedDict()
+        # first data samples of unknown ids, outside the table (see the module docstring)
+        self._probation: OrderedDict[tuple[int, int], Track] = OrderedDict()
+        self.probation = PROBATION_PER_VEHICLE * self.max_vehicles
+        self._levels: list[OrderedDict[tuple[int, int], None]] = [OrderedDict() for _ in _LEVELS]
+        self._level_of: dict[tuple[int, int], int] = {}
+        self.probation_evicted = 0
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._sendq: deque[bytes] = deque(maxlen=1024)
         self._bad: collections.Counter[str] = collections.Counter()
         self._removed_drops: collections.Counter[str] = collections.Counter()
-        self.packets = 0
+        self.packets = 0  # messages handled (good and BAD_DATA)
+        self.datagrams = 0  # UDP datagrams read (mavudp links)
         self.evicted = 0
         self.expired = 0
         self.error: str | None = None
@@ -215,7 +224,8 @@ class LiveLink:
         drops = self.bad_packets()
         with self._lock:
             n = len(self._tracks)
-        out = {"packets": self.packets, "vehicles": n, "evicted": self.evicted, "expired": self.expired,
+        out = {"packets": self.packets, "datagrams": self.datagrams, "vehicles": n, "evicted": self.evicted,
+               "probation_evicted": self.probation_evicted, "expired": self.expired,
                "dropped": drops, "error": self.error, "running": self.running}
         if self.verifier is not None:
             out["signed_accepted"] = self.verifier.accepted
@@ -286,6 +296,7 @@ class LiveLink:
 
     def _parse_datagram(self, data: bytes) -> list:
         """The messages of one whole datagram (pymavlink's parse_buffer), bad ones as BAD_DATA."""
+        self.datagrams += 1
         conn = self._conn
         if getattr(conn, "first_byte", False):
             conn.auto_mavlink_version(data)
@@ -401,12 +412,19 @@ class LiveLink:
         key = (h.srcSystem, h.srcComponent)
         tracks = self._tracks
         tr = tracks.get(key)
-        if tr is None:
-            if kind == _HB and m.type in NON_VEHICLE_TYPES:
-                return  # a ground station, camera, gimbal, companion computer...: not a vehicle
-            tr = self._new_track(key, now)
-        else:
+        if tr is not None:
             tracks.move_to_end(key)
+        elif kind == _HB:
+            if m.type in NON_VEHICLE_TYPES:
+                return  # a ground station, camera, gimbal, companion computer...: not a vehicle
+            tr = self._probation.pop(key, None) or self._make_track(key, now)
+            self._admit(key, tr, now)
+        else:
+            tr = self._probation.pop(key, None)
+            if tr is None:  # first data sample of an unknown id: on probation, outside the table
+                self._on_probation(key, kind, m, now)
+                return
+            self._admit(key, tr, now)
         if kind == _POS:
             tr.position.push(m.time_boot_ms, m.x, m.y, m.z, m.vx, m.vy, m.vz)
         elif kind == _ATT:
@@ -414,29 +432,80 @@ class LiveLink:
         else:
             tr.set_heartbeat(m.type, m.autopilot)
         name = _NAMES[kind]
-        tr.message_counts[name] = tr.message_counts.get(name, 0) + 1
+        counts = tr.message_counts
+        counts[name] = counts.get(name, 0) + 1
         tr.last_seen = now
+        if kind != _HB:
+            n = counts.get("LOCAL_POSITION_NED", 0) + counts.get("ATTITUDE", 0)
+            if n in _LEVEL_UP:
+                self._set_level(key, n)
 
-    def _new_track(self, key: tuple[int, int], now: float) -> Track:
+    def _make_track(self, key: tuple[int, int], now: float) -> Track:
+        tr = Track(key=key, capacity=self.capacity, ring=True, source=self.connection)
+        tr.position.stage = tr.attitude.stage = LIVE_STAGE
+        tr.first_seen = now
+        return tr
+
+    def _on_probation(self, key: tuple[int, int], kind: int, m: Any, now: float) -> None:
+        """Keep the first sample of an unknown id aside (bounded, oldest forgotten), checked at once."""
+        tr = self._make_track(key, now)
+        stream = tr.position if kind == _POS else tr.attitude
+        if kind == _POS:
+            stream.push(m.time_boot_ms, m.x, m.y, m.z, m.vx, m.vy, m.vz)
+        else:
+            stream.push(m.time_boot_ms, m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed)
+        stream.flush()
+        if stream.dropped:  # a rejected first sample (NaN, absurd...): counted, nothing kept
+            self._removed_drops.update(stream.dropped)
+            return
+        tr.message_counts[_NAMES[kind]] = 1
+        tr.last_seen = now
+        probation = self._probation
+        probation[key] = tr
+        if len(probation) > self.probation:
+            _, old = probation.popitem(last=False)
+            self._removed_drops.update(old.dropped)
+            self.probation_evicted += 1  # part of ``evicted`` too
+            self.evicted += 1
+
+    def _admit(self, key: tuple[int, int], tr: Track, now: float) -> None:
+        """Put a Track in the bounded table, evicting one if full (order: see the module docstring)."""
         tracks = self._tracks
         if len(tracks) >= self.max_vehicles:
             victim = None
-            for k, t in tracks.items():  # stalest first
-                if not _established(t, now):
-                    victim = k
+            for level in self._levels:
+                if level:
+                    victim = next(iter(level))  # entered this level first
                     break
+            if victim is None:
+                for k, t in tracks.items():  # stalest first
+                    if t.first_seen is None or now - t.first_seen < ESTABLISHED_SECONDS:
+                        victim = k
+                        break
             if victim is None:
                 victim = next(iter(tracks))
             self._forget(victim)
             self.evicted += 1
-        tr = Track(key=key, capacity=self.capacity, ring=True, source=self.connection)
-        tr.position.stage = tr.attitude.stage = LIVE_STAGE
-        tr.first_seen = now
         tracks[key] = tr
-        return tr
+        counts = tr.message_counts
+        self._set_level(key, counts.get("LOCAL_POSITION_NED", 0) + counts.get("ATTITUDE", 0))
+
+    def _set_level(self, key: tuple[int, int], samples: int) -> None:
+        """File a vehicle under its sample-count level (none once established)."""
+        old = self._level_of.pop(key, None)
+        if old is not None:
+            self._levels[old].pop(key, None)
+        for i, limit in enumerate(_LEVELS):
+            if samples < limit:
+                self._levels[i][key] = None
+                self._level_of[key] = i
+                break
 
     def _forget(self, key: tuple[int, int]) -> None:
         t = self._tracks.pop(key)
+        old = self._level_of.pop(key, None)
+        if old is not None:
+            self._levels[old].pop(key, None)
         self._removed_drops.update(t.dropped)
 
     def _housekeeping(self) -> None:
@@ -455,6 +524,8 @@ class LiveLink:
             for key in [k for k, t in self._tracks.items() if t.last_seen is not None and now - t.last_seen > self.stale_after]:
                 self._forget(key)
                 self.expired += 1
+            for key in [k for k, t in self._probation.items() if now - (t.last_seen or now) > self.stale_after]:
+                self._removed_drops.update(self._probation.pop(key).dropped)
             for t in self._tracks.values():
                 t.position.flush()
                 t.attitude.flush()

@@ -1,0 +1,491 @@
+"""``mavclass bench fuzz``: hostile packets into a live link and corrupted logs into the readers.
+
+Part 1 (live): an honest simulated fleet streams over loopback UDP to a
+LiveLink while another socket sends ``--packets`` hostile datagrams to the
+same port (random bytes, truncated / bit-flipped / wrong-CRC MAVLink 1 and 2
+packets, valid packets with NaN, Inf or absurd values, clocks going back,
+duplicated and reordered copies of the honest packets, floods from thousands
+of (system, component) ids, bogus signatures). The hostile sender keeps at
+most ``--window`` datagrams in flight (it waits for the link to catch up), so
+the figure is what the link sustains, not what the kernel throws away.
+Figures: crashes (reader error), hostile datagrams/s handled, RSS growth,
+drops by reason, whether every honest Track is complete and identical to a
+clean reception, and the labels of the honest vehicles with the shipped model.
+
+Part 2 (files): ``--logs`` corrupted variants of the sample logs in ``logs/``
+(empty, truncated at a random byte, bit flips, overwritten stretches, a PNG
+renamed, huge timestamps, no messages, duplicated stretches) through
+``read_log``: every variant must end in Tracks or a one-line
+TelemetryFileError; anything else is a failure (a traceback in the CLI).
+
+The generators live here and are shared by the fuzz tests.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import struct
+import tempfile
+import threading
+import time
+from collections import Counter, deque
+from collections.abc import Callable
+from pathlib import Path
+
+import click
+import numpy as np
+
+PNG_HEAD = b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR"
+_ABSURD = (float("nan"), float("inf"), float("-inf"), 1e30, -1e30, 3.4e38)
+
+
+class HostileTraffic:
+    """Hostile MAVLink datagrams, drawn from a seeded generator.
+
+    ``honest`` (optional) is a deque the honest sender appends its packets
+    to; they come back duplicated, delayed (reordered) or bit-flipped.
+    ``ids`` bounds the flood of (system, component) ids (up to 65536).
+    """
+
+    KINDS = ("random", "random_header", "truncated", "bitflip", "bad_crc", "absurd", "flood", "reboot",
+             "duplicate", "reordered", "bad_signature", "other_message", "concatenated", "v1_flood")
+
+    def __init__(self, seed: int = 0, honest: deque | None = None, ids: int = 65536,
+                 honest_ids: frozenset[int] = frozenset()) -> None:
+        from pymavlink.dialects.v10 import common as mavlink1
+        from pymavlink.dialects.v20 import common as mavlink2
+
+        self.rng = np.random.default_rng(seed)
+        self.honest = honest
+        self.ids = int(ids)
+        self.honest_ids = honest_ids  # system ids never used by the flood (their Tracks must stay intact)
+        self._m1, self._m2 = mavlink1, mavlink2
+        self._mavs: dict[tuple[int, int, int], object] = {}
+        self._clock: dict[tuple[int, int], int] = {}
+        self.counts: Counter[str] = Counter()
+
+    # ---- helpers -------------------------------------------------------------
+    def _flood_id(self) -> tuple[int, int]:
+        while True:
+            k = int(self.rng.integers(self.ids))
+            sysid, compid = k % 256, k // 256 % 256
+            if sysid not in self.honest_ids:
+                return sysid, compid
+
+    def _mav(self, sysid: int, compid: int, v1: bool = False):
+        key = (sysid, compid, int(v1))
+        mav = self._mavs.get(key)
+        if mav is None:
+            if len(self._mavs) > 4096:
+                self._mavs.clear()
+            mod = self._m1 if v1 else self._m2
+            mav = mod.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+            self._mavs[key] = mav
+        return mav
+
+    def _valid(self, v1: bool | None = None, absurd: bool = False, sysid: int | None = None) -> bytes:
+        r = self.rng
+        if v1 is None:
+            v1 = bool(r.integers(4) == 0)
+        if sysid is None:
+            sysid, compid = self._flood_id()
+        else:
+            compid = 1
+        mav = self._mav(sysid, compid, v1)
+        key = (sysid, compid)
+        t = self._clock.get(key, int(r.integers(0, 2**31)))
+        t = (t + int(r.integers(1, 100))) % (2**32)
+        self._clock[key] = t
+        if len(self._clock) > 100_000:
+            self._clock.clear()
+        vals = r.normal(0, 3, 6).tolist()
+        if absurd:
+            for i in r.choice(6, size=int(r.integers(1, 4)), replace=False):
+                vals[int(i)] = _ABSURD[int(r.integers(len(_ABSURD)))]
+        kind = int(r.integers(3))
+        if kind == 0:
+            msg = mav.attitude_encode(t, *vals)
+        elif kind == 1:
+            msg = mav.local_position_ned_encode(t, *vals)
+        else:
+            msg = mav.heartbeat_encode(int(r.integers(0, 50)), int(r.integers(0, 20)), 0, 0, 4)
+        try:
+            return msg.pack(mav)
+        except (struct.error, OverflowError, ValueError):  # pymavlink cannot pack this value: send junk
+            return bytes(r.integers(0, 256, 20, dtype=np.uint8))
+
+    def _honest_packet(self) -> bytes | None:
+        if not self.honest:
+            return None
+        try:
+            return self.honest[int(self.rng.integers(len(self.honest)))]
+        except IndexError:
+            return None
+
+    # ---- one datagram ----------------------------------------------------------
+    def datagram(self, kind: str | None = None) -> bytes:
+        """One hostile datagram of ``kind`` (default: drawn at random); counted in ``counts``."""
+        r = self.rng
+        if kind is None:
+            kind = self.KINDS[int(r.integers(len(self.KINDS)))]
+        self.counts[kind] += 1
+        if kind == "random":
+            return bytes(r.integers(0, 256, int(r.integers(1, 300)), dtype=np.uint8))
+        if kind == "random_header":
+            head = bytes([0xFD if r.integers(2) else 0xFE, int(r.integers(256)), int(r.integers(256))])
+            return head + bytes(r.integers(0, 256, int(r.integers(0, 280)), dtype=np.uint8))
+        if kind == "truncated":
+            p = self._valid()
+            return p[: int(r.integers(1, len(p)))]
+        if kind == "bitflip":
+            p = bytearray(self._honest_packet() or self._valid())
+            for _ in range(int(r.integers(1, 4))):
+                i = int(r.integers(len(p)))
+                p[i] ^= 1 << int(r.integers(8))
+            return bytes(p)
+        if kind == "bad_crc":
+            p = bytearray(self._honest_packet() or self._valid())
+            p[-1] ^= int(r.integers(1, 256))
+            return bytes(p)
+        if kind == "absurd":
+            return self._valid(absurd=True)
+        if kind in ("flood", "v1_flood"):
+            return self._valid(v1=kind == "v1_flood")
+        if kind == "reboot":  # a flood id whose clock jumps back
+            sysid, compid = self._flood_id()
+            self._clock[(sysid, compid)] = int(r.integers(0, 5000))
+            return self._valid(v1=False)
+        if kind in ("duplicate", "reordered"):
+            if self.honest:
+                idx = -1 if kind == "duplicate" else -int(r.integers(2, min(len(self.honest), 10) + 1))
+                try:
+                    return self.honest[idx]
+                except IndexError:
+                    pass
+            return self._valid()
+        if kind == "bad_signature":
+            p = bytearray(self._valid(v1=False))
+            p[2] |= 0x01  # claims to be signed
+            return bytes(p) + bytes(r.integers(0, 256, 13, dtype=np.uint8))
+        if kind == "other_message":
+            sysid, compid = self._flood_id()
+            mav = self._mav(sysid, compid)
+            return mav.sys_status_encode(*(int(x) for x in r.integers(0, 100, 13))).pack(mav)
+        # concatenated: valid and garbage packets glued in one datagram
+        parts = [self._valid() if r.integers(2) else bytes(r.integers(0, 256, int(r.integers(1, 40)), dtype=np.uint8))
+                 for _ in range(int(r.integers(2, 6)))]
+        return b"".join(parts)
+
+    def pool(self, n: int) -> list[bytes]:
+        """n datagrams (pre-generated, so sending is not limited by generation)."""
+        return [self.datagram() for _ in range(n)]
+
+
+# ---------------------------------------------------------------------------
+# corrupted logs
+
+
+def corrupt_log(data: bytes, rng: np.random.Generator, kind: str | None = None) -> tuple[str, bytes]:
+    """A corrupted variant of a log's bytes: (kind, bytes)."""
+    kinds = ("empty", "truncate", "bitflip", "overwrite", "png", "huge_timestamp", "zero_message",
+             "duplicate_chunk", "zeros", "head_only", "random")
+    if kind is None:
+        kind = kinds[int(rng.integers(len(kinds)))]
+    n = len(data)
+    if kind == "empty":
+        return kind, b""
+    if kind == "truncate":
+        return kind, data[: int(rng.integers(0, max(1, n)))]
+    if kind == "bitflip":
+        b = bytearray(data)
+        for _ in range(int(rng.integers(1, 64))):
+            i = int(rng.integers(n))
+            b[i] ^= 1 << int(rng.integers(8))
+        return kind, bytes(b)
+    if kind == "overwrite":
+        b = bytearray(data)
+        a = int(rng.integers(n))
+        k = int(rng.integers(1, 2000))
+        b[a:a + k] = bytes(rng.integers(0, 256, len(b[a:a + k]), dtype=np.uint8))
+        return kind, bytes(b)
+    if kind == "png":
+        return kind, PNG_HEAD + data[:2000]
+    if kind == "huge_timestamp":
+        b = bytearray(data)
+        if data[:2] == b"\xa3\x95":  # DataFlash: scribble 0xFF over stretches (TimeUS fields among them)
+            for _ in range(int(rng.integers(1, 50))):
+                a = int(rng.integers(n))
+                b[a:a + 8] = b"\xff" * len(b[a:a + 8])
+        else:  # tlog: every record stamp after the first few set to the far future
+            b[:8] = b"\xff" * 8
+        return kind, bytes(b)
+    if kind == "zero_message":
+        return kind, bytes(8) + b"\x00" * int(rng.integers(0, 64))
+    if kind == "duplicate_chunk":
+        a = int(rng.integers(n))
+        k = int(rng.integers(1, 5000))
+        return kind, data[:a + k] + data[a:a + k] * int(rng.integers(1, 4)) + data[a + k:]
+    if kind == "zeros":
+        b = bytearray(data)
+        a = int(rng.integers(n))
+        b[a:] = bytes(len(b[a:]))
+        return kind, bytes(b)
+    if kind == "head_only":
+        return kind, data[: int(rng.integers(1, 64))]
+    return kind, bytes(rng.integers(0, 256, int(rng.integers(1, 4000)), dtype=np.uint8))
+
+
+def read_outcome(path: str | os.PathLike) -> tuple[str, str]:
+    """("tracks", summary) or ("error", one-line reason) for a file, or ("crash", traceback line) on any other
+    exception: the contract of ``read_log``."""
+    from ..telemetry.tlog import TelemetryFileError, read_log
+
+    try:
+        tracks = read_log(path)
+    except TelemetryFileError as exc:
+        text = str(exc)
+        if "\n" in text or not text:
+            return "crash", f"TelemetryFileError message not one line: {text!r}"
+        return "error", text
+    except Exception as exc:  # noqa: BLE001 - this is what the fuzz looks for
+        return "crash", f"{type(exc).__name__}: {exc}"
+    n = sum(len(t.position) + len(t.attitude) for t in tracks.values())
+    return "tracks", f"{len(tracks)} track(s), {n} samples"
+
+
+def sample_logs(folder: str | os.PathLike | None = None) -> list[Path]:
+    """The sample .tlog / .bin logs shipped in logs/."""
+    root = Path(folder) if folder else Path(__file__).resolve().parents[2] / "logs"
+    return sorted(p for p in root.iterdir() if p.suffix in (".tlog", ".bin"))
+
+
+# ---------------------------------------------------------------------------
+# the benchmark
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
+
+
+def _honest_reference(flown: list) -> dict:
+    from ..telemetry.track import Track
+
+    out = {}
+    for f in flown:
+        tel = f.vehicle.telemetry
+        out[(f.vehicle.sysid, 1)] = Track.from_arrays(tel.position_time_ms, tel.position, tel.attitude_time_ms,
+                                                      tel.attitude)
+    return out
+
+
+def tracks_identical(got, want) -> bool:
+    """Same samples, times and segments in both streams."""
+    if got is None:
+        return False
+    for a, b in ((got.position, want.position), (got.attitude, want.attitude)):
+        if len(a) != len(b) or not (np.array_equal(a.time_ms, b.time_ms) and np.array_equal(a.values, b.values)
+                                    and np.array_equal(a.segment, b.segment)):
+            return False
+    return True
+
+
+def run_live_fuzz(packets: int, seconds: float = 12.0, seed: int = 0, window: int = 1000,
+                  family: str = "paper", classify: bool = True,
+                  progress: Callable[[str], None] | None = None) -> dict:
+    """Hostile datagrams into a LiveLink while an honest fleet streams; returns the figures."""
+    from sim.mavlink.fleet import fly_fleet
+    from sim.mavlink.streamer import stream_vehicles
+
+    from ..telemetry.live import LiveLink
+
+    flown = fly_fleet([("quadcopter", 1), ("fixed-wing", 1), ("helicopter", 1)], family=family,
+                      duration=seconds, seed=seed + 1)
+    reference = _honest_reference(flown)
+    honest_ids = frozenset(f.vehicle.sysid for f in flown)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = int(s.getsockname()[1])
+    addr = ("127.0.0.1", port)
+    recent: deque[bytes] = deque(maxlen=64)
+    traffic = HostileTraffic(seed, honest=recent, honest_ids=honest_ids)
+    pool = traffic.pool(min(packets, 20_000))
+    rss0 = _rss_mb()
+    link = LiveLink(f"udpin:127.0.0.1:{port}")
+    honest_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    hostile_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    stop = threading.Event()
+    honest_sent = [0]
+
+    class Sink:
+        def write(self, buf: bytes) -> None:
+            honest_sock.sendto(buf, addr)
+            recent.append(buf)
+            honest_sent[0] += 1
+
+    honest_speed = max(0.5, seconds / 20.0)  # the honest fleet streams for about 20 s of wall time, or less
+    vehicles = [f.vehicle for f in flown]
+    honest = threading.Thread(target=lambda: stream_vehicles(vehicles, Sink(), honest_speed, stop), daemon=True)
+    rss_peak = rss0
+    t0 = time.monotonic()
+    honest.start()
+    sent = 0
+    try:
+        while sent < packets and link.running:
+            # keep at most `window` hostile datagrams in flight (the honest ones are few)
+            while sent - (link.datagrams - honest_sent[0]) > window and link.running:
+                time.sleep(0.0005)
+            k = min(200, packets - sent)
+            for j in range(k):
+                hostile_sock.sendto(pool[(sent + j) % len(pool)], addr)
+            sent += k
+            if sent % 50_000 < k:
+                rss_peak = max(rss_peak, _rss_mb())
+                if progress:
+                    progress(f"  {sent:>9,} hostile datagrams sent, {link.datagrams:,} handled, "
+                             f"RSS {rss_peak:.0f} MB")
+        t_hostile = time.monotonic() - t0
+        honest.join(max(1.0, seconds / honest_speed + 5))
+        deadline = time.monotonic() + 10
+        while link.datagrams < sent + honest_sent[0] and time.monotonic() < deadline and link.running:
+            time.sleep(0.02)
+        time.sleep(0.2)
+        wall = time.monotonic() - t0
+        snap = link.snapshot(last_seconds=None)
+        stats = link.stats()
+        rss_peak = max(rss_peak, _rss_mb())
+    finally:
+        stop.set()
+        link.stop()
+        honest_sock.close()
+        hostile_sock.close()
+    intact = {key: tracks_identical(snap.get(key), ref) for key, ref in reference.items()}
+    labels: dict = {}
+    if classify:
+        labels = label_honest(snap, reference, flown)
+    return {
+        "hostile_sent": sent, "honest_sent": honest_sent[0], "datagrams_handled": link.datagrams,
+        "lost_in_kernel": sent + honest_sent[0] - link.datagrams, "hostile_seconds": t_hostile,
+        "wall_seconds": wall, "rate": sent / t_hostile if t_hostile > 0 else float("nan"),
+        "rss_start_mb": rss0, "rss_peak_mb": rss_peak, "rss_growth_mb": rss_peak - rss0,
+        "error": stats["error"],
+        "vehicles": stats["vehicles"], "evicted": stats["evicted"], "dropped": stats["dropped"],
+        "intact": intact, "labels": labels, "kinds": dict(traffic.counts),
+    }
+
+
+def label_honest(snap: dict, reference: dict, flown: list) -> dict:
+    """Label of each honest vehicle under attack and from a clean reception, and its true class."""
+    from ..model.classifier import Classifier
+    from ..telemetry.windows import build_windows
+
+    clf = Classifier.load(threads=1)
+    out = {}
+    for f in flown:
+        key = (f.vehicle.sysid, 1)
+        row = {"truth": f.vehicle.kind}
+        for name, tr in (("attacked", snap.get(key)), ("clean", reference[key])):
+            if tr is None:
+                row[name] = None
+                continue
+            res = clf.classify(build_windows(tr, seconds=clf.window_seconds, rate=clf.rate))
+            row[name] = majority(res.labels)
+        out[key] = row
+    return out
+
+
+def majority(labels: list[str]) -> str | None:
+    """Most common label of the informative windows (ambiguous if none), None if no windows."""
+    if not labels:
+        return None
+    real = [x for x in labels if x != "ambiguous"] or labels
+    return Counter(real).most_common(1)[0][0]
+
+
+def run_log_fuzz(n: int, seed: int = 0, folder: str | os.PathLike | None = None) -> dict:
+    """n corrupted variants of the sample logs through read_log; outcome counts and every crash."""
+    rng = np.random.default_rng(seed)
+    logs = sample_logs(folder)
+    blobs = [(p, p.read_bytes()) for p in logs]
+    outcomes: Counter[str] = Counter()
+    kinds: Counter[str] = Counter()
+    reasons: Counter[str] = Counter()
+    crashes: list[str] = []
+    rss0 = _rss_mb()
+    t0 = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="mavclass-fuzz-") as tmp:
+        for i in range(n):
+            src, data = blobs[i % len(blobs)]
+            kind, bad = corrupt_log(data, rng)
+            path = Path(tmp) / f"v{i}{src.suffix}"
+            path.write_bytes(bad)
+            outcome, text = read_outcome(path)
+            outcomes[outcome] += 1
+            kinds[kind] += 1
+            if outcome == "error":
+                reasons[text.split(": ", 1)[-1].split(" (")[0][:60]] += 1
+            if outcome == "crash":
+                crashes.append(f"{src.name} {kind}: {text}")
+            path.unlink()
+    return {"variants": n, "outcomes": dict(outcomes), "kinds": dict(kinds), "reasons": dict(reasons),
+            "crashes": crashes, "seconds": time.monotonic() - t0, "rss_growth_mb": _rss_mb() - rss0}
+
+
+@click.command()
+@click.option("--packets", type=click.IntRange(0), default=1_000_000, show_default=True,
+              help="Hostile datagrams sent into the live link (0: skip the live part).")
+@click.option("--logs", "n_logs", type=click.IntRange(0), default=1000, show_default=True,
+              help="Corrupted variants of the sample logs read (0: skip).")
+@click.option("--window", type=click.IntRange(1), default=1000, show_default=True,
+              help="Hostile datagrams in flight at most (the sender waits for the link).")
+@click.option("--seconds", type=float, default=30.0, show_default=True, help="Length of the honest flights.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--classify/--no-classify", default=True, show_default=True,
+              help="Label the honest vehicles with the shipped model.")
+def bench_fuzz(packets: int, n_logs: int, window: int, seconds: float, seed: int, classify: bool) -> None:
+    """Hostile packets into a live link and corrupted logs into the readers: crashes, memory, rates."""
+    import sys
+
+    failed = False
+    if packets:
+        click.echo(f"live: {packets:,} hostile datagrams to a LiveLink on 127.0.0.1 while 3 honest vehicles "
+                   f"fly {seconds:g} s ...")
+        r = run_live_fuzz(packets, seconds, seed, window, classify=classify, progress=click.echo)
+        click.echo("")
+        rows = [
+            ("hostile datagrams sent", f"{r['hostile_sent']:,}"),
+            ("honest packets sent", f"{r['honest_sent']:,}"),
+            ("datagrams handled by the link", f"{r['datagrams_handled']:,}"),
+            ("lost in the kernel (buffer full)", f"{r['lost_in_kernel']:,}"),
+            ("hostile datagrams/s sustained", f"{r['rate']:,.0f}"),
+            ("crashes (reader error)", "0" if r["error"] is None else f"1 ({r['error']})"),
+            ("RSS start / peak / growth MB", f"{r['rss_start_mb']:.0f} / {r['rss_peak_mb']:.0f} / "
+                                             f"{r['rss_growth_mb']:.1f}"),
+            ("vehicles in table at end / evicted", f"{r['vehicles']} / {r['evicted']:,}"),
+            ("honest Tracks intact", f"{sum(r['intact'].values())}/{len(r['intact'])}"),
+        ]
+        for key, row in r["labels"].items():
+            rows.append((f"sysid {key[0]} {row['truth']}", f"attacked: {row['attacked']}, clean: {row['clean']}"))
+        w = max(len(a) for a, _ in rows)
+        for a, b in rows:
+            click.echo(f"  {a:<{w}}  {b}")
+        click.echo("  dropped by reason: " + ", ".join(f"{k} {v:,}" for k, v in sorted(r["dropped"].items())))
+        failed |= r["error"] is not None or not all(r["intact"].values())
+        failed |= any(row["attacked"] != row["clean"] for row in r["labels"].values())
+    if n_logs:
+        click.echo(f"\nfiles: {n_logs:,} corrupted variants of the sample logs through read_log ...")
+        r = run_log_fuzz(n_logs, seed)
+        o = r["outcomes"]
+        click.echo(f"  read (some Tracks)   {o.get('tracks', 0):,}\n  clear error          {o.get('error', 0):,}\n"
+                   f"  crash / traceback    {o.get('crash', 0):,}\n  seconds              {r['seconds']:.1f} "
+                   f"({n_logs / max(r['seconds'], 1e-9):,.0f} files/s)\n  RSS growth MB        {r['rss_growth_mb']:.1f}")
+        click.echo("  variants: " + ", ".join(f"{k} {v}" for k, v in sorted(r["kinds"].items())))
+        click.echo("  reasons:")
+        for text, count in sorted(r["reasons"].items(), key=lambda kv: -kv[1]):
+            click.echo(f"    {count:>5}  {text}")
+        for line in r["crashes"][:20]:
+            click.echo(f"  CRASH {line}")
+        failed |= bool(r["crashes"])
+    if failed:
+        sys.exit(1)
