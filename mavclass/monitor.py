@@ -107,18 +107,33 @@ class JsonLineSink:
     """Writes statuses as JSON lines to any number of streams, flushing each line.
 
     A line is written whole or not at all (one ``write`` call), so an interrupted
-    run leaves complete lines behind.
+    run leaves complete lines behind. A stream that fails (a closed pipe, a full
+    disk) is dropped and its error kept in ``errors``; ``open`` turns false when
+    no stream is left, so the caller can stop.
     """
 
     def __init__(self, streams: Iterable[IO[str]]) -> None:
         self.streams = list(streams)
         self.lines = 0
+        self.errors: list[str] = []
+        self.broken_pipe = False
+
+    @property
+    def open(self) -> bool:
+        return bool(self.streams)
 
     def write(self, status: VehicleStatus, bad_packets: dict[str, int] | None = None) -> None:
         line = json.dumps(status.to_json(bad_packets), allow_nan=False) + "\n"
-        for stream in self.streams:
-            stream.write(line)
-            stream.flush()
+        for stream in list(self.streams):
+            try:
+                stream.write(line)
+                stream.flush()
+            except BrokenPipeError:  # the reader of a pipe went away (| head): not an error
+                self.broken_pipe = True
+                self.streams.remove(stream)
+            except (OSError, ValueError) as exc:
+                self.errors.append(f"{getattr(stream, 'name', 'output')}: {type(exc).__name__}: {exc}")
+                self.streams.remove(stream)
         self.lines += 1
 
     def flush(self) -> None:
@@ -342,6 +357,19 @@ def run_monitor(monitor: Monitor, duration: float | None = None, stop: threading
         on_tick(monitor)
 
 
+def _silence_stdout() -> None:
+    """After a closed pipe, point stdout at /dev/null so the interpreter's last flush stays quiet."""
+    import os
+    import sys
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
 class ListenError(RuntimeError):
     """The link could not be opened (bad connection string, port in use, no such device)."""
 
@@ -384,6 +412,7 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
     from .telemetry.live import LiveLink
 
     stdout = stdout or sys.stdout
+    run_stop = stop or threading.Event()
     connection = cfg.connection
     replay_thread = None
     replay_stop = threading.Event()
@@ -414,17 +443,22 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
         if cfg.json_stdout:
             streams.append(stdout)
         if cfg.out:
-            out_file = open(cfg.out, "a", encoding="utf-8")  # noqa: SIM115 - closed in finally
+            try:
+                out_file = open(cfg.out, "a", encoding="utf-8")  # noqa: SIM115 - closed in finally
+            except OSError as exc:
+                raise ListenError(f"cannot open {cfg.out!r} for the JSON lines: {exc.strerror or exc}") from None
             streams.append(out_file)
         sink = JsonLineSink(streams)
 
         bad_cache: list[Any] = [0.0, {}]  # (monotonic time, counters): one link query per poll, not per line
 
         def emit(st: VehicleStatus) -> None:
-            if streams:
+            if sink.open:
                 if time.monotonic() - bad_cache[0] > 0.2:
                     bad_cache[:] = [time.monotonic(), monitor.bad_packets()]
                 sink.write(st, bad_cache[1])
+                if not sink.open:  # every output is gone: nothing left to do
+                    run_stop.set()
             if on_status is not None:
                 on_status(st)
 
@@ -447,7 +481,11 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
                     done_at.append(time.monotonic())
                 return time.monotonic() - done_at[0] > 0.5
 
-        run_monitor(monitor, cfg.duration, stop, emit, on_tick, until=until)
+        run_monitor(monitor, cfg.duration, run_stop, emit, on_tick, until=until)
+        if sink.broken_pipe and stdout is sys.stdout:
+            _silence_stdout()
+        if sink.errors:
+            raise ListenError("writing JSON lines failed: " + "; ".join(sink.errors))
         return monitor
     finally:
         replay_stop.set()
