@@ -189,6 +189,7 @@ class Monitor:
         self._last_eval: dict[tuple[int, int], tuple[float, float]] = {}  # key -> (wall, newest sample t)
         self._requested: set[tuple[int, int]] = set()
         self.classify_calls = 0
+        self.errors: dict[str, int] = {}  # "stage:ExceptionType" -> count (never raised)
         self.latencies: list[float] = []  # bounded ring of recent label latencies (for the benchmark)
         self._max_latencies = 100_000
 
@@ -211,7 +212,11 @@ class Monitor:
         candidates: list[tuple[float, int, Any, VehicleStatus]] = []
         for n, v in enumerate(vehicles):
             key = _key(v)
-            st = self._base_status(v, now)
+            try:
+                st = self._base_status(v, now)
+            except Exception as exc:  # noqa: BLE001 - a malformed track is skipped, counted
+                self._count_error("status", exc)
+                continue
             prev = self.status.get(key)
             if prev is not None and prev.label is not None:  # keep the last label until a new one
                 st.label, st.confidences, st.mismatch = prev.label, prev.confidences, prev.mismatch
@@ -239,8 +244,12 @@ class Monitor:
             return []
         from .windowbatch import WindowBatch
 
-        batch = WindowBatch.concat([w for _, w, _ in due])
-        cls = self.classifier.classify(batch)
+        try:
+            batch = WindowBatch.concat([w for _, w, _ in due])
+            cls = self.classifier.classify(batch)
+        except Exception as exc:  # noqa: BLE001 - counted; the vehicles are retried next poll
+            self._count_error("classify", exc)
+            return []
         self.classify_calls += 1
         done = time.time()
         fresh = []
@@ -265,13 +274,19 @@ class Monitor:
         track = _track_of(vehicle)
         try:
             w = self._latest_window(track, self.window_seconds, self.rate)
-        except (ValueError, IndexError, FloatingPointError):
+        except Exception as exc:  # noqa: BLE001 - hostile data must never stop the listener
+            self._count_error("window", exc)
             return None
         if w is None or len(w) == 0:
             return None
         if not (np.all(np.isfinite(w.states)) and np.all(np.isfinite(w.derivatives))):
             return None
         return w.subset(np.array([len(w) - 1])) if len(w) > 1 else w
+
+    def _count_error(self, stage: str, exc: BaseException) -> None:
+        """Errors by stage and exception type (a bounded set of keys), for the table and tests."""
+        key = f"{stage}:{type(exc).__name__}"
+        self.errors[key] = self.errors.get(key, 0) + 1
 
     def _base_status(self, vehicle: Any, now: float) -> VehicleStatus:
         sysid, compid = _key(vehicle)
@@ -304,10 +319,13 @@ class Monitor:
             pass
 
     def bad_packets(self) -> dict[str, int]:
+        """The link's drop counters by reason, plus this loop's own errors (prefixed ``monitor:``)."""
         counts = getattr(self.link, "bad_packets", None)
         if callable(counts):
             counts = counts()
-        return dict(counts or {})
+        out = dict(counts or {})
+        out.update({f"monitor:{k}": v for k, v in self.errors.items()})
+        return out
 
     def rows(self) -> list[VehicleStatus]:
         """Current status of every vehicle, sorted by system id (for the table)."""

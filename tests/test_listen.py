@@ -314,3 +314,29 @@ def test_user_mistakes_give_one_line_errors_not_tracebacks(tmp_path):
     bad_model.write_bytes(b"not a model")
     res = runner.invoke(cli, ["listen", "--model", str(bad_model), "--duration", "1"])
     assert res.exit_code == 1 and str(bad_model) in res.output, res.output
+
+
+def test_monitor_survives_a_failing_window_builder_and_classifier():
+    link = FakeLink([moving_track(1, 2.0, 3, 2), moving_track(2, 20.0, 3, 2)])
+
+    def bad_window(track, seconds, rate):
+        if track.key[0] == 1:
+            raise RuntimeError("hostile data")
+        from mavclass.telemetry.windows import latest_window
+
+        return latest_window(track, seconds, rate)
+
+    clf = FakeClassifier()
+    mon = Monitor(link, clf, latest_window=bad_window)
+    assert [st.system_id for st in mon.poll(now=1000.0)] == [2]
+    assert mon.errors == {"window:RuntimeError": 1}
+
+    def boom(windows):
+        raise FloatingPointError("overflow")
+
+    clf.classify = boom
+    tr = link.tracks[(2, 1)]
+    tr.position.extend(np.array([tr.position.last_time + 40.0]), np.zeros((1, 6)))
+    assert mon.poll(now=1001.0) == []
+    assert mon.errors["classify:FloatingPointError"] == 1
+    assert mon.bad_packets()["monitor:window:RuntimeError"] == 2
