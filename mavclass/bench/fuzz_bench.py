@@ -292,9 +292,14 @@ def tracks_identical(got, want) -> bool:
 
 
 def run_live_fuzz(packets: int, seconds: float = 12.0, seed: int = 0, window: int = 1000,
-                  family: str = "paper", classify: bool = True,
+                  family: str = "paper", classify: bool = True, honest_speed: float | None = None,
                   progress: Callable[[str], None] | None = None) -> dict:
-    """Hostile datagrams into a LiveLink while an honest fleet streams; returns the figures."""
+    """Hostile datagrams into a LiveLink while an honest fleet streams; returns the figures.
+
+    The honest fleet (one vehicle per class, system ids 1-3) flies ``seconds``
+    of ``family`` flights and streams them at ``honest_speed`` times real time
+    (default: spread over about 20 s of wall time, or real time if shorter).
+    """
     from sim.mavlink.fleet import fly_fleet
     from sim.mavlink.streamer import stream_vehicles
 
@@ -324,7 +329,8 @@ def run_live_fuzz(packets: int, seconds: float = 12.0, seed: int = 0, window: in
             recent.append(buf)
             honest_sent[0] += 1
 
-    honest_speed = max(0.5, seconds / 20.0)  # the honest fleet streams for about 20 s of wall time, or less
+    if honest_speed is None:
+        honest_speed = max(1.0, seconds / 20.0)
     vehicles = [f.vehicle for f in flown]
     honest = threading.Thread(target=lambda: stream_vehicles(vehicles, Sink(), honest_speed, stop), daemon=True)
     rss_peak = rss0

@@ -52,10 +52,14 @@ def _time_ms(m) -> float | None:
 
 
 class _quiet:
-    """Silence DFReader's per-byte "bad header" prints on damaged logs (it writes them to stderr).
+    """Silence DFReader's per-byte "bad header" messages on damaged logs.
 
-    This swaps ``sys.stderr`` for the duration, process-wide: file readers run
-    in the main thread or in worker processes, where nothing else prints then.
+    The Python reader prints them to ``sys.stderr`` (and some, such as "bad
+    msg at offset", to ``sys.stdout``, where they would corrupt a command's
+    JSON or CSV output) and pymavlink's C indexer
+    (``dfindexer``) writes them to file descriptor 2, so both are redirected
+    for the duration, process-wide: file readers run in the main thread or in
+    worker processes, where nothing else prints then.
     """
 
     def __enter__(self) -> _quiet:
@@ -63,13 +67,34 @@ class _quiet:
         import sys
 
         self._saved = sys.stderr
+        self._saved_out = sys.stdout
+        self._fd: int | None = None
+        try:
+            self._saved.flush()
+        except (AttributeError, OSError, ValueError):
+            pass
+        try:
+            self._fd = os.dup(2)
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 2)
+            os.close(devnull)
+        except OSError:  # no file descriptor 2 (embedded, some test runners)
+            self._fd = None
         sys.stderr = io.StringIO()
+        sys.stdout = io.StringIO()
         return self
 
     def __exit__(self, *exc: object) -> None:
         import sys
 
         sys.stderr = self._saved
+        sys.stdout = self._saved_out
+        if self._fd is not None:
+            try:
+                os.dup2(self._fd, 2)
+            finally:
+                os.close(self._fd)
+            self._fd = None
 
 
 def open_dataflash(path: str | os.PathLike):

@@ -1,0 +1,83 @@
+"""A live link under attack over loopback: honest vehicles keep complete, correct Tracks (and labels) while a
+flood of hostile datagrams arrives on the same port; the link keeps running, counts every drop by reason and
+keeps its memory bounded."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from mavclass.bench.fuzz_bench import HostileTraffic, run_live_fuzz
+from mavclass.telemetry.live import LiveLink
+
+
+@pytest.fixture(scope="module")
+def attacked() -> dict:
+    # 12 s paper flights (one per class: x_positive quadcopter, descending fixed-wing, x_negative helicopter,
+    # all with dynamics to judge) streamed at 4x while 40k hostile datagrams arrive
+    return run_live_fuzz(40_000, seconds=12.0, seed=0, window=500, family="paper", classify=True, honest_speed=4.0)
+
+
+def test_link_survives_and_counts_by_reason(attacked: dict) -> None:
+    r = attacked
+    assert r["error"] is None
+    assert r["lost_in_kernel"] == 0  # the sender waited for the link: every datagram was handled
+    assert r["datagrams_handled"] == r["hostile_sent"] + r["honest_sent"]
+    drops = r["dropped"]
+    for reason in ("bad_crc", "bad_prefix", "truncated", "non_finite", "angle_range", "duplicate"):
+        assert drops.get(reason, 0) > 0, (reason, drops)
+    assert r["vehicles"] <= 256 and r["evicted"] > 1000  # thousands of ids came, the table stayed bounded
+    assert r["rss_growth_mb"] < 50
+
+
+def test_honest_tracks_complete_and_identical(attacked: dict) -> None:
+    assert attacked["intact"] == {(1, 1): True, (2, 1): True, (3, 1): True}
+
+
+def test_honest_vehicles_labelled_as_without_attack_and_correctly(attacked: dict) -> None:
+    labels = attacked["labels"]
+    assert set(labels) == {(1, 1), (2, 1), (3, 1)}
+    for row in labels.values():
+        assert row["attacked"] == row["clean"], labels
+        assert row["attacked"] == row["truth"], labels  # with the shipped model on paper flights
+
+
+def test_flood_of_established_forgers_cannot_evict_a_flying_vehicle() -> None:
+    """Forged ids that each send 30 valid samples in a burst only push out each other."""
+    link = LiveLink("udpin:127.0.0.1:0", max_vehicles=16, start=False)
+    try:
+        honest = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+        t0 = 1_000_000.0
+        for k in range(200):  # 4 s of flight at 50 Hz before the attack
+            link.feed(honest.attitude_encode(1000 + 20 * k, 0.1, 0, 0, 0, 0, 0).pack(honest), now=t0 + 0.02 * k)
+        now = t0 + 4.0
+        for sysid in range(2, 202):
+            forger = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=1)
+            for k in range(30):
+                link.feed(forger.attitude_encode(1000 + 20 * k, 0, 0, 0, 0, 0, 0).pack(forger), now=now)
+            now += 0.001
+        keys = link.keys()
+        assert (1, 1) in keys and len(keys) <= 16 and link.evicted >= 180
+        tr = link.track((1, 1))
+        assert len(tr.attitude) == 200
+    finally:
+        link.stop()
+
+
+def test_garbage_never_raises_and_table_stays_bounded() -> None:
+    """Every kind of hostile datagram straight through the link's parse-and-handle path."""
+    link = LiveLink("udpin:127.0.0.1:0", max_vehicles=32, start=False)
+    try:
+        traffic = HostileTraffic(seed=11)
+        for kind in HostileTraffic.KINDS:
+            for _ in range(300):
+                link.feed(traffic.datagram(kind))
+        stats = link.stats()
+        assert link.datagrams == 300 * len(HostileTraffic.KINDS)
+        assert stats["vehicles"] <= 32 and len(link._probation) <= link.probation
+        for t in link.snapshot(last_seconds=None).values():
+            for s in (t.position, t.attitude):
+                assert np.isfinite(s.values).all() and np.isfinite(s.time_ms).all()
+    finally:
+        link.stop()
