@@ -26,6 +26,7 @@ from .monitor import AMBIGUOUS, MISMATCH_CONFIDENCE, is_mismatch
 LOG_SUFFIXES = (".tlog", ".bin")
 CHUNK = 512  # windows per classify call: bounds memory on long logs
 PATH_POINTS_PER_WINDOW = 20  # positions kept per window for --plot
+MAX_PLOT_VEHICLES = 12
 
 
 @dataclass
@@ -461,7 +462,7 @@ def plot_report(report: LabelReport, path: str | os.PathLike) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    vehicles = [p for p in report.paths]
+    vehicles = report.paths[:MAX_PLOT_VEHICLES]  # a figure, not an archive: bounded size
     n = max(1, len(vehicles))
     fig, axes = plt.subplots(n, 2, figsize=(11, 3.6 * n), squeeze=False)
     palette = {c: f"C{i}" for i, c in enumerate(report.class_names)}
@@ -477,19 +478,23 @@ def plot_report(report: LabelReport, path: str | os.PathLike) -> None:
         tl = report.timeline[(report.timeline["file"] == veh["file"])
                              & (report.timeline["system_id"] == veh["system_id"])
                              & (report.timeline["component_id"] == veh["component_id"])]
-        for c in report.class_names:
-            ax_conf.plot(tl["t_start"], tl[f"p_{c}"], color=palette[c], label=c, marker=".", lw=1)
+        mid = (tl["t_start"] + tl["t_end"]) / 2
+        for c in report.class_names:  # each window drawn over the time it covers, joined at the middles
+            ax_conf.hlines(tl[f"p_{c}"], tl["t_start"], tl["t_end"], color=palette[c], lw=2, alpha=0.5)
+            ax_conf.plot(mid, tl[f"p_{c}"], color=palette[c], label=c, marker=".", lw=1)
         amb = tl[~tl["informative"].astype(bool)]
         for t0, t1 in zip(amb["t_start"], amb["t_end"], strict=False):
             ax_conf.axvspan(t0, t1, color="0.9", lw=0)
         ax_conf.set_ylim(-0.02, 1.02)
-        ax_conf.set_xlabel("window start (s, vehicle clock)")
+        ax_conf.set_xlabel("time (s, vehicle clock); bars: each window's span")
         ax_conf.set_ylabel("confidence")
         ax_conf.legend(fontsize=8, loc="center right")
     if not vehicles:
         axes[0][0].text(0.5, 0.5, "no labelled vehicles", ha="center", va="center")
     handles = [plt.Line2D([], [], color=col, lw=2) for col in palette.values()]
     fig.legend(handles, list(palette), loc="upper center", ncol=len(palette), fontsize=8)
+    if len(report.paths) > len(vehicles):
+        fig.suptitle(f"first {len(vehicles)} of {len(report.paths)} vehicles", x=0.02, ha="left", fontsize=8)
     fig.tight_layout(rect=(0, 0, 1, 0.97))
     tmp = Path(str(path) + ".tmp.png")
     fig.savefig(tmp, dpi=110)
