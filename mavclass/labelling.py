@@ -93,7 +93,8 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
     informative = np.asarray(cls.informative, dtype=bool).reshape(len(labels))
     n = len(labels)
     row: dict[str, Any] = {"file": file, "system_id": int(key[0]), "component_id": int(key[1]),
-                           "declared": declared}
+                           "declared": declared if declared in class_names else None,
+                           "declared_name": declared}
     counts = Counter(lab for lab, inf in zip(labels, informative, strict=False) if inf and lab != AMBIGUOUS)
     if counts:
         top = max(counts.values())
@@ -147,6 +148,7 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
 def error_row(file: str, reason: str, class_names: Sequence[str] = ()) -> dict[str, Any]:
     """The report row of a file that could not be labelled."""
     row: dict[str, Any] = {"file": file, "system_id": None, "component_id": None, "declared": None,
+                           "declared_name": None,
                            "label": None, "confidence": math.nan, "windows": 0, "informative": 0}
     for c in [*class_names, AMBIGUOUS]:
         row[f"share_{c}"] = math.nan
@@ -258,7 +260,8 @@ def label_file(path: str | os.PathLike, model: str | None = None, window: float 
                 row["note"] = _short_track_note(track, seconds)
         except Exception as exc:  # noqa: BLE001
             row = error_row(file, f"vehicle {key[0]}/{key[1]}: {_describe(exc)}", class_names)
-            row.update({"system_id": int(key[0]), "component_id": int(key[1]), "declared": declared})
+            row.update({"system_id": int(key[0]), "component_id": int(key[1]),
+                        "declared": declared if declared in class_names else None, "declared_name": declared})
             timeline, fpath = [], None
         result.rows.append(row)
         result.timeline.extend(timeline)
@@ -403,7 +406,8 @@ def _class_names(model: str | None, results: list[LogResult]) -> list[str]:
 def _report(results: list[LogResult], class_names: list[str]) -> LabelReport:
     rows = [row for r in results for row in r.rows]
     columns = ["file", "system_id", "component_id", "declared", "label", "confidence", "windows",
-               "informative", *[f"share_{c}" for c in [*class_names, AMBIGUOUS]], "mismatch", "note", "error"]
+               "informative", *[f"share_{c}" for c in [*class_names, AMBIGUOUS]], "mismatch",
+               "declared_name", "note", "error"]
     df = pd.DataFrame(rows, columns=columns)
     for col in ("system_id", "component_id"):
         df[col] = df[col].astype("Int64")
@@ -450,7 +454,8 @@ def format_table(report: LabelReport) -> str:
             df[c] = df[c].map(lambda v: "" if pd.isna(v) else f"{v:.0%}")
     df["mismatch"] = df["mismatch"].map(lambda v: "MISMATCH" if v else "")
     df = df.rename(columns={c: c.replace("share_", "%") for c in df.columns})
-    df["declared"] = df["declared"].fillna("?")
+    df["declared"] = df["declared"].fillna(df["declared_name"]).fillna("?")
+    df = df.drop(columns=["declared_name"])
     df = df.astype(object).where(df.notna(), "")  # Int64 ids of error rows have no "" of their own
     return df.to_string(index=False)
 

@@ -64,7 +64,7 @@ def render_table(rows: Sequence[VehicleStatus], class_names: Sequence[str],
         flag = Text("MISMATCH", style="bold white on red") if st.mismatch else Text("")
         age = "-" if st.age is None else f"{st.age:.1f}s"
         age_text = Text(age, style="red" if st.age is not None and st.age > STALE_AFTER else "")
-        declared = st.declared if st.declared is not None else (f"type {st.mav_type}" if st.mav_type is not None else "?")
+        declared = st.declared or st.declared_name or (f"type {st.mav_type}" if st.mav_type is not None else "?")
         table.add_row(
             str(st.system_id), str(st.component_id), declared, _label_cell(st),
             *_confidence_cells(st, class_names), flag, _fmt_rate(st.rates),

@@ -45,6 +45,7 @@ class VehicleStatus:
     system_id: int
     component_id: int
     declared: str | None = None  # class name from HEARTBEAT, None when generic/unknown
+    declared_name: str | None = None  # what it declares, class or not ("generic", "hexarotor"...)
     mav_type: int | None = None
     label: str | None = None  # class name, "ambiguous", or None while the first window fills
     confidences: dict[str, float] = field(default_factory=dict)
@@ -81,6 +82,7 @@ class VehicleStatus:
             "mismatch": bool(self.mismatch),
             "confidence": _finite(self.confidence, 4),
             "reason": self.reason,
+            "declared_name": self.declared_name,
             "mav_type": self.mav_type,
             "motion": _finite(self.motion, 3),
             "window_fill": round(self.window_fill, 3),
@@ -291,9 +293,11 @@ class Monitor:
     def _base_status(self, vehicle: Any, now: float) -> VehicleStatus:
         sysid, compid = _key(vehicle)
         track = _track_of(vehicle)
+        declared = _attr(track, "declared", None)
         return VehicleStatus(
             time=now, system_id=sysid, component_id=compid,
-            declared=_attr(track, "declared", None),
+            declared=declared if declared in self.class_names else None,
+            declared_name=declared,
             mav_type=_attr(track, "mav_type", None),
             window_fill=_window_fill(track, self.window_seconds),
             rates=_rates(track),

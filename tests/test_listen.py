@@ -340,3 +340,11 @@ def test_monitor_survives_a_failing_window_builder_and_classifier():
     assert mon.poll(now=1001.0) == []
     assert mon.errors["classify:FloatingPointError"] == 1
     assert mon.bad_packets()["monitor:window:RuntimeError"] == 2
+
+
+def test_a_generic_declared_type_is_null_in_json_and_never_mismatches():
+    link = FakeLink([moving_track(9, 20.0, 3, 0)])  # MAV_TYPE_GENERIC, flies like a plane
+    (st,) = Monitor(link, FakeClassifier()).poll(now=1000.0)
+    doc = st.to_json()
+    assert doc["declared"] is None and doc["declared_name"] == "generic"
+    assert doc["label"] == "fixed-wing" and doc["mismatch"] is False
