@@ -119,8 +119,15 @@ class LiveLink:
         self.max_vehicles = int(max_vehicles)
         self.capacity = int(capacity)
         self.stale_after = float(stale_after)
-        self._conn = mavutil.mavlink_connection(
-            connection, source_system=source_system, source_component=source_component)
+        try:
+            self._conn = mavutil.mavlink_connection(
+                connection, source_system=source_system, source_component=source_component)
+        except OSError:
+            raise
+        except Exception as exc:  # pymavlink's file readers fail on damaged logs with any kind of error
+            from .tlog import TelemetryFileError
+
+            raise TelemetryFileError(f"{connection}: cannot open ({type(exc).__name__}: {exc})") from None
         port = getattr(self._conn, "port", None)
         if isinstance(port, socket.socket) and port.type == socket.SOCK_DGRAM:
             try:  # absorb bursts while a consumer copies a snapshot
