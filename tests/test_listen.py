@@ -348,3 +348,28 @@ def test_a_generic_declared_type_is_null_in_json_and_never_mismatches():
     doc = st.to_json()
     assert doc["declared"] is None and doc["declared_name"] == "generic"
     assert doc["label"] == "fixed-wing" and doc["mismatch"] is False
+
+
+def test_an_autopilot_peer_is_asked_for_both_streams_at_the_model_rate():
+    import threading
+
+    from pymavlink import mavutil
+
+    from mavclass.monitor import ListenConfig, free_udp_port, run_listen
+
+    port = free_udp_port()
+    cfg = ListenConfig(connection=f"udpin:127.0.0.1:{port}", duration=2.5, table=False)
+    runner = threading.Thread(target=run_listen, args=(cfg, FakeClassifier()), kwargs={"stdout": io.StringIO()})
+    runner.start()
+    peer = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=7, source_component=1)
+    asked = {}
+    deadline = time.time() + 2.5
+    while time.time() < deadline and len(asked) < 2:
+        peer.mav.heartbeat_send(2, 3, 0, 0, 4)  # quadrotor, ArduPilot
+        peer.mav.attitude_send(int(time.time() * 1000) % 100000, 0, 0, 0, 0, 0, 0)
+        m = peer.recv_match(type="COMMAND_LONG", blocking=True, timeout=0.2)
+        if m is not None and m.command == 511 and m.target_system == 7:
+            asked[int(m.param1)] = m.param2
+    runner.join(10)
+    peer.close()
+    assert asked == {32: 1e6 / FakeClassifier.rate, 30: 1e6 / FakeClassifier.rate}
