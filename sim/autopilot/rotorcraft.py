@@ -139,18 +139,18 @@ class RotorcraftAutopilot:
         self.v_ref: np.ndarray | None = None  # (N, 2) slewed horizontal velocity reference
         plan = progress.plan
         self._corner = _corner_speeds(plan.start, plan.target, plan.speed, plan.hold)
+        air_max = 0.75 * self.grav * np.tan(self.gains.tilt_max) * self.m / self.k_v
+        self._wind_excess = self.wind[:, 0] ** 2 + self.wind[:, 1] ** 2 - air_max**2
 
-    def _airspeed_scale(self, v_h: np.ndarray) -> np.ndarray:
+    def _airspeed_scale(self, vx: np.ndarray, vy: np.ndarray) -> np.ndarray:
         """Factor in [0, 1] on a horizontal velocity command so the airspeed it implies stays
         flyable within the tilt limit (drag k_v * airspeed must fit in m g tan(tilt)), keeping
         its direction: into a headwind the vehicle flies slower but stays on its line."""
-        a_max = 0.75 * self.grav * np.tan(self.gains.tilt_max) * self.m / self.k_v
-        w = self.wind[:, :2]
-        vv = np.sum(v_h * v_h, axis=1)
-        vw = np.sum(v_h * w, axis=1)
-        disc = np.maximum(vw * vw - vv * (np.sum(w * w, axis=1) - a_max**2), 0.0)
-        s = (vw + np.sqrt(disc)) / np.maximum(vv, 1e-12)
-        return _clip(s, 0.0, 1.0)
+        wx, wy = self.wind[:, 0], self.wind[:, 1]
+        vv = vx * vx + vy * vy
+        vw = vx * wx + vy * wy
+        disc = np.maximum(vw * vw - vv * self._wind_excess, 0.0)
+        return _clip((vw + np.sqrt(disc)) / np.maximum(vv, 1e-12), 0.0, 1.0)
 
     def _leg_frame(self, pos: np.ndarray) -> tuple:
         """Current legs and where each vehicle is relative to its leg line."""
@@ -159,7 +159,7 @@ class RotorcraftAutopilot:
         along = rel[:, 0] * c.unit[:, 0] + rel[:, 1] * c.unit[:, 1] + rel[:, 2] * c.unit[:, 2]
         cross = rel - along[:, None] * c.unit
         off = c.target - pos
-        err = np.sqrt(np.sum(off * off, axis=1))
+        err = np.sqrt(off[:, 0] * off[:, 0] + off[:, 1] * off[:, 1] + off[:, 2] * off[:, 2])
         to_go = np.where(c.length > 1e-3, c.length - along, err)
         return c, cross, off, err, to_go
 
@@ -184,8 +184,8 @@ class RotorcraftAutopilot:
         v_cmd = np.where(pr.holding[:, None], G.k_pos * off, v_along[:, None] * c.unit - G.k_cross * cross)
         v_h = np.hypot(v_cmd[:, 0], v_cmd[:, 1])
         scale = np.minimum(1.0, np.maximum(c.speed, 0.5) / np.maximum(v_h, 1e-9))
+        scale *= self._airspeed_scale(v_cmd[:, 0] * scale, v_cmd[:, 1] * scale)
         v_cmd[:, :2] *= scale[:, None]
-        v_cmd[:, :2] *= self._airspeed_scale(v_cmd[:, :2])[:, None]
         v_cmd[:, 2] = _clip(v_cmd[:, 2], -G.v_up_max, G.v_down_max)
 
         # yaw: along the leg when it is mostly horizontal and long enough, pan or hold while holding
