@@ -56,6 +56,16 @@ def udp_queue(port: int) -> tuple[int, int] | None:
     return None
 
 
+def _cpu_seconds(pid: int) -> float:
+    import psutil
+
+    try:
+        t = psutil.Process(pid).cpu_times()
+        return t.user + t.system
+    except psutil.Error:
+        return float("nan")
+
+
 def _pct(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else float("nan")
 
@@ -83,6 +93,7 @@ def bench_live(vehicles: int, duration: float, rate: float, refresh: float, fami
 
     from ..monitor import Monitor, free_udp_port
     from ..telemetry.live import LiveLink
+    from ..telemetry.track import LIVE_CAPACITY
 
     port = free_udp_port()
     spec = split_fleet(vehicles, list(class_names()))
@@ -123,6 +134,7 @@ def bench_live(vehicles: int, duration: float, rate: float, refresh: float, fami
                 t_meas = t0
                 lat_start = len(monitor.latencies)
                 pk0, sent0 = link.packets, sent.value
+                child_cpu0 = _cpu_seconds(child.pid)
             fresh = monitor.poll()
             t1 = time.monotonic()
             if measuring:
@@ -142,6 +154,7 @@ def bench_live(vehicles: int, duration: float, rate: float, refresh: float, fami
         t_end = time.monotonic()
         cpu1 = proc.cpu_times()
         pk1, sent1 = link.packets, sent.value
+        child_cpu = _cpu_seconds(child.pid) - child_cpu0
     finally:
         link.stop()
         child.terminate()
@@ -170,3 +183,5 @@ def bench_live(vehicles: int, duration: float, rate: float, refresh: float, fami
                f"classify calls {monitor.classify_calls}")
     click.echo(f"listener CPU {100 * cpu / wall:.0f}% of one core (reader thread + monitor), "
                f"RSS start {rss[0]:.0f} MB  end {rss[-1]:.0f} MB  max {max(rss):.0f} MB")
+    click.echo(f"(simulator process CPU {100 * child_cpu / wall:.0f}% of one core; live rings hold "
+               f"{LIVE_CAPACITY} samples per stream, so RSS grows until they are full, then stays)")
