@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -51,11 +53,16 @@ def assert_physical(f: MissionFlight) -> None:
         assert s[..., 2].max() < -0.5  # airborne all the time (no ground model)
 
 
-@pytest.fixture(scope="module", params=AIRFRAMES)
+@functools.cache
+def _flights(airframe: str) -> MissionFlight:
+    """50 seeded missions per airframe, long enough to pass several targets (shared by tests)."""
+    seconds = 60.0 if airframe == "fixed-wing" else 40.0
+    return fly_missions(airframe, 50, seconds, 50.0, np.random.default_rng(20261212))
+
+
+@pytest.fixture(params=AIRFRAMES)
 def flights(request: pytest.FixtureRequest) -> MissionFlight:
-    """50 seeded missions per airframe, long enough to pass several targets."""
-    seconds = 60.0 if request.param == "fixed-wing" else 40.0
-    return fly_missions(request.param, 50, seconds, 50.0, np.random.default_rng(20261212))
+    return _flights(request.param)
 
 
 def test_missions_stay_physical(flights: MissionFlight) -> None:
@@ -63,10 +70,10 @@ def test_missions_stay_physical(flights: MissionFlight) -> None:
     assert len(flights.batch) == 50 and flights.batch.states.shape[1] == flights.batch.time.size
 
 
-def test_rotorcraft_follow_legs_and_hold(flights: MissionFlight) -> None:
-    if flights.batch.airframe not in ROTORCRAFT:
-        pytest.skip("rotorcraft geometry")
-    f, s = flights, flights.batch.states
+@pytest.mark.parametrize("airframe", ROTORCRAFT)
+def test_rotorcraft_follow_legs_and_hold(airframe: str) -> None:
+    f = _flights(airframe)
+    s = f.batch.states
     dt = f.batch.time[1]
     rows = np.arange(len(f.plan))[:, None]
     tgt = f.plan.target[rows, f.leg]
@@ -96,10 +103,9 @@ def test_rotorcraft_follow_legs_and_hold(flights: MissionFlight) -> None:
     assert n_adv >= 25  # about one target or more per vehicle in 40 s
 
 
-def test_fixed_wing_follows_legs_and_circles(flights: MissionFlight) -> None:
-    if flights.batch.airframe != "fixed-wing":
-        pytest.skip("fixed-wing geometry")
-    f, s = flights, flights.batch.states
+def test_fixed_wing_follows_legs_and_circles() -> None:
+    f = _flights("fixed-wing")
+    s = f.batch.states
     dt = f.batch.time[1]
     rows = np.arange(len(f.plan))[:, None]
     tgt = f.plan.target[rows, f.leg]
