@@ -108,7 +108,7 @@ def write_readme(path: Path, rows: list[tuple[str, int, str]], family: str, seed
         "# Sample logs",
         "",
         "Small logs made by the simulator (nothing here comes from a real vehicle), for tests,",
-        "examples and trying `mavclass label`. Regenerate them all, byte for byte, with:",
+        "examples and trying `mavclass label`. Regenerate them all (byte for byte, with the same simulator code) with:",
         "",
         "```",
         cmd,
