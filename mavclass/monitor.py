@@ -190,6 +190,7 @@ class Monitor:
         self.status: dict[tuple[int, int], VehicleStatus] = {}
         self._last_eval: dict[tuple[int, int], tuple[float, float]] = {}  # key -> (wall, newest sample t)
         self._requested: set[tuple[int, int]] = set()
+        self._last_try: dict[tuple[int, int], float] = {}  # key -> wall time of a window attempt that failed
         self.classify_calls = 0
         self.errors: dict[str, int] = {}  # "stage:ExceptionType" -> count (never raised)
         self.latencies: list[float] = []  # bounded ring of recent label latencies (for the benchmark)
@@ -210,6 +211,7 @@ class Monitor:
             if key not in alive:  # evicted by the link: forget it too (bounded memory)
                 self.status.pop(key, None)
                 self._last_eval.pop(key, None)
+                self._last_try.pop(key, None)
                 self._requested.discard(key)
         candidates: list[tuple[float, int, Any, VehicleStatus]] = []
         for n, v in enumerate(vehicles):
@@ -221,8 +223,10 @@ class Monitor:
                 continue
             prev = self.status.get(key)
             if prev is not None and prev.label is not None:  # keep the last label until a new one
-                st.label, st.confidences, st.mismatch = prev.label, prev.confidences, prev.mismatch
+                st.label, st.confidences = prev.label, prev.confidences
                 st.reason, st.motion, st.latency, st.t_window_end = prev.reason, prev.motion, prev.latency, prev.t_window_end
+                st.mismatch = is_mismatch(st.declared, st.label, st.confidence, self.class_names,
+                                          self.mismatch_threshold)  # the declared type may have changed
             self.status[key] = st
             self._maybe_request_streams(v, key)
             newest = _newest_sample_time(v)
@@ -230,6 +234,9 @@ class Monitor:
             if last is not None and ((not force and now - last[0] < self.refresh)
                                      or newest is None or newest <= last[1]):
                 continue
+            tried = self._last_try.get(key)
+            if not force and tried is not None and now - tried < self.refresh:
+                continue  # its last attempt gave no window: do not rebuild it every poll
             candidates.append((-math.inf if last is None else last[0], n, v, st))
         # the longest-waiting first, at most max_batch per poll: one poll stays short, so a label's
         # latency stays bounded however many vehicles became due together
@@ -242,6 +249,9 @@ class Monitor:
             window = self._window(v)
             if window is not None:
                 due.append((v, window, st))
+                self._last_try.pop(st.key, None)
+            else:
+                self._last_try[st.key] = now
         if not due:
             return []
         from .windowbatch import WindowBatch
