@@ -86,47 +86,45 @@ def bench_label(logs: tuple[str, ...], repeat: int, copies: int, jobs: int, seco
             tmp.cleanup()
 
 
+def _timed(fn, repeat: int) -> float:
+    """Median wall time of ``fn()`` over ``repeat`` runs."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return _median(times)
+
+
 def _bench(files: list[str], repeat: int, copies: int, jobs: int, model: str | None, _classifier, label_logs) -> None:
-    """The timed part of ``bench label``."""
+    """The timed part of ``bench label``: per format (the readers differ) and all together."""
     work = files * max(1, copies)
     size = sum(Path(f).stat().st_size for f in files) * max(1, copies)
     click.echo(f"{len(files)} file(s) x {copies} = {len(work)} labelled per run, {size / 1e6:.1f} MB")
-
-    msgs = sum(pymavlink_iterate(f) for f in files) * max(1, copies)  # warm the page cache too
-    base = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for f in work:
-            pymavlink_iterate(f)
-        base.append(time.perf_counter() - t0)
-    t_base = _median(base)
-
+    counts = {f: pymavlink_iterate(f) for f in files}  # also warms the page cache
     t0 = time.perf_counter()
     _classifier(model)
-    t_load = time.perf_counter() - t0
-    single = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        report = label_logs(work, model=model, jobs=1)
-        single.append(time.perf_counter() - t0)
-    t_single = _median(single)
-    errors = int(report.rows["error"].notna().sum())
-
-    # the parallel run starts its workers (and loads the model in each) inside the timing
-    parallel = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        label_logs(work, model=model, jobs=jobs)
-        parallel.append(time.perf_counter() - t0)
-    t_par = _median(parallel)
-
-    def line(name: str, t: float) -> str:
-        return f"{name:<34} {t:8.3f} s  {msgs / t:10.0f} msg/s  {size / t / 1e6:7.2f} MB/s"
-
-    click.echo(f"messages per run: {msgs}  (model load once: {t_load:.2f} s, label errors: {errors})")
-    click.echo(line("pymavlink recv_msg loop (1 proc)", t_base))
-    click.echo(line("mavclass label (1 proc)", t_single))
-    click.echo(line(f"mavclass label --jobs {jobs}", t_par))
-    click.echo(f"ratio label / pymavlink (1 proc): {t_base / t_single:.2f}x  (target >= 0.8)")
-    click.echo(f"speed-up --jobs {jobs} / 1 proc: {t_single / t_par:.2f}x")
-    click.echo(f"ratio label --jobs {jobs} / pymavlink (1 proc): {t_base / t_par:.2f}x")
+    click.echo(f"model load (once, not timed below): {time.perf_counter() - t0:.2f} s")
+    groups = {"tlog": [f for f in work if f.lower().endswith(".tlog")],
+              "bin": [f for f in work if f.lower().endswith(".bin")], "all": work}
+    click.echo(f"{'files':<6} {'msgs':>8} {'pymavlink s':>12} {'label s':>9} {'label msg/s':>12} {'ratio':>6}")
+    t_all = (0.0, 0.0)
+    errors = 0
+    for name, group in groups.items():
+        if not group:
+            continue
+        msgs = sum(counts[f] for f in group)
+        t_base = _timed(lambda g=group: [pymavlink_iterate(f) for f in g], repeat)
+        holder: list = []
+        t_label = _timed(lambda g=group, h=holder: h.append(label_logs(g, model=model, jobs=1)), repeat)
+        errors = max(errors, int(holder[-1].rows["error"].notna().sum()))
+        click.echo(f"{name:<6} {msgs:8d} {t_base:12.3f} {t_label:9.3f} {msgs / t_label:12.0f} {t_base / t_label:5.2f}x")
+        t_all = (t_base, t_label)
+    t_base, t_single = t_all
+    # the parallel run starts its workers inside the timing (they inherit the loaded model by fork)
+    t_par = _timed(lambda: label_logs(work, model=model, jobs=jobs), repeat)
+    msgs = sum(counts[f] for f in work)
+    click.echo(f"label --jobs {jobs}: {t_par:.3f} s, {msgs / t_par:.0f} msg/s; speed-up over 1 process "
+               f"{t_single / t_par:.2f}x; vs pymavlink 1 process {t_base / t_par:.2f}x")
+    click.echo(f"ratio label / pymavlink, single process, all files: {t_base / t_single:.2f}x (target >= 0.8); "
+               f"label errors: {errors}")
