@@ -27,6 +27,7 @@ LOG_SUFFIXES = (".tlog", ".bin")
 CHUNK = 512  # windows per classify call: bounds memory on long logs
 PATH_POINTS_PER_WINDOW = 20  # positions kept per window for --plot
 MAX_PLOT_VEHICLES = 12
+DEFAULT_HOP = 0.5  # windows overlap by half: twice the votes for the majority, each sample seen twice
 
 
 @dataclass
@@ -249,7 +250,7 @@ def label_file(path: str | os.PathLike, model: str | None = None, window: float 
         track = tracks[key]
         declared = getattr(track, "declared", None)
         try:
-            windows = build_windows(track, seconds, classifier.rate, hop=hop)
+            windows = build_windows(track, seconds, classifier.rate, hop=hop if hop else seconds * DEFAULT_HOP)
             if len(windows):
                 cls = _classify_chunked(classifier, windows)
             else:

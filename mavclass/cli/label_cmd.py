@@ -24,7 +24,7 @@ def _write_atomic(path: str, text: str) -> None:
               help="Output format of the per-log, per-vehicle report (stdout).")
 @click.option("--model", type=click.Path(dir_okay=False), default=None, help="Model file (default: the shipped model).")
 @click.option("--window", type=float, default=None, help="Window length in seconds (default: the model's).")
-@click.option("--hop", type=float, default=None, help="Seconds between window starts (default: one window, no overlap).")
+@click.option("--hop", type=float, default=None, help="Seconds between window starts (default: half a window).")
 @click.option("--timeline", type=click.Path(dir_okay=False), default=None, help="Write one CSV row per window here.")
 @click.option("--plot", type=click.Path(dir_okay=False), default=None, help="PNG: flight paths by label and confidences over time.")
 @click.option("--jobs", "-j", type=int, default=1, show_default=True, help="Worker processes (0: one per core).")
