@@ -269,20 +269,22 @@ def _rss_mb() -> float:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
 
 
-def _honest_reference(flown: list) -> dict:
-    from ..telemetry.track import Track
+def clean_reception(sent: list[tuple[float, bytes]]) -> dict:
+    """The Tracks a LiveLink builds from exactly these (wall time, packet) datagrams, with nothing else."""
+    from ..telemetry.live import LiveLink
 
-    out = {}
-    for f in flown:
-        tel = f.vehicle.telemetry
-        out[(f.vehicle.sysid, 1)] = Track.from_arrays(tel.position_time_ms, tel.position, tel.attitude_time_ms,
-                                                      tel.attitude)
-    return out
+    link = LiveLink("udpin:127.0.0.1:0", start=False)
+    try:
+        for t, buf in sent:
+            link.feed(buf, now=t)
+        return link.snapshot(last_seconds=None)
+    finally:
+        link.stop()
 
 
 def tracks_identical(got, want) -> bool:
     """Same samples, times and segments in both streams."""
-    if got is None:
+    if got is None or want is None:
         return False
     for a, b in ((got.position, want.position), (got.attitude, want.attitude)):
         if len(a) != len(b) or not (np.array_equal(a.time_ms, b.time_ms) and np.array_equal(a.values, b.values)
@@ -292,13 +294,16 @@ def tracks_identical(got, want) -> bool:
 
 
 def run_live_fuzz(packets: int, seconds: float = 12.0, seed: int = 0, window: int = 1000,
-                  family: str = "paper", classify: bool = True, honest_speed: float | None = None,
-                  progress: Callable[[str], None] | None = None) -> dict:
+                  family: str = "paper", classify: bool = True, honest_speed: float = 1.0,
+                  stop_with_hostile: bool = False, progress: Callable[[str], None] | None = None) -> dict:
     """Hostile datagrams into a LiveLink while an honest fleet streams; returns the figures.
 
     The honest fleet (one vehicle per class, system ids 1-3) flies ``seconds``
-    of ``family`` flights and streams them at ``honest_speed`` times real time
-    (default: spread over about 20 s of wall time, or real time if shorter).
+    of ``family`` flights and streams them at ``honest_speed`` times real time,
+    to the end, or until the hostile traffic is over if ``stop_with_hostile``.
+    One hostile datagram in 8 is made from the honest packets just sent
+    (duplicated, delayed, bit-flipped, bad CRC). The honest Tracks are
+    compared with a clean reception of exactly the honest packets sent.
     """
     from sim.mavlink.fleet import fly_fleet
     from sim.mavlink.streamer import stream_vehicles
@@ -307,7 +312,6 @@ def run_live_fuzz(packets: int, seconds: float = 12.0, seed: int = 0, window: in
 
     flown = fly_fleet([("quadcopter", 1), ("fixed-wing", 1), ("helicopter", 1)], family=family,
                       duration=seconds, seed=seed + 1)
-    reference = _honest_reference(flown)
     honest_ids = frozenset(f.vehicle.sysid for f in flown)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -322,15 +326,16 @@ def run_live_fuzz(packets: int, seconds: float = 12.0, seed: int = 0, window: in
     hostile_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     stop = threading.Event()
     honest_sent = [0]
+    honest_log: list[tuple[float, bytes]] = []
 
     class Sink:
         def write(self, buf: bytes) -> None:
             honest_sock.sendto(buf, addr)
             recent.append(buf)
+            honest_log.append((time.time(), buf))
             honest_sent[0] += 1
 
-    if honest_speed is None:
-        honest_speed = max(1.0, seconds / 20.0)
+    from_honest = ("duplicate", "reordered", "bitflip", "bad_crc")
     vehicles = [f.vehicle for f in flown]
     honest = threading.Thread(target=lambda: stream_vehicles(vehicles, Sink(), honest_speed, stop), daemon=True)
     rss_peak = rss0
@@ -344,7 +349,12 @@ def run_live_fuzz(packets: int, seconds: float = 12.0, seed: int = 0, window: in
                 time.sleep(0.0005)
             k = min(200, packets - sent)
             for j in range(k):
-                hostile_sock.sendto(pool[(sent + j) % len(pool)], addr)
+                i = sent + j
+                if i % 8 == 0 and recent:
+                    dg = traffic.datagram(from_honest[(i >> 3) % len(from_honest)])
+                else:
+                    dg = pool[i % len(pool)]
+                hostile_sock.sendto(dg, addr)
             sent += k
             if sent % 50_000 < k:
                 rss_peak = max(rss_peak, _rss_mb())
@@ -352,6 +362,8 @@ def run_live_fuzz(packets: int, seconds: float = 12.0, seed: int = 0, window: in
                     progress(f"  {sent:>9,} hostile datagrams sent, {link.datagrams:,} handled, "
                              f"RSS {rss_peak:.0f} MB")
         t_hostile = time.monotonic() - t0
+        if stop_with_hostile:
+            stop.set()
         honest.join(max(1.0, seconds / honest_speed + 5))
         deadline = time.monotonic() + 10
         while link.datagrams < sent + honest_sent[0] and time.monotonic() < deadline and link.running:
@@ -366,7 +378,9 @@ def run_live_fuzz(packets: int, seconds: float = 12.0, seed: int = 0, window: in
         link.stop()
         honest_sock.close()
         hostile_sock.close()
-    intact = {key: tracks_identical(snap.get(key), ref) for key, ref in reference.items()}
+    reference = clean_reception(honest_log)
+    intact = {(f.vehicle.sysid, 1): tracks_identical(snap.get((f.vehicle.sysid, 1)), reference.get((f.vehicle.sysid, 1)))
+              for f in flown}
     labels: dict = {}
     if classify:
         labels = label_honest(snap, reference, flown)
@@ -391,7 +405,7 @@ def label_honest(snap: dict, reference: dict, flown: list) -> dict:
     for f in flown:
         key = (f.vehicle.sysid, 1)
         row = {"truth": f.vehicle.kind}
-        for name, tr in (("attacked", snap.get(key)), ("clean", reference[key])):
+        for name, tr in (("attacked", snap.get(key)), ("clean", reference.get(key))):
             if tr is None:
                 row[name] = None
                 continue
@@ -445,7 +459,8 @@ def run_log_fuzz(n: int, seed: int = 0, folder: str | os.PathLike | None = None)
               help="Corrupted variants of the sample logs read (0: skip).")
 @click.option("--window", type=click.IntRange(1), default=1000, show_default=True,
               help="Hostile datagrams in flight at most (the sender waits for the link).")
-@click.option("--seconds", type=float, default=30.0, show_default=True, help="Length of the honest flights.")
+@click.option("--seconds", type=float, default=120.0, show_default=True,
+              help="Longest honest flight, streamed in real time (it stops when the hostile traffic is over).")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--classify/--no-classify", default=True, show_default=True,
               help="Label the honest vehicles with the shipped model.")
@@ -457,7 +472,8 @@ def bench_fuzz(packets: int, n_logs: int, window: int, seconds: float, seed: int
     if packets:
         click.echo(f"live: {packets:,} hostile datagrams to a LiveLink on 127.0.0.1 while 3 honest vehicles "
                    f"fly {seconds:g} s ...")
-        r = run_live_fuzz(packets, seconds, seed, window, classify=classify, progress=click.echo)
+        r = run_live_fuzz(packets, seconds, seed, window, classify=classify, honest_speed=1.0,
+                          stop_with_hostile=True, progress=click.echo)
         click.echo("")
         rows = [
             ("hostile datagrams sent", f"{r['hostile_sent']:,}"),
