@@ -207,7 +207,11 @@ def test_wind_on_and_off(airframe: str) -> None:
 
 @pytest.mark.parametrize("airframe", AIRFRAMES)
 def test_five_minute_missions_stay_physical(airframe: str) -> None:
-    f = fly_missions(airframe, 2, 300.0, 10.0, np.random.default_rng(11))
+    """Long flights (integrators, yaw growing through many turns, mission ends) stay physical.
+
+    Run at dt = 0.02 s to halve the cost (the step count, not the vehicle count, sets it);
+    the 40-60 s flights above use the default 0.01 s."""
+    f = fly_missions(airframe, 2, 300.0, 10.0, np.random.default_rng(11), dt=0.02)
     assert_physical(f)
     assert (f.leg[:, -1] - f.leg[:, 0] >= 3).all()  # the mission goes on for the whole recording
 
