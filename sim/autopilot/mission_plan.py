@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-# Phase labels used in scenario names; a leg carries one, "hold"/"loiter" replace it while holding.
+# Phase labels of legs, used in scenario names: "hold"/"loiter" replace a leg's phase while holding,
+# and the scenario namer adds "landed" (holding after a landing) and "turn" (big heading change).
 PHASES: tuple[str, ...] = (
     "takeoff", "climb", "cruise", "descent", "hold", "land", "turn",
     "launch", "loiter", "approach", "flare", "goaround",
