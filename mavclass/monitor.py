@@ -20,6 +20,7 @@ import numpy as np
 
 AMBIGUOUS = "ambiguous"
 MISMATCH_CONFIDENCE = 0.9  # observed class must be at least this sure to contradict the declared type
+REQUEST_AGAIN = 30.0  # seconds before asking an autopilot again for streams that stay slow
 
 
 def is_mismatch(declared: str | None, label: str | None, confidence: float | None,
@@ -189,7 +190,7 @@ class Monitor:
         self._latest_window = latest_window
         self.status: dict[tuple[int, int], VehicleStatus] = {}
         self._last_eval: dict[tuple[int, int], tuple[float, float]] = {}  # key -> (wall, newest sample t)
-        self._requested: set[tuple[int, int]] = set()
+        self._requested: dict[tuple[int, int], float] = {}  # key -> wall time of the last stream request
         self._last_try: dict[tuple[int, int], float] = {}  # key -> wall time of a window attempt that failed
         self.classify_calls = 0
         self.errors: dict[str, int] = {}  # "stage:ExceptionType" -> count (never raised)
@@ -212,7 +213,7 @@ class Monitor:
                 self.status.pop(key, None)
                 self._last_eval.pop(key, None)
                 self._last_try.pop(key, None)
-                self._requested.discard(key)
+                self._requested.pop(key, None)
         candidates: list[tuple[float, int, Any, VehicleStatus]] = []
         for n, v in enumerate(vehicles):
             key = _key(v)
@@ -228,7 +229,7 @@ class Monitor:
                 st.mismatch = is_mismatch(st.declared, st.label, st.confidence, self.class_names,
                                           self.mismatch_threshold)  # the declared type may have changed
             self.status[key] = st
-            self._maybe_request_streams(v, key)
+            self._maybe_request_streams(v, key, now)
             newest = _newest_sample_time(v)
             last = self._last_eval.get(key)
             if last is not None and ((not force and now - last[0] < self.refresh)
@@ -315,10 +316,21 @@ class Monitor:
             messages=int(sum(dict(_attr(track, "message_counts", {}) or {}).values())),
         )
 
-    def _maybe_request_streams(self, vehicle: Any, key: tuple[int, int]) -> None:
-        """Ask an autopilot for the two streams at the model's rate, once per vehicle."""
-        if not self.request_streams or key in self._requested:
+    def _maybe_request_streams(self, vehicle: Any, key: tuple[int, int], now: float) -> None:
+        """Ask an autopilot for the two streams at the model's rate, as ground stations do.
+
+        Once when it appears, then again every ``REQUEST_AGAIN`` s while either
+        stream stays below 80% of the rate (a reboot forgets the request).
+        """
+        if not self.request_streams:
             return
+        last = self._requested.get(key)
+        if last is not None:
+            if now - last < REQUEST_AGAIN:
+                return
+            rates = _rates(_track_of(vehicle))
+            if rates and min(rates.values()) >= 0.8 * self.rate:
+                return
         track = _track_of(vehicle)
         autopilot = _attr(track, "autopilot", None)
         if autopilot is None or autopilot == 8:  # MAV_AUTOPILOT_INVALID: not an autopilot
@@ -326,7 +338,7 @@ class Monitor:
         request = getattr(self.link, "request_message_interval", None)
         if request is None:
             return
-        self._requested.add(key)
+        self._requested[key] = now
         try:
             request(key[0], key[1], self.rate)
         except Exception:  # noqa: BLE001 - a failed request must never stop the listener
