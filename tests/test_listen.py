@@ -144,11 +144,13 @@ def test_monitor_batches_vehicles_flags_spoof_and_waits_for_a_full_window():
     # streams at the wanted 25 Hz: not asked again, even after REQUEST_AGAIN
     mon.poll(now=1100.0)
     assert sorted(r[0] for r in link.requests) == [1, 2, 3, 4]
-    mon.rate = 50.0  # now they are too slow: asked again, after REQUEST_AGAIN only
+    mon.rate = 50.0  # now they are too slow: asked again, then not before REQUEST_AGAIN s
     mon.poll(now=1110.0)
-    assert len(link.requests) == 4
-    mon.poll(now=1200.0)
     assert sorted(r[0] for r in link.requests[4:]) == [1, 2, 4] and link.requests[-1][2] == 50.0
+    mon.poll(now=1120.0)
+    assert len(link.requests) == 7
+    mon.poll(now=1141.0)
+    assert len(link.requests) == 10
 
 
 def test_monitor_caps_the_batch_and_serves_the_longest_waiting_first():
