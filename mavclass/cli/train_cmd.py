@@ -49,6 +49,9 @@ def _pair(text: str | None, name: str) -> tuple[float, float] | None:
               help="Targets in the loss: dynamic (forces, angular accelerations) or all 12. Default: dynamic.")
 @click.option("--features", "feature_key", type=click.Choice(["body-v1", "heading-v1"]), default=None,
               help="Invariant feature set (default body-v1).")
+@click.option("--normaliser", type=click.Choice(["standard", "robust-asinh"]), default=None,
+              help="Standardisation of inputs/targets (default: the recipe's, standard).")
+@click.option("--smoothing", default=None, type=click.FloatRange(min=0), help="Moving-average seconds (default 0.1).")
 @click.option("--noise-augment", default=None, help="SX,SD: also train on a copy with the paper's Gaussian noise.")
 @click.option("--init", "init", type=click.Path(exists=True, dir_okay=False), default=None,
               help="Start from this model file (fine-tune; keeps its normalisation).")
@@ -58,7 +61,7 @@ def _pair(text: str | None, name: str) -> tuple[float, float] | None:
 @click.option("--threads", default=2, show_default=True, type=click.IntRange(1), help="torch threads for training.")
 @click.option("--progress/--no-progress", default=True, show_default=True)
 def train(families, per_class, seconds, derivatives, rate, window, telemetry_rates, loss, datasets, logs, manifest,
-          recipe, budget, epochs, targets, feature_key, noise_augment, init, seed, output, plots, threads,
+          recipe, budget, epochs, targets, feature_key, normaliser, smoothing, noise_augment, init, seed, output, plots, threads,
           progress) -> None:
     """Train a PIRNN model and write it (with its training record) to --output."""
     import numpy as np
@@ -93,6 +96,10 @@ def train(families, per_class, seconds, derivatives, rate, window, telemetry_rat
         changes["feature_key"] = feature_key
     if epochs:
         changes["epochs"] = epochs
+    if normaliser:
+        changes["normaliser"] = normaliser
+    if smoothing is not None:
+        changes["smoothing_seconds"] = smoothing
     r = r.with_(**changes)
     init_bundle = None
     if init:

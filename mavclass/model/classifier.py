@@ -90,10 +90,8 @@ class Classifier:
             threads = min(2, os.cpu_count() or 1)
         if torch.get_num_threads() > threads:
             torch.set_num_threads(threads)
-        n = bundle.normaliser
+        self._norm = bundle.normaliser
         w = bundle.target_weights.clone()
-        self._in_mean, self._in_std = n.input_mean, n.input_std
-        self._tg_mean, self._tg_std = n.target_mean, n.target_std
         self._weights = w / w.sum()
 
     @classmethod
@@ -142,8 +140,8 @@ class Classifier:
         win_per_pass = max(1, ROWS_PER_PASS // len(idx))
         with torch.inference_mode():
             for lo in range(0, n_win, win_per_pass):
-                xb = (torch.from_numpy(x[lo : lo + win_per_pass]) - self._in_mean) / self._in_std
-                yb = (torch.from_numpy(y[lo : lo + win_per_pass]) - self._tg_mean) / self._tg_std
+                xb = self._norm.inputs(torch.from_numpy(x[lo : lo + win_per_pass]))
+                yb = self._norm.targets(torch.from_numpy(y[lo : lo + win_per_pass]))
                 pred = self.network.forward_all_classes(xb)  # (w, P, C, 12)
                 err = ((pred - yb.unsqueeze(-2)) ** 2 * self._weights).sum(-1)
                 per_point[lo : lo + win_per_pass] = err.numpy()

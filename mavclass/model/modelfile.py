@@ -38,20 +38,34 @@ class ModelFileError(ValueError):
         super().__init__(f"model file {self.path}: {problem}")
 
 
+NORMALISERS = ("standard", "robust-asinh")
+
+
 @dataclass
 class Normaliser:
-    """Per-feature standardisation fitted on the training split."""
+    """Per-feature standardisation fitted on the training split.
+
+    ``standard``: (v - mean) / std. ``robust-asinh``: asinh((v - median) / scale)
+    with a robust scale (interquartile range / 1.349): typical flights keep
+    their resolution and the rare wild values (a helicopter spinning at
+    300 rad/s) are compressed instead of setting the scale for everyone.
+    """
 
     input_mean: torch.Tensor
     input_std: torch.Tensor
     target_mean: torch.Tensor
     target_std: torch.Tensor
+    kind: str = "standard"
+
+    def _apply(self, v: torch.Tensor, centre: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+        z = (v - centre) / scale
+        return torch.asinh(z) if self.kind == "robust-asinh" else z
 
     def inputs(self, x: torch.Tensor) -> torch.Tensor:
-        return (x - self.input_mean) / self.input_std
+        return self._apply(x, self.input_mean, self.input_std)
 
     def targets(self, y: torch.Tensor) -> torch.Tensor:
-        return (y - self.target_mean) / self.target_std
+        return self._apply(y, self.target_mean, self.target_std)
 
 
 @dataclass
@@ -82,6 +96,7 @@ class ModelBundle:
             "max_points": int(self.max_points),
             "ambiguity_margin": float(self.ambiguity_margin),
             "smoothing_seconds": float(self.smoothing_seconds),
+            "normaliser": self.normaliser.kind,
             "training": self.training,
         }
 
@@ -167,7 +182,10 @@ def load_model(path: str | os.PathLike) -> ModelBundle:
         _vector(payload, "input_std", fs.n_inputs, path),
         _vector(payload, "target_mean", fs.n_targets, path),
         _vector(payload, "target_std", fs.n_targets, path),
+        str(meta.get("normaliser", "standard")),
     )
+    if normaliser.kind not in NORMALISERS:
+        raise ModelFileError(path, f"unknown normaliser {normaliser.kind!r}")
     if (normaliser.input_std <= 0).any() or (normaliser.target_std <= 0).any():
         raise ModelFileError(path, "normalisation has non-positive standard deviations")
     weights_t = _vector(payload, "target_weights", fs.n_targets, path)

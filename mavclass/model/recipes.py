@@ -36,6 +36,7 @@ class Recipe:
     skip: str = "outside"
     max_points: int = 64  # samples per window the classifier uses
     smoothing_seconds: float = 0.1  # moving average on windows before the features (train and classify)
+    normaliser: str = "standard"  # or "robust-asinh" (median / IQR scale, asinh-compressed tails)
     split: tuple[float, float, float] = (0.8, 0.1, 0.1)
     validate_every: float = 1.0  # epochs between validation passes
 

@@ -60,20 +60,27 @@ def split_indices(labels: np.ndarray, fractions: tuple[float, float, float], rng
     return tuple(np.sort(np.concatenate(p)) if p else np.zeros(0, int) for p in parts)  # type: ignore[return-value]
 
 
-def fit_normaliser(seqs: Sequences) -> Normaliser:
-    """Per-feature mean and standard deviation over every finite training sample."""
+def fit_normaliser(seqs: Sequences, kind: str = "standard") -> Normaliser:
+    """Per-feature centre and scale over every finite training sample (see :class:`Normaliser`)."""
     def stats(a: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
         flat = a.reshape(-1, a.shape[-1]).astype(np.float64)
         ok = np.isfinite(flat).all(1)
         flat = flat[ok]
-        mean = flat.mean(0)
+        if len(flat) > 2_000_000:
+            flat = flat[np.random.default_rng(0).choice(len(flat), 2_000_000, replace=False)]
         std = flat.std(0)
-        std = np.where(std > 1e-6, std, 1.0)
-        return torch.tensor(mean, dtype=torch.float32), torch.tensor(std, dtype=torch.float32)
+        if kind == "robust-asinh":
+            centre = np.median(flat, 0)
+            q1, q3 = np.percentile(flat, [25, 75], axis=0)
+            scale = np.maximum((q3 - q1) / 1.349, 0.05 * std)
+        else:
+            centre, scale = flat.mean(0), std
+        scale = np.where(scale > 1e-6, scale, 1.0)
+        return torch.tensor(centre, dtype=torch.float32), torch.tensor(scale, dtype=torch.float32)
 
     im, isd = stats(seqs.x)
     tm, tsd = stats(seqs.y)
-    return Normaliser(im, isd, tm, tsd)
+    return Normaliser(im, isd, tm, tsd, kind)
 
 
 def target_weights(kind: str) -> torch.Tensor:
@@ -201,7 +208,7 @@ def train_network(
         weights = init.target_weights.clone()
     else:
         net = PIRNN(fs.n_inputs, len(class_names), fs.n_targets, skip=recipe.skip)
-        norm = fit_normaliser(train)
+        norm = fit_normaliser(train, recipe.normaliser)
         weights = target_weights(recipe.targets)
     net.train()
     chunk = min(recipe.chunk_len, train.x.shape[1])
