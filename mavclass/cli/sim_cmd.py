@@ -11,13 +11,25 @@ import click
 DECLARE_CHOICES = ("true", "generic", "spoof")
 
 
-def _stop_on_sigterm(stop: threading.Event) -> Callable[[], None]:
-    """SIGTERM sets ``stop`` (like Ctrl-C) so the recording is closed; returns a function that restores the old handler."""
+def _stop_on_signals(stop: threading.Event) -> Callable[[], None]:
+    """Ctrl-C (SIGINT) and SIGTERM set ``stop`` so the stream ends and the recording is closed.
+
+    Handlers, not KeyboardInterrupt: an exception landing inside ``Thread.join`` can leave the
+    thread looking finished while it is still closing files. Returns a function restoring the
+    previous handlers.
+    """
+    previous = {}
     try:
-        previous = signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, lambda signum, frame: stop.set())
     except ValueError:  # not the main thread (e.g. invoked from a test runner thread)
-        return lambda: None
-    return lambda: signal.signal(signal.SIGTERM, previous)
+        pass
+
+    def restore() -> None:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+    return restore
 
 
 def _positive(ctx: click.Context, param: click.Parameter, value: float) -> float:
@@ -85,21 +97,27 @@ def sim(vehicles: str, to: str, family: str, duration: float, position_rate: flo
                    f"  ({f.scenario})")
     pace = "as fast as possible" if speed == 0 else f"{speed:g}x real time"
     click.echo(f"sending {duration:g} s of telemetry to {to}, {pace}" + (f", recording {record}" if record else ""))
-    stop = threading.Event()
+    stop, done = threading.Event(), threading.Event()
     result: list = []
+    errors: list[BaseException] = []
 
     def run() -> None:
-        result.append(stream_vehicles([f.vehicle for f in fleet], sink, speed, stop, record))
+        try:
+            result.append(stream_vehicles([f.vehicle for f in fleet], sink, speed, stop, record))
+        except Exception as exc:  # reported below as a one-line error, not a thread traceback
+            errors.append(exc)
+        finally:
+            done.set()
 
     worker = threading.Thread(target=run, name="mavclass-sim", daemon=True)
-    restore = _stop_on_sigterm(stop)
+    restore = _stop_on_signals(stop)
     worker.start()
     try:
-        while worker.is_alive():
-            worker.join(0.2)
-    except KeyboardInterrupt:
+        while not done.wait(0.2):
+            pass
+    except KeyboardInterrupt:  # only if the handlers could not be installed
         stop.set()
-        worker.join(5.0)
+        done.wait(10.0)
     finally:
         restore()
         if hasattr(sink, "close"):
@@ -107,7 +125,8 @@ def sim(vehicles: str, to: str, family: str, duration: float, position_rate: flo
     if stop.is_set():
         click.echo("stopped")
     if not result:
-        raise click.ClickException("streaming failed")
+        reason = f": {type(errors[0]).__name__}: {errors[0]}" if errors else ""
+        raise click.ClickException(f"streaming failed{reason}")
     stats = result[0]
     click.echo(f"sent {stats.packets} packets ({stats.bytes} bytes) from {len(fleet)} vehicles, "
                f"{stats.sim_seconds:.1f} s of flight in {stats.wall_seconds:.1f} s"
