@@ -294,7 +294,7 @@ def test_sim_cli_stops_cleanly_on_signal(tmp_path, sig: int) -> None:
     port = udp_receiver()  # nobody reads it: packets only need somewhere to go
     proc = subprocess.Popen(
         [sys.executable, "-c", "from mavclass.cli.main import cli; cli()", "sim", "--family", "paper", "--duration", "60",
-         "--vehicles", "quadcopter:1", "--to", f"udpout:127.0.0.1:{port[1]}", "--record", str(rec)],
+         "--vehicles", "quadcopter:1,helicopter:1", "--position-rate", "50", "--attitude-rate", "50", "--to", f"udpout:127.0.0.1:{port[1]}", "--record", str(rec)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 30
