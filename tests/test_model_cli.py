@@ -41,3 +41,23 @@ def test_user_errors_are_clean(tmp_path):
     assert res.exit_code != 0 and "bad.pt" in res.output and res.exception is None or isinstance(res.exception, SystemExit)
     res = runner.invoke(cli, ["train", "--loss", "0,1.5", "-o", str(tmp_path / "x.pt")])
     assert res.exit_code == 2 and "--loss" in res.output
+
+
+def test_train_from_labelled_logs(tmp_path):
+    """Sample logs: labels from HEARTBEAT (.tlog) and firmware/frame messages (.bin), plus a manifest."""
+    from pathlib import Path
+
+    from mavclass.model.modelfile import load_model
+
+    logs = Path(__file__).resolve().parents[1] / "logs"
+    manifest = tmp_path / "manifest.csv"
+    manifest.write_text(f"file,label\n{logs / 'quadcopter.tlog'},quadcopter\n{logs / 'fixed-wing.tlog'},fixed-wing\n")
+    runner = CliRunner()
+    model = tmp_path / "logs.pt"
+    res = runner.invoke(cli, ["train", "--logs", str(logs / "helicopter.bin"), "--logs", str(logs / "quadcopter.bin"),
+                              "--manifest", str(manifest), "--window", "5", "--rate", "10", "--epochs", "2",
+                              "-o", str(model), "--no-progress"])
+    assert res.exit_code == 0, res.output
+    bundle = load_model(model)
+    assert bundle.class_names == ["quadcopter", "fixed-wing", "helicopter"] and bundle.window_seconds == 5.0
+    assert bundle.training["data"]["trajectories"] == 4  # one group per labelled vehicle

@@ -42,7 +42,7 @@ class LabelledWindows:
     def concat(parts: list[LabelledWindows]) -> LabelledWindows:
         offset = 0
         groups = []
-        for p in parts:
+        for p in parts:  # each part numbers its flights from 0; keep them apart
             groups.append(p.groups + offset)
             offset += int(p.groups.max()) + 1 if len(p) else 0
         return LabelledWindows(
@@ -158,7 +158,7 @@ def telemetry_windows(batches: list, class_names: list[str], settings: Telemetry
             wb = windows_from_batch(sub, position_rate=tel_rate, attitude_rate=tel_rate, loss=loss,
                                     seconds=settings.window_seconds, rate=settings.grid_rate, rng=rng)
             if len(wb):
-                parts.append(LabelledWindows(wb, np.full(len(wb), c), _window_groups(wb, len(idx), offset), list(class_names)))
+                parts.append(LabelledWindows(wb, np.full(len(wb), c), _window_groups(wb, len(idx), 0), list(class_names)))
             draws.append({"class": class_names[c], "n": int(len(idx)), "rate": round(tel_rate, 2), "loss": round(loss, 3),
                           "windows": int(len(wb))})
             offset += len(idx)
