@@ -81,3 +81,37 @@ def test_garbage_never_raises_and_table_stays_bounded() -> None:
                 assert np.isfinite(s.values).all() and np.isfinite(s.time_ms).all()
     finally:
         link.stop()
+
+
+def test_a_failing_message_never_stops_the_reader() -> None:
+    """Whatever goes wrong with one message (here: a handler bug hit by system id 66), the reader goes on."""
+    import socket
+    import time
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    link = LiveLink(f"udpin:127.0.0.1:{port}")
+    original = link._handle
+
+    def buggy(m, now):
+        if getattr(m, "_header", None) is not None and m._header.srcSystem == 66:
+            raise KeyError("bug")
+        return original(m, now)
+
+    link._handle = buggy
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        bad, good = (mavlink2.MAVLink(None, srcSystem=s, srcComponent=1) for s in (66, 67))
+        for k in range(50):
+            for mav in (bad, good):
+                sock.sendto(mav.attitude_encode(100 + 40 * k, 0, 0, 0, 0, 0, 0).pack(mav), ("127.0.0.1", port))
+        deadline = time.monotonic() + 5
+        while link.packets < 100 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert link.running and link.error is None
+        assert link.bad_packets().get("handler_error") == 50 and "KeyError" in link.last_handler_error
+        assert len(link.track((67, 1)).attitude) == 50
+    finally:
+        link.stop()
+        sock.close()

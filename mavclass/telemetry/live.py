@@ -162,6 +162,7 @@ class LiveLink:
         self.evicted = 0
         self.expired = 0
         self.error: str | None = None
+        self.last_handler_error: str | None = None  # the latest message that failed in _handle (counted)
         self._thread: threading.Thread | None = None
         if start:
             self.start()
@@ -335,7 +336,7 @@ class LiveLink:
         t = time.time() if now is None else now
         with self._lock:
             for m in msgs:
-                self._handle(m, t)
+                self._handle_safely(m, t)
         return len(msgs)
 
     def _run(self) -> None:
@@ -353,7 +354,7 @@ class LiveLink:
                     if msgs:
                         with self._lock:
                             for m in msgs:
-                                self._handle(m, now)
+                                self._handle_safely(m, now)
                     else:
                         time.sleep(0.005)  # ready but nothing parsed (end of a file, a partial packet)
                 if time.monotonic() >= next_housekeeping:
@@ -399,6 +400,14 @@ class LiveLink:
             except Exception as exc:  # noqa: BLE001 - a failed send is counted, never fatal
                 self._bad["send_error"] += 1
                 self.error = f"send: {type(exc).__name__}: {exc}"
+
+    def _handle_safely(self, m: Any, now: float) -> None:
+        """One message; whatever it holds, an unexpected failure is counted and never ends the reader."""
+        try:
+            self._handle(m, now)
+        except Exception as exc:  # noqa: BLE001 - hostile input must not stop the link
+            self._bad["handler_error"] += 1
+            self.last_handler_error = f"{type(exc).__name__}: {exc}"
 
     def _handle(self, m: Any, now: float) -> None:
         self.packets += 1
