@@ -143,3 +143,80 @@ def test_signed_link_over_loopback_accepts_signed_rejects_the_rest() -> None:
     assert bad.get("unsigned") == 2 * n  # MAVLink 2 unsigned and MAVLink 1 (cannot be signed)
     assert bad.get("replay") == len(captured)
     assert stats["signed_accepted"] == 2 * n and stats["error"] is None
+
+
+def test_packet_signer_keeps_the_message_and_signs_it() -> None:
+    from mavclass.telemetry.signing import PacketSigner
+
+    plain = mavlink2.MAVLink(None, srcSystem=12, srcComponent=1)
+    plain.seq = 77
+    pkt = plain.local_position_ned_encode(4321, 1.5, -2.25, -10.0, 3.0, 0.5, -0.125).pack(plain)
+    signed = PacketSigner("k").sign(pkt)
+    assert signed[2] & 0x01 and signed[:2] == pkt[:2] and signed[3:10] == pkt[3:10]  # same header otherwise
+    verifier = SignatureVerifier("k")
+    parser = verifier.install(mavlink2.MAVLink(None))
+    (m,) = parser.parse_buffer(signed)
+    assert m.get_type() == "LOCAL_POSITION_NED" and m._signed and m._header.seq == 77
+    assert (m.time_boot_ms, m.x, m.y, m.z, m.vx, m.vy, m.vz) == (4321, 1.5, -2.25, -10.0, 3.0, 0.5, -0.125)
+    v1 = mavlink1.MAVLink(None, srcSystem=3, srcComponent=1)
+    old = v1.heartbeat_encode(2, 3, 0, 0, 4).pack(v1)
+    assert PacketSigner("k").sign(old) == old  # MAVLink 1 cannot be signed
+    assert PacketSigner("k").sign(b"\xfd\x01garbage") == b"\xfd\x01garbage"
+
+
+def test_signed_simulated_fleet_among_forgers_over_loopback() -> None:
+    """The simulator's fleet signed on the way out; a forger re-sends its packets unsigned and with another
+    key and replays signed ones: the listener keeps exactly the honest Tracks and counts every forgery."""
+    from mavclass.bench.fuzz_bench import clean_reception, tracks_identical
+    from mavclass.telemetry.signing import PacketSigner, SigningSink
+    from sim.mavlink.fleet import fly_fleet
+    from sim.mavlink.streamer import stream_vehicles
+
+    flown = fly_fleet([("quadcopter", 1), ("helicopter", 1)], family="paper", duration=6.0, seed=2)
+    port = free_udp_port()
+    addr = ("127.0.0.1", port)
+    honest_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    forger_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    wrong = PacketSigner("not the key")
+    sent: list[tuple[float, bytes]] = []
+    forged = {"unsigned": 0, "bad_signature": 0, "replay": 0}
+
+    class Wire:
+        def write(self, buf: bytes) -> None:
+            honest_sock.sendto(buf, addr)
+            sent.append((time.time(), buf))
+            forger_sock.sendto(plain[-1], addr)  # the unsigned original
+            forger_sock.sendto(wrong.sign(plain[-1]), addr)
+            forged["unsigned"] += 1
+            forged["bad_signature"] += 1
+            if len(sent) % 5 == 0:
+                forger_sock.sendto(sent[-3][1], addr)  # a replay of a signed packet
+                forged["replay"] += 1
+
+    plain: list[bytes] = []
+    wire = SigningSink(Wire(), "fleet key")
+
+    class Tap:
+        def write(self, buf: bytes) -> None:
+            plain.append(buf)
+            wire.write(buf)
+
+    link = LiveLink(f"udpin:127.0.0.1:{port}", signing_key="fleet key")
+    try:
+        stream_vehicles([f.vehicle for f in flown], Tap(), speed=6.0)
+        expected = len(sent) + sum(forged.values())
+        deadline = time.monotonic() + 5
+        while link.datagrams < expected and time.monotonic() < deadline:
+            time.sleep(0.02)
+        snap = link.snapshot(last_seconds=None)
+        bad = link.bad_packets()
+    finally:
+        link.stop()
+        honest_sock.close()
+        forger_sock.close()
+    assert link.datagrams == expected
+    clean = clean_reception(sent)
+    assert sorted(snap) == sorted(clean) == [(1, 1), (2, 1)]
+    assert all(tracks_identical(snap[k], clean[k]) for k in clean)
+    for reason, n in forged.items():
+        assert bad.get(reason) == n, (reason, bad, forged)

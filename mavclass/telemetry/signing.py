@@ -177,3 +177,53 @@ def reject_reason(text: str) -> str | None:
     """The verifier's reason for a BAD_DATA reason text, or None if the verifier did not reject it."""
     head = text.split(":", 1)[0].split(" ", 1)[0].strip().lower()
     return head if head in REJECT_REASONS else None
+
+
+class PacketSigner:
+    """Sign MAVLink 2 packets that were packed without signing (a simulator's, a component's that cannot sign).
+
+    Each packet is decoded by pymavlink and packed again, unchanged but for
+    the signature block, by an encoder with signing enabled (same system and
+    component id and sequence number). One signer serves several vehicles: its
+    timestamp grows with every packet, so each stream's timestamps grow too.
+    Packets that do not decode (or MAVLink 1 packets, which cannot carry a
+    signature) are returned unchanged.
+    """
+
+    def __init__(self, key: str | bytes, link_id: int = 0, timestamp: int | None = None) -> None:
+        from pymavlink.dialects.v20 import common as mavlink2
+
+        self._encoder = enable_signing(mavlink2.MAVLink(None), key, link_id, timestamp)
+        self._parser = mavlink2.MAVLink(None)
+        self._parser.robust_parsing = True
+
+    def sign(self, packet: bytes) -> bytes:
+        """The same message(s), signed."""
+        parser, enc = self._parser, self._encoder
+        parser.buf, parser.buf_index = bytearray(), 0
+        msgs = parser.parse_buffer(packet) or []
+        parser.buf, parser.buf_index = bytearray(), 0
+        out = bytearray()
+        for m in msgs:
+            if m.get_type() == "BAD_DATA" or packet[0] != 0xFD:
+                return packet
+            h = m._header
+            enc.srcSystem, enc.srcComponent, enc.seq = h.srcSystem, h.srcComponent, h.seq
+            out += m.pack(enc)
+        return bytes(out) if out else packet
+
+
+class SigningSink:
+    """A packet sink (anything with ``write(bytes)``) that signs every packet before passing it on."""
+
+    def __init__(self, sink: Any, key: str | bytes, link_id: int = 0) -> None:
+        self.sink = sink
+        self.signer = PacketSigner(key, link_id)
+
+    def write(self, packet: bytes) -> object:
+        return self.sink.write(self.signer.sign(packet))
+
+    def close(self) -> None:
+        close = getattr(self.sink, "close", None)
+        if close is not None:
+            close()
