@@ -145,4 +145,8 @@ def test_smoothing_averages_noise_and_respects_angle_wraps():
     assert np.std(sm[0, inner, 3] - 2.0 * t[inner]) < 0.5 * 0.1
     np.testing.assert_allclose(np.sin(sm[0, inner, 6]), np.sin(roll[inner]), atol=1e-3)
     same, _ = smooth_windows(st, st, 100.0, 0.0)
-    assert same is st
+    np.testing.assert_array_equal(same, st)
+    # the classifier asks for a few samples only: same values as smoothing everything
+    idx = np.array([0, 5, 77, 199])
+    part, _ = smooth_windows(st, st, 100.0, 0.1, idx)
+    np.testing.assert_allclose(part, sm[:, idx])

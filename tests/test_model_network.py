@@ -39,6 +39,8 @@ def test_shapes_and_residual_structure(skip):
     y = net(x, c)
     assert y.shape == (7, 5, 12)
     torch.testing.assert_close(y, _manual(net, x, c))
+    with torch.inference_mode():  # the in-place inference path computes the same
+        torch.testing.assert_close(net(x, c), y)
     # all classes in one pass equals one pass per class
     allc = net.forward_all_classes(x)
     assert allc.shape == (7, 5, 3, 12)

@@ -125,14 +125,13 @@ class Classifier:
         """Per-class losses (W, C) for windows of states and derivatives (W, S, 12) on a ``rate`` Hz grid."""
         states = np.asarray(states)
         derivatives = np.asarray(derivatives)
-        if self.bundle.smoothing_seconds > 0:
-            states, derivatives = smooth_windows(states, derivatives, rate or self.rate, self.bundle.smoothing_seconds)
         n_win, n_samp = states.shape[:2]
         n_cls = len(self.bundle.class_names)
         if n_win == 0:
             return np.zeros((0, n_cls))
         idx = sample_indices(n_samp, self.bundle.max_points if max_points is None else max_points)
-        x, y = make_inputs_targets(states[:, idx], derivatives[:, idx], self.bundle.feature_key)
+        st, de = smooth_windows(states, derivatives, rate or self.rate, self.bundle.smoothing_seconds, idx)
+        x, y = make_inputs_targets(st, de, self.bundle.feature_key)
         valid = np.isfinite(x).all(-1) & np.isfinite(y).all(-1)  # (W, P)
         x = np.where(valid[..., None], x, 0.0).astype(np.float32)
         y = np.where(valid[..., None], y, 0.0).astype(np.float32)

@@ -27,7 +27,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import uniform_filter1d
 
 GRAVITY_NED = np.array([0.0, 0.0, 9.81])
 
@@ -156,21 +155,33 @@ def smoothing_length(rate: float, seconds: float) -> int:
     return n + 1 if n % 2 == 0 and n > 0 else max(1, n)
 
 
-def smooth_windows(states: np.ndarray, derivatives: np.ndarray, rate: float, seconds: float
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """Centred moving average over time (axis -2) of states and derivatives, angles unwrapped first.
+def smooth_windows(states: np.ndarray, derivatives: np.ndarray, rate: float, seconds: float,
+                   index: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Centred moving average over time (axis 1 of (W, S, 12)) of states and derivatives.
 
-    White sensor noise averages out while the slow dynamics the network
-    reads stay; training and classification use the same filter (the model
-    file records its length). ``seconds`` = 0 returns the inputs.
+    White sensor noise averages out while the slow dynamics the network reads
+    stay; training and classification call this same function (the model
+    file records ``seconds``). Only the samples at ``index`` are returned
+    (all by default), so a classifier that reads 64 samples of a window
+    averages 64 neighbourhoods, not the whole window. The window edges repeat
+    their end samples. Roll and pitch are averaged as differences from the
+    centre sample wrapped to [-pi, pi) (telemetry wraps them); yaw is
+    averaged as given (unwrapped in every WindowBatch). ``seconds`` = 0
+    returns the inputs at ``index``.
     """
+    n = states.shape[1]
+    index = np.arange(n) if index is None else np.asarray(index)
     k = smoothing_length(rate, seconds)
-    if k <= 1 or states.shape[-2] < 2:
-        return states, derivatives
-    st = np.array(states, dtype=np.float64)
-    finite = np.isfinite(st[..., 6:9]).all()
-    if finite:
-        st[..., 6:9] = np.unwrap(st[..., 6:9], axis=-2)
-    st = uniform_filter1d(st, k, axis=-2, mode="nearest")
-    de = uniform_filter1d(np.asarray(derivatives, dtype=np.float64), k, axis=-2, mode="nearest")
-    return st, de
+    if k <= 1 or n < 2:
+        return states[:, index], derivatives[:, index]
+    h = k // 2
+    centre = np.asarray(states[:, index], dtype=np.float64)
+    acc_s = np.zeros_like(centre)
+    acc_d = np.zeros(centre.shape, dtype=np.float64)
+    for off in range(-h, h + 1):
+        j = np.clip(index + off, 0, n - 1)
+        nb = states[:, j]
+        acc_s += nb
+        acc_s[..., 6:8] += np.angle(np.exp(1j * (nb[..., 6:8] - centre[..., 6:8]))) - (nb[..., 6:8] - centre[..., 6:8])
+        acc_d += derivatives[:, j]
+    return acc_s / k, acc_d / k

@@ -45,6 +45,8 @@ class PIRNN(nn.Module):
 
     def _trunk(self, a1: torch.Tensor) -> torch.Tensor:
         """Layers 2..output given the pre-activation of layer 1."""
+        if self.skip == "outside" and torch.is_inference_mode_enabled():
+            return self._trunk_inplace(a1)
         h1 = torch.tanh(a1)
         if self.skip == "outside":
             h2 = torch.tanh(self.layer2(h1)) + h1
@@ -57,6 +59,18 @@ class PIRNN(nn.Module):
             h4 = torch.tanh(self.layer4(h3) + h3)
             h5 = torch.tanh(self.layer5(h4) + 0.6 * h4 + 0.4 * h1)
         return self.out(0.5 * h5 + 0.3 * h3 + 0.2 * h1)
+
+    def _trunk_inplace(self, a1: torch.Tensor) -> torch.Tensor:
+        """The same arithmetic as ``_trunk`` ("outside"), with fewer temporaries (inference only)."""
+        h1 = torch.tanh(a1)
+        h2 = torch.tanh(self.layer2(h1)).add_(h1)
+        h3 = torch.tanh(self.layer3(h2)).add_(h2, alpha=0.7).add_(h1, alpha=0.3)
+        del h2
+        h4 = torch.tanh(self.layer4(h3)).add_(h3)
+        mix = h1.mul(0.2).add_(h3, alpha=0.3)
+        del h3
+        h5 = torch.tanh(self.layer5(h4)).add_(h4, alpha=0.6).add_(h1, alpha=0.4)
+        return self.out(mix.add_(h5, alpha=0.5))
 
     def forward(self, x: torch.Tensor, class_index: torch.Tensor) -> torch.Tensor:
         """Predictions (..., n_outputs) for features x (..., n_inputs) and integer classes (...)."""
