@@ -26,6 +26,7 @@ import numpy as np
 
 from ..airframes.fixedwing import FixedWing
 from .mission_plan import MissionProgress
+from .shaping import clip, follow, wrap
 
 G0 = 9.81
 
@@ -48,6 +49,12 @@ class WingGains:
     k_q: float = 12.0
     k_r: float = 8.0
     bank_max: float = np.radians(35.0)
+    k_bank_ref: float = 3.0  # 1/s: the bank reference's approach to its command
+    roll_rate_ref: float = np.radians(45.0)  # rad/s, fastest roll of the bank reference
+    roll_acc_ref: float = 4.0  # rad/s^2
+    pitch_rate_ref: float = np.radians(15.0)
+    pitch_acc_ref: float = 2.0
+    throttle_rate: float = 0.5  # 1/s
     pitch_max: float = np.radians(20.0)
     gamma_up: float = np.radians(12.0)
     gamma_down: float = np.radians(8.0)
@@ -58,13 +65,7 @@ class WingGains:
     reach_loiter: float = 25.0  # m beyond the circle radius at which a loiter target counts as reached
 
 
-def _clip(a: np.ndarray, lo: float | np.ndarray, hi: float | np.ndarray) -> np.ndarray:
-    """np.clip without its per-call overhead (this runs ~50 times per integration step)."""
-    return np.minimum(np.maximum(a, lo), hi)
 
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
 class FixedWingAutopilot:
@@ -86,13 +87,19 @@ class FixedWingAutopilot:
         self.cl_trim_a = P.CL_alpha - P.CL_de * P.Cm_alpha / P.Cm_de
         self.cl_trim0 = P.CL0 - P.CL_de * P.Cm0 / P.Cm_de
         self.course_cmd = np.zeros(n)  # last course command, for the "turn" phase label
+        self.bank_ref: np.ndarray | None = None  # (N,) rate- and acceleration-limited bank reference
+        self.bank_rate = np.zeros(n)
+        self.pitch_ref: np.ndarray | None = None
+        self.pitch_rate = np.zeros(n)
+        self.throttle = np.zeros(n)
+        self._t_last = 0.0
 
     def alpha_for_lift(self, airspeed: np.ndarray, load: np.ndarray) -> np.ndarray:
         """Angle of attack that gives lift = load * weight at this airspeed (elevator trimmed)."""
         P = self.P
         qs = 0.5 * P.rho * P.S * airspeed**2
         cl = load * P.m * G0 / qs
-        return _clip((cl - self.cl_trim0) / self.cl_trim_a, -0.1, 0.25)
+        return clip((cl - self.cl_trim0) / self.cl_trim_a, -0.1, 0.25)
 
     def guidance(self, t: float, x: np.ndarray) -> tuple[np.ndarray, ...]:
         """Course command, bank feed-forward, altitude reference, climb-angle feed-forward and
@@ -129,7 +136,7 @@ class FixedWingAutopilot:
         bank_ff = np.where(circling & (d_c < 2.0 * r_safe), lam * np.arctan(v_c * v_c / (G0 * r_safe)), 0.0)
 
         # altitude: linear along the leg (climb or glide path), the target's altitude while holding
-        frac = _clip(along / np.maximum(c.length_h, 1e-6), 0.0, 1.0)
+        frac = clip(along / np.maximum(c.length_h, 1e-6), 0.0, 1.0)
         h_tgt, h_prev = -c.target[:, 2], -c.prev[:, 2]
         level = pr.holding | (c.length_h < 1e-3)
         h_ref = np.where(level, h_tgt, h_prev + frac * (h_tgt - h_prev))
@@ -157,34 +164,49 @@ class FixedWingAutopilot:
               + cp * cr * va[:, 2])
         V = np.maximum(np.sqrt(ub * ub + vb * vb + wb * wb), 5.0)
         alpha = np.arctan2(wb, ub)
-        beta = np.arcsin(_clip(vb / V, -1.0, 1.0))
+        beta = np.arcsin(clip(vb / V, -1.0, 1.0))
         qs = 0.5 * P.rho * P.S * V * V
 
         # course -> bank (coordinated turn), altitude -> flight path angle -> pitch
         chi = np.arctan2(vel[:, 1], vel[:, 0])
         v_g = np.maximum(np.hypot(vel[:, 0], vel[:, 1]), 1.0)
-        turn_rate = G.k_course * _wrap(chi_c - chi)
-        bank_c = _clip(np.arctan(v_g * turn_rate / G0) + bank_ff, -G.bank_max, G.bank_max)
+        turn_rate = G.k_course * wrap(chi_c - chi)
+        bank_c = clip(np.arctan(v_g * turn_rate / G0) + bank_ff, -G.bank_max, G.bank_max)
         h = -x[:, 2]
-        gamma_c = _clip(gamma_ff + G.k_h * (h_ref - h), -G.gamma_down, G.gamma_up)
-        gamma = np.arcsin(_clip(-va[:, 2] / V, -1.0, 1.0))
+        gamma_c = clip(gamma_ff + G.k_h * (h_ref - h), -G.gamma_down, G.gamma_up)
+        gamma = np.arcsin(clip(-va[:, 2] / V, -1.0, 1.0))
         load = np.cos(gamma_c) / np.maximum(np.cos(bank_c), 0.5)
         alpha_c = self.alpha_for_lift(V, load)
         pitch_c = gamma_c + alpha_c + G.k_gamma * (gamma_c - gamma)
-        pitch_c = _clip(pitch_c, -G.pitch_max, G.pitch_max)
+        pitch_c = clip(pitch_c, -G.pitch_max, G.pitch_max)
 
         # throttle: drag + climb + airspeed error, through the propeller law T = k throttle^2
         cd = P.CD0 + P.CD_alpha * alpha
         thrust = qs * cd + P.m * G0 * np.sin(gamma_c) + P.m * G.k_airspeed * (v_c - V)
-        throttle = np.sqrt(_clip(thrust, 0.0, self.k_prop) / self.k_prop)
+        throttle = np.sqrt(clip(thrust, 0.0, self.k_prop) / self.k_prop)
 
+        # bank and pitch references move towards their commands with limited rate and acceleration
+        # (no surface steps when the course or climb command jumps at a waypoint); their rates
+        # are feed-forward
+        step = max(t - self._t_last, 0.0)  # 0 if called again at the same time
+        self._t_last = max(t, self._t_last)
+        if self.bank_ref is None:
+            self.bank_ref, self.pitch_ref, self.throttle = np.array(roll), np.array(pitch), throttle
+        self.bank_ref, self.bank_rate = follow(self.bank_ref, self.bank_rate, bank_c, G.k_bank_ref,
+                                                G.roll_rate_ref, G.roll_acc_ref, step)
+        self.pitch_ref, self.pitch_rate = follow(self.pitch_ref, self.pitch_rate, pitch_c, G.k_bank_ref,
+                                                  G.pitch_rate_ref, G.pitch_acc_ref, step)
+        # the throttle moves at a finite rate too, as an energy controller's would
+        self.throttle = self.throttle + clip(throttle - self.throttle, -G.throttle_rate * step,
+                                              G.throttle_rate * step)
+        throttle = self.throttle
         # Euler-rate commands -> body-rate commands (plus sideslip feedback on yaw)
-        droll = G.k_roll * (bank_c - roll)
-        dpitch = G.k_pitch * (pitch_c - pitch)
+        droll = G.k_roll * (self.bank_ref - roll) + self.bank_rate
+        dpitch = G.k_pitch * (self.pitch_ref - pitch) + self.pitch_rate
         dyaw = G0 * np.tan(roll) / V
-        p_c = _clip(droll - sp * dyaw, -G.p_max, G.p_max)
-        q_c = _clip(cr * dpitch + sr * cp * dyaw, -G.q_max, G.q_max)
-        r_c = _clip(-sr * dpitch + cr * cp * dyaw + G.k_beta * beta, -G.r_max, G.r_max)
+        p_c = clip(droll - sp * dyaw, -G.p_max, G.p_max)
+        q_c = clip(cr * dpitch + sr * cp * dyaw, -G.q_max, G.q_max)
+        r_c = clip(-sr * dpitch + cr * cp * dyaw + G.k_beta * beta, -G.r_max, G.r_max)
 
         # rate loop: moments for the wanted angular accelerations, then invert the coefficients
         pd, qd, rd = G.k_p * (p_c - p), G.k_q * (q_c - q), G.k_r * (r_c - r)

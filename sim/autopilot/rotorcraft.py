@@ -4,7 +4,7 @@ The loops are the usual multirotor cascade, written in NED/FRD:
 
     mission leg -> desired velocity (along-track speed profile + cross-track pull,
          capped to what the tilt limit can fly against the wind estimate)
-      -> slewed velocity reference -> desired acceleration (PI velocity loop, plus
+      -> smooth velocity reference -> desired acceleration (PI velocity loop, plus
          drag feed-forward on the wind estimate) -> thrust vector -> desired
          roll/pitch for the yaw wanted
       -> attitude P loop -> body-rate commands -> rate loop with the airframe's
@@ -24,6 +24,7 @@ import numpy as np
 from ..airframes.helicopter import Helicopter
 from ..airframes.quadcopter import Quadcopter, RotorcraftBody
 from .mission_plan import MissionProgress
+from .shaping import clip, follow, wrap
 
 
 @dataclass(frozen=True)
@@ -40,7 +41,10 @@ class RotorGains:
     k_rate: float = 20.0
     k_yaw: float = 1.5
     a_brake: float = 1.2  # deceleration used for the approach speed profile
-    a_slew: float = 2.0  # horizontal acceleration of the velocity reference
+    k_ref: float = 2.0  # 1/s: the velocity reference's approach to the command
+    a_slew: float = 2.0  # m/s^2: horizontal acceleration of the velocity reference (per axis)
+    a_slew_z: float = 1.5  # m/s^2: vertical
+    jerk_max: float = 6.0  # m/s^3
     a_h_max: float = 4.0
     a_up_max: float = 3.0
     a_down_max: float = 3.0
@@ -49,7 +53,9 @@ class RotorGains:
     tilt_max: float = np.radians(30.0)
     rate_max: float = 2.5
     yaw_rate_max: float = 1.2
-    reach_hold: float = 0.5  # m: a hold target counts as reached within this distance
+    yaw_acc_max: float = 2.0  # rad/s^2, change of the heading-rate command
+    reach_hold: float = 0.5  # m: a hold target counts as reached within this distance...
+    reach_speed: float = 0.5  # m/s: ...once the vehicle has slowed below this
     reach_pass: float = 1.5  # m: a fly-through target
 
 
@@ -57,13 +63,6 @@ class RotorGains:
 HELI_GAINS = RotorGains(k_att=4.0, k_rate=14.0, yaw_rate_max=1.0)
 
 
-def _clip(a: np.ndarray, lo: float | np.ndarray, hi: float | np.ndarray) -> np.ndarray:
-    """np.clip without its per-call overhead (this runs ~50 times per integration step)."""
-    return np.minimum(np.maximum(a, lo), hi)
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
 _YAW_SIGNS = np.array([1.0, -1.0, 1.0, -1.0])  # rotor drag-torque directions of the mixer
@@ -85,23 +84,23 @@ def quad_motor_speeds(frame: Quadcopter, thrust: np.ndarray, tau: np.ndarray) ->
     base[:, 1] = quarter - roll_d
     base[:, 2] = quarter - pitch_d
     base[:, 3] = quarter + roll_d
-    base = _clip(base, t_min, t_max)
+    base = clip(base, t_min, t_max)
     y = u4 * (P.kT / (4 * P.kD))
     y = np.where(np.abs(y) < 1e-12, 1e-12, y)[:, None] * _YAW_SIGNS  # per-motor yaw share, never 0
     room = np.where(y > 0, t_max - base, t_min - base) / y  # >= 0: how much of the yaw share fits
-    scale = _clip(room.min(axis=1), 0.0, 1.0)
-    return np.sqrt(_clip(base + scale[:, None] * y, t_min, t_max) * (1.0 / P.kT))
+    scale = clip(room.min(axis=1), 0.0, 1.0)
+    return np.sqrt(clip(base + scale[:, None] * y, t_min, t_max) * (1.0 / P.kT))
 
 
 def heli_controls(frame: Helicopter, thrust: np.ndarray, tau: np.ndarray) -> np.ndarray:
     """Main thrust, tail thrust and cyclic angles from the torque equations
     u2 = Tm l sin(cyclic roll), u3 = Tm l sin(cyclic pitch), u4 = Tr d, FRD torque (u2, -u3, -u4)."""
     P = frame.params
-    tm = _clip(thrust, 0.2 * P.m * P.g, 2.5 * P.m * P.g)
+    tm = clip(thrust, 0.2 * P.m * P.g, 2.5 * P.m * P.g)
     s_max = np.sin(P.cyclic_max)
-    roll_c = np.arcsin(_clip(tau[:, 0] / (tm * P.l), -s_max, s_max))
-    pitch_c = np.arcsin(_clip(-tau[:, 1] / (tm * P.l), -s_max, s_max))
-    tail = _clip(-tau[:, 2] / P.d, -2.0 * P.m * P.g, 2.0 * P.m * P.g)
+    roll_c = np.arcsin(clip(tau[:, 0] / (tm * P.l), -s_max, s_max))
+    pitch_c = np.arcsin(clip(-tau[:, 1] / (tm * P.l), -s_max, s_max))
+    tail = clip(-tau[:, 2] / P.d, -2.0 * P.m * P.g, 2.0 * P.m * P.g)
     return np.stack([tm, tail, roll_c, pitch_c], axis=1)
 
 
@@ -136,7 +135,10 @@ class RotorcraftAutopilot:
         self.yaw_ref = self.yaw_fixed.copy()
         self.i_acc = np.zeros((n, 3))  # velocity-loop integrator: gusts and wind-estimate errors
         self._t_last = 0.0
-        self.v_ref: np.ndarray | None = None  # (N, 2) slewed horizontal velocity reference
+        self.v_ref: np.ndarray | None = None  # (N, 3) smoothed velocity reference
+        self.a_ref = np.zeros((n, 3))  # its acceleration
+        self.dyaw = np.zeros(n)  # smoothed heading-rate command
+        self._a_ref_max = np.array([self.gains.a_slew, self.gains.a_slew, self.gains.a_slew_z])
         plan = progress.plan
         self._corner = _corner_speeds(plan.start, plan.target, plan.speed, plan.hold)
         air_max = 0.75 * self.grav * np.tan(self.gains.tilt_max) * self.m / self.k_v
@@ -150,7 +152,7 @@ class RotorcraftAutopilot:
         vv = vx * vx + vy * vy
         vw = vx * wx + vy * wy
         disc = np.maximum(vw * vw - vv * self._wind_excess, 0.0)
-        return _clip((vw + np.sqrt(disc)) / np.maximum(vv, 1e-12), 0.0, 1.0)
+        return clip((vw + np.sqrt(disc)) / np.maximum(vv, 1e-12), 0.0, 1.0)
 
     def _leg_frame(self, pos: np.ndarray) -> tuple:
         """Current legs and where each vehicle is relative to its leg line."""
@@ -168,8 +170,9 @@ class RotorcraftAutopilot:
         G, pr = self.gains, self.progress
         pos = x[:, 0:3]
         c, cross, off, err, to_go = self._leg_frame(pos)
+        slow = x[:, 3] ** 2 + x[:, 4] ** 2 + x[:, 5] ** 2 < G.reach_speed**2
         reached = np.where(c.hold == 0.0, (to_go < G.reach_pass) & (err < 3.0 * G.reach_pass),
-                           err < G.reach_hold)
+                           (err < G.reach_hold) & slow)
         pr.update(t, reached)
         if reached.any():  # the leg may have changed: recompute its geometry
             c, cross, off, err, to_go = self._leg_frame(pos)
@@ -186,7 +189,7 @@ class RotorcraftAutopilot:
         scale = np.minimum(1.0, np.maximum(c.speed, 0.5) / np.maximum(v_h, 1e-9))
         scale *= self._airspeed_scale(v_cmd[:, 0] * scale, v_cmd[:, 1] * scale)
         v_cmd[:, :2] *= scale[:, None]
-        v_cmd[:, 2] = _clip(v_cmd[:, 2], -G.v_up_max, G.v_down_max)
+        v_cmd[:, 2] = clip(v_cmd[:, 2], -G.v_up_max, G.v_down_max)
 
         # yaw: along the leg when it is mostly horizontal and long enough, pan or hold while holding
         use_leg = self.face & (c.length_h > 3.0) & ~pr.holding
@@ -208,18 +211,16 @@ class RotorcraftAutopilot:
         step = max(t - self._t_last, 0.0)  # 0 if called again at the same time
         self._t_last = max(t, self._t_last)
         if self.v_ref is None:
-            self.v_ref = np.array(vel[:, :2])
-        # horizontal velocity reference slews towards the command at a comfortable acceleration
-        dv = v_cmd[:, :2] - self.v_ref
-        dv *= np.minimum(1.0, G.a_slew * step / np.maximum(np.hypot(dv[:, 0], dv[:, 1]), 1e-9))[:, None]
-        self.v_ref = self.v_ref + dv
-        err_h = self.v_ref - vel[:, :2]
-        err_z = v_cmd[:, 2] - vel[:, 2]
-        self.i_acc[:, :2] = _clip(self.i_acc[:, :2] + step * G.k_vel_i * err_h, -G.i_acc_max, G.i_acc_max)
-        self.i_acc[:, 2] = _clip(self.i_acc[:, 2] + step * G.k_vel_i * err_z, -G.i_acc_max, G.i_acc_max)
-        acc_h = G.k_vel_h * err_h + self.i_acc[:, :2] + dv / max(step, 1e-9) * (step > 0)
+            self.v_ref = np.array(vel)
+        # the velocity reference follows the command with limited acceleration and jerk (no thrust
+        # or tilt steps when a target switches); its acceleration is fed forward
+        self.v_ref, self.a_ref = follow(self.v_ref, self.a_ref, v_cmd, G.k_ref, self._a_ref_max,
+                                        G.jerk_max, step)
+        err = self.v_ref - vel
+        self.i_acc = clip(self.i_acc + step * G.k_vel_i * err, -G.i_acc_max, G.i_acc_max)
+        acc_h = G.k_vel_h * err[:, :2] + self.i_acc[:, :2] + self.a_ref[:, :2]
         acc_h *= np.minimum(1.0, G.a_h_max / np.maximum(np.hypot(acc_h[:, 0], acc_h[:, 1]), 1e-9))[:, None]
-        acc_z = _clip(G.k_vel_z * err_z + self.i_acc[:, 2], -G.a_up_max, G.a_down_max)
+        acc_z = clip(G.k_vel_z * err[:, 2] + self.i_acc[:, 2] + self.a_ref[:, 2], -G.a_up_max, G.a_down_max)
         drag = (self.k_v / self.m) * (vel - self.wind)  # cancel the drag the airframe will feel
         fx = acc_h[:, 0] + drag[:, 0]
         fy = acc_h[:, 1] + drag[:, 1]
@@ -236,7 +237,7 @@ class RotorcraftAutopilot:
         by = sy * fx - cy * fy
         bz = -fz
         norm = np.sqrt(bx * bx + by * by + bz * bz)
-        roll_d = np.arcsin(_clip(-by / norm, -1.0, 1.0))
+        roll_d = np.arcsin(clip(-by / norm, -1.0, 1.0))
         pitch_d = np.arctan2(bx, bz)
 
         # thrust along the actual body z axis, so a transient tilt does not drop the vehicle
@@ -247,10 +248,12 @@ class RotorcraftAutopilot:
         # attitude loop (Euler-rate commands) -> body-rate commands
         droll = G.k_att * (roll_d - roll)
         dpitch = G.k_att * (pitch_d - pitch)
-        dyaw = _clip(G.k_yaw * _wrap(yaw_cmd - yaw) + yaw_ff, -0.8 * G.yaw_rate_max, 0.8 * G.yaw_rate_max)
-        p_c = _clip(droll - sp * dyaw, -G.rate_max, G.rate_max)
-        q_c = _clip(cr * dpitch + sr * cp * dyaw, -G.rate_max, G.rate_max)
-        r_c = _clip(-sr * dpitch + cr * cp * dyaw, -G.yaw_rate_max, G.yaw_rate_max)
+        dyaw = clip(G.k_yaw * wrap(yaw_cmd - yaw) + yaw_ff, -0.8 * G.yaw_rate_max, 0.8 * G.yaw_rate_max)
+        self.dyaw = self.dyaw + clip(dyaw - self.dyaw, -G.yaw_acc_max * step, G.yaw_acc_max * step)
+        dyaw = self.dyaw  # heading rate command with limited change: no yaw-torque steps
+        p_c = clip(droll - sp * dyaw, -G.rate_max, G.rate_max)
+        q_c = clip(cr * dpitch + sr * cp * dyaw, -G.rate_max, G.rate_max)
+        r_c = clip(-sr * dpitch + cr * cp * dyaw, -G.yaw_rate_max, G.yaw_rate_max)
 
         # rate loop: torque that gives the wanted angular acceleration, with drag and gyroscopic terms
         p, q, r = rates[:, 0], rates[:, 1], rates[:, 2]
@@ -273,5 +276,5 @@ def _corner_speeds(start: np.ndarray, target: np.ndarray, speed: np.ndarray, hol
     n_out = np.linalg.norm(leg_out, axis=2)
     cos_turn = np.einsum("nkj,nkj->nk", leg_in, leg_out) / np.maximum(n_in * n_out, 1e-9)
     next_speed = np.concatenate([speed[:, 1:], speed[:, -1:]], axis=1)
-    corner = np.minimum(speed, next_speed) * _clip(cos_turn, 0.0, 1.0) ** 2
+    corner = np.minimum(speed, next_speed) * clip(cos_turn, 0.0, 1.0) ** 2
     return np.where((hold > 0) | (n_out < 1e-6), 0.0, corner)
