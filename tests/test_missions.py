@@ -70,6 +70,18 @@ def test_missions_stay_physical(flights: MissionFlight) -> None:
     assert len(flights.batch) == 50 and flights.batch.states.shape[1] == flights.batch.time.size
 
 
+def test_actuators_move_smoothly(flights: MissionFlight) -> None:
+    """No actuator steps, even when a target switches (shaped commands): bounded change per
+    20 ms sample and bounded angular accelerations."""
+    b = flights.batch
+    step = np.abs(np.diff(b.controls, axis=1)).max(axis=(0, 1))
+    limit = {"quadcopter": [20.0] * 4,  # rad/s of motor speed (hover 202)
+             "helicopter": [1.0, 0.2, 0.03, 0.03],  # N, N, rad, rad
+             "fixed-wing": [0.03, 0.03, 0.03, 0.03]}[b.airframe]  # throttle, rad
+    assert (step <= limit).all(), step
+    assert np.abs(b.derivatives[..., 9:12]).max() < 15.0  # rad/s^2
+
+
 @pytest.mark.parametrize("airframe", ROTORCRAFT)
 def test_rotorcraft_follow_legs_and_hold(airframe: str) -> None:
     f = _flights(airframe)
