@@ -14,8 +14,10 @@ natural stiffness and damping (Cm_alpha, Cn_beta, Cl_p, Cm_q) thus still act on
 the errors: cancelling them on measured values made gust-induced sideslip run
 away. The rudder tracks the coordinated-turn yaw rate plus a sideslip term
 (coordination) and damps the lightly damped Dutch roll. Throttle comes from
-the drag, climb and airspeed-error force through the propeller law. The
-autopilot sees the mean wind (an estimator's value) but not the gusts.
+the drag, climb and airspeed-error force through the propeller law. Bank and
+pitch commands pass through rate- and acceleration-limited references and the
+throttle through a slew limit, so surfaces never step when a target switches.
+The autopilot sees the mean wind (an estimator's value) but not the gusts.
 """
 
 from __future__ import annotations

@@ -10,7 +10,9 @@ The loops are the usual multirotor cascade, written in NED/FRD:
       -> attitude P loop -> body-rate commands -> rate loop with the airframe's
          inertia, drag and gyroscopic terms -> FRD torques -> actuators.
 
-The last step is the only airframe-specific one (:func:`quad_motor_speeds`,
+The velocity reference (acceleration- and jerk-limited) and the heading-rate
+command (acceleration-limited) are shaped so thrust, tilt and yaw torque never
+step when a mission target switches. The last step is the only airframe-specific one (:func:`quad_motor_speeds`,
 :func:`heli_controls`). Limits on tilt, rates and speeds keep flights inside
 what small rotorcraft fly (tilt <= 30 deg commanded, rates <= 2.5 / 1.2 rad/s).
 """
