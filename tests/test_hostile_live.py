@@ -115,3 +115,46 @@ def test_a_failing_message_never_stops_the_reader() -> None:
     finally:
         link.stop()
         sock.close()
+
+
+@pytest.mark.parametrize("attack", ["replayed_old", "forged_future"])
+def test_injected_clock_jumps_do_not_split_an_honest_stream(attack: str) -> None:
+    """A few replayed old packets (or forged future ones) in a row of one stream must not make a reboot
+    that the other stream lacks (that would stop every later window); a real reboot still splits both."""
+    from mavclass.bench.fuzz_bench import clean_reception, tracks_identical
+    from mavclass.telemetry.windows import build_windows
+
+    honest = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    traffic = HostileTraffic(seed=3, honest_ids=frozenset({1}))
+    sent, attacked = [], []
+    old = []
+    for boot, n in ((600_000, 800), (3_000, 800)):  # 32 s of flight, a real reboot, 32 s more
+        for k in range(n):
+            ms = boot + 40 * k
+            now = 1e6 + len(sent) * 0.02
+            for pkt in (honest.local_position_ned_encode(ms, 0.1 * k, 0, -10, 2.5, 0, 0).pack(honest),
+                        honest.attitude_encode(ms + 3, 0.1, 0, 0.2, 0, 0, 0.3).pack(honest)):
+                sent.append((now, pkt))
+                attacked.append((now, pkt))
+            old.append(sent[-1][1])
+            if k in (300, 600):
+                for j in range(6):  # six in a row, well past the one-stray rule
+                    if attack == "replayed_old":
+                        fake = old[k - 200 + j]
+                    else:
+                        fake = honest.attitude_encode(ms + 4000 + 40 * j, 0, 0, 0, 0, 0, 0).pack(honest)
+                    attacked.append((now, fake))
+            if k % 5 == 0:
+                attacked.append((now, traffic.datagram()))
+    link = LiveLink("udpin:127.0.0.1:0", start=False)
+    try:
+        for now, pkt in attacked:
+            link.feed(pkt, now=now)
+        got = link.track((1, 1))
+    finally:
+        link.stop()
+    want = clean_reception(sent)[(1, 1)]
+    assert want.segments() == [0, 1]
+    assert tracks_identical(got, want), (got.segments(), got.dropped)
+    assert got.dropped.get("stray_time", 0) >= 12
+    assert len(build_windows(got, 10.0, 25.0)) == len(build_windows(want, 10.0, 25.0)) == 6

@@ -45,6 +45,8 @@ REBOOT_TOLERANCE_MS = 1000.0
 """Time going back by more than this (ms) is a reboot; less is a late (reordered) packet."""
 REBOOT_CONFIRM_MS = 5000.0
 """A reboot is confirmed by a next sample at most this much later on the new clock."""
+JUMP_REVOKE_SAMPLES = 64
+"""A confirmed clock jump is revoked if the old clock goes on within this many samples (see Stream._order)."""
 
 MAX_TIME_MS = float(2**32)
 POSITION_LIMIT_M = 1e6
@@ -98,6 +100,10 @@ class Stream:
         self.stage = _STAGE  # staged samples before a vectorised check (live links use fewer)
         self.last_time = -np.inf  # last accepted time (ms) of the current segment
         self.current_segment = 0
+        self._anchor: float | None = None  # last time before a confirmed jump that can still be revoked
+        self._anchor_back = False  # that jump went back (started a segment)
+        self._young = 0  # samples accepted on the jumped clock so far
+        self._unstore = 0  # stored samples of a revoked jump, to remove
         self.received = 0  # samples offered
         self.accepted = 0  # samples stored (including those a ring later forgot)
         self.dropped: dict[str, int] = {}
@@ -150,6 +156,8 @@ class Stream:
         if t.shape[0] == 0:
             return
         seg = self._order(t)
+        if self._unstore:
+            self._revoke_stored()
         undecided = seg == -2
         if undecided.any():  # kept aside, checked again with the next samples
             self._carry_t, self._carry_v = t[undecided], v[undecided]
@@ -169,24 +177,55 @@ class Stream:
         goes on instead, the jumped sample was a stray (a delayed or spoofed
         packet) and is dropped as ``stray_time``: one bad packet must not
         split a stream into segments its other stream lacks.
+
+        A confirmed jump is still revoked if, within the next
+        :data:`JUMP_REVOKE_SAMPLES` samples, the old clock goes on (a sample
+        within the tolerance after the last one before the jump): a few
+        replayed old packets, or forged future ones, in a row are not a reboot.
+        The samples of the revoked clock are dropped as ``stray_time``
+        (removed from the buffer if already stored). A real reboot is never
+        revoked: its old clock does not go on.
         """
-        d = np.diff(t) if self.last_time == -np.inf else np.diff(t, prepend=self.last_time)
-        if ((d > 0) & (d <= REBOOT_TOLERANCE_MS)).all():
-            self.last_time = float(t[-1])  # the common case: regular, increasing
-            return np.full(t.shape[0], self.current_segment, np.int32)
         tol, confirm = REBOOT_TOLERANCE_MS, REBOOT_CONFIRM_MS
+        d = np.diff(t) if self.last_time == -np.inf else np.diff(t, prepend=self.last_time)
+        if ((d > 0) & (d <= tol)).all() and (self._anchor is None or not (
+                (t > self._anchor) & (t <= self._anchor + tol)).any()):
+            self.last_time = float(t[-1])  # the common case: regular, increasing
+            if self._anchor is not None:
+                self._young += t.shape[0]
+                if self._young >= JUMP_REVOKE_SAMPLES:
+                    self._anchor = None
+            return np.full(t.shape[0], self.current_segment, np.int32)
         seg = np.empty(t.shape[0], np.int32)
         last, cur = self.last_time, self.current_segment
+        anchor, anchor_back, young = self._anchor, self._anchor_back, self._young
+        young_idx: list[int] = []  # this block's samples on the clock a revocable jump started
         dup = late = stray = 0
         pend = -1  # index of a jumped sample waiting for confirmation
         new = 0.0  # its time
         back = False  # jumped back (a reboot) rather than forward (a gap)
         for i, ti in enumerate(t.tolist()):
+            if anchor is not None and anchor < ti <= anchor + tol:  # the old clock goes on: revoke the jump
+                for j in young_idx:
+                    seg[j] = -1
+                stray += len(young_idx)
+                self._unstore += young - len(young_idx)
+                if pend >= 0:
+                    seg[pend] = -1
+                    stray += 1
+                    pend = -1
+                if anchor_back:
+                    cur -= 1
+                last = ti
+                seg[i] = cur
+                anchor, young, young_idx = None, 0, []
+                continue
             if pend >= 0:
                 if new < ti <= new + confirm and (not back or ti < last - tol):
                     if back:
                         cur += 1
                     seg[pend] = seg[i] = cur
+                    anchor, anchor_back, young, young_idx = last, back, 2, [pend, i]
                     last = ti
                     pend = -1
                     continue
@@ -207,6 +246,11 @@ class Stream:
                 else:
                     last = ti
                     seg[i] = cur
+                    if anchor is not None:
+                        young += 1
+                        young_idx.append(i)
+                        if young >= JUMP_REVOKE_SAMPLES:
+                            anchor, young_idx = None, []
             elif ti < last - tol:
                 pend, new, back = i, ti, True
             else:
@@ -218,10 +262,20 @@ class Stream:
         if pend >= 0:
             seg[pend] = -2  # decided by the next sample
         self.last_time, self.current_segment = last, cur
+        self._anchor, self._anchor_back, self._young = anchor, anchor_back, young
         self._count("duplicate", dup)
         self._count("reordered", late)
         self._count("stray_time", stray)
         return seg
+
+    def _revoke_stored(self) -> None:
+        """Remove the stored samples of a revoked clock jump (the newest rows), counted as stray_time."""
+        m = min(self._unstore, self._end - self._start)
+        self._unstore = 0
+        if m > 0:
+            self._end -= m
+            self.accepted -= m
+            self._count("stray_time", m)
 
     def _store(self, t: np.ndarray, v: np.ndarray, seg: np.ndarray) -> None:
         k = t.shape[0]
@@ -318,6 +372,7 @@ class Stream:
         out._segment = self._segment[s:e].copy()
         out._start, out._end = 0, e - s
         out.last_time, out.current_segment = self.last_time, self.current_segment
+        out._anchor, out._anchor_back, out._young = self._anchor, self._anchor_back, self._young
         if self._carry_t is not None:
             out._carry_t, out._carry_v = self._carry_t.copy(), self._carry_v.copy()
         out.received, out.accepted, out.dropped = self.received, self.accepted, dict(self.dropped)
