@@ -4,7 +4,9 @@ loopback that accepts every correctly signed packet and rejects every unsigned, 
 from __future__ import annotations
 
 import hashlib
+import json
 import socket
+import threading
 import time
 
 import pytest
@@ -220,3 +222,58 @@ def test_signed_simulated_fleet_among_forgers_over_loopback() -> None:
     assert all(tracks_identical(snap[k], clean[k]) for k in clean)
     for reason, n in forged.items():
         assert bad.get(reason) == n, (reason, bad, forged)
+
+
+def test_listen_with_signing_key_lists_only_signed_vehicles() -> None:
+    from click.testing import CliRunner
+
+    from mavclass.bench.live_bench import udp_queue
+    from mavclass.cli.main import cli
+    from mavclass.monitor import free_udp_port
+    from mavclass.telemetry.signing import SigningSink
+    from sim.mavlink.fleet import fly_fleet
+    from sim.mavlink.streamer import stream_vehicles
+
+    flown = fly_fleet([("quadcopter", 1), ("fixed-wing", 1)], family="paper", duration=14.0, seed=1)
+    port = free_udp_port()
+    addr = ("127.0.0.1", port)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    stop = threading.Event()
+
+    class Wire:
+        def write(self, buf: bytes) -> None:
+            sock.sendto(buf, addr)
+
+    forger = mavlink2.MAVLink(None, srcSystem=9, srcComponent=1)
+
+    class Tap:
+        def __init__(self) -> None:
+            self.signed = SigningSink(Wire(), "demo key")
+            self.k = 0
+
+        def write(self, buf: bytes) -> None:
+            self.signed.write(buf)
+            self.k += 1
+            sock.sendto(buf, addr)  # the same packet unsigned (a spoofer repeating it)
+            sock.sendto(forger.attitude_encode(100 + 40 * self.k, 0, 0, 0, 0, 0, 0).pack(forger), addr)
+
+    def fly() -> None:
+        deadline = time.monotonic() + 30
+        while udp_queue(port) is None and time.monotonic() < deadline:  # until the listener has bound it
+            time.sleep(0.05)
+        stream_vehicles([f.vehicle for f in flown], Tap(), 4.0, stop)
+
+    th = threading.Thread(target=fly, daemon=True)
+    th.start()
+    try:
+        res = CliRunner().invoke(cli, ["listen", f"udpin:127.0.0.1:{port}", "--json", "--duration", "8",
+                                       "--signing-key", "demo key", "--no-request"])
+    finally:
+        stop.set()
+        th.join(5)
+        sock.close()
+    assert res.exit_code == 0, res.output
+    lines = [json.loads(ln) for ln in res.output.splitlines() if ln.startswith("{")]
+    assert lines and {ln["system_id"] for ln in lines} == {1, 2}
+    bad = lines[-1]["bad_packets"]
+    assert bad.get("unsigned", 0) > 100
