@@ -214,16 +214,25 @@ class PacketSigner:
 
 
 class SigningSink:
-    """A packet sink (anything with ``write(bytes)``) that signs every packet before passing it on."""
+    """A packet sink (anything with ``write(bytes)``) that signs every packet before passing it on.
 
-    def __init__(self, sink: Any, key: str | bytes, link_id: int = 0) -> None:
+    ``also`` are further sinks (e.g. a .tlog recorder) given the same signed
+    packets, so a recording matches what went on the wire.
+    """
+
+    def __init__(self, sink: Any, key: str | bytes, link_id: int = 0, also: tuple = ()) -> None:
         self.sink = sink
+        self.also = tuple(also)
         self.signer = PacketSigner(key, link_id)
 
     def write(self, packet: bytes) -> object:
-        return self.sink.write(self.signer.sign(packet))
+        signed = self.signer.sign(packet)
+        for other in self.also:
+            other.write(signed)
+        return self.sink.write(signed)
 
     def close(self) -> None:
-        close = getattr(self.sink, "close", None)
-        if close is not None:
-            close()
+        for target in (self.sink, *self.also):
+            close = getattr(target, "close", None)
+            if close is not None:
+                close()
