@@ -40,6 +40,7 @@ from ..autopilot.mission_plan import PHASE_INDEX, MissionPlan, MissionProgress
 from ..autopilot.rotor_missions import estimated_time as rotor_time
 from ..autopilot.rotor_missions import rotor_mission
 from ..autopilot.rotorcraft import RotorcraftAutopilot
+from ..autopilot.shaping import wrap
 from ..autopilot.wing_missions import estimated_time as wing_time
 from ..autopilot.wing_missions import wing_mission
 from ..integrate import rollout
@@ -55,9 +56,6 @@ WIND_LIMITS: dict[str, tuple[float, float]] = {
     "fixed-wing": (6.0, 1.0),
 }
 
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def _start_points(times: list[np.ndarray], holds: np.ndarray, seconds: float,
@@ -147,7 +145,7 @@ def _wing_start(plan: MissionPlan, pr: MissionProgress, frac: np.ndarray, ap: Fi
     alpha = ap.alpha_for_lift(speed, np.cos(gamma) / np.cos(roll))
     x[:, 6] = roll
     x[:, 7] = gamma + alpha
-    x[:, 8] = _wrap(heading)
+    x[:, 8] = wrap(heading)
     turn = 9.81 * np.tan(roll) / speed  # steady turn: body rates of a constant yaw rate
     x[:, 10] = turn * np.sin(roll) * np.cos(x[:, 7])
     x[:, 11] = turn * np.cos(roll) * np.cos(x[:, 7])
@@ -251,9 +249,9 @@ def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.ran
     x_start = np.array(warm.states[:, -1])
     if fixed_wing:
         course = np.arctan2(x_start[:, 4], x_start[:, 3])
-        turning = np.abs(_wrap(ap.course_cmd - course)) > 0.4
+        turning = np.abs(wrap(ap.course_cmd - course)) > 0.4
     else:
-        turning = ap.face & (np.abs(_wrap(ap.yaw_ref - x_start[:, 8])) > 0.4)
+        turning = ap.face & (np.abs(wrap(ap.yaw_ref - x_start[:, 8])) > 0.4)
     names = _phase_names(kinds, pr, turning)
 
     ap.t_offset = WARMUP_S
