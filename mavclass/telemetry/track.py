@@ -36,6 +36,7 @@ buffers grow by doubling up to the cap, or act as a ring for live links.
 from __future__ import annotations
 
 import time as _time
+from array import array
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
@@ -94,10 +95,11 @@ class Stream:
         self._segment = np.empty(0, np.int32)
         self._start = 0  # first valid row (ring compaction)
         self._end = 0  # one past the last valid row
-        self._stage: list[tuple] = []
+        # staged samples, flat (7 doubles each: 56 bytes, not the ~290 of a tuple of Python floats)
+        self._stage = array("d")
         self._carry_t: np.ndarray | None = None  # an unconfirmed reboot sample (see _order)
         self._carry_v: np.ndarray | None = None
-        self.stage = _STAGE  # staged samples before a vectorised check (live links use fewer)
+        self._stage_len = 7 * _STAGE
         self.last_time = -np.inf  # last accepted time (ms) of the current segment
         self.current_segment = 0
         self._anchor: float | None = None  # last time before a confirmed jump that can still be revoked
@@ -111,15 +113,29 @@ class Stream:
     # ---- appending -------------------------------------------------------
     def push(self, t_ms: float, v0: float, v1: float, v2: float, v3: float, v4: float, v5: float) -> None:
         """Stage one sample; it is checked and stored with the next block."""
-        self._stage.append((t_ms, v0, v1, v2, v3, v4, v5))
-        if len(self._stage) >= self.stage:
+        stage = self._stage
+        stage.extend((t_ms, v0, v1, v2, v3, v4, v5))
+        if len(stage) >= self._stage_len:
             self.flush()
+
+    @property
+    def stage(self) -> int:
+        """Samples staged before a vectorised check (live links use fewer than files)."""
+        return self._stage_len // 7
+
+    @stage.setter
+    def stage(self, n: int) -> None:
+        self._stage_len = 7 * max(1, int(n))
+
+    def _take_stage(self) -> np.ndarray:
+        """The staged samples as a (k, 7) array (time, 6 values); the stage starts empty again."""
+        staged, self._stage = self._stage, array("d")
+        return np.frombuffer(staged, dtype=np.float64).reshape(-1, 7)
 
     def flush(self) -> None:
         """Check and store the staged samples."""
         if self._stage:
-            block = np.array(self._stage, dtype=np.float64)
-            self._stage = []
+            block = self._take_stage()
             self.extend(block[:, 0], block[:, 1:])
 
     def extend(self, t_ms: np.ndarray, values: np.ndarray) -> None:
@@ -129,8 +145,7 @@ class Stream:
         if t.shape[0] != v.shape[0]:
             raise ValueError(f"{t.shape[0]} times for {v.shape[0]} value rows")
         if self._stage:  # keep arrival order
-            staged, self._stage = self._stage, []
-            block = np.array(staged, dtype=np.float64)
+            block = self._take_stage()
             t = np.concatenate([block[:, 0], t])
             v = np.concatenate([block[:, 1:], v])
         if self._carry_t is not None:  # a reboot candidate waiting for its next sample
@@ -312,8 +327,9 @@ class Stream:
         if self._end + k <= size:
             return
         n = self._end - self._start
-        limit = 2 * self.capacity if self.ring else self.capacity
-        want = min(max(_INITIAL, 2 * (n + k)), limit)
+        # a ring keeps some slack so compaction (a copy of the rows) happens once per capacity/8 appends
+        limit = self.capacity + max(_INITIAL, self.capacity // 8) if self.ring else self.capacity
+        want = min(max(_INITIAL, (n + k) * 3 // 2), limit)  # grow by half: bounded slack for many streams
         if want < n + k:
             want = n + k
         if want <= size and self._start > 0:  # compact in place
@@ -356,7 +372,7 @@ class Stream:
         return self._segment[self._start:self._end]
 
     def __len__(self) -> int:
-        return self._end - self._start + len(self._stage)
+        return self._end - self._start + len(self._stage) // 7
 
     def copy(self, last_ms: float | None = None) -> Stream:
         """An independent copy, optionally only the samples of the last ``last_ms`` ms."""
