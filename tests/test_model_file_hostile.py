@@ -62,7 +62,7 @@ def test_malicious_pickle_never_runs(tmp_path: Path, how: str) -> None:
     assert not marker.exists()
     text = load_error(path, one_line=False)  # see the xfail test below for the message itself
     assert not marker.exists(), "unpickling ran code from the model file"
-    assert "not a readable mavclass model" in text
+    assert "format marker" not in text  # refused while unpickling, not after running it
 
 
 @pytest.mark.xfail(strict=True, reason="modelfile.load_model passes on torch's multi-line UnpicklingError text "

@@ -473,6 +473,55 @@ def majority(labels: list[str]) -> str | None:
     return Counter(real).most_common(1)[0][0]
 
 
+def run_fill(packets: int, vehicles: int = 256) -> dict:
+    """Worst case for memory: ``packets`` valid samples round-robin from ``vehicles`` ids (each one passes
+    every check and stays in the table), fed straight into a link; RSS growth of this process."""
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    from ..telemetry.live import LiveLink
+
+    link = LiveLink("udpin:127.0.0.1:0", start=False, max_vehicles=vehicles)
+    mavs = [mavlink2.MAVLink(None, srcSystem=1 + i % 255, srcComponent=1 + i // 255) for i in range(vehicles)]
+    rss0 = _rss_mb()
+    t0 = time.monotonic()
+    n = k = 0
+    try:
+        while n < packets:
+            now = 1e6 + 0.02 * k
+            for m in mavs:
+                if k % 2:
+                    pkt = m.attitude_encode(1000 + 20 * k, 0.1, 0.2, 0.3, 0.01, 0.02, 0.03).pack(m)
+                else:
+                    pkt = m.local_position_ned_encode(1000 + 20 * k, 1.0, 2.0, -3.0, 0.1, 0.2, 0.3).pack(m)
+                link.feed(pkt, now=now)
+            n += len(mavs)
+            k += 1
+        stats = link.stats()
+        samples = sum(len(t.position) + len(t.attitude) for t in link.snapshot(last_seconds=None).values())
+    finally:
+        link.stop()
+    return {"packets": n, "seconds": time.monotonic() - t0, "rss_growth_mb": _rss_mb() - rss0,
+            "vehicles": stats["vehicles"], "samples_kept": samples}
+
+
+def _fill_child(packets: int, vehicles: int, queue) -> None:
+    queue.put(run_fill(packets, vehicles))
+
+
+def run_fill_isolated(packets: int, vehicles: int = 256) -> dict:
+    """:func:`run_fill` in a fresh process, so its RSS is not blurred by what ran before."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_fill_child, args=(packets, vehicles, queue), daemon=True)
+    proc.start()
+    try:
+        return queue.get(timeout=1800)
+    finally:
+        proc.join(10)
+
+
 def run_log_fuzz(n: int, seed: int = 0, folder: str | os.PathLike | None = None) -> dict:
     """n corrupted variants of the sample logs through read_log; outcome counts and every crash."""
     rng = np.random.default_rng(seed)
@@ -514,7 +563,10 @@ def run_log_fuzz(n: int, seed: int = 0, folder: str | os.PathLike | None = None)
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--classify/--no-classify", default=True, show_default=True,
               help="Label the honest vehicles with the shipped model.")
-def bench_fuzz(packets: int, n_logs: int, window: int, seconds: float, seed: int, classify: bool) -> None:
+@click.option("--fill", type=click.IntRange(0), default=1_000_000, show_default=True,
+              help="Worst case for memory: this many valid samples from 256 ids, in a fresh process (0: skip).")
+def bench_fuzz(packets: int, n_logs: int, window: int, seconds: float, seed: int, classify: bool,
+               fill: int) -> None:
     """Hostile packets into a live link and corrupted logs into the readers: crashes, memory, rates."""
     import sys
 
@@ -545,6 +597,11 @@ def bench_fuzz(packets: int, n_logs: int, window: int, seconds: float, seed: int
         click.echo("  dropped by reason: " + ", ".join(f"{k} {v:,}" for k, v in sorted(r["dropped"].items())))
         failed |= r["error"] is not None or not all(r["intact"].values())
         failed |= any(row["attacked"] != row["clean"] for row in r["labels"].values())
+    if fill:
+        click.echo(f"\nmemory worst case: {fill:,} valid samples round-robin from 256 ids (all kept) ...")
+        f = run_fill_isolated(fill)
+        click.echo(f"  RSS growth {f['rss_growth_mb']:.1f} MB for {f['samples_kept']:,} samples kept in "
+                   f"{f['vehicles']} Tracks ({f['packets'] / f['seconds']:,.0f} packets/s in-process)")
     if n_logs:
         click.echo(f"\nfiles: {n_logs:,} corrupted variants of the sample logs through read_log ...")
         r = run_log_fuzz(n_logs, seed)
