@@ -107,9 +107,9 @@ def test_a_failing_message_never_stops_the_reader() -> None:
             for mav in (bad, good):
                 sock.sendto(mav.attitude_encode(100 + 40 * k, 0, 0, 0, 0, 0, 0).pack(mav), ("127.0.0.1", port))
         deadline = time.monotonic() + 5
-        while link.datagrams < 100 and time.monotonic() < deadline:
+        while time.monotonic() < deadline and not (
+                link.bad_packets().get("handler_error") == 50 and link.wait_for(1, 50, timeout=0.01)):
             time.sleep(0.02)
-        time.sleep(0.05)
         assert link.running and link.error is None
         assert link.bad_packets().get("handler_error") == 50 and "KeyError" in link.last_handler_error
         assert len(link.track((67, 1)).attitude) == 50
