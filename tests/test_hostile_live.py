@@ -108,7 +108,7 @@ def test_a_failing_message_never_stops_the_reader() -> None:
                 sock.sendto(mav.attitude_encode(100 + 40 * k, 0, 0, 0, 0, 0, 0).pack(mav), ("127.0.0.1", port))
         deadline = time.monotonic() + 5
         while time.monotonic() < deadline and not (
-                link.bad_packets().get("handler_error") == 50 and link.wait_for(1, 50, timeout=0.01)):
+                link.bad_packets().get("handler_error") == 50 and len(getattr(link.track((67, 1)), "attitude", ())) == 50):
             time.sleep(0.02)
         assert link.running and link.error is None
         assert link.bad_packets().get("handler_error") == 50 and "KeyError" in link.last_handler_error
