@@ -28,6 +28,7 @@ how it becomes the canonical streams:
 from __future__ import annotations
 
 import os
+from array import array
 
 import numpy as np
 
@@ -41,6 +42,27 @@ GYRO_MESSAGES = ("IMU", "IMU2")
 FRAME_CLASS = {1: "quadcopter", 2: "hexarotor", 3: "octorotor", 4: "octorotor", 5: "hexarotor", 6: "helicopter",
                7: "tricopter", 11: "helicopter", 12: "dodecarotor", 13: "helicopter", 14: "decarotor"}
 _TYPES = ["ATT", *EKF_MESSAGES, *GYRO_MESSAGES, "RATE", "MSG", "PARM"]
+
+
+class _Rows:
+    """Rows of numbers appended one at a time, stored flat as doubles (8 bytes a value, not a tuple of floats).
+
+    A value that is not a number raises at once, inside the reading loop,
+    where a damaged record is expected.
+    """
+
+    def __init__(self, cols: int) -> None:
+        self.cols = cols
+        self._data = array("d")
+
+    def append(self, row: tuple) -> None:
+        self._data.extend(row)
+
+    def __len__(self) -> int:
+        return len(self._data) // self.cols
+
+    def array(self) -> np.ndarray:
+        return np.frombuffer(self._data, dtype=np.float64).reshape(-1, self.cols)
 
 
 def _time_ms(m) -> float | None:
@@ -158,10 +180,10 @@ def read_dataflash(
     """
     log = open_dataflash(path)
     source = str(path)
-    att: list[tuple] = []
-    ekf: dict[str, list[tuple]] = {name: [] for name in EKF_MESSAGES}
-    gyro: dict[str, list[tuple]] = {name: [] for name in GYRO_MESSAGES}
-    rate: list[tuple] = []
+    att = _Rows(4)
+    ekf = {name: _Rows(8) for name in EKF_MESSAGES}
+    gyro = {name: _Rows(5) for name in GYRO_MESSAGES}
+    rate = _Rows(4)
     kinds: list[str] = []
     texts: list[str] = []
     frame_class: int | None = None
@@ -224,7 +246,7 @@ def read_dataflash(
     for name in EKF_MESSAGES:
         rows = ekf[name]
         if rows:
-            a = np.asarray(rows, dtype=np.float64)
+            a = rows.array()
             core = np.nanmin(a[:, 1])
             a = a[a[:, 1] == core]
             tr.position.extend(a[:, 0], a[:, 2:8])
@@ -232,20 +254,20 @@ def read_dataflash(
             break
     # attitude stream: ATT angles + body rates merged onto ATT times
     if att:
-        a = np.asarray(att, dtype=np.float64)
+        a = att.array()
         t_att = a[:, 0]
         ang = np.radians(a[:, 1:4])
         ang[:, 2] = (ang[:, 2] + np.pi) % (2.0 * np.pi) - np.pi
         src = None
         for name in GYRO_MESSAGES:
             if gyro[name]:
-                g = np.asarray(gyro[name], dtype=np.float64)
+                g = gyro[name].array()
                 inst = 0 if (g[:, 1] == 0).any() else np.nanmin(g[:, 1])
                 g = g[g[:, 1] == inst]
                 src = (name, g[:, 0], g[:, 2:5])
                 break
         if src is None and rate:
-            r = np.asarray(rate, dtype=np.float64)
+            r = rate.array()
             src = ("RATE", r[:, 0], np.radians(r[:, 1:4]))
         if src is not None and src[1].shape[0] >= 2:
             inside, rates = _interp_rates(t_att, src[1], src[2])
