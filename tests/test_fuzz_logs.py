@@ -85,6 +85,9 @@ def test_wrong_format_empty_and_zero_message(tmp_path: Path, suffix: str) -> Non
         assert kind == "error" and words in text, (name, text)
     with pytest.raises(TelemetryFileError, match="no such file"):
         read_log(tmp_path / "missing.tlog")
+    (tmp_path / "folder.tlog").mkdir(exist_ok=True)
+    with pytest.raises(TelemetryFileError, match="not a regular file"):
+        read_log(tmp_path / "folder.tlog")
 
 
 def test_huge_timestamps(tmp_path: Path) -> None:

@@ -169,9 +169,12 @@ def sniff_log(path: str | os.PathLike, probe: int = 4096) -> str:
     """
     p = str(path)
     if not os.path.isfile(p):
-        raise TelemetryFileError(f"{p}: no such file")
-    with open(p, "rb") as f:
-        head = f.read(probe)
+        raise TelemetryFileError(f"{p}: " + ("not a regular file" if os.path.exists(p) else "no such file"))
+    try:
+        with open(p, "rb") as f:
+            head = f.read(probe)
+    except OSError as exc:  # permissions, I/O errors
+        raise TelemetryFileError(f"{p}: cannot read ({exc.strerror or exc})") from None
     if not head:
         return "empty"
     for sig, what in _SIGNATURES.items():
