@@ -504,6 +504,64 @@ def run_fill(packets: int, vehicles: int = 256) -> dict:
             "vehicles": stats["vehicles"], "samples_kept": samples}
 
 
+def run_signing_fuzz(n: int, window: int = 500) -> dict:
+    """n correctly signed packets (3 vehicles) and n each of unsigned, wrong-key, replayed and altered
+    signed ones, interleaved, over loopback into a LiveLink with the key: accepted and rejected shares."""
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    from ..telemetry.live import LiveLink
+    from ..telemetry.signing import enable_signing
+
+    key, rng = "bench key", np.random.default_rng(0)
+    good = [enable_signing(mavlink2.MAVLink(None, srcSystem=s, srcComponent=1), key) for s in (1, 2, 3)]
+    wrong = enable_signing(mavlink2.MAVLink(None, srcSystem=1, srcComponent=1), "guessed")
+    plain = mavlink2.MAVLink(None, srcSystem=2, srcComponent=1)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = int(s.getsockname()[1])
+    link = LiveLink(f"udpin:127.0.0.1:{port}", signing_key=key)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    addr = ("127.0.0.1", port)
+    sent = Counter()
+    recent: deque[bytes] = deque(maxlen=50)
+    t0 = time.monotonic()
+    try:
+        for k in range(n):
+            ms = 1000 + 20 * (k // 3)
+            mav = good[k % 3]
+            pkt = mav.attitude_encode(ms, 0.1, 0.0, 0.2, 0.0, 0.0, 0.0).pack(mav)
+            out = [("signed", pkt),
+                   ("unsigned", plain.attitude_encode(ms, 0.1, 0.0, 0.2, 0.0, 0.0, 0.0).pack(plain)),
+                   ("wrong_key", wrong.attitude_encode(ms, 0.1, 0.0, 0.2, 0.0, 0.0, 0.0).pack(wrong))]
+            if recent:
+                out.append(("replayed", recent[int(rng.integers(len(recent)))]))
+            altered = bytearray(pkt)
+            altered[int(rng.integers(10, len(altered)))] ^= 1 << int(rng.integers(8))
+            out.append(("altered", bytes(altered)))
+            recent.append(pkt)
+            for kind, dg in out:
+                sock.sendto(dg, addr)
+                sent[kind] += 1
+            total = sum(sent.values())
+            while total - link.datagrams > window:
+                time.sleep(0.0005)
+        total = sum(sent.values())
+        deadline = time.monotonic() + 10
+        while link.datagrams < total and time.monotonic() < deadline:
+            time.sleep(0.01)
+        time.sleep(0.1)
+        accepted = sum(t.attitude.accepted for t in link.snapshot(last_seconds=None).values())
+        bad = link.bad_packets()
+        stats = link.stats()
+    finally:
+        link.stop()
+        sock.close()
+    rejected = sum(bad.get(r, 0) for r in ("unsigned", "bad_signature", "replay", "stale_timestamp", "bad_crc"))
+    return {"sent": dict(sent), "accepted_samples": accepted, "signed_accepted": stats["signed_accepted"],
+            "rejected": rejected, "dropped": bad, "seconds": time.monotonic() - t0,
+            "keys": sorted(link.keys()), "lost": total - link.datagrams}
+
+
 def _fill_child(packets: int, vehicles: int, queue) -> None:
     queue.put(run_fill(packets, vehicles))
 
@@ -543,7 +601,7 @@ def run_log_fuzz(n: int, seed: int = 0, folder: str | os.PathLike | None = None)
             outcomes[outcome] += 1
             kinds[kind] += 1
             if outcome == "error":
-                reasons[text.split(": ", 1)[-1].split(" (")[0][:60]] += 1
+                reasons[text.split(": ", 1)[-1].split(" (")[0][:90]] += 1
             if outcome == "crash":
                 crashes.append(f"{src.name} {kind}: {text}")
             path.unlink()
@@ -565,8 +623,10 @@ def run_log_fuzz(n: int, seed: int = 0, folder: str | os.PathLike | None = None)
               help="Label the honest vehicles with the shipped model.")
 @click.option("--fill", type=click.IntRange(0), default=1_000_000, show_default=True,
               help="Worst case for memory: this many valid samples from 256 ids, in a fresh process (0: skip).")
+@click.option("--signed", type=click.IntRange(0), default=20_000, show_default=True,
+              help="Signed packets sent to a link with a signing key, each with 4 forgeries (0: skip).")
 def bench_fuzz(packets: int, n_logs: int, window: int, seconds: float, seed: int, classify: bool,
-               fill: int) -> None:
+               fill: int, signed: int) -> None:
     """Hostile packets into a live link and corrupted logs into the readers: crashes, memory, rates."""
     import sys
 
@@ -602,6 +662,18 @@ def bench_fuzz(packets: int, n_logs: int, window: int, seconds: float, seed: int
         f = run_fill_isolated(fill)
         click.echo(f"  RSS growth {f['rss_growth_mb']:.1f} MB for {f['samples_kept']:,} samples kept in "
                    f"{f['vehicles']} Tracks ({f['packets'] / f['seconds']:,.0f} packets/s in-process)")
+    if signed:
+        click.echo(f"\nsigning: {signed:,} signed packets and their forgeries into a link with the key ...")
+        g = run_signing_fuzz(signed)
+        sent = g["sent"]
+        forged = sum(v for k, v in sent.items() if k != "signed")
+        click.echo("  sent: " + ", ".join(f"{k} {v:,}" for k, v in sent.items()))
+        click.echo(f"  correctly signed accepted: {g['signed_accepted']:,}/{sent['signed']:,} "
+                   f"({100 * g['signed_accepted'] / sent['signed']:.2f} %), samples stored in Tracks {g['accepted_samples']:,}")
+        click.echo(f"  forgeries rejected: {g['rejected']:,}/{forged:,} ({100 * g['rejected'] / max(forged, 1):.2f} %); "
+                   "by reason: " + ", ".join(f"{k} {v:,}" for k, v in sorted(g["dropped"].items())))
+        click.echo(f"  vehicles: {g['keys']}, lost in the kernel {g['lost']}, {g['seconds']:.1f} s")
+        failed |= g["signed_accepted"] != sent["signed"] or g["rejected"] != forged or g["lost"] != 0
     if n_logs:
         click.echo(f"\nfiles: {n_logs:,} corrupted variants of the sample logs through read_log ...")
         r = run_log_fuzz(n_logs, seed)
