@@ -159,3 +159,17 @@ def test_injected_clock_jumps_do_not_split_an_honest_stream(attack: str) -> None
     assert tracks_identical(got, want), (got.segments(), got.dropped)
     assert got.dropped.get("stray_time", 0) >= 12
     assert len(build_windows(got, 10.0, 25.0)) == len(build_windows(want, 10.0, 25.0)) == 6
+
+
+def test_bench_fuzz_command_runs_small() -> None:
+    """``mavclass bench fuzz`` end to end at a small scale: every part reports, nothing fails."""
+    from click.testing import CliRunner
+
+    from mavclass.cli.main import cli
+
+    res = CliRunner().invoke(cli, ["bench", "fuzz", "--packets", "3000", "--logs", "30", "--fill", "3000",
+                                   "--signed", "300", "--seconds", "12", "--no-classify"])
+    assert res.exit_code == 0, res.output
+    out = res.output
+    assert "honest Tracks intact                3/3" in out and "crashes (reader error)              0" in out
+    assert "crash / traceback    0" in out and "(100.00 %)" in out and "Traceback" not in out
