@@ -277,3 +277,11 @@ def test_listen_with_signing_key_lists_only_signed_vehicles() -> None:
     assert lines and {ln["system_id"] for ln in lines} == {1, 2}
     bad = lines[-1]["bad_packets"]
     assert bad.get("unsigned", 0) > 100
+
+
+def test_empty_key_is_refused_before_the_port_is_bound() -> None:
+    port = free_udp_port()
+    with pytest.raises(ValueError):
+        LiveLink(f"udpin:127.0.0.1:{port}", signing_key="")
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", port))  # still free

@@ -119,6 +119,8 @@ class LiveLink:
         self.max_vehicles = int(max_vehicles)
         self.capacity = int(capacity)
         self.stale_after = float(stale_after)
+        # before the connection opens: a bad key must not leave a bound port behind
+        self.verifier = SignatureVerifier(signing_key) if signing_key is not None else None
         try:
             self._conn = mavutil.mavlink_connection(
                 connection, source_system=source_system, source_component=source_component)
@@ -135,7 +137,6 @@ class LiveLink:
             except OSError:
                 pass
         self._encoder = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
-        self.verifier = SignatureVerifier(signing_key) if signing_key is not None else None
         if self.verifier is not None:
             from .signing import enable_signing
 
