@@ -159,7 +159,7 @@ def test_altered_signed_packets_never_accepted(pkt: bytes, flips: list[int]) -> 
                      max_size=300),
        cap=st.integers(1, 64), ring=st.booleans(), block=st.integers(1, 50))
 def test_stream_accounting(rows: list, cap: int, ring: bool, block: int) -> None:
-    """Every sample offered is stored or dropped by reason (files), time order holds, capacity holds."""
+    """Every sample offered is stored or dropped by reason, time order holds, capacity holds."""
     s = attitude_stream(capacity=cap, ring=ring)
     for lo in range(0, len(rows), block):
         chunk = rows[lo:lo + block]
@@ -169,5 +169,34 @@ def test_stream_accounting(rows: list, cap: int, ring: bool, block: int) -> None
     same = np.diff(seg) == 0
     assert (np.diff(t)[same] > 0).all() and (np.diff(seg) >= 0).all()
     assert np.isfinite(s.values).all()
-    if not ring:
-        assert s.received == s.accepted + sum(s.dropped.values())
+    assert s.received == s.accepted + sum(s.dropped.values())  # a ring's forgotten samples stay accepted
+
+
+@FUZZ
+@given(n=st.integers(50, 400), injections=st.lists(st.tuples(st.integers(0, 399), st.integers(1, 8),
+                                                             st.integers(-600_000, 600_000)), max_size=6),
+       block=st.integers(1, 64))
+def test_injected_runs_never_split_an_honest_stream(n: int, injections: list, block: int) -> None:
+    """Runs of up to 8 samples on another clock (replays, forgeries) injected into a regular stream:
+    every honest sample is kept and the stream stays one segment."""
+    honest = [(100_000.0 + 40 * k, float(k)) for k in range(n)]
+    rows: list[tuple[float, float]] = []
+    inject = {at: (count, shift) for at, count, shift in injections}
+    for k, row in enumerate(honest):
+        rows.append(row)
+        if k in inject and k < n - 1:
+            count, shift = inject[k]
+            if abs(shift) <= 1200:  # within the tolerance the stream cannot tell: not this test
+                shift = 5000 if shift >= 0 else -5000
+            rows += [(row[0] + shift + 40 * j, -1.0) for j in range(count)]
+    s = attitude_stream()
+    for lo in range(0, len(rows), block):
+        chunk = rows[lo:lo + block]
+        vals = np.zeros((len(chunk), 6))
+        vals[:, 0] = [r[1] / 1000 for r in chunk]
+        s.extend(np.array([r[0] for r in chunk]), vals)
+    s.flush()
+    kept = s.values[:, 0]
+    assert set(np.unique(s.segment).tolist()) == {0}, (s.dropped, np.unique(s.segment))
+    assert np.array_equal(s.time_ms, np.array([h[0] for h in honest])), s.dropped
+    assert (kept >= 0).all()
