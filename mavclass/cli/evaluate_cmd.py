@@ -96,7 +96,8 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
         "rate": sim_rate if derivatives == "analytic" else tel_rate, "grid_rate": clf.rate if derivatives == "estimated" else sim_rate,
         "loss": loss, "gamma": clf.gamma,
         **{k: summary[k] for k in ("windows", "informative_windows", "static_windows", "accuracy_informative",
-                                    "ambiguous_share", "accuracy_paper_style", "static_labelled_ambiguous")},
+                                    "ambiguous_share", "accuracy_labelled", "accuracy_paper_style",
+                                    "static_labelled_ambiguous")},
         "report": summary["report_paper_style"], "report_informative": summary["report_informative"],
         "confusion": summary["confusion"],
     }

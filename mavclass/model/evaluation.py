@@ -2,7 +2,8 @@
 
 - ``accuracy_informative``: share of informative windows (motion in the data)
   labelled with their true class; ``ambiguous_share``: share of informative
-  windows the classifier left ambiguous (counted as not correct above).
+  windows the classifier left ambiguous (counted as not correct above;
+  ``accuracy_labelled`` leaves them out instead).
 - ``accuracy_paper_style``: every window gets argmin of its losses, as in the
   paper, static or not.
 """
@@ -59,6 +60,7 @@ def summarise(result: Classification, lw: LabelledWindows) -> dict:
         "informative_windows": n_inf,
         "static_windows": int(len(truth) - n_inf),
         "accuracy_informative": float(np.mean(labels[inf] == truth_a[inf])) if n_inf else float("nan"),
+        "accuracy_labelled": float(np.mean(labels[inf & ~amb] == truth_a[inf & ~amb])) if (inf & ~amb).any() else float("nan"),
         "ambiguous_share": float(np.mean(amb[inf])) if n_inf else float("nan"),
         "accuracy_paper_style": float(np.mean(paper == truth_a)) if len(truth) else float("nan"),
         "static_labelled_ambiguous": float(np.mean(amb[~inf])) if n_inf < len(truth) else float("nan"),
