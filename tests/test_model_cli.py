@@ -31,6 +31,18 @@ def test_train_then_evaluate(tmp_path):
     assert 0.0 <= data["accuracy_paper_style"] <= 1.0
 
 
+def test_paper_recipe_runs_with_early_stopping_state(tmp_path):
+    from mavclass.model.modelfile import load_model
+
+    model = tmp_path / "paper.pt"
+    res = CliRunner().invoke(cli, ["train", "--recipe", "paper", "--family", "paper", "--per-class", "10", "--rate", "10",
+                                   "--window", "2", "--epochs", "2", "--seed", "1", "-o", str(model), "--no-progress"])
+    assert res.exit_code == 0, res.output
+    rec = load_model(model).training
+    assert rec["recipe"]["name"] == "paper" and rec["recipe"]["batch_samples"] == 256 and rec["seed"] == 1
+    assert len(rec["history"]["val_loss"]) == 2  # one validation pass per epoch
+
+
 def test_user_errors_are_clean(tmp_path):
     runner = CliRunner()
     res = runner.invoke(cli, ["evaluate", "--model", str(tmp_path / "missing.pt")])

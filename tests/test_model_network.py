@@ -90,3 +90,14 @@ def test_chunks_are_consecutive_steps_of_one_sequence():
     for s in range(5):
         t0 = np.sort(starts[starts[:, 0] == s, 1])
         assert (np.diff(t0) == 8).all()
+
+
+def test_paper_recipe_schedule():
+    from mavclass.model.recipes import get_recipe
+    from mavclass.model.training import _lr_factor
+
+    paper = get_recipe("paper")
+    assert (paper.batch_samples, paper.epochs, paper.patience, paper.threshold, paper.split) == (256, 100, 30, 1e-5, (0.8, 0.1, 0.1))
+    assert [_lr_factor(paper, f) for f in (0.0, 0.49, 0.5, 0.74, 0.75, 0.99)] == [1.0, 1.0, 0.1, 0.1, 0.01, 0.01]
+    cos = get_recipe("default")
+    assert _lr_factor(cos, 0.5) < _lr_factor(cos, 0.1) and _lr_factor(cos, 1.0) > 0
