@@ -192,6 +192,7 @@ class Monitor:
         self._last_eval: dict[tuple[int, int], tuple[float, float]] = {}  # key -> (wall, newest sample t)
         self._requested: dict[tuple[int, int], float] = {}  # key -> wall time of the last stream request
         self._last_try: dict[tuple[int, int], float] = {}  # key -> wall time of a window attempt that failed
+        self._copy_seconds = self.window_seconds + 3.0  # what a window needs, with context and margin
         self.classify_calls = 0
         self.errors: dict[str, int] = {}  # "stage:ExceptionType" -> count (never raised)
         self.latencies: list[float] = []  # bounded ring of recent label latencies (for the benchmark)
@@ -204,8 +205,10 @@ class Monitor:
         ``force`` ignores the refresh interval (vehicles still need new samples), for a last pass.
         """
         now = time.time() if now is None else now
-        # copy only what a window needs (plus the derivative context and a margin), not the whole ring
-        snap = self.link.snapshot(last_seconds=self.window_seconds + 3.0)
+        # two phases: a light copy of every vehicle (newest samples only) says who is due; only
+        # those are then copied with a window's worth of data (plus derivative context and margin)
+        fetch = getattr(self.link, "track", None)
+        snap = self.link.snapshot(last_seconds=0.0 if fetch is not None else self._copy_seconds)
         vehicles = list(_vehicles_of(snap))
         alive = {_key(v) for v in vehicles}
         for key in list(self.status):
@@ -217,19 +220,21 @@ class Monitor:
         candidates: list[tuple[float, int, Any, VehicleStatus]] = []
         for n, v in enumerate(vehicles):
             key = _key(v)
+            prev = self.status.get(key)
             try:
                 st = self._base_status(v, now)
             except Exception as exc:  # noqa: BLE001 - a malformed track is skipped, counted
                 self._count_error("status", exc)
                 continue
-            prev = self.status.get(key)
+            if prev is not None:  # rates and fill are measured on full copies, kept in between
+                st.rates, st.window_fill = prev.rates, prev.window_fill
             if prev is not None and prev.label is not None:  # keep the last label until a new one
                 st.label, st.confidences = prev.label, prev.confidences
                 st.reason, st.motion, st.latency, st.t_window_end = prev.reason, prev.motion, prev.latency, prev.t_window_end
                 st.mismatch = is_mismatch(st.declared, st.label, st.confidence, self.class_names,
                                           self.mismatch_threshold)  # the declared type may have changed
             self.status[key] = st
-            self._maybe_request_streams(v, key, now)
+            self._maybe_request_streams(v, key, now, st.rates)
             newest = _newest_sample_time(v)
             last = self._last_eval.get(key)
             if last is not None and ((not force and now - last[0] < self.refresh)
@@ -247,6 +252,18 @@ class Monitor:
         for _, _, v, st in candidates:
             if len(due) >= cap and not force:
                 break
+            if fetch is not None:
+                try:
+                    v = fetch(st.key, self._copy_seconds)
+                except Exception as exc:  # noqa: BLE001
+                    self._count_error("fetch", exc)
+                    v = None
+                if v is None:  # evicted meanwhile
+                    continue
+            try:
+                st.rates, st.window_fill = _rates(_track_of(v)), _window_fill(_track_of(v), self.window_seconds)
+            except Exception as exc:  # noqa: BLE001
+                self._count_error("status", exc)
             window = self._window(v)
             if window is not None:
                 due.append((v, window, st))
@@ -310,13 +327,12 @@ class Monitor:
             declared=declared if declared in self.class_names else None,
             declared_name=declared,
             mav_type=_attr(track, "mav_type", None),
-            window_fill=_window_fill(track, self.window_seconds),
-            rates=_rates(track),
             age=_age(vehicle, now),
             messages=int(sum(dict(_attr(track, "message_counts", {}) or {}).values())),
         )
 
-    def _maybe_request_streams(self, vehicle: Any, key: tuple[int, int], now: float) -> None:
+    def _maybe_request_streams(self, vehicle: Any, key: tuple[int, int], now: float,
+                               rates: dict[str, float]) -> None:
         """Ask an autopilot for the two streams at the model's rate, as ground stations do.
 
         Once when it appears, then again every ``REQUEST_AGAIN`` s while either
@@ -328,7 +344,6 @@ class Monitor:
         if last is not None:
             if now - last < REQUEST_AGAIN:
                 return
-            rates = _rates(_track_of(vehicle))
             if rates and min(rates.values()) >= 0.8 * self.rate:
                 return
         track = _track_of(vehicle)

@@ -116,6 +116,10 @@ class FakeLink:
     def snapshot(self, last_seconds=None):
         return {k: t.copy(last_seconds) for k, t in self.tracks.items()}
 
+    def track(self, key, last_seconds=None):
+        t = self.tracks.get(key)
+        return None if t is None else t.copy(last_seconds)
+
     def request_message_interval(self, sysid, compid, rate):
         self.requests.append((sysid, compid, rate))
 

@@ -95,6 +95,11 @@ def bench_live(vehicles: int, duration: float, rate: float, refresh: float, fami
     from ..telemetry.live import LiveLink
     from ..telemetry.track import LIVE_CAPACITY
 
+    import os
+    import sys
+
+    if os.environ.get("MAVCLASS_SWITCH"):
+        sys.setswitchinterval(float(os.environ["MAVCLASS_SWITCH"]))
     port = free_udp_port()
     spec = split_fleet(vehicles, list(class_names()))
     ctx = mp.get_context("spawn")  # the child needs no torch; spawn keeps it independent of this process
@@ -111,7 +116,8 @@ def bench_live(vehicles: int, duration: float, rate: float, refresh: float, fami
     classifier = load_classifier(model)
     proc = psutil.Process()
     link = LiveLink(f"udpin:127.0.0.1:{port}")
-    monitor = Monitor(link, classifier, refresh=refresh, request_streams=False)
+    monitor = Monitor(link, classifier, refresh=refresh, request_streams=False,
+                      max_batch=int(os.environ.get("MAVCLASS_BATCH", "0")) or None)
     click.echo(f"flying {vehicles} vehicles ({', '.join(f'{c} {n}' for c, n in spec)}) for "
                f"{duration + warm:g} s in the sender process...")
     if not ready.wait(600):
