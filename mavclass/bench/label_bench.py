@@ -114,10 +114,17 @@ def _bench(files: list[str], repeat: int, copies: int, jobs: int, model: str | N
         if not group:
             continue
         msgs = sum(counts[f] for f in group)
-        t_base = _timed(lambda g=group: [pymavlink_iterate(f) for f in g], repeat)
-        holder: list = []
-        t_label = _timed(lambda g=group, h=holder: h.append(label_logs(g, model=model, jobs=1)), repeat)
-        errors = max(errors, int(holder[-1].rows["error"].notna().sum()))
+        base, lab = [], []
+        for _ in range(repeat):  # interleaved, so a change in machine load hits both alike
+            t0 = time.perf_counter()
+            for f in group:
+                pymavlink_iterate(f)
+            base.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            report = label_logs(group, model=model, jobs=1)
+            lab.append(time.perf_counter() - t0)
+        t_base, t_label = _median(base), _median(lab)
+        errors = max(errors, int(report.rows["error"].notna().sum()))
         click.echo(f"{name:<6} {msgs:8d} {t_base:12.3f} {t_label:9.3f} {msgs / t_label:12.0f} {t_base / t_label:5.2f}x")
         t_all = (t_base, t_label)
     t_base, t_single = t_all
