@@ -35,8 +35,15 @@ class Airframe(ABC):
         return len(self.control_names)
 
     @abstractmethod
+    def rows_derivative(self, x: np.ndarray, u: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
+        """d(state)/dt in row layout: x (12, N), u (nc, N), wind (3, N) or None -> (12, N)."""
+
     def derivative(self, state: np.ndarray, control: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
         """d(state)/dt for a batch; ``wind`` (N, 3) NED m/s affects air-relative forces only."""
+        state = np.atleast_2d(np.asarray(state, dtype=float))
+        control = np.atleast_2d(np.asarray(control, dtype=float))
+        w = None if wind is None else np.atleast_2d(np.asarray(wind, dtype=float)).T
+        return np.ascontiguousarray(self.rows_derivative(state.T, control.T, w).T)
 
     @abstractmethod
     def clip_control(self, control: np.ndarray) -> np.ndarray:

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .base import Airframe, AirframeParams
-from .quadcopter import COS_PITCH_MIN
+from .kinematics import body_to_ned, euler_rates
 
 V_MIN = 1e-3  # airspeed floor (m/s) guarding alpha, beta and the normalised rates
 
@@ -113,21 +113,8 @@ class FixedWing(Airframe):
         """d(state)/dt in row layout: x (12, N), u (4, N), wind (3, N) or None -> (12, N)."""
         P = self.params
         n = x.shape[1]
-        c = np.cos(x[6:9])
-        s = np.sin(x[6:9])
-        cr, cp, cy = c
-        sr, sp, sy = s
-        spcr, spsr = sp * cr, sp * sr
-        R = np.empty((3, 3, n))  # body FRD -> NED, R = Rz(yaw) Ry(pitch) Rx(roll)
-        R[0, 0] = cy * cp
-        R[0, 1] = cy * spsr - sy * cr
-        R[0, 2] = cy * spcr + sy * sr
-        R[1, 0] = sy * cp
-        R[1, 1] = sy * spsr + cy * cr
-        R[1, 2] = sy * spcr - cy * sr
-        R[2, 0] = -sp
-        R[2, 1] = cp * sr
-        R[2, 2] = cp * cr
+        *rot, cr, sr, cp, sp = body_to_ned(x[6], x[7], x[8])
+        R = np.array(rot).reshape(3, 3, n)  # body FRD -> NED, R = Rz(yaw) Ry(pitch) Rx(roll)
         v_air = x[3:6] if wind is None else x[3:6] - wind
         vb = np.einsum("ijn,in->jn", R, v_air)  # R^T v: air-relative body velocity (u, v, w)
         V = np.maximum(np.sqrt(np.einsum("in,in->n", vb, vb)), V_MIN)
@@ -151,12 +138,8 @@ class FixedWing(Airframe):
         out[0:3] = x[3:6]
         out[3:6] = np.einsum("ijn,jn->in", R, F)
         out[5] += P.g
+        euler_rates(out, x, cr, sr, cp, sp)
         p, q, r = x[9], x[10], x[11]
-        inv_c = 1.0 / np.copysign(np.maximum(np.abs(cp), COS_PITCH_MIN), cp)
-        t = q * sr + r * cr
-        out[6] = p + t * sp * inv_c
-        out[7] = q * cr - r * sr
-        out[8] = t * inv_c
         h = self._inertia @ x[9:12]
         M = qS * C[3:6]
         M[0] -= q * h[2] - r * h[1]  # minus w x I w
@@ -164,12 +147,6 @@ class FixedWing(Airframe):
         M[2] -= p * h[1] - q * h[0]
         out[9:12] = self._inv_inertia @ M
         return out
-
-    def derivative(self, state: np.ndarray, control: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
-        state = np.atleast_2d(np.asarray(state, dtype=float))
-        control = np.atleast_2d(np.asarray(control, dtype=float))
-        w = None if wind is None else np.atleast_2d(np.asarray(wind, dtype=float)).T
-        return np.ascontiguousarray(self.rows_derivative(state.T, control.T, w).T)
 
     def clip_control(self, control: np.ndarray) -> np.ndarray:
         return np.clip(control, self._lo, self._hi)

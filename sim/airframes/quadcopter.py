@@ -1,5 +1,5 @@
-"""Quadcopter (paper Sec. III-A, reference parameters of DESIGN.md), plus the rigid-body
-kinematics shared by all three airframes.
+"""Quadcopter (paper Sec. III-A, reference parameters of DESIGN.md) and the rotorcraft body
+the helicopter shares.
 
 Frames. The paper writes the rotorcraft equations z-up: world (x, y, z-up), body
 FLU, R = Rz(psi) Ry(theta) Rx(phi), thrust along +z body, gravity along -z. This
@@ -40,24 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .base import Airframe, AirframeParams
-
-COS_PITCH_MIN = 1e-6  # clamp on |cos(pitch)| in the Euler-rate matrix (see module docstring)
-
-
-def body_to_ned(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Entries R00..R22 (row-major) of R = Rz(yaw) Ry(pitch) Rx(roll), body FRD -> NED,
-    plus the sines and cosines (cr, sr, cp, sp) that callers reuse."""
-    cr, sr = np.cos(roll), np.sin(roll)
-    cp, sp = np.cos(pitch), np.sin(pitch)
-    cy, sy = np.cos(yaw), np.sin(yaw)
-    spcr = sp * cr
-    spsr = sp * sr
-    return (
-        cy * cp, cy * spsr - sy * cr, cy * spcr + sy * sr,
-        sy * cp, sy * spsr + cy * cr, sy * spcr - cy * sr,
-        -sp, cp * sr, cp * cr,
-        cr, sr, cp, sp,
-    )
+from .kinematics import euler_rates
 
 
 @dataclass(frozen=True)
@@ -118,22 +101,11 @@ class RotorcraftBody(Airframe):
         out[5] = cp * cr * f + self.g
         v_air = x[3:6] if wind is None else x[3:6] - wind
         out[3:6] -= self._kv_m * v_air
-        p, q, r = x[9], x[10], x[11]
-        inv_c = 1.0 / np.copysign(np.maximum(np.abs(cp), COS_PITCH_MIN), cp)
-        t = q * sr + r * cr
-        out[6] = p + t * sp * inv_c
-        out[7] = q * cr - r * sr
-        out[8] = t * inv_c
+        euler_rates(out, x, cr, sr, cp, sp)
         w = x[9:12]
         # I^-1 (tau - k_w w - w x I w) for diagonal I: gyroscopic terms g_i * (q r, p r, p q)
         out[9:12] = a[1:4] - self._kw_I * w - self._gyro * (w[[1, 0, 0]] * w[[2, 2, 1]])
         return out
-
-    def derivative(self, state: np.ndarray, control: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
-        state = np.atleast_2d(np.asarray(state, dtype=float))
-        control = np.atleast_2d(np.asarray(control, dtype=float))
-        w = None if wind is None else np.atleast_2d(np.asarray(wind, dtype=float)).T
-        return np.ascontiguousarray(self.rows_derivative(state.T, control.T, w).T)
 
 
 class Quadcopter(RotorcraftBody):

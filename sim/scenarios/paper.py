@@ -28,7 +28,7 @@ import numpy as np
 
 from ..airframes import get_airframe
 from ..airframes.base import Airframe
-from ..airframes.quadcopter import body_to_ned
+from ..airframes.kinematics import body_to_ned
 from ..integrate import rollout_resolved
 from ..trajectory import TrajectoryBatch
 
