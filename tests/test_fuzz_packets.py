@@ -200,3 +200,34 @@ def test_injected_runs_never_split_an_honest_stream(n: int, injections: list, bl
     assert set(np.unique(s.segment).tolist()) == {0}, (s.dropped, np.unique(s.segment))
     assert np.array_equal(s.time_ms, np.array([h[0] for h in honest])), s.dropped
     assert (kept >= 0).all()
+
+
+@FUZZ
+@given(n=st.integers(50, 400), forged=st.lists(st.tuples(st.integers(0, 390), st.integers(130, 990)), max_size=5,
+                                                unique_by=lambda f: f[0] // 10),
+       block=st.integers(1, 64))
+def test_forged_samples_a_little_ahead_cost_a_few_samples(n: int, forged: list, block: int) -> None:
+    """A packet forged up to 1 s ahead of the clock (within the reordering tolerance, but more than LATE_RUN
+    honest periods ahead) is unmasked by the honest samples that follow: it is dropped, and costs at most
+    LATE_RUN honest samples, not a second of them. (Forged less far ahead, it is one more sample between
+    honest ones, indistinguishable from reordering.)"""
+    from mavclass.telemetry.track import LATE_RUN
+
+    rows: list[tuple[float, float]] = []
+    at = dict(forged)
+    for k in range(n):
+        t = 100_000.0 + 40 * k
+        rows.append((t, 0.1))
+        if k in at and k < n - 12:
+            rows.append((t + at[k] + 0.5, 1.0))  # half a ms off the honest grid: not a replay
+    s = attitude_stream()
+    for lo in range(0, len(rows), block):
+        chunk = rows[lo:lo + block]
+        vals = np.zeros((len(chunk), 6))
+        vals[:, 0] = [r[1] for r in chunk]
+        s.extend(np.array([r[0] for r in chunk]), vals)
+    s.flush()
+    n_forged = sum(1 for k in at if k < n - 12)
+    assert (s.values[:, 0] < 0.5).all(), s.dropped  # no forged sample kept
+    assert len(s) >= n - LATE_RUN * n_forged
+    assert s.received == s.accepted + sum(s.dropped.values())

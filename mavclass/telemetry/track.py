@@ -18,7 +18,10 @@ raised:
   :data:`REBOOT_TOLERANCE_MS` (dropped, not inserted: windows resample anyway);
 - ``stray_time``: a single sample more than the tolerance in the past or
   future of the stream's clock that the next sample does not confirm (a
-  delayed or spoofed packet);
+  delayed or spoofed packet); a short run on another clock that the old
+  clock then continues (a clock jump revoked); up to
+  :data:`LATE_AHEAD_MAX` samples accepted just ahead of a run of
+  :data:`LATE_RUN` late ones (a packet forged a little in the future);
 - ``capacity``: a file stream beyond its cap (the ring of a live Track
   forgets its oldest samples instead, which is not a drop).
 
@@ -48,6 +51,10 @@ REBOOT_CONFIRM_MS = 5000.0
 """A reboot is confirmed by a next sample at most this much later on the new clock."""
 JUMP_REVOKE_SAMPLES = 64
 """A confirmed clock jump is revoked if the old clock goes on within this many samples (see Stream._order)."""
+LATE_RUN = 3
+"""This many late (reordered) samples in a row, new and increasing, unmask the strays accepted ahead of them."""
+LATE_AHEAD_MAX = 4
+"""At most this many accepted samples are dropped as strays ahead of a late run."""
 
 MAX_TIME_MS = float(2**32)
 POSITION_LIMIT_M = 1e6
@@ -105,7 +112,9 @@ class Stream:
         self._anchor: float | None = None  # last time before a confirmed jump that can still be revoked
         self._anchor_back = False  # that jump went back (started a segment)
         self._young = 0  # samples accepted on the jumped clock so far
-        self._unstore = 0  # stored samples of a revoked jump, to remove
+        self._unstore = 0  # stored samples of a revoked jump (or strays ahead of a late run), to remove
+        self._hist: list[float] = []  # times of the latest accepted samples (see _order)
+        self._late_run: list[float] = []  # times of the current run of late samples
         self.received = 0  # samples offered
         self.accepted = 0  # samples stored (including those a ring later forgot)
         self.dropped: dict[str, int] = {}
@@ -200,6 +209,13 @@ class Stream:
         The samples of the revoked clock are dropped as ``stray_time``
         (removed from the buffer if already stored). A real reboot is never
         revoked: its old clock does not go on.
+
+        Likewise :data:`LATE_RUN` late samples in a row, increasing and with
+        times no accepted sample has (so not replays), show that the few
+        samples accepted ahead of them (at most :data:`LATE_AHEAD_MAX`) were
+        strays within the tolerance: those are dropped as ``stray_time`` and
+        the run's samples still in this block are kept. One such forged packet
+        then costs the stream a few samples, not a second of them.
         """
         tol, confirm = REBOOT_TOLERANCE_MS, REBOOT_CONFIRM_MS
         d = np.diff(t) if self.last_time == -np.inf else np.diff(t, prepend=self.last_time)
@@ -210,11 +226,17 @@ class Stream:
                 self._young += t.shape[0]
                 if self._young >= JUMP_REVOKE_SAMPLES:
                     self._anchor = None
+            else:
+                self._hist = (self._hist + t[-LATE_AHEAD_MAX - 1:].tolist())[-LATE_AHEAD_MAX - 1:]
+            self._late_run = []
             return np.full(t.shape[0], self.current_segment, np.int32)
         seg = np.empty(t.shape[0], np.int32)
         last, cur = self.last_time, self.current_segment
         anchor, anchor_back, young = self._anchor, self._anchor_back, self._young
         young_idx: list[int] = []  # this block's samples on the clock a revocable jump started
+        # (time, index in this block or -1 if stored) of the latest accepted samples, and of a run of late ones
+        hist: list[tuple[float, int]] = [(h, -1) for h in self._hist]
+        run: list[tuple[float, int]] = [(h, -1) for h in self._late_run]
         dup = late = stray = 0
         pend = -1  # index of a jumped sample waiting for confirmation
         new = 0.0  # its time
@@ -234,6 +256,7 @@ class Stream:
                 last = ti
                 seg[i] = cur
                 anchor, young, young_idx = None, 0, []
+                hist, run = [(ti, i)], []
                 continue
             if pend >= 0:
                 if new < ti <= new + confirm and (not back or ti < last - tol):
@@ -241,6 +264,7 @@ class Stream:
                         cur += 1
                     seg[pend] = seg[i] = cur
                     anchor, anchor_back, young, young_idx = last, back, 2, [pend, i]
+                    hist, run = [], []
                     last = ti
                     pend = -1
                     continue
@@ -261,23 +285,59 @@ class Stream:
                 else:
                     last = ti
                     seg[i] = cur
+                    run = []
                     if anchor is not None:
                         young += 1
                         young_idx.append(i)
                         if young >= JUMP_REVOKE_SAMPLES:
                             anchor, young_idx = None, []
+                    else:
+                        hist.append((ti, i))
+                        if len(hist) > LATE_AHEAD_MAX + 1:
+                            del hist[0]
             elif ti < last - tol:
                 pend, new, back = i, ti, True
             else:
                 seg[i] = -1
                 if ti == last:
                     dup += 1
-                else:
-                    late += 1
+                    continue
+                late += 1
+                if anchor is not None or not hist:
+                    continue
+                # a run of late samples, each new (no accepted sample has its time) and increasing, means
+                # the few accepted samples ahead of them were strays (a forged or delayed packet within
+                # the tolerance): drop those, keep the run's samples of this block
+                run = [*run, (ti, i)] if run and ti > run[-1][0] else [(ti, i)]
+                if any(ti == h for h, _ in hist):
+                    run = []
+                    continue
+                if len(run) < LATE_RUN:
+                    continue
+                first = run[0][0]
+                ahead = [h for h in hist if h[0] > first]
+                if not 1 <= len(ahead) <= LATE_AHEAD_MAX or len(ahead) == len(hist):
+                    continue
+                for _, j in ahead:
+                    if j >= 0:
+                        seg[j] = -1
+                        stray += 1
+                    else:
+                        self._unstore += 1  # removed and counted after this pass
+                hist = [h for h in hist if h[0] <= first]
+                for tr, j in run:
+                    if j >= 0:
+                        seg[j] = cur
+                        late -= 1
+                        hist.append((tr, j))
+                last = run[-1][0]
+                run = []
         if pend >= 0:
             seg[pend] = -2  # decided by the next sample
         self.last_time, self.current_segment = last, cur
         self._anchor, self._anchor_back, self._young = anchor, anchor_back, young
+        self._hist = [h for h, _ in hist][-LATE_AHEAD_MAX - 1:]
+        self._late_run = [h for h, _ in run]
         self._count("duplicate", dup)
         self._count("reordered", late)
         self._count("stray_time", stray)
@@ -389,6 +449,7 @@ class Stream:
         out._start, out._end = 0, e - s
         out.last_time, out.current_segment = self.last_time, self.current_segment
         out._anchor, out._anchor_back, out._young = self._anchor, self._anchor_back, self._young
+        out._hist, out._late_run = list(self._hist), list(self._late_run)
         if self._carry_t is not None:
             out._carry_t, out._carry_v = self._carry_t.copy(), self._carry_v.copy()
         out.received, out.accepted, out.dropped = self.received, self.accepted, dict(self.dropped)
