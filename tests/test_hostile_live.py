@@ -173,3 +173,63 @@ def test_bench_fuzz_command_runs_small() -> None:
     out = res.output
     assert "honest Tracks intact                3/3" in out and "crashes (reader error)              0" in out
     assert "crash / traceback    0" in out and "(100.00 %)" in out and "Traceback" not in out
+
+
+def test_listen_json_labels_honest_vehicles_under_a_flood() -> None:
+    """`mavclass listen --json` with an honest fleet and a flood of hostile datagrams on the same port."""
+    import json
+    import socket
+    import threading
+    import time
+
+    from click.testing import CliRunner
+
+    from mavclass.bench.live_bench import udp_queue
+    from mavclass.cli.main import cli
+    from mavclass.monitor import free_udp_port
+    from sim.mavlink.fleet import fly_fleet
+    from sim.mavlink.streamer import stream_vehicles
+
+    flown = fly_fleet([("quadcopter", 1), ("fixed-wing", 1), ("helicopter", 1)], family="paper", duration=16.0,
+                      seed=1)
+    truth = {f.vehicle.sysid: f.vehicle.kind for f in flown}
+    port = free_udp_port()
+    addr = ("127.0.0.1", port)
+    stop = threading.Event()
+    pool = HostileTraffic(seed=9, honest_ids=frozenset(truth)).pool(20_000)
+    flooded = [0]
+
+    def attack() -> None:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        deadline = time.monotonic() + 60
+        while udp_queue(port) is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        sock2 = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+        class Sink:
+            def write(self, buf: bytes) -> None:
+                sock2.sendto(buf, addr)
+                for _ in range(20):  # 20 hostile datagrams per honest packet: ~3000/s
+                    sock.sendto(pool[flooded[0] % len(pool)], addr)
+                    flooded[0] += 1
+
+        stream_vehicles([f.vehicle for f in flown], Sink(), 4.0, stop)
+        sock.close()
+        sock2.close()
+
+    th = threading.Thread(target=attack, daemon=True)
+    th.start()
+    try:
+        res = CliRunner().invoke(cli, ["listen", f"udpin:127.0.0.1:{port}", "--json", "--duration", "7",
+                                       "--no-request"])
+    finally:
+        stop.set()
+        th.join(10)
+    assert res.exit_code == 0, res.output
+    lines = [json.loads(ln) for ln in res.output.splitlines() if ln.startswith("{")]
+    assert flooded[0] > 5000
+    labels = {s: [ln["label"] for ln in lines if ln["system_id"] == s and ln["label"] != "ambiguous"] for s in truth}
+    for sysid, kind in truth.items():
+        assert labels[sysid] and labels[sysid][-1] == kind, (sysid, kind, labels[sysid])
+    bad = lines[-1]["bad_packets"]
+    assert bad.get("bad_crc", 0) > 100 and bad.get("truncated", 0) > 100
