@@ -46,7 +46,7 @@ def bench_model(model_path, batch, repeats, threads, seed) -> None:
         lat.append(time.perf_counter() - t)
     clf.classify(big.subset(np.arange(min(64, batch))))
     tput = []
-    for _ in range(3):
+    for _ in range(5):
         t = time.perf_counter()
         clf.classify(big)
         tput.append(batch / (time.perf_counter() - t))
@@ -55,5 +55,5 @@ def bench_model(model_path, batch, repeats, threads, seed) -> None:
                f"({big.states.shape[1]} samples, {clf.bundle.max_points or 'all'} used), {threads} threads")
     click.echo(f"one window: median {med:.2f} ms (p90 {np.percentile(lat, 90) * 1000:.2f} ms) [target <= 5 ms: "
                f"{'met' if med <= 5 else 'MISSED'}]")
-    click.echo(f"batched ({batch} windows): {statistics.median(tput):.0f} windows/s [target >= 2000: "
-               f"{'met' if statistics.median(tput) >= 2000 else 'MISSED'}]")
+    click.echo(f"batched ({batch} windows): median {statistics.median(tput):.0f} windows/s, best {max(tput):.0f} "
+               f"of 5 runs [target >= 2000: {'met' if statistics.median(tput) >= 2000 else 'MISSED'} (median)]")

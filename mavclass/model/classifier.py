@@ -30,7 +30,7 @@ from .modelfile import ModelBundle, ModelFileError, load_model
 
 AMBIGUOUS = "ambiguous"
 DEFAULT_MODEL_NAME = "default.pt"
-ROWS_PER_PASS = 32768  # samples per forward pass (times the number of classes)
+ROWS_PER_PASS = 2048  # samples per forward pass (times the classes): activations stay in cache (measured 2x faster than 32768)
 
 
 @dataclass
