@@ -183,3 +183,55 @@ def test_label_reports_each_damaged_file(tmp_path: Path) -> None:
         assert row["error"] and "\n" not in row["error"] and row["label"] in (None, ""), row
     for name in good:
         assert all(not r["error"] and r["label"] for r in by_file[name]), by_file[name]
+
+
+def test_damaged_dataflash_prints_nothing_and_threads_restore_the_streams(tmp_path: Path, capfd) -> None:
+    """DFReader's complaints about a damaged log never reach stdout/stderr (they would corrupt --format json),
+    and readers in several threads at once leave sys.stdout, sys.stderr and fd 2 as they found them."""
+    import os
+    import sys
+    import threading
+
+    b = bytearray(BLOBS["quadcopter.bin"])
+    for i in range(0, len(b), 997):
+        b[i] ^= 0x5A
+    paths = []
+    for k in range(6):
+        p = tmp_path / f"damaged{k}.bin"
+        p.write_bytes(bytes(b))
+        paths.append(p)
+    before = (sys.stdout, sys.stderr, os.fstat(2).st_ino)
+    errors: list[str] = []
+
+    def work(p: Path) -> None:
+        for _ in range(3):
+            kind, text = read_outcome(p)
+            if kind == "crash":
+                errors.append(text)
+
+    threads = [threading.Thread(target=work, args=(p,)) for p in paths]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join(60)
+    assert not errors
+    assert (sys.stdout, sys.stderr, os.fstat(2).st_ino) == before
+    out, err = capfd.readouterr()
+    assert "bad header" not in out + err and "bad msg" not in out + err, (out[-500:], err[-500:])
+
+
+def test_quiet_redirection_survives_interleaved_readers() -> None:
+    """Two readers entering and leaving out of order (as threads do) restore the real streams."""
+    import os
+    import sys
+
+    from mavclass.telemetry import dataflash
+
+    before = (sys.stdout, sys.stderr, os.fstat(2).st_ino)
+    a, b = dataflash._quiet(), dataflash._quiet()
+    a.__enter__()
+    b.__enter__()
+    a.__exit__(None, None, None)  # the first one leaves while the second still reads
+    assert sys.stdout is not before[0]  # still quiet for the second
+    b.__exit__(None, None, None)
+    assert (sys.stdout, sys.stderr, os.fstat(2).st_ino) == before
