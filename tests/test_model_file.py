@@ -117,9 +117,11 @@ def test_pickled_code_never_runs(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     path = tmp_path / "evil.pt"
     torch.save({"format": "mavclass-pirnn", "format_version": 1, "metadata": "{}", "x": _Evil()}, path)
-    with pytest.raises(ModelFileError, match="evil.pt"):
+    with pytest.raises(ModelFileError, match="evil.pt") as info:
         load_model(path)
     assert not (tmp_path / "EVIL_MARKER").exists()
+    text = str(info.value)
+    assert "\n" not in text and "\x1b" not in text and "weights_only=False" not in text and "refused" in text
 
 
 def test_default_path_resolution(tmp_path, monkeypatch):

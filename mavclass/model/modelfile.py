@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
+import re
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -148,8 +150,13 @@ def load_model(path: str | os.PathLike) -> ModelBundle:
         raise ModelFileError(path, "no such file")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many kinds for damaged or unsafe files
-        raise ModelFileError(path, f"not a readable mavclass model ({type(exc).__name__}: {str(exc)[:200]})") from None
+    except pickle.UnpicklingError:
+        raise ModelFileError(path, "refused: it holds pickled objects other than tensors and plain data "
+                                   "(nothing from it was run)") from None
+    except Exception as exc:  # torch raises many kinds for damaged files
+        first = re.sub(r"\x1b\[[0-9;]*m", "", str(exc)).strip().splitlines()
+        detail = first[0][:160] if first else ""
+        raise ModelFileError(path, f"not a readable mavclass model ({type(exc).__name__}: {detail})") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise ModelFileError(path, "not a mavclass model file (format marker missing)")
     if payload.get("format_version") != FORMAT_VERSION:
