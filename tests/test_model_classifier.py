@@ -150,3 +150,22 @@ def test_smoothing_averages_noise_and_respects_angle_wraps():
     idx = np.array([0, 5, 77, 199])
     part, _ = smooth_windows(st, st, 100.0, 0.1, idx)
     np.testing.assert_allclose(part, sm[:, idx])
+
+
+def test_near_ties_can_be_ambiguous(classifier):
+    flights = simulate("paper", 6, 4.0, 20.0, 31, NAMES)
+    wb = analytic_windows(flights, NAMES).windows
+    base = classifier.classify(wb)
+    srt = np.sort(base.losses, 1)
+    gaps = srt[:, 1] - srt[:, 0]
+    old = classifier.bundle.min_loss_gap
+    try:
+        classifier.bundle.min_loss_gap = float(np.median(gaps[base.informative]))
+        res = classifier.classify(wb)
+    finally:
+        classifier.bundle.min_loss_gap = old
+    tie = base.informative & (gaps < np.median(gaps[base.informative]))
+    assert tie.any()
+    assert all(res.labels[i] == AMBIGUOUS and "fit almost equally" in res.reasons[i] for i in np.flatnonzero(tie))
+    assert all(res.labels[i] == base.labels[i] for i in np.flatnonzero(~tie))
+    assert res.paper_labels == base.paper_labels

@@ -43,7 +43,10 @@ def _headline(s: dict) -> str:
 @click.option("--plots", type=click.Path(file_okay=False), default=None,
               help="Write confusion matrix and accuracy-vs-window/rate/loss PNGs here.")
 @click.option("--gamma", default=None, type=click.FloatRange(min=0, min_open=True), help="Override the model's gamma.")
-def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, derivatives, json_path, plots, gamma) -> None:
+@click.option("--min-gap", default=None, type=click.FloatRange(min=0),
+              help="Override the model's min_loss_gap: informative windows whose two best losses differ by less are ambiguous.")
+def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, derivatives, json_path, plots, gamma,
+             min_gap) -> None:
     """Report like the paper's Tables IV and V on fresh flights (seeds printed)."""
 
     import numpy as np
@@ -61,6 +64,8 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
         raise click.ClickException(str(exc)) from None
     if gamma:
         clf.gamma = gamma
+    if min_gap is not None:
+        clf.bundle.min_loss_gap = min_gap
     derivatives = derivatives or ("analytic" if family == "paper" else "estimated")
     if derivatives == "analytic" and loss:
         raise click.BadParameter("packet loss needs the telemetry path (--derivatives estimated)", param_hint="--loss")
@@ -94,7 +99,7 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
         "model": str(clf.path), "model_training_seed": train_seed, "seed": seed, "data_seed": seed + EVAL_SEED_OFFSET,
         "family": family, "per_class": per_class, "derivatives": derivatives, "window_seconds": window,
         "rate": sim_rate if derivatives == "analytic" else tel_rate, "grid_rate": clf.rate if derivatives == "estimated" else sim_rate,
-        "loss": loss, "gamma": clf.gamma,
+        "loss": loss, "gamma": clf.gamma, "min_loss_gap": clf.bundle.min_loss_gap,
         **{k: summary[k] for k in ("windows", "informative_windows", "static_windows", "accuracy_informative",
                                     "ambiguous_share", "accuracy_labelled", "accuracy_paper_style",
                                     "static_labelled_ambiguous")},

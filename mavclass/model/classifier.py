@@ -10,7 +10,9 @@ false: parked, or hovering perfectly still) is labelled ``ambiguous`` with the
 reason, and its probabilities are reported as uniform (1/C each) since the
 data cannot favour any class; its losses are still given. An informative
 window whose two best losses differ by less than the model's
-``ambiguity_margin`` (relative gap) is ambiguous too. ``paper_labels`` always
+``ambiguity_margin`` (relative gap) or ``min_loss_gap`` (absolute gap, in
+standardised squared error) is ambiguous too; both are 0 (off) in the
+shipped models, whose probabilities already show such near-ties (~0.5/0.5). ``paper_labels`` always
 holds argmin L_i, the label the paper would give every window.
 """
 
@@ -168,6 +170,7 @@ class Classifier:
         labels: list[str] = []
         reasons: list[str] = []
         margin = self.bundle.ambiguity_margin
+        min_gap = self.bundle.min_loss_gap
         for w in range(len(windows)):
             if not finite[w]:
                 labels.append(AMBIGUOUS)
@@ -180,14 +183,14 @@ class Classifier:
                     "(parked or perfectly still; every class fits)"
                 )
                 probs[w] = 1.0 / n_cls
-            elif n_cls > 1 and margin > 0:
+            elif n_cls > 1 and (margin > 0 or min_gap > 0):
                 l1, l2 = safe[w, order[w, 0]], safe[w, order[w, 1]]
                 gap = (l2 - l1) / max(l2, 1e-12)
-                if gap < margin:
+                if gap < margin or l2 - l1 < min_gap:
                     labels.append(AMBIGUOUS)
                     reasons.append(
                         f"{names[order[w, 0]]} and {names[order[w, 1]]} fit almost equally "
-                        f"(relative loss gap {gap:.3f} < {margin:g})"
+                        f"(loss gap {l2 - l1:.4f}, relative {gap:.3f})"
                     )
                 else:
                     labels.append(names[best[w]])

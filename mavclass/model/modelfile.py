@@ -85,6 +85,7 @@ class ModelBundle:
     max_points: int = 64  # samples per window used to classify (evenly spaced); 0 = all
     ambiguity_margin: float = 0.0  # relative loss gap under which an informative window is ambiguous
     smoothing_seconds: float = 0.0  # centred moving average applied to every window before the features
+    min_loss_gap: float = 0.0  # absolute gap of the two best losses under which an informative window is ambiguous
     training: dict = field(default_factory=dict)  # recipe, seed, data, time, metrics
 
     def metadata(self) -> dict:
@@ -98,6 +99,7 @@ class ModelBundle:
             "max_points": int(self.max_points),
             "ambiguity_margin": float(self.ambiguity_margin),
             "smoothing_seconds": float(self.smoothing_seconds),
+            "min_loss_gap": float(self.min_loss_gap),
             "normaliser": self.normaliser.kind,
             "training": self.training,
         }
@@ -209,6 +211,7 @@ def load_model(path: str | os.PathLike) -> ModelBundle:
             max_points=int(meta.get("max_points", 0)),
             ambiguity_margin=float(meta.get("ambiguity_margin", 0.0)),
             smoothing_seconds=float(meta.get("smoothing_seconds", 0.0)),
+            min_loss_gap=float(meta.get("min_loss_gap", 0.0)),
             training=dict(meta.get("training", {})),
         )
     except (KeyError, TypeError, ValueError) as exc:
