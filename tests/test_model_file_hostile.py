@@ -32,13 +32,11 @@ def payload() -> dict:
     return torch.load(SHIPPED, map_location="cpu", weights_only=True)
 
 
-def load_error(path: Path, one_line: bool = True) -> str:
+def load_error(path: Path) -> str:
     with pytest.raises(ModelFileError) as info:
         Classifier.load(path, threads=1)
     text = str(info.value)
-    assert str(path) in text, text
-    if one_line:
-        assert "\n" not in text, text
+    assert str(path) in text and "\n" not in text, text  # names the file, one line
     return text
 
 
@@ -60,13 +58,11 @@ def test_malicious_pickle_never_runs(tmp_path: Path, how: str) -> None:
         p["training"] = Exploit(marker)
         torch.save(p, path)
     assert not marker.exists()
-    text = load_error(path, one_line=False)  # see the xfail test below for the message itself
+    text = load_error(path)
     assert not marker.exists(), "unpickling ran code from the model file"
     assert "format marker" not in text  # refused while unpickling, not after running it
 
 
-@pytest.mark.xfail(strict=True, reason="modelfile.load_model passes on torch's multi-line UnpicklingError text "
-                   "(with ANSI codes and advice to load the file unsafely); remove this mark once it says so in one line")
 def test_unsafe_pickle_error_is_one_clear_line(tmp_path: Path) -> None:
     path = tmp_path / "evil.pt"
     torch.save(Exploit(tmp_path / "pwned"), path)
