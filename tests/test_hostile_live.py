@@ -233,3 +233,54 @@ def test_listen_json_labels_honest_vehicles_under_a_flood() -> None:
         assert labels[sysid] and labels[sysid][-1] == kind, (sysid, kind, labels[sysid])
     bad = lines[-1]["bad_packets"]
     assert bad.get("bad_crc", 0) > 100 and bad.get("truncated", 0) > 100
+
+
+def test_stream_requests_go_to_the_vehicle_only_not_every_flooding_peer() -> None:
+    """On udpin, pymavlink writes to every address that ever spoke: 200 flooding sockets would each get a
+    copy of every command (a reflection amplifier). A request goes to its vehicle's address alone."""
+    import socket
+    import time
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    vehicle.bind(("127.0.0.1", 0))
+    vehicle.settimeout(2.0)
+    peers = []
+    for _ in range(200):
+        p = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        p.bind(("127.0.0.1", 0))
+        p.setblocking(False)
+        peers.append(p)
+    link = LiveLink(f"udpin:127.0.0.1:{port}")
+    try:
+        for i, p in enumerate(peers):  # every peer speaks once (a heartbeat of its own id)
+            mav = mavlink2.MAVLink(None, srcSystem=1 + i % 250, srcComponent=50 + i // 250)
+            p.sendto(mav.heartbeat_encode(2, 3, 0, 0, 4).pack(mav), ("127.0.0.1", port))
+        mav = mavlink2.MAVLink(None, srcSystem=7, srcComponent=1)
+        vehicle.sendto(mav.heartbeat_encode(2, 3, 0, 0, 4).pack(mav), ("127.0.0.1", port))
+        deadline = time.monotonic() + 3
+        while (7, 1) not in link.keys() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        link.request_message_interval(7, 1, 25.0)
+        got = []
+        parser = mavlink2.MAVLink(None)
+        while len(got) < 2:
+            data, _ = vehicle.recvfrom(1024)
+            got += [m for m in parser.parse_buffer(data) or [] if m.get_type() == "COMMAND_LONG"]
+        time.sleep(0.2)
+        leaked = 0
+        for p in peers:
+            try:
+                while True:
+                    p.recvfrom(1024)
+                    leaked += 1
+            except BlockingIOError:
+                pass
+    finally:
+        link.stop()
+        vehicle.close()
+        for p in peers:
+            p.close()
+    assert {int(m.param1) for m in got} == {30, 32} and leaked == 0

@@ -155,7 +155,7 @@ class LiveLink:
         self.probation_evicted = 0
         self._lock = threading.Lock()
         self._stop = threading.Event()
-        self._sendq: deque[bytes] = deque(maxlen=1024)
+        self._sendq: deque[tuple[bytes, Any]] = deque(maxlen=1024)  # (packet, address or None: every peer)
         self._bad: collections.Counter[str] = collections.Counter()
         self._removed_drops: collections.Counter[str] = collections.Counter()
         self.packets = 0  # messages handled (good and BAD_DATA)
@@ -253,8 +253,8 @@ class LiveLink:
         return False
 
     def send(self, packet: bytes) -> None:
-        """Queue raw MAVLink bytes for the reader thread to send on the link."""
-        self._sendq.append(bytes(packet))
+        """Queue raw MAVLink bytes for the reader thread to send on the link (to every peer)."""
+        self._sendq.append((bytes(packet), None))
 
     def request_message_interval(
         self,
@@ -268,12 +268,15 @@ class LiveLink:
         ``rate_hz`` 0 restores the autopilot's default, negative disables the stream.
         """
         interval = 0 if rate_hz == 0 else (-1 if rate_hz < 0 else int(round(1e6 / rate_hz)))
+        with self._lock:  # on a udpin link the command goes to that vehicle's address only
+            tr = self._tracks.get((int(target_system), int(target_component)))
+            address = tr.address if tr is not None else None
         for name in messages:
             msg_id = MESSAGE_IDS[name] if isinstance(name, str) else int(name)
             cmd = self._encoder.command_long_encode(
                 int(target_system), int(target_component), MAV_CMD_SET_MESSAGE_INTERVAL, 0,
                 float(msg_id), float(interval), 0, 0, 0, 0, 0)
-            self.send(cmd.pack(self._encoder))
+            self._sendq.append((cmd.pack(self._encoder), address))
 
     # ---- reader thread -------------------------------------------------------
     def _datagrams(self) -> Any:
@@ -291,14 +294,30 @@ class LiveLink:
         if not isinstance(conn, mavutil.mavudp):
             return None
         parse = self._parse_datagram
+        server = bool(getattr(conn, "udp_server", False))
+        port = conn.port
+        clients = getattr(conn, "clients", set())
+        alive = getattr(conn, "clients_last_alive", {})
 
         def read_batch(limit: int) -> list:
             out: list = []
             while len(out) < limit:
-                data = conn.recv()
-                if not data:
-                    break
-                out.extend(parse(data))
+                if server:  # what pymavlink's recv() does, keeping the sender's address for replies
+                    try:
+                        data, addr = port.recvfrom(65535)
+                    except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+                        break
+                    clients.add(addr)
+                    alive[addr] = time.time()
+                    msgs = parse(data)
+                    for m in msgs:
+                        m._mavclass_addr = addr
+                else:
+                    data = conn.recv()
+                    if not data:
+                        break
+                    msgs = parse(data)
+                out.extend(msgs)
             return out
 
         return read_batch
@@ -394,10 +413,14 @@ class LiveLink:
         return read_batch
 
     def _drain_sends(self) -> None:
+        conn = self._conn
         while self._sendq:
-            buf = self._sendq.popleft()
+            buf, address = self._sendq.popleft()
             try:
-                self._conn.write(buf)
+                if address is not None and getattr(conn, "udp_server", False):
+                    conn.port.sendto(buf, address)
+                else:  # pymavlink's write: on udpin, to every peer that has spoken
+                    conn.write(buf)
             except Exception as exc:  # noqa: BLE001 - a failed send is counted, never fatal
                 self._bad["send_error"] += 1
                 self.error = f"send: {type(exc).__name__}: {exc}"
@@ -442,6 +465,9 @@ class LiveLink:
                 self._on_probation(key, kind, m, now)
                 return
             self._admit(key, tr, now)
+        address = getattr(m, "_mavclass_addr", None)
+        if address is not None:
+            tr.address = address
         if kind == _POS:
             tr.position.push(m.time_boot_ms, m.x, m.y, m.z, m.vx, m.vy, m.vz)
         elif kind == _ATT:
@@ -531,7 +557,7 @@ class LiveLink:
         now = time.time()
         if self.heartbeat:
             hb = self._encoder.heartbeat_encode(6, 8, 0, 0, 4)  # MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, ACTIVE
-            self._sendq.append(hb.pack(self._encoder))
+            self._sendq.append((hb.pack(self._encoder), None))
         if self._record is not None:
             try:
                 self._record.flush()

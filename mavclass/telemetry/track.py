@@ -487,6 +487,7 @@ class Track:
     first_seen: float | None = None  # wall time (s since epoch) of the first message
     last_seen: float | None = None  # wall time of the latest message
     source: str = ""  # where the track came from (file path, connection string)
+    address: object = None  # live UDP: the (host, port) its packets come from, where replies go
 
     def __post_init__(self) -> None:
         if self.position is None:
@@ -553,7 +554,7 @@ class Track:
             position=self.position.copy(last_ms), attitude=self.attitude.copy(last_ms),
             mav_type=self.mav_type, autopilot=self.autopilot, declared=self.declared,
             message_counts=dict(self.message_counts), first_seen=self.first_seen,
-            last_seen=self.last_seen, source=self.source,
+            last_seen=self.last_seen, source=self.source, address=self.address,
         )
 
     def summary(self) -> dict:
