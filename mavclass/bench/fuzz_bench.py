@@ -1,7 +1,7 @@
 """``mavclass bench fuzz``: hostile packets into a live link and corrupted logs into the readers.
 
 Part 1 (live): an honest simulated fleet streams over loopback UDP to a
-LiveLink while another socket sends ``--packets`` hostile datagrams to the
+LiveLink while another process sends ``--packets`` hostile datagrams to the
 same port (random bytes, truncated / bit-flipped / wrong-CRC MAVLink 1 and 2
 packets, valid packets with NaN, Inf or absurd values, clocks going back,
 duplicated and reordered copies of the honest packets, floods from thousands
@@ -12,7 +12,14 @@ Figures: crashes (reader error), hostile datagrams/s handled, RSS growth,
 drops by reason, whether every honest Track is complete and identical to a
 clean reception, and the labels of the honest vehicles with the shipped model.
 
-Part 2 (files): ``--logs`` corrupted variants of the sample logs in ``logs/``
+Part 2 (``--fill``): the memory worst case, valid samples from 256 ids that
+all stay in the table, fed in-process in a fresh process.
+
+Part 3 (``--signed``): correctly signed packets and as many unsigned,
+wrong-key, replayed and altered ones into a link with a signing key: the
+shares accepted and rejected.
+
+Part 4 (files): ``--logs`` corrupted variants of the sample logs in ``logs/``
 (empty, truncated at a random byte, bit flips, overwritten stretches, a PNG
 renamed, huge timestamps, no messages, duplicated stretches) through
 ``read_log``: every variant must end in Tracks or a one-line
