@@ -81,6 +81,10 @@ def _bad_reason(msg: Any) -> str:
         return "bad_signature"
     if "unknown" in text or "invalid msgid" in text:
         return "unknown_message"
+    if "incompat_flags" in text:
+        return "bad_flags"  # MAVLink 2 incompatibility flags we cannot honour (anything but "signed")
+    if "length" in text:
+        return "bad_length"
     return "bad_data"
 
 
