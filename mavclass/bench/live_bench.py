@@ -87,6 +87,9 @@ def split_fleet(n: int, classes: list[str]) -> list[tuple[str, int]]:
 def bench_live(vehicles: int, duration: float, rate: float, refresh: float, family: str,
                model: str | None, seed: int) -> None:
     """N simulated vehicles into one listener: throughput, backlog, label latency, CPU, memory."""
+    import os
+    import sys
+
     import psutil
 
     from sim.mavlink.fleet import class_names
@@ -94,9 +97,6 @@ def bench_live(vehicles: int, duration: float, rate: float, refresh: float, fami
     from ..monitor import Monitor, free_udp_port
     from ..telemetry.live import LiveLink
     from ..telemetry.track import LIVE_CAPACITY
-
-    import os
-    import sys
 
     if os.environ.get("MAVCLASS_SWITCH"):
         sys.setswitchinterval(float(os.environ["MAVCLASS_SWITCH"]))
