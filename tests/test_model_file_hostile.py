@@ -121,7 +121,7 @@ def test_other_version_and_bad_contents(tmp_path: Path) -> None:
         torch.save(p, path)
         return path
 
-    assert "version" in load_error(variant("v2.pt", lambda p: p.update(format_version=2)))
+    assert "version" in load_error(variant("v3.pt", lambda p: p.update(format_version=3)))
     assert "format marker" in load_error(variant("other.pt", lambda p: p.update(format="someone-else")))
 
     def bad_shape(p: dict) -> None:

@@ -52,6 +52,10 @@ def _pair(text: str | None, name: str) -> tuple[float, float] | None:
 @click.option("--normaliser", type=click.Choice(["standard", "robust-asinh"]), default=None,
               help="Standardisation of inputs/targets (default: the recipe's, standard).")
 @click.option("--smoothing", default=None, type=click.FloatRange(min=0), help="Moving-average seconds (default 0.1).")
+@click.option("--centring", type=click.Choice(["none", "ned-window", "ned-window-h"]), default=None,
+              help="Residual centring in losses (training and classification): ned-window removes each window's "
+                   "mean NED specific-force residual (an unknown constant wind), ned-window-h only its horizontal part. "
+                   "Default: none.")
 @click.option("--noise-augment", default=None, help="SX,SD: also train on a copy with the paper's Gaussian noise.")
 @click.option("--init", "init", type=click.Path(exists=True, dir_okay=False), default=None,
               help="Start from this model file (fine-tune; keeps its normalisation).")
@@ -61,7 +65,7 @@ def _pair(text: str | None, name: str) -> tuple[float, float] | None:
 @click.option("--threads", default=2, show_default=True, type=click.IntRange(1), help="torch threads for training.")
 @click.option("--progress/--no-progress", default=True, show_default=True)
 def train(families, per_class, seconds, derivatives, rate, window, telemetry_rates, loss, datasets, logs, manifest,
-          recipe, budget, epochs, targets, feature_key, normaliser, smoothing, noise_augment, init, seed, output, plots, threads,
+          recipe, budget, epochs, targets, feature_key, normaliser, smoothing, centring, noise_augment, init, seed, output, plots, threads,
           progress) -> None:
     """Train a PIRNN model and write it (with its training record) to --output."""
     import numpy as np
@@ -100,6 +104,8 @@ def train(families, per_class, seconds, derivatives, rate, window, telemetry_rat
         changes["normaliser"] = normaliser
     if smoothing is not None:
         changes["smoothing_seconds"] = smoothing
+    if centring is not None:
+        changes["centring"] = centring
     r = r.with_(**changes)
     init_bundle = None
     if init:

@@ -3,7 +3,8 @@
 Each window is first smoothed with the model's moving average (if any),
 then for each class i, L_i = mean over the window's samples of the
 weighted mean squared error between predicted and observed standardised
-targets; p_i = softmax(-gamma * L_i); the label is argmin L_i.
+targets (with ``centring = "ned-window"`` in the model file, the window-mean
+NED specific-force residual is removed first: :mod:`mavclass.model.losses`); p_i = softmax(-gamma * L_i); the label is argmin L_i.
 
 A window whose data carry no motion (:func:`mavclass.motion.is_informative`
 false: parked, or hovering perfectly still) is labelled ``ambiguous`` with the
@@ -27,7 +28,8 @@ import torch
 
 from ..motion import STATIC_THRESHOLD
 from ..windowbatch import WindowBatch
-from .features import make_inputs_targets, smooth_windows
+from .features import _rotation_body_to_ned, make_inputs_targets, smooth_windows
+from .losses import centre_residuals
 from .modelfile import ModelBundle, ModelFileError, load_model
 
 AMBIGUOUS = "ambiguous"
@@ -138,13 +140,23 @@ class Classifier:
         x = np.where(valid[..., None], x, 0.0).astype(np.float32)
         y = np.where(valid[..., None], y, 0.0).astype(np.float32)
         per_point = np.empty((n_win, len(idx), n_cls), dtype=np.float64)
+        centring = self.bundle.centring
+        rot = None
+        if centring != "none":
+            rot = _rotation_body_to_ned(st[..., 6], st[..., 7], st[..., 8]).astype(np.float32)
+            rot = np.where(valid[..., None, None], rot, 0.0).astype(np.float32)
         win_per_pass = max(1, ROWS_PER_PASS // len(idx))
         with torch.inference_mode():
             for lo in range(0, n_win, win_per_pass):
                 xb = self._norm.inputs(torch.from_numpy(x[lo : lo + win_per_pass]))
                 yb = self._norm.targets(torch.from_numpy(y[lo : lo + win_per_pass]))
                 pred = self.network.forward_all_classes(xb)  # (w, P, C, 12)
-                err = ((pred - yb.unsqueeze(-2)) ** 2 * self._weights).sum(-1)
+                res = pred - yb.unsqueeze(-2)
+                if rot is not None:
+                    res = centre_residuals(res, torch.from_numpy(rot[lo : lo + win_per_pass]),
+                                           self._norm.target_std, torch.from_numpy(valid[lo : lo + win_per_pass]),
+                                           horizontal=centring == "ned-window-h")
+                err = (res**2 * self._weights).sum(-1)
                 per_point[lo : lo + win_per_pass] = err.numpy()
         counts = valid.sum(1)
         total = (per_point * valid[..., None]).sum(1)

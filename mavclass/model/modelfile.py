@@ -26,10 +26,12 @@ from pathlib import Path
 import torch
 
 from .features import get_feature_set
+from .losses import CENTRINGS
 from .network import PIRNN
 
 FORMAT = "mavclass-pirnn"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # written when the file uses residual centring; 1 otherwise (older readers can load it)
+READABLE_VERSIONS = (1, 2)
 
 
 class ModelFileError(ValueError):
@@ -86,6 +88,7 @@ class ModelBundle:
     ambiguity_margin: float = 0.0  # relative loss gap under which an informative window is ambiguous
     smoothing_seconds: float = 0.0  # centred moving average applied to every window before the features
     min_loss_gap: float = 0.0  # absolute gap of the two best losses under which an informative window is ambiguous
+    centring: str = "none"  # "ned-window": window-mean NED specific-force residual removed (losses.py)
     training: dict = field(default_factory=dict)  # recipe, seed, data, time, metrics
 
     def metadata(self) -> dict:
@@ -100,6 +103,7 @@ class ModelBundle:
             "ambiguity_margin": float(self.ambiguity_margin),
             "smoothing_seconds": float(self.smoothing_seconds),
             "min_loss_gap": float(self.min_loss_gap),
+            "centring": self.centring,
             "normaliser": self.normaliser.kind,
             "training": self.training,
         }
@@ -112,7 +116,7 @@ def save_model(bundle: ModelBundle, path: str | os.PathLike) -> Path:
     n = bundle.normaliser
     payload = {
         "format": FORMAT,
-        "format_version": FORMAT_VERSION,
+        "format_version": 1 if bundle.centring == "none" else FORMAT_VERSION,
         "metadata": json.dumps(bundle.metadata(), sort_keys=True),
         "weights": {k: v.detach().cpu().float().contiguous() for k, v in bundle.network.state_dict().items()},
         "input_mean": n.input_mean.float(),
@@ -161,8 +165,9 @@ def load_model(path: str | os.PathLike) -> ModelBundle:
         raise ModelFileError(path, f"not a readable mavclass model ({type(exc).__name__}: {detail})") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise ModelFileError(path, "not a mavclass model file (format marker missing)")
-    if payload.get("format_version") != FORMAT_VERSION:
-        raise ModelFileError(path, f"format version {payload.get('format_version')!r}, this mavclass reads {FORMAT_VERSION}")
+    version = payload.get("format_version")
+    if version not in READABLE_VERSIONS:
+        raise ModelFileError(path, f"format version {version!r}, this mavclass reads {', '.join(map(str, READABLE_VERSIONS))}")
     try:
         meta = json.loads(payload["metadata"])
         class_names = [str(c) for c in meta["class_names"]]
@@ -198,6 +203,13 @@ def load_model(path: str | os.PathLike) -> ModelBundle:
     if (normaliser.input_std <= 0).any() or (normaliser.target_std <= 0).any():
         raise ModelFileError(path, "normalisation has non-positive standard deviations")
     weights_t = _vector(payload, "target_weights", fs.n_targets, path)
+    centring = str(meta.get("centring", "none"))
+    if centring not in CENTRINGS:
+        raise ModelFileError(path, f"unknown residual centring {centring!r} (this mavclass knows {', '.join(CENTRINGS)})")
+    if version == 1 and centring != "none":
+        raise ModelFileError(path, f"format version 1 cannot use residual centring {centring!r}")
+    if centring != "none" and normaliser.kind != "standard":
+        raise ModelFileError(path, f"residual centring {centring!r} needs the standard normaliser, not {normaliser.kind!r}")
     try:
         return ModelBundle(
             network=network,
@@ -212,6 +224,7 @@ def load_model(path: str | os.PathLike) -> ModelBundle:
             ambiguity_margin=float(meta.get("ambiguity_margin", 0.0)),
             smoothing_seconds=float(meta.get("smoothing_seconds", 0.0)),
             min_loss_gap=float(meta.get("min_loss_gap", 0.0)),
+            centring=centring,
             training=dict(meta.get("training", {})),
         )
     except (KeyError, TypeError, ValueError) as exc:

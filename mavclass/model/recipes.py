@@ -38,6 +38,8 @@ class Recipe:
     smoothing_seconds: float = 0.1  # moving average on windows before the features (train and classify)
     normaliser: str = "standard"  # or "robust-asinh" (median / IQR scale, asinh-compressed tails)
     split: tuple[float, float, float] = (0.8, 0.1, 0.1)
+    centring: str = "none"  # "ned-window": losses on window-centred NED specific-force residuals (losses.py)
+    centre_chunks: int = 8  # with centring: chunks spread over one window per centring group
     validate_every: float = 1.0  # epochs between validation passes
 
     def as_dict(self) -> dict:

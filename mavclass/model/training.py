@@ -17,7 +17,14 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-from .features import DYNAMIC_TARGETS, get_feature_set, make_inputs_targets, smooth_windows
+from .features import (
+    DYNAMIC_TARGETS,
+    _rotation_body_to_ned,
+    get_feature_set,
+    make_inputs_targets,
+    smooth_windows,
+)
+from .losses import CENTRINGS, centre_residuals
 from .modelfile import ModelBundle, Normaliser
 from .network import PIRNN
 from .recipes import Recipe
@@ -31,19 +38,31 @@ class Sequences:
     y: np.ndarray
     labels: np.ndarray
     rate: float
+    rot: np.ndarray | None = None  # (M, T, 3, 3) body-to-NED rotations, only for residual centring
 
     @classmethod
     def from_states(cls, states: np.ndarray, derivatives: np.ndarray, labels: np.ndarray, rate: float,
-                    feature_key: str, smoothing_seconds: float = 0.0) -> Sequences:
+                    feature_key: str, smoothing_seconds: float = 0.0, with_rotations: bool = False) -> Sequences:
         states, derivatives = smooth_windows(states, derivatives, rate, smoothing_seconds)
         x, y = make_inputs_targets(states, derivatives, feature_key)
-        return cls(x, y, np.asarray(labels, dtype=np.int64), float(rate))
+        rot = None
+        if with_rotations:
+            rot = np.nan_to_num(_rotation_body_to_ned(states[..., 6], states[..., 7], states[..., 8])).astype(np.float32)
+        return cls(x, y, np.asarray(labels, dtype=np.int64), float(rate), rot)
 
     def __len__(self) -> int:
         return self.x.shape[0]
 
     def subset(self, idx: np.ndarray) -> Sequences:
-        return Sequences(self.x[idx], self.y[idx], self.labels[idx], self.rate)
+        return Sequences(self.x[idx], self.y[idx], self.labels[idx], self.rate,
+                         None if self.rot is None else self.rot[idx])
+
+    @staticmethod
+    def concat(parts: list[Sequences]) -> Sequences:
+        rots = [p.rot for p in parts]
+        return Sequences(np.concatenate([p.x for p in parts]), np.concatenate([p.y for p in parts]),
+                         np.concatenate([p.labels for p in parts]), parts[0].rate,
+                         None if any(r is None for r in rots) else np.concatenate(rots))
 
 
 def split_indices(labels: np.ndarray, fractions: tuple[float, float, float], rng: np.random.Generator
@@ -116,6 +135,40 @@ def _chunk_starts(n_seq: int, length: int, chunk: int, rng: np.random.Generator)
     t0 = np.arange(phase, length - chunk + 1, chunk)
     grid = np.stack(np.meshgrid(np.arange(n_seq), t0, indexing="ij"), -1).reshape(-1, 2)
     return grid[rng.permutation(len(grid))]
+
+
+def _group_starts(n_seq: int, length: int, chunk: int, k: int, rng: np.random.Generator) -> np.ndarray:
+    """(n_seq, k) chunk starts per sequence, spread over the whole sequence with a random jitter each."""
+    k = max(1, min(k, length // chunk))
+    base = np.linspace(0, length - chunk, k)
+    half = (length - chunk) / max(k - 1, 1) / 2 if k > 1 else (length - chunk) / 2
+    jitter = rng.uniform(-half, half, (n_seq, k))
+    starts = np.clip(np.round(base + jitter), 0, length - chunk).astype(np.int64)
+    return np.sort(starts, axis=1)
+
+
+def group_index(starts: np.ndarray, chunk: int) -> np.ndarray:
+    """Time indices (n, k * chunk) of the chunks starting at ``starts`` (n, k)."""
+    return (starts[:, :, None] + np.arange(chunk)).reshape(len(starts), -1)
+
+
+def centred_loss(pred: torch.Tensor, target: torch.Tensor, rot: torch.Tensor, target_std: torch.Tensor,
+                 weights: torch.Tensor, chunk: int, data_weight: float = 1.0, smooth_weight: float = 0.2,
+                 horizontal: bool = False) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The hybrid loss on groups (G, K * chunk, 12) of K chunks of one window, NED force residuals centred.
+
+    data = weighted mean squared error after :func:`centre_residuals` over each
+    group; smooth = 0.2-term along each chunk (true temporal neighbours only).
+    """
+    w = weights / weights.sum()
+    res = centre_residuals(pred - target, rot, target_std, horizontal=horizontal)
+    data = ((res**2) * w).sum(-1).mean()
+    pc = pred.reshape(pred.shape[0], -1, chunk, pred.shape[-1])
+    if chunk > 1:
+        smooth = (((pc[..., 1:, :] - pc[..., :-1, :]) ** 2) * w).sum(-1).mean()
+    else:
+        smooth = pred.new_zeros(())
+    return data_weight * data + smooth_weight * smooth, data, smooth
 
 
 @dataclass
@@ -210,9 +263,20 @@ def train_network(
         net = PIRNN(fs.n_inputs, len(class_names), fs.n_targets, skip=recipe.skip)
         norm = fit_normaliser(train, recipe.normaliser)
         weights = target_weights(recipe.targets)
+    centring = recipe.centring if init is None else init.centring
+    if centring not in CENTRINGS:
+        raise ValueError(f"centring must be one of {CENTRINGS}, got {centring!r}")
+    if centring != "none":
+        if norm.kind != "standard":
+            raise ValueError(f"residual centring needs the standard normaliser, not {norm.kind!r}")
+        if train.rot is None or (val is not None and len(val) and val.rot is None):
+            raise ValueError("residual centring needs Sequences built with_rotations=True")
     net.train()
     chunk = min(recipe.chunk_len, train.x.shape[1])
     per_batch = max(1, recipe.batch_samples // chunk)
+    if centring != "none":
+        return _train_centred(net, norm, weights, train, val, recipe, class_names, window_seconds, seed, budget,
+                              progress, chunk, rng, centring, init)
     x_all = norm.inputs(torch.from_numpy(train.x))
     y_all = norm.targets(torch.from_numpy(train.y))
     ok_seq = torch.isfinite(x_all).flatten(1).all(1) & torch.isfinite(y_all).flatten(1).all(1)
@@ -300,5 +364,116 @@ def train_network(
         network=net, normaliser=norm, target_weights=weights, class_names=list(class_names),
         feature_key=fs.key, window_seconds=float(window_seconds), rate=float(train.rate),
         max_points=recipe.max_points, smoothing_seconds=recipe.smoothing_seconds if init is None else init.smoothing_seconds,
+    )
+    return bundle, hist
+
+
+def _train_centred(net: PIRNN, norm: Normaliser, weights: torch.Tensor, train: Sequences, val: Sequences | None,
+                   recipe: Recipe, class_names: list[str], window_seconds: float, seed: int, budget: float | None,
+                   progress: bool, chunk: int, rng: np.random.Generator, centring: str,
+                   init: ModelBundle | None) -> tuple[ModelBundle, History]:
+    """Training with residual centring: each step sees groups of ``centre_chunks`` chunks of one window."""
+    length = train.x.shape[1]
+    k = max(1, min(recipe.centre_chunks, length // chunk))
+    per_group = k * chunk
+    groups_per_step = max(1, recipe.batch_samples // per_group)
+    horizontal = centring == "ned-window-h"
+    x_all = norm.inputs(torch.from_numpy(train.x))
+    y_all = norm.targets(torch.from_numpy(train.y))
+    ok_seq = (torch.isfinite(x_all).flatten(1).all(1) & torch.isfinite(y_all).flatten(1).all(1)).numpy()
+    x_all = torch.nan_to_num(x_all)
+    y_all = torch.nan_to_num(y_all)
+    rot_all = torch.from_numpy(train.rot)
+    labels_all = torch.from_numpy(train.labels)
+    sd = norm.target_std
+    seq_ok = np.flatnonzero(ok_seq)
+    if not len(seq_ok):
+        raise ValueError("not enough training data for one batch")
+    groups_per_step = min(groups_per_step, len(seq_ok))
+    steps_per_epoch = max(1, len(seq_ok) // groups_per_step)
+    total_steps = steps_per_epoch * recipe.epochs
+    val_every = max(1, int(round(steps_per_epoch * recipe.validate_every)))
+    val_data = None
+    if val is not None and len(val):
+        vrng = np.random.default_rng(seed + 1)
+        vx = norm.inputs(torch.from_numpy(val.x))
+        vy = norm.targets(torch.from_numpy(val.y))
+        vok = (torch.isfinite(vx).flatten(1).all(1) & torch.isfinite(vy).flatten(1).all(1)).numpy()
+        vi = np.flatnonzero(vok)[:4000]
+        if len(vi):
+            tt = torch.from_numpy(group_index(_group_starts(len(vi), val.x.shape[1], chunk, k, vrng), chunk))
+            ti = torch.from_numpy(vi)[:, None]
+            val_data = (vx[ti, tt], vy[ti, tt], torch.from_numpy(val.labels[vi])[:, None].expand(-1, tt.shape[1]),
+                        torch.from_numpy(val.rot)[ti, tt])
+    opt = torch.optim.Adam(net.parameters(), lr=recipe.lr, weight_decay=recipe.weight_decay)
+    hist = History()
+    bar = tqdm(total=budget if budget else total_steps, disable=not progress, unit="s" if budget else "step",
+               desc=f"train {recipe.name} ({centring})", leave=False)
+    t0 = time.perf_counter()
+    step, running, n_running, done = 0, 0.0, 0, False
+
+    def val_loss() -> float:
+        if val_data is None:
+            return float("nan")
+        with torch.inference_mode():
+            tot, n = 0.0, 0
+            for lo in range(0, val_data[0].shape[0], 512):
+                xb, yb, cb, rb = (t[lo : lo + 512] for t in val_data)
+                loss, _, _ = centred_loss(net(xb, cb), yb, rb, sd, weights, chunk, recipe.data_weight,
+                                          recipe.smooth_weight, horizontal)
+                tot += float(loss) * xb.shape[0]
+                n += xb.shape[0]
+            return tot / max(n, 1)
+
+    while not done:
+        order = seq_ok[rng.permutation(len(seq_ok))]
+        starts = _group_starts(len(train), length, chunk, k, rng)
+        for lo in range(0, len(order) - groups_per_step + 1, groups_per_step):
+            elapsed = time.perf_counter() - t0
+            frac = elapsed / budget if budget else step / total_steps
+            if frac >= 1.0:
+                done = True
+                hist.stopped = "budget" if budget else "epochs"
+                break
+            lr = recipe.lr * _lr_factor(recipe, frac)
+            for g in opt.param_groups:
+                g["lr"] = lr
+            sel = order[lo : lo + groups_per_step]
+            ti = torch.from_numpy(sel)[:, None]
+            tt = torch.from_numpy(group_index(starts[sel], chunk))
+            xb, yb, rb = x_all[ti, tt], y_all[ti, tt], rot_all[ti, tt]
+            cb = labels_all[ti].expand(-1, tt.shape[1])
+            loss, _, _ = centred_loss(net(xb, cb), yb, rb, sd, weights, chunk, recipe.data_weight, recipe.smooth_weight,
+                                      horizontal)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            step += 1
+            running += float(loss.detach())
+            n_running += 1
+            if budget:
+                bar.n = round(min(elapsed, budget), 1)
+                bar.refresh() if step % 50 == 0 else None
+            else:
+                bar.update(1)
+            if step % val_every == 0:
+                net.eval()
+                vl = val_loss()
+                net.train()
+                hist.epoch.append(step / steps_per_epoch)
+                hist.train_loss.append(running / max(n_running, 1))
+                hist.val_loss.append(vl)
+                hist.lr.append(lr)
+                running, n_running = 0.0, 0
+                bar.set_postfix(train=f"{hist.train_loss[-1]:.4f}", val=f"{vl:.4f}")
+    bar.close()
+    net.eval()
+    hist.seconds = time.perf_counter() - t0
+    hist.steps = step
+    bundle = ModelBundle(
+        network=net, normaliser=norm, target_weights=weights, class_names=list(class_names),
+        feature_key=get_feature_set(recipe.feature_key).key, window_seconds=float(window_seconds),
+        rate=float(train.rate), max_points=recipe.max_points,
+        smoothing_seconds=recipe.smoothing_seconds if init is None else init.smoothing_seconds, centring=centring,
     )
     return bundle, hist
