@@ -186,7 +186,8 @@ def _euler_rates(t_ms: np.ndarray, att: np.ndarray) -> np.ndarray:
         return np.zeros((t_ms.shape[0], 3))
     t = t_ms / 1000.0
     phi, th, psi = np.unwrap(att[:, 0]), att[:, 1], np.unwrap(att[:, 2])
-    dphi, dth, dpsi = (np.gradient(a, t) for a in (phi, th, psi))
+    with np.errstate(all="ignore"):  # repeated times in a damaged log: non-finite rates, dropped by the Track
+        dphi, dth, dpsi = [np.gradient(a, t) for a in (phi, th, psi)]
     p = dphi - dpsi * np.sin(th)
     q = dth * np.cos(phi) + dpsi * np.sin(phi) * np.cos(th)
     r = -dth * np.sin(phi) + dpsi * np.cos(phi) * np.cos(th)
