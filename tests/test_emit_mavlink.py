@@ -28,6 +28,7 @@ def synthetic_flight(seconds: float = 10.0, rate: float = 100.0, seed: int = 0) 
     t = np.arange(int(seconds * rate) + 1) / rate
     a = rng.uniform(0.5, 2.0, size=12)
     w = rng.uniform(0.2, 1.5, size=12)
+    a[7] = min(a[7], 1.2)  # pitch stays inside +-90 deg, as ATTITUDE reports it
     x = a * np.sin(w * t[:, None] + rng.uniform(0, 6, size=12))
     x[:, 8] = wrap_pi(1.3 * t + 3.0)  # yaw sweeps through +-pi
     return t, x
@@ -318,3 +319,24 @@ def test_sim_cli_stops_cleanly_on_signal(tmp_path, sig: int) -> None:
     while conn.recv_match() is not None:
         n += 1
     assert 0 < n == n_sent, "the recording is complete up to the stop"
+
+
+def test_tumbling_attitudes_are_sent_in_attitude_ranges_with_the_same_orientation():
+    """Roll/pitch integrated far past +-pi (tumbling paper runs) go out as the same rotation in range."""
+    from scipy.spatial.transform import Rotation
+
+    from sim.mavlink.schedule import vehicle_telemetry
+
+    t = np.linspace(0.0, 10.0, 1001)
+    states = np.zeros((t.size, 12))
+    states[:, 6] = 3.0 * t  # roll winds up to 30 rad
+    states[:, 7] = 0.4 * t  # pitch passes +90 deg
+    states[:, 8] = -0.7 * t
+    tel = vehicle_telemetry(t, states, 25.0, 25.0, 0.0, np.random.default_rng(3), boot_ms=1000)
+    att = tel.attitude.astype(np.float64)
+    assert np.all(np.abs(att[:, 0]) <= np.pi + 1e-6) and np.all(np.abs(att[:, 1]) <= np.pi / 2 + 1e-6)
+    ts = tel.seconds(tel.attitude_time_ms)
+    truth = np.stack([np.interp(ts, t, states[:, k]) for k in (8, 7, 6)], axis=1)
+    r_sent = Rotation.from_euler("ZYX", att[:, [2, 1, 0]])
+    r_true = Rotation.from_euler("ZYX", truth)
+    assert np.max((r_sent.inv() * r_true).magnitude()) < 1e-5

@@ -47,6 +47,24 @@ def wrap_pi(angle: np.ndarray) -> np.ndarray:
     return (angle + np.pi) % (2.0 * np.pi) - np.pi
 
 
+def canonical_euler(attitude: np.ndarray) -> np.ndarray:
+    """Bring (roll, pitch, yaw) columns into the ranges an autopilot reports.
+
+    Tumbling open-loop runs integrate roll and pitch to hundreds of radians;
+    ATTITUDE carries the same orientation as roll in [-pi, pi], pitch in
+    [-pi/2, pi/2], yaw in [-pi, pi]. Rows already in range are left untouched
+    (bit for bit); the others are re-expressed through their rotation.
+    """
+    from scipy.spatial.transform import Rotation
+
+    out = np.array(attitude, dtype=np.float64)
+    bad = (np.abs(out[:, 0]) > np.pi) | (np.abs(out[:, 1]) > np.pi / 2)
+    if bad.any():
+        rot = Rotation.from_euler("ZYX", out[bad][:, [2, 1, 0]])
+        out[bad, 2::-1] = rot.as_euler("ZYX")
+    return out
+
+
 def message_times_ms(
     t_start: float, t_end: float, rate: float, jitter: float, rng: np.random.Generator, boot_ms: int
 ) -> np.ndarray:
@@ -128,6 +146,7 @@ def vehicle_telemetry(
     hb_ms = message_times_ms(t0, t1, HEARTBEAT_RATE_HZ, jitter, rng, boot_ms)
     pos = interpolate_states(time, states, (pos_ms - boot_ms) / 1000.0, slice(0, 6))
     att = interpolate_states(time, states, (att_ms - boot_ms) / 1000.0, slice(6, 12))
+    att[:, :3] = canonical_euler(att[:, :3])
     return VehicleTelemetry(
         position_time_ms=pos_ms,
         position=pos.astype(np.float32),
