@@ -58,7 +58,9 @@ def _positive(ctx: click.Context, param: click.Parameter, value: float) -> float
 @click.option("--record", type=click.Path(dir_okay=False, writable=True), default=None,
               help="Also write everything sent to this .tlog.")
 @click.option("--seed", default=0, show_default=True, help="Random seed (trajectories, timing, ids).")
-@click.option("--signing-key", default=None, hidden=True, help="Reserved: MAVLink 2 signing (not yet).")
+@click.option("--signing-key", default=None, metavar="KEY",
+              help="MAVLink 2 signing: sign every packet (and the --record copy) with this key "
+                   "(64 hex characters: the raw key; anything else: a passphrase, hashed with SHA-256).")
 def sim(vehicles: str, to: str, family: str, duration: float, position_rate: float, attitude_rate: float,
         speed: float, declare: str, autopilot: str, record: str | None, seed: int, signing_key: str | None) -> None:
     """Simulate vehicles and stream their MAVLink telemetry (HEARTBEAT, LOCAL_POSITION_NED, ATTITUDE).
@@ -70,7 +72,12 @@ def sim(vehicles: str, to: str, family: str, duration: float, position_rate: flo
     from sim.scenarios import FAMILIES
 
     if signing_key is not None:
-        raise click.BadParameter("MAVLink signing is reserved and not implemented yet", param_hint="--signing-key")
+        from mavclass.telemetry.signing import signing_key as derive_key
+
+        try:
+            derive_key(signing_key)
+        except ValueError as exc:
+            raise click.BadParameter(str(exc), param_hint="--signing-key") from None
     if speed < 0:
         raise click.BadParameter("must be >= 0", param_hint="--speed")
     if family not in FAMILIES:
@@ -84,6 +91,17 @@ def sim(vehicles: str, to: str, family: str, duration: float, position_rate: flo
         sink = open_output(to)
     except Exception as exc:  # pymavlink raises many kinds for bad connection strings
         raise click.BadParameter(f"cannot open {to!r}: {exc}", param_hint="--to") from None
+    stream_record = record
+    if signing_key is not None:  # sign on the way out; the recording gets the same signed packets
+        from mavclass.telemetry.signing import SigningSink
+        from sim.mavlink.tlog_writer import TlogRecorder
+
+        try:
+            recorder = TlogRecorder(record) if record else None
+        except OSError as exc:
+            raise click.ClickException(f"cannot write {record}: {exc.strerror or exc}") from None
+        sink = SigningSink(sink, signing_key, also=(recorder,) if recorder else ())
+        stream_record = None
     n_total = sum(n for _, n in spec)
     click.echo(f"simulating {n_total} vehicles ({family}, {duration:g} s)...", err=True)
     try:
@@ -96,14 +114,15 @@ def sim(vehicles: str, to: str, family: str, duration: float, position_rate: flo
         click.echo(f"sysid {v.sysid:3d}  {v.kind:<11s}  declares {mav_type_name(v.declared_type)}"
                    f"  ({f.scenario})")
     pace = "as fast as possible" if speed == 0 else f"{speed:g}x real time"
-    click.echo(f"sending {duration:g} s of telemetry to {to}, {pace}" + (f", recording {record}" if record else ""))
+    click.echo(f"sending {duration:g} s of telemetry to {to}, {pace}" + (f", recording {record}" if record else "")
+               + (", signed (MAVLink 2)" if signing_key is not None else ""))
     stop, done = threading.Event(), threading.Event()
     result: list = []
     errors: list[BaseException] = []
 
     def run() -> None:
         try:
-            result.append(stream_vehicles([f.vehicle for f in fleet], sink, speed, stop, record))
+            result.append(stream_vehicles([f.vehicle for f in fleet], sink, speed, stop, stream_record))
         except Exception as exc:  # reported below as a one-line error, not a thread traceback
             errors.append(exc)
         finally:
