@@ -285,3 +285,32 @@ def test_empty_key_is_refused_before_the_port_is_bound() -> None:
         LiveLink(f"udpin:127.0.0.1:{port}", signing_key="")
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", port))  # still free
+
+
+def test_sim_signing_key_signs_every_packet_and_the_recording(tmp_path) -> None:
+    from click.testing import CliRunner
+
+    from mavclass.cli.main import cli
+    from mavclass.telemetry.tlog import read_tlog
+
+    port = free_udp_port()
+    rec = tmp_path / "signed.tlog"
+    link = LiveLink(f"udpin:127.0.0.1:{port}", signing_key="sim key")
+    try:
+        res = CliRunner().invoke(cli, ["sim", "--to", f"udpout:127.0.0.1:{port}", "--duration", "4", "--speed", "8",
+                                       "--family", "paper", "--signing-key", "sim key", "--record", str(rec)])
+        assert res.exit_code == 0, res.output
+        deadline = time.monotonic() + 5
+        while link.wait_for(count=3, samples=90, timeout=0.1) is False and time.monotonic() < deadline:
+            pass
+        keys, bad = sorted(link.keys()), link.bad_packets()
+    finally:
+        link.stop()
+    assert keys == [(1, 1), (2, 1), (3, 1)]
+    assert not any(bad.get(r) for r in ("unsigned", "bad_signature", "replay", "stale_timestamp")), bad
+    data = rec.read_bytes()
+    assert data[8] == 0xFD and data[10] & 0x01  # the first record's packet is MAVLink 2, signed
+    assert len(read_tlog(rec)) == 3
+    res = CliRunner().invoke(cli, ["sim", "--to", f"udpout:127.0.0.1:{port}", "--duration", "1",
+                                   "--signing-key", ""])
+    assert res.exit_code != 0 and "signing-key" in res.output
