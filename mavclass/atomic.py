@@ -110,3 +110,11 @@ def write_text_atomic(path: str | os.PathLike, text: str, encoding: str = "utf-8
     with atomic_write(path, "w", encoding=encoding, newline=newline, fsync=fsync) as f:
         f.write(text)
     return Path(path)
+
+
+def save_figure_atomic(fig: Any, path: str | os.PathLike, **savefig_kwargs: Any) -> Path:
+    """Save a matplotlib figure so an interrupted run never leaves half a PNG in place of a good one."""
+    fmt = savefig_kwargs.pop("format", None) or (Path(path).suffix.lstrip(".") or "png")
+    with atomic_write(path, "wb", encoding=None) as f:
+        fig.savefig(f, format=fmt, **savefig_kwargs)
+    return Path(path)

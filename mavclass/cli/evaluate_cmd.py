@@ -8,6 +8,8 @@ from pathlib import Path
 
 import click
 
+from ..atomic import write_text_atomic
+
 WINDOW_SWEEP = (1.0, 2.0, 4.0, 6.0, 8.0, 10.0)
 RATE_SWEEP = (4.0, 8.0, 12.5, 25.0, 50.0)
 LOSS_SWEEP = (0.0, 0.1, 0.2, 0.3, 0.5)
@@ -172,7 +174,6 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
         click.echo(f"\nplots in {pdir}")
     out["seconds"] = round(time.perf_counter() - t0, 1)
     if json_path:
-        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(json_path).write_text(json.dumps(to_jsonable(out), indent=2))
+        write_text_atomic(json_path, json.dumps(to_jsonable(out), indent=2))
         click.echo(f"wrote {json_path}")
 

@@ -3,19 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
 import sys
 from pathlib import Path
 
 import click
 
-
-def _write_atomic(path: str, text: str) -> None:
-    """Write a report so an interrupted run never leaves half a file in place of a good one."""
-    tmp = f"{path}.tmp{os.getpid()}"
-    with open(tmp, "w", encoding="utf-8", newline="") as f:
-        f.write(text)
-    os.replace(tmp, path)
+from ..atomic import write_text_atomic
 
 
 @click.command()
@@ -66,7 +59,7 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
     else:
         click.echo(format_table(report))
     if timeline:
-        _write_atomic(timeline, report.timeline.to_csv(index=False))
+        write_text_atomic(timeline, report.timeline.to_csv(index=False), newline="")
     if plot:
         plot_report(report, plot)
     if report.failed:

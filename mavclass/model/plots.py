@@ -10,6 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from ..atomic import save_figure_atomic  # noqa: E402
+
 
 def plot_loss_curves(history: dict, path: str | Path) -> Path:
     """Training and validation loss per epoch, and the learning rate, like the paper's Fig. 5."""
@@ -28,7 +30,7 @@ def plot_loss_curves(history: dict, path: str | Path) -> Path:
     b.set_ylabel("learning rate")
     b.set_title("(b) learning rate")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure_atomic(fig, path, dpi=100)
     plt.close(fig)
     return path
 
@@ -49,7 +51,7 @@ def plot_confusion(matrix: pd.DataFrame, path: str | Path, title: str = "confusi
     ax.set_ylabel("true")
     ax.set_title(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure_atomic(fig, path, dpi=100)
     plt.close(fig)
     return path
 
@@ -66,6 +68,6 @@ def plot_sweep(table: pd.DataFrame, x: str, path: str | Path, xlabel: str, title
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure_atomic(fig, path, dpi=100)
     plt.close(fig)
     return path
