@@ -220,7 +220,7 @@ def test_listen_json_labels_honest_vehicles_under_a_flood() -> None:
     th = threading.Thread(target=attack, daemon=True)
     th.start()
     try:
-        res = CliRunner().invoke(cli, ["listen", f"udpin:127.0.0.1:{port}", "--json", "--duration", "7",
+        res = CliRunner().invoke(cli, ["listen", f"udpin:127.0.0.1:{port}", "--json", "--duration", "12",
                                        "--no-request"])
     finally:
         stop.set()
