@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -226,6 +228,275 @@ def _fixed_chunks(seqs: Sequences, norm: Normaliser, chunk: int, limit: int, rng
     return xt, yt, torch.from_numpy(seqs.labels[starts[ok, 0]])
 
 
+def _finite_normalised(seqs: Sequences, norm: Normaliser) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Normalised inputs and targets with NaNs zeroed, and which sequences were finite throughout.
+
+    Batches are drawn only from finite sequences; zeroing keeps the indexing cheap.
+    """
+    x = norm.inputs(torch.from_numpy(seqs.x))
+    y = norm.targets(torch.from_numpy(seqs.y))
+    ok = torch.isfinite(x).flatten(1).all(1) & torch.isfinite(y).flatten(1).all(1)
+    return torch.nan_to_num(x), torch.nan_to_num(y), ok
+
+
+class _Batches(Protocol):
+    """What differs between plain and centred training: how batches are drawn and scored.
+
+    Everything else (schedule, validation, history, early stopping, budget,
+    progress) lives once, in :func:`_fit`.
+    """
+
+    steps_per_epoch: int
+    has_val: bool
+
+    def epoch(self, rng: np.random.Generator) -> Iterator[Any]:
+        """The batches of one epoch; draws from ``rng`` as soon as iteration starts."""
+        ...
+
+    def loss(self, net: PIRNN, batch: Any) -> torch.Tensor:
+        """Training loss of one batch (with grad)."""
+        ...
+
+    def val_loss(self, net: PIRNN) -> float:
+        """Loss on the fixed validation sample (only called when ``has_val``)."""
+        ...
+
+
+class _ChunkBatches:
+    """Plain training: each batch is single chunks of ``chunk`` consecutive steps; the hybrid loss."""
+
+    def __init__(self, train: Sequences, val: Sequences | None, norm: Normaliser, weights: torch.Tensor,
+                 recipe: Recipe, chunk: int, seed: int) -> None:
+        self.x, self.y, self.ok = _finite_normalised(train, norm)
+        self.labels = torch.from_numpy(train.labels)
+        self.weights, self.recipe, self.chunk = weights, recipe, chunk
+        self.shape = (len(train), train.x.shape[1])
+        n_chunks_epoch = len(train) * (train.x.shape[1] // chunk)
+        # small data: one smaller batch per epoch
+        self.per_batch = max(1, min(recipe.batch_samples // chunk, n_chunks_epoch))
+        self.steps_per_epoch = max(1, n_chunks_epoch // self.per_batch)
+        self.val = (_fixed_chunks(val, norm, chunk, 20000, np.random.default_rng(seed + 1))
+                    if val is not None and len(val) else None)
+        self.has_val = self.val is not None
+        self._ar = torch.arange(chunk)
+
+    def epoch(self, rng: np.random.Generator) -> Iterator[torch.Tensor]:
+        starts = torch.from_numpy(_chunk_starts(*self.shape, self.chunk, rng))
+        starts = starts[self.ok[starts[:, 0]]]
+        for lo in range(0, len(starts) - self.per_batch + 1, self.per_batch):
+            yield starts[lo : lo + self.per_batch]
+
+    def loss(self, net: PIRNN, batch: torch.Tensor) -> torch.Tensor:
+        ti, tt = batch[:, :1], batch[:, 1:] + self._ar
+        cb = self.labels[batch[:, 0]][:, None].expand(-1, self.chunk)
+        r = self.recipe
+        return hybrid_loss(net(self.x[ti, tt], cb), self.y[ti, tt], self.weights, r.data_weight, r.smooth_weight)[0]
+
+    def val_loss(self, net: PIRNN) -> float:
+        assert self.val is not None
+        return _eval_loss(net, *self.val, self.weights, self.recipe)
+
+
+class _GroupBatches:
+    """Residual-centred training: each batch is groups of ``k`` chunks spread over one window; the centred loss.
+
+    The centring mean needs a whole window's spread of samples, hence groups
+    instead of single chunks.
+    """
+
+    def __init__(self, train: Sequences, val: Sequences | None, norm: Normaliser, weights: torch.Tensor,
+                 recipe: Recipe, chunk: int, seed: int, centring: str) -> None:
+        self.length = train.x.shape[1]
+        self.k = max(1, min(recipe.centre_chunks, self.length // chunk))
+        self.x, self.y, ok = _finite_normalised(train, norm)
+        self.seq_ok = np.flatnonzero(ok.numpy())
+        if not len(self.seq_ok):
+            raise ValueError("not enough training data for one batch")
+        self.n_train = len(train)
+        self.groups = min(max(1, recipe.batch_samples // (self.k * chunk)), len(self.seq_ok))
+        self.steps_per_epoch = max(1, len(self.seq_ok) // self.groups)
+        self.rot = torch.from_numpy(train.rot)
+        self.labels = torch.from_numpy(train.labels)
+        self.weights, self.recipe, self.chunk = weights, recipe, chunk
+        self.sd = norm.target_std
+        self.horizontal = centring == "ned-window-h"
+        self.val = self._val_groups(val, norm, seed)
+        self.has_val = self.val is not None
+
+    def _val_groups(self, val: Sequences | None, norm: Normaliser, seed: int) -> tuple[torch.Tensor, ...] | None:
+        """A fixed group per finite validation window (at most 4000): (x, y, labels, rotations)."""
+        if val is None or not len(val):
+            return None
+        vx, vy, vok = _finite_normalised(val, norm)
+        vi = np.flatnonzero(vok.numpy())[:4000]
+        if not len(vi):
+            return None
+        starts = _group_starts(len(vi), val.x.shape[1], self.chunk, self.k, np.random.default_rng(seed + 1))
+        tt = torch.from_numpy(group_index(starts, self.chunk))
+        ti = torch.from_numpy(vi)[:, None]
+        return (vx[ti, tt], vy[ti, tt], torch.from_numpy(val.labels[vi])[:, None].expand(-1, tt.shape[1]),
+                torch.from_numpy(val.rot)[ti, tt])
+
+    def _score(self, net: PIRNN, x: torch.Tensor, y: torch.Tensor, c: torch.Tensor, rot: torch.Tensor) -> torch.Tensor:
+        r = self.recipe
+        return centred_loss(net(x, c), y, rot, self.sd, self.weights, self.chunk, r.data_weight, r.smooth_weight,
+                            self.horizontal)[0]
+
+    def epoch(self, rng: np.random.Generator) -> Iterator[tuple[torch.Tensor, torch.Tensor]]:
+        order = self.seq_ok[rng.permutation(len(self.seq_ok))]
+        starts = _group_starts(self.n_train, self.length, self.chunk, self.k, rng)
+        for lo in range(0, len(order) - self.groups + 1, self.groups):
+            sel = order[lo : lo + self.groups]
+            yield torch.from_numpy(sel)[:, None], torch.from_numpy(group_index(starts[sel], self.chunk))
+
+    def loss(self, net: PIRNN, batch: tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor:
+        ti, tt = batch
+        cb = self.labels[ti].expand(-1, tt.shape[1])
+        return self._score(net, self.x[ti, tt], self.y[ti, tt], cb, self.rot[ti, tt])
+
+    def val_loss(self, net: PIRNN) -> float:
+        assert self.val is not None
+        with torch.inference_mode():
+            tot, n = 0.0, 0
+            for lo in range(0, self.val[0].shape[0], 512):
+                xb, yb, cb, rb = (t[lo : lo + 512] for t in self.val)
+                tot += float(self._score(net, xb, yb, cb, rb)) * xb.shape[0]
+                n += xb.shape[0]
+            return tot / max(n, 1)
+
+
+@dataclass
+class _EarlyStop:
+    """Keeps the best validation weights; says stop after ``checks`` validations without a gain over ``threshold``."""
+
+    checks: float
+    threshold: float
+    best: float = math.inf
+    state: dict[str, torch.Tensor] | None = None
+    since: int = 0
+
+    def should_stop(self, val_loss: float, net: PIRNN) -> bool:
+        if val_loss < self.best - self.threshold:
+            self.best, self.since = val_loss, 0
+            self.state = {k: v.clone() for k, v in net.state_dict().items()}
+            return False
+        self.since += 1
+        return self.since >= self.checks
+
+
+def _set_lr(opt: torch.optim.Optimizer, recipe: Recipe, frac: float) -> float:
+    """Apply the schedule's learning rate at run fraction ``frac``; returns it."""
+    lr = recipe.lr * _lr_factor(recipe, frac)
+    for g in opt.param_groups:
+        g["lr"] = lr
+    return lr
+
+
+def _optimiser_step(opt: torch.optim.Optimizer, loss: torch.Tensor) -> float:
+    """One Adam step on ``loss``; returns its value."""
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+    return float(loss.detach())
+
+
+def _show_progress(bar: tqdm, step: int, elapsed: float, budget: float | None) -> None:
+    """Seconds of the budget, or steps, on the bar (a budget bar redraws every 50 steps only)."""
+    if budget:
+        bar.n = round(min(elapsed, budget), 1)
+        if step % 50 == 0:
+            bar.refresh()
+    else:
+        bar.update(1)
+
+
+def _validate(net: PIRNN, batches: _Batches) -> float:
+    """Validation loss in eval mode (NaN without validation data); leaves the network training."""
+    net.eval()
+    vl = batches.val_loss(net) if batches.has_val else float("nan")
+    net.train()
+    return vl
+
+
+def _fit(net: PIRNN, batches: _Batches, recipe: Recipe, rng: np.random.Generator, budget: float | None,
+         progress: bool, desc: str) -> History:
+    """The one training loop, whatever the batches: schedule, validation, early stopping, budget, progress.
+
+    Ends with the best validation weights loaded when early stopping is on.
+    """
+    opt = torch.optim.Adam(net.parameters(), lr=recipe.lr, weight_decay=recipe.weight_decay)
+    per_epoch = batches.steps_per_epoch
+    total_steps = per_epoch * recipe.epochs
+    val_every = max(1, int(round(per_epoch * recipe.validate_every)))
+    stopper = (_EarlyStop(recipe.patience / recipe.validate_every, recipe.threshold)
+               if recipe.patience and batches.has_val else None)
+    hist = History()
+    bar = tqdm(total=budget if budget else total_steps, disable=not progress, unit="s" if budget else "step",
+               desc=desc, leave=False)
+    t0 = time.perf_counter()
+    step, running, n_running = 0, 0.0, 0
+    while not hist.stopped:
+        for batch in batches.epoch(rng):
+            elapsed = time.perf_counter() - t0
+            frac = elapsed / budget if budget else step / total_steps
+            if frac >= 1.0:
+                hist.stopped = "budget" if budget else "epochs"
+                break
+            lr = _set_lr(opt, recipe, frac)
+            running += _optimiser_step(opt, batches.loss(net, batch))
+            n_running += 1
+            step += 1
+            _show_progress(bar, step, elapsed, budget)
+            if step % val_every == 0:
+                vl = _validate(net, batches)
+                hist.epoch.append(step / per_epoch)
+                hist.train_loss.append(running / max(n_running, 1))
+                hist.val_loss.append(vl)
+                hist.lr.append(lr)
+                running, n_running = 0.0, 0
+                bar.set_postfix(train=f"{hist.train_loss[-1]:.4f}", val=f"{vl:.4f}")
+                if stopper is not None and stopper.should_stop(vl, net):
+                    hist.stopped = f"early stop at epoch {step / per_epoch:.1f}"
+                    break
+        if step == 0 and not hist.stopped:
+            raise ValueError("not enough training data for one batch")
+    bar.close()
+    if stopper is not None and stopper.state is not None:
+        net.load_state_dict(stopper.state)
+    net.eval()
+    hist.seconds = time.perf_counter() - t0
+    hist.steps = step
+    return hist
+
+
+def _starting_point(train: Sequences, val: Sequences | None, recipe: Recipe, class_names: list[str],
+                    init: ModelBundle | None) -> tuple[PIRNN, Normaliser, torch.Tensor, str]:
+    """Network, normaliser, target weights and centring: fresh from the recipe, or those of ``init``."""
+    fs = get_feature_set(recipe.feature_key)
+    if train.x.shape[-1] != fs.n_inputs:
+        raise ValueError(f"training inputs have {train.x.shape[-1]} features, {fs.key} has {fs.n_inputs}")
+    if init is not None:
+        if list(init.class_names) != list(class_names) or init.feature_key != fs.key:
+            raise ValueError(
+                f"--init model has classes {init.class_names} / features {init.feature_key}, "
+                f"this data has {class_names} / {fs.key}"
+            )
+        net, norm, weights = init.network, init.normaliser, init.target_weights.clone()
+    else:
+        net = PIRNN(fs.n_inputs, len(class_names), fs.n_targets, skip=recipe.skip)
+        norm = fit_normaliser(train, recipe.normaliser)
+        weights = target_weights(recipe.targets)
+    centring = recipe.centring if init is None else init.centring
+    if centring not in CENTRINGS:
+        raise ValueError(f"centring must be one of {CENTRINGS}, got {centring!r}")
+    if centring != "none":
+        if norm.kind != "standard":
+            raise ValueError(f"residual centring needs the standard normaliser, not {norm.kind!r}")
+        if train.rot is None or (val is not None and len(val) and val.rot is None):
+            raise ValueError("residual centring needs Sequences built with_rotations=True")
+    return net, norm, weights, centring
+
+
 def train_network(
     train: Sequences,
     val: Sequences | None,
@@ -242,234 +513,23 @@ def train_network(
 
     With ``budget`` (seconds of training wall time) the schedule is laid over
     the budget and training stops when it is spent; otherwise it runs
-    ``recipe.epochs`` epochs (with early stopping when the recipe asks).
+    ``recipe.epochs`` epochs. Early stopping (``recipe.patience``) applies to
+    plain and residual-centred training alike.
     """
     torch.set_num_threads(threads)
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    fs = get_feature_set(recipe.feature_key)
-    if train.x.shape[-1] != fs.n_inputs:
-        raise ValueError(f"training inputs have {train.x.shape[-1]} features, {fs.key} has {fs.n_inputs}")
-    if init is not None:
-        if list(init.class_names) != list(class_names) or init.feature_key != fs.key:
-            raise ValueError(
-                f"--init model has classes {init.class_names} / features {init.feature_key}, "
-                f"this data has {class_names} / {fs.key}"
-            )
-        net = init.network
-        norm = init.normaliser
-        weights = init.target_weights.clone()
-    else:
-        net = PIRNN(fs.n_inputs, len(class_names), fs.n_targets, skip=recipe.skip)
-        norm = fit_normaliser(train, recipe.normaliser)
-        weights = target_weights(recipe.targets)
-    centring = recipe.centring if init is None else init.centring
-    if centring not in CENTRINGS:
-        raise ValueError(f"centring must be one of {CENTRINGS}, got {centring!r}")
-    if centring != "none":
-        if norm.kind != "standard":
-            raise ValueError(f"residual centring needs the standard normaliser, not {norm.kind!r}")
-        if train.rot is None or (val is not None and len(val) and val.rot is None):
-            raise ValueError("residual centring needs Sequences built with_rotations=True")
+    net, norm, weights, centring = _starting_point(train, val, recipe, class_names, init)
     net.train()
     chunk = min(recipe.chunk_len, train.x.shape[1])
-    per_batch = max(1, recipe.batch_samples // chunk)
-    if centring != "none":
-        return _train_centred(net, norm, weights, train, val, recipe, class_names, window_seconds, seed, budget,
-                              progress, chunk, rng, centring, init)
-    x_all = norm.inputs(torch.from_numpy(train.x))
-    y_all = norm.targets(torch.from_numpy(train.y))
-    ok_seq = torch.isfinite(x_all).flatten(1).all(1) & torch.isfinite(y_all).flatten(1).all(1)
-    x_all = torch.nan_to_num(x_all)
-    y_all = torch.nan_to_num(y_all)
-    labels_all = torch.from_numpy(train.labels)
-    opt = torch.optim.Adam(net.parameters(), lr=recipe.lr, weight_decay=recipe.weight_decay)
-    val_data = _fixed_chunks(val, norm, chunk, 20000, np.random.default_rng(seed + 1)) if val is not None and len(val) else None
-
-    n_chunks_epoch = len(train) * (train.x.shape[1] // chunk)
-    per_batch = max(1, min(per_batch, n_chunks_epoch))  # small data: one smaller batch per epoch
-    steps_per_epoch = max(1, n_chunks_epoch // per_batch)
-    total_steps = steps_per_epoch * recipe.epochs
-    val_every = max(1, int(round(steps_per_epoch * recipe.validate_every)))
-    hist = History()
-    best = (math.inf, None)
-    since_best = 0
-    ar = torch.arange(chunk)
-    bar = tqdm(total=budget if budget else total_steps, disable=not progress, unit="s" if budget else "step",
-               desc=f"train {recipe.name}", leave=False)
-    t0 = time.perf_counter()
-    step = 0
-    running = 0.0
-    n_running = 0
-    done = False
-    while not done:
-        starts = torch.from_numpy(_chunk_starts(len(train), train.x.shape[1], chunk, rng))
-        starts = starts[ok_seq[starts[:, 0]]]
-        for lo in range(0, len(starts) - per_batch + 1, per_batch):
-            elapsed = time.perf_counter() - t0
-            frac = elapsed / budget if budget else step / total_steps
-            if frac >= 1.0:
-                done = True
-                hist.stopped = "budget" if budget else "epochs"
-                break
-            lr = recipe.lr * _lr_factor(recipe, frac)
-            for g in opt.param_groups:
-                g["lr"] = lr
-            sel = starts[lo : lo + per_batch]
-            ti = sel[:, :1]
-            tt = sel[:, 1:] + ar
-            xb, yb = x_all[ti, tt], y_all[ti, tt]
-            cb = labels_all[sel[:, 0]][:, None].expand(-1, chunk)
-            loss, _, _ = hybrid_loss(net(xb, cb), yb, weights, recipe.data_weight, recipe.smooth_weight)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            step += 1
-            running += float(loss.detach())
-            n_running += 1
-            if budget:
-                bar.n = round(min(elapsed, budget), 1)
-                bar.refresh() if step % 50 == 0 else None
-            else:
-                bar.update(1)
-            if step % val_every == 0:
-                net.eval()
-                vl = _eval_loss(net, *val_data, weights, recipe) if val_data is not None else float("nan")
-                net.train()
-                hist.epoch.append(step / steps_per_epoch)
-                hist.train_loss.append(running / max(n_running, 1))
-                hist.val_loss.append(vl)
-                hist.lr.append(lr)
-                running, n_running = 0.0, 0
-                bar.set_postfix(train=f"{hist.train_loss[-1]:.4f}", val=f"{vl:.4f}")
-                if recipe.patience and val_data is not None:
-                    if vl < best[0] - recipe.threshold:
-                        best = (vl, {k: v.clone() for k, v in net.state_dict().items()})
-                        since_best = 0
-                    else:
-                        since_best += 1
-                        if since_best >= recipe.patience / recipe.validate_every:
-                            done = True
-                            hist.stopped = f"early stop at epoch {step / steps_per_epoch:.1f}"
-                            break
-        if step == 0 and not done:
-            raise ValueError("not enough training data for one batch")
-    bar.close()
-    if recipe.patience and best[1] is not None:
-        net.load_state_dict(best[1])
-    net.eval()
-    hist.seconds = time.perf_counter() - t0
-    hist.steps = step
-    bundle = ModelBundle(
-        network=net, normaliser=norm, target_weights=weights, class_names=list(class_names),
-        feature_key=fs.key, window_seconds=float(window_seconds), rate=float(train.rate),
-        max_points=recipe.max_points, smoothing_seconds=recipe.smoothing_seconds if init is None else init.smoothing_seconds,
-    )
-    return bundle, hist
-
-
-def _train_centred(net: PIRNN, norm: Normaliser, weights: torch.Tensor, train: Sequences, val: Sequences | None,
-                   recipe: Recipe, class_names: list[str], window_seconds: float, seed: int, budget: float | None,
-                   progress: bool, chunk: int, rng: np.random.Generator, centring: str,
-                   init: ModelBundle | None) -> tuple[ModelBundle, History]:
-    """Training with residual centring: each step sees groups of ``centre_chunks`` chunks of one window."""
-    length = train.x.shape[1]
-    k = max(1, min(recipe.centre_chunks, length // chunk))
-    per_group = k * chunk
-    groups_per_step = max(1, recipe.batch_samples // per_group)
-    horizontal = centring == "ned-window-h"
-    x_all = norm.inputs(torch.from_numpy(train.x))
-    y_all = norm.targets(torch.from_numpy(train.y))
-    ok_seq = (torch.isfinite(x_all).flatten(1).all(1) & torch.isfinite(y_all).flatten(1).all(1)).numpy()
-    x_all = torch.nan_to_num(x_all)
-    y_all = torch.nan_to_num(y_all)
-    rot_all = torch.from_numpy(train.rot)
-    labels_all = torch.from_numpy(train.labels)
-    sd = norm.target_std
-    seq_ok = np.flatnonzero(ok_seq)
-    if not len(seq_ok):
-        raise ValueError("not enough training data for one batch")
-    groups_per_step = min(groups_per_step, len(seq_ok))
-    steps_per_epoch = max(1, len(seq_ok) // groups_per_step)
-    total_steps = steps_per_epoch * recipe.epochs
-    val_every = max(1, int(round(steps_per_epoch * recipe.validate_every)))
-    val_data = None
-    if val is not None and len(val):
-        vrng = np.random.default_rng(seed + 1)
-        vx = norm.inputs(torch.from_numpy(val.x))
-        vy = norm.targets(torch.from_numpy(val.y))
-        vok = (torch.isfinite(vx).flatten(1).all(1) & torch.isfinite(vy).flatten(1).all(1)).numpy()
-        vi = np.flatnonzero(vok)[:4000]
-        if len(vi):
-            tt = torch.from_numpy(group_index(_group_starts(len(vi), val.x.shape[1], chunk, k, vrng), chunk))
-            ti = torch.from_numpy(vi)[:, None]
-            val_data = (vx[ti, tt], vy[ti, tt], torch.from_numpy(val.labels[vi])[:, None].expand(-1, tt.shape[1]),
-                        torch.from_numpy(val.rot)[ti, tt])
-    opt = torch.optim.Adam(net.parameters(), lr=recipe.lr, weight_decay=recipe.weight_decay)
-    hist = History()
-    bar = tqdm(total=budget if budget else total_steps, disable=not progress, unit="s" if budget else "step",
-               desc=f"train {recipe.name} ({centring})", leave=False)
-    t0 = time.perf_counter()
-    step, running, n_running, done = 0, 0.0, 0, False
-
-    def val_loss() -> float:
-        if val_data is None:
-            return float("nan")
-        with torch.inference_mode():
-            tot, n = 0.0, 0
-            for lo in range(0, val_data[0].shape[0], 512):
-                xb, yb, cb, rb = (t[lo : lo + 512] for t in val_data)
-                loss, _, _ = centred_loss(net(xb, cb), yb, rb, sd, weights, chunk, recipe.data_weight,
-                                          recipe.smooth_weight, horizontal)
-                tot += float(loss) * xb.shape[0]
-                n += xb.shape[0]
-            return tot / max(n, 1)
-
-    while not done:
-        order = seq_ok[rng.permutation(len(seq_ok))]
-        starts = _group_starts(len(train), length, chunk, k, rng)
-        for lo in range(0, len(order) - groups_per_step + 1, groups_per_step):
-            elapsed = time.perf_counter() - t0
-            frac = elapsed / budget if budget else step / total_steps
-            if frac >= 1.0:
-                done = True
-                hist.stopped = "budget" if budget else "epochs"
-                break
-            lr = recipe.lr * _lr_factor(recipe, frac)
-            for g in opt.param_groups:
-                g["lr"] = lr
-            sel = order[lo : lo + groups_per_step]
-            ti = torch.from_numpy(sel)[:, None]
-            tt = torch.from_numpy(group_index(starts[sel], chunk))
-            xb, yb, rb = x_all[ti, tt], y_all[ti, tt], rot_all[ti, tt]
-            cb = labels_all[ti].expand(-1, tt.shape[1])
-            loss, _, _ = centred_loss(net(xb, cb), yb, rb, sd, weights, chunk, recipe.data_weight, recipe.smooth_weight,
-                                      horizontal)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            step += 1
-            running += float(loss.detach())
-            n_running += 1
-            if budget:
-                bar.n = round(min(elapsed, budget), 1)
-                bar.refresh() if step % 50 == 0 else None
-            else:
-                bar.update(1)
-            if step % val_every == 0:
-                net.eval()
-                vl = val_loss()
-                net.train()
-                hist.epoch.append(step / steps_per_epoch)
-                hist.train_loss.append(running / max(n_running, 1))
-                hist.val_loss.append(vl)
-                hist.lr.append(lr)
-                running, n_running = 0.0, 0
-                bar.set_postfix(train=f"{hist.train_loss[-1]:.4f}", val=f"{vl:.4f}")
-    bar.close()
-    net.eval()
-    hist.seconds = time.perf_counter() - t0
-    hist.steps = step
+    batches: _Batches
+    if centring == "none":
+        batches = _ChunkBatches(train, val, norm, weights, recipe, chunk, seed)
+        desc = f"train {recipe.name}"
+    else:
+        batches = _GroupBatches(train, val, norm, weights, recipe, chunk, seed, centring)
+        desc = f"train {recipe.name} ({centring})"
+    hist = _fit(net, batches, recipe, rng, budget, progress, desc)
     bundle = ModelBundle(
         network=net, normaliser=norm, target_weights=weights, class_names=list(class_names),
         feature_key=get_feature_set(recipe.feature_key).key, window_seconds=float(window_seconds),
