@@ -27,8 +27,10 @@ how it becomes the canonical streams:
 
 from __future__ import annotations
 
+import contextlib
 import os
 from array import array
+from typing import Any
 
 import numpy as np
 
@@ -144,6 +146,36 @@ def _quiet() -> _Quiet:
     return _QUIET
 
 
+def _close_reader(reader: object) -> None:
+    """Close a DFReader's mmap and file, each on its own, even if half-built or the mmap is still exported.
+
+    ``DFReader.close`` closes the mmap first and stops if that raises (a
+    buffer still exported from a traceback), leaving the file open.
+    """
+    for name in ("data_map", "filehandle"):
+        handle = vars(reader).get(name)
+        if handle is not None:
+            with contextlib.suppress(Exception):
+                handle.close()
+
+
+def _construct(cls: type, path: str) -> Any:
+    """``cls(path)``, closing what its constructor opened if it raises on a damaged log.
+
+    DFReader opens the file first and parses it in ``__init__``; an exception
+    there leaves no object to close, so the handle would leak until garbage
+    collection (a ResourceWarning). Building the instance first keeps a
+    reference to close.
+    """
+    reader = cls.__new__(cls)
+    try:
+        reader.__init__(path)
+    except BaseException:
+        _close_reader(reader)
+        raise
+    return reader
+
+
 def open_dataflash(path: str | os.PathLike):
     """DFReader over a binary DataFlash log (or a text .log), with clean errors."""
     from pymavlink import DFReader
@@ -158,10 +190,10 @@ def open_dataflash(path: str | os.PathLike):
             head = f.read(8000)
         if not head.startswith(b"\xa3\x95"):
             if b"FMT," in head:
-                return DFReader.DFReader_text(p)
+                return _construct(DFReader.DFReader_text, p)
             raise TelemetryFileError(f"{p}: not a DataFlash log (no 0xA3 0x95 record header at the start)")
         with _quiet():
-            return DFReader.DFReader_binary(p)
+            return _construct(DFReader.DFReader_binary, p)
     except TelemetryFileError:
         raise
     except Exception as exc:  # DFReader raises many kinds on damaged files
@@ -217,52 +249,48 @@ def read_dataflash(
     warnings: list[str] = []
     n = 0
     raw_cap = 8 * capacity  # several EKF cores / IMU instances, gyros faster than ATT: bounded all the same
-    quiet = _quiet().__enter__()
     try:
-        while True:
-            m = log.recv_match(type=_TYPES)
-            if m is None:
-                break
-            n += 1
-            name = m.get_type()
-            if name == "ATT":
-                t = _time_ms(m)
-                if t is not None and len(att) < capacity:
-                    att.append((t, m.Roll, m.Pitch, m.Yaw))
-            elif name in ekf:
-                t = _time_ms(m)
-                if t is not None and len(ekf[name]) < raw_cap:
-                    ekf[name].append((t, getattr(m, "C", 0), m.PN, m.PE, m.PD, m.VN, m.VE, m.VD))
-            elif name in gyro:
-                t = _time_ms(m)
-                if t is not None and len(gyro[name]) < raw_cap:
-                    gyro[name].append((t, getattr(m, "I", 0), m.GyrX, m.GyrY, m.GyrZ))
-            elif name == "RATE":
-                t = _time_ms(m)
-                if t is not None and len(rate) < raw_cap:
-                    rate.append((t, m.R, m.P, m.Y))
-            elif name == "MSG":
-                text = str(getattr(m, "Message", ""))
-                texts.append(text)
-                kind = firmware_kind(text)
-                if kind:
-                    kinds.append(kind)
-            elif name == "PARM":
-                pname = str(getattr(m, "Name", ""))
-                if pname == "FRAME_CLASS":
-                    frame_class = int(m.Value)
-                elif pname == "SYSID_THISMAV" and 1 <= int(m.Value) <= 255:
-                    sysid = int(m.Value)
+        with _quiet():
+            while True:
+                m = log.recv_match(type=_TYPES)
+                if m is None:
+                    break
+                n += 1
+                name = m.get_type()
+                if name == "ATT":
+                    t = _time_ms(m)
+                    if t is not None and len(att) < capacity:
+                        att.append((t, m.Roll, m.Pitch, m.Yaw))
+                elif name in ekf:
+                    t = _time_ms(m)
+                    if t is not None and len(ekf[name]) < raw_cap:
+                        ekf[name].append((t, getattr(m, "C", 0), m.PN, m.PE, m.PD, m.VN, m.VE, m.VD))
+                elif name in gyro:
+                    t = _time_ms(m)
+                    if t is not None and len(gyro[name]) < raw_cap:
+                        gyro[name].append((t, getattr(m, "I", 0), m.GyrX, m.GyrY, m.GyrZ))
+                elif name == "RATE":
+                    t = _time_ms(m)
+                    if t is not None and len(rate) < raw_cap:
+                        rate.append((t, m.R, m.P, m.Y))
+                elif name == "MSG":
+                    text = str(getattr(m, "Message", ""))
+                    texts.append(text)
+                    kind = firmware_kind(text)
+                    if kind:
+                        kinds.append(kind)
+                elif name == "PARM":
+                    pname = str(getattr(m, "Name", ""))
+                    if pname == "FRAME_CLASS":
+                        frame_class = int(m.Value)
+                    elif pname == "SYSID_THISMAV" and 1 <= int(m.Value) <= 255:
+                        sysid = int(m.Value)
     except Exception as exc:  # damaged log: keep what was read before the damage
         if n == 0:
             raise TelemetryFileError(f"{source}: not a readable DataFlash log ({type(exc).__name__}: {exc})") from exc
         warnings.append(f"stopped at a damaged record ({type(exc).__name__}: {exc})")
     finally:
-        quiet.__exit__()
-        try:
-            log.close()
-        except Exception:  # noqa: BLE001 - some DFReader versions have no close()
-            pass
+        _close_reader(log)
 
     if len(att) >= capacity or max(len(r) for r in (*ekf.values(), *gyro.values(), rate)) >= raw_cap:
         warnings.append(f"log longer than the cap of {capacity} samples per stream: later records ignored")
