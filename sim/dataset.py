@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mavclass.atomic import atomic_write
+
 from .airframes import CLASS_NAMES
 from .scenarios import FAMILIES, generate_batch
 from .scenarios.paper import sampling
@@ -211,15 +213,14 @@ def save_dataset(ds: Dataset, path: str | Path) -> Path:
     path = Path(path)
     if path.suffix != ".npz":
         path = path.with_name(path.name + ".npz")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
+    # atomic: an interrupted or failing save leaves the previous file (or none), never half a zip
+    with atomic_write(path, "wb") as out, \
+            zipfile.ZipFile(out, "w", compression=zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
         for key, arr in _fields(ds).items():
             info = zipfile.ZipInfo(key + ".npy", date_time=_ZIP_TIME)
             info.compress_type = zipfile.ZIP_DEFLATED
             with zf.open(info, "w", force_zip64=True) as fh:
                 np.lib.format.write_array(fh, arr, allow_pickle=False)
-    tmp.replace(path)
     return path
 
 

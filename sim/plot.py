@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mavclass.atomic import save_figure_atomic
+
 from .dataset import Dataset
 
 
@@ -75,8 +77,7 @@ def plot_dataset(ds: Dataset, path: str | Path, per_class: int = 4) -> Path:
             ax.grid(True, alpha=0.3)
     fig.suptitle(f"mavclass simulated trajectories: family {ds.family!r}, seed {ds.seed}")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    try:
+        return save_figure_atomic(fig, path, dpi=90)  # a failed save leaves the previous PNG in place
+    finally:
+        plt.close(fig)

@@ -41,6 +41,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mavclass.atomic import atomic_write
+
 from .schedule import interpolate_states
 
 HEAD = b"\xa3\x95"
@@ -368,7 +370,7 @@ def write_dataflash(
 
     records.sort(key=lambda rec: (rec[0], rec[1]))
     path = Path(path)
-    with open(path, "wb") as fh:
+    with atomic_write(path, "wb") as fh:  # a failing write leaves the previous log in place, not half of one
         fh.write(fmt_record(FMT_FORMAT))
         for f in fmts.values():
             fh.write(fmt_record(f))

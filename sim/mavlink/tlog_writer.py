@@ -3,6 +3,12 @@
 A record is the 8-byte big-endian UNIX time in microseconds, then the packet
 bytes, the layout pymavlink's ``mavutil.mavlink_connection(path)`` and
 MAVProxy use.
+
+:func:`write_tlog` writes a whole file atomically (:mod:`mavclass.atomic`):
+a stream that fails part-way leaves the previous file, not half a log.
+:class:`TlogRecorder` is a live recording, read while it grows (the
+``sim --record`` file appears as soon as streaming starts), so it writes to
+its path directly.
 """
 
 from __future__ import annotations
@@ -14,7 +20,14 @@ from pathlib import Path
 from types import TracebackType
 from typing import BinaryIO
 
+from mavclass.atomic import atomic_write
+
 _STAMP = struct.Struct(">Q")
+
+
+def _record(packet: bytes, unix_time: float) -> bytes:
+    """One .tlog record: the µs timestamp, then the packet."""
+    return _STAMP.pack(int(round(unix_time * 1e6))) + packet
 
 
 class TlogRecorder:
@@ -28,7 +41,7 @@ class TlogRecorder:
     def write(self, packet: bytes, unix_time: float | None = None) -> None:
         """Record one packet at ``unix_time`` seconds (default: now)."""
         t = time.time() if unix_time is None else unix_time
-        self._file.write(_STAMP.pack(int(round(t * 1e6))) + packet)
+        self._file.write(_record(packet, t))
         self.packets += 1
 
     def close(self) -> None:
@@ -50,7 +63,9 @@ def write_tlog(path: str | Path, stream: Iterable[tuple[float, bytes]],
     Returns the number of packets written.
     """
     start = time.time() if start_unix is None else float(start_unix)
-    with TlogRecorder(path) as rec:
+    n = 0
+    with atomic_write(path, "wb") as f:
         for t, packet in stream:
-            rec.write(packet, start + t)
-        return rec.packets
+            f.write(_record(packet, start + t))
+            n += 1
+    return n
