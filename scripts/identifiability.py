@@ -1,0 +1,159 @@
+"""How well can quadcopter and helicopter be told apart on closed-loop missions at all?
+
+The field model confuses the two rotorcraft on ``missions`` windows. This
+script measures why, with tests that know the physics exactly instead of
+learning it. Both rotorcraft share the equations of motion; in the body frame
+their thrust acts along z only, so the body x/y specific force is pure drag:
+
+    f_bx = -(k_v / m) (v_bx - w_bx),   f_by = -(k_v / m) (v_by - w_by)
+
+with k_v / m = 1.0 /s for the quadcopter and 0.33 /s for the helicopter, and
+``w`` the wind. The autopilot cancels everything else (inertia, angular drag,
+gyroscopic terms) in its rate loop. For each window the test picks the class
+whose drag law leaves the smaller residual, with the wind
+
+- ``true``: the simulator's own wind at every sample (an oracle no observer has),
+- ``zero``: assumed calm,
+- ``constant``: one horizontal wind per window and class, fitted by least squares,
+- ``poly3``: a cubic in time per window and class (gusts), fitted the same way.
+
+``--learned`` also trains a small 1-D CNN on whole telemetry windows
+(supervised, not the PIRNN) as a rough ceiling for any window classifier.
+States and derivatives here are the simulator's (analytic); the learned
+ceiling uses the telemetry path (estimated derivatives, 25 Hz).
+
+Usage: ``python scripts/identifiability.py --per-class 150 --seed 1 [--learned]``
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import click
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from mavclass.model.features import _rotation_body_to_ned  # noqa: E402
+from sim.airframes import get_airframe  # noqa: E402
+from sim.scenarios.missions import fly_missions  # noqa: E402
+
+ROTORCRAFT = ("quadcopter", "helicopter")
+GRAVITY = np.array([0.0, 0.0, 9.81])
+
+
+def drag_residual(states: np.ndarray, derivs: np.ndarray, kappa: float, wind: str,
+                  true_wind: np.ndarray) -> np.ndarray:
+    """Mean squared body-x/y drag residual per window (N,) for drag/mass ``kappa``."""
+    rot = _rotation_body_to_ned(states[..., 6], states[..., 7], states[..., 8])  # (N, T, 3, 3)
+    force = np.einsum("ntji,ntj->nti", rot, derivs[..., 3:6] - GRAVITY)[..., :2]
+    n, t = states.shape[:2]
+    if wind == "true":
+        rel = states[..., 3:6] - true_wind
+        return ((force + kappa * np.einsum("ntji,ntj->nti", rot, rel)[..., :2]) ** 2).sum(-1).mean(-1)
+    vel_b = np.einsum("ntji,ntj->nti", rot, states[..., 3:6])[..., :2]
+    y = (force + kappa * vel_b).reshape(n, -1)  # what the wind term must explain
+    if wind == "zero":
+        return (y**2).sum(-1) / t
+    order = {"constant": 0, "poly3": 3}[wind]
+    basis = np.polynomial.legendre.legvander(np.linspace(-1.0, 1.0, t), order)  # (T, K)
+    # horizontal NED wind sum_k basis_k c_k seen in the body x/y axes: rot[:, :2, :2]^T
+    proj = rot[..., :2, :2].transpose(0, 1, 3, 2)  # (N, T, 2 body, 2 ned)
+    design = kappa * np.einsum("ntbe,tk->ntbke", proj, basis).reshape(n, t * 2, -1)
+    out = np.empty(n)
+    for i in range(n):
+        coef, *_ = np.linalg.lstsq(design[i], y[i], rcond=None)
+        out[i] = ((y[i] - design[i] @ coef) ** 2).sum() / t
+    return out
+
+
+def physics_table(per_class: int, seed: int, seconds: float, rate: float) -> None:
+    kappa = {}
+    flights = {}
+    for k, name in enumerate(ROTORCRAFT):
+        p = get_airframe(name).params
+        kappa[name] = p.k_drag_linear / p.m
+        flights[name] = fly_missions(name, per_class, seconds, rate, np.random.default_rng(seed * 10 + k))
+    click.echo(f"missions, {per_class} flights per rotorcraft, {seconds:g}-s windows at {rate:g} Hz, "
+               f"seed {seed} (data seeds {seed * 10}, {seed * 10 + 1}); drag/mass "
+               + ", ".join(f"{n} {kappa[n]:.3f}/s" for n in ROTORCRAFT))
+    click.echo(f"{'wind assumed':<14s}" + "".join(f"{n:>12s}" for n in ROTORCRAFT) + f"{'both':>8s}")
+    for wind in ("true", "zero", "constant", "poly3"):
+        accs = []
+        for truth in ROTORCRAFT:
+            fl = flights[truth]
+            res = {c: drag_residual(fl.batch.states, fl.batch.derivatives, kappa[c], wind, fl.wind)
+                   for c in ROTORCRAFT}
+            pred = np.where(res["quadcopter"] < res["helicopter"], "quadcopter", "helicopter")
+            accs.append(float(np.mean(pred == truth)))
+        click.echo(f"{wind:<14s}" + "".join(f"{a:>11.1%} " for a in accs) + f"{np.mean(accs):>7.1%}")
+
+
+def learned_ceiling(per_class: int, seed: int) -> None:
+    """A supervised 1-D CNN on whole 10-s telemetry windows (quadcopter vs helicopter)."""
+    import torch
+    from torch import nn
+
+    from mavclass.model.features import make_inputs_targets
+    from mavclass.model.sources import evaluation_windows
+
+    names = ["quadcopter", "fixed-wing", "helicopter"]
+
+    def windows(n: int, s: int) -> tuple[np.ndarray, np.ndarray]:
+        lw = evaluation_windows("missions", n, s, "estimated", 10.0, names)
+        keep = lw.labels != names.index("fixed-wing")
+        x, y = make_inputs_targets(lw.windows.states[keep], lw.windows.derivatives[keep], "body-v1")
+        z = np.nan_to_num(np.concatenate([x, y[..., [3, 4, 5, 9, 10, 11]]], -1)).astype(np.float32)
+        return z, (lw.labels[keep] == names.index("helicopter")).astype(np.int64)
+
+    t0 = time.time()
+    x_tr, y_tr = windows(5 * per_class, seed + 100)
+    x_te, y_te = windows(per_class, seed)
+    mu, sd = x_tr.reshape(-1, x_tr.shape[-1]).mean(0), x_tr.reshape(-1, x_tr.shape[-1]).std(0) + 1e-6
+
+    def prep(x: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(((x - mu) / sd).transpose(0, 2, 1).copy())
+
+    torch.manual_seed(seed)
+    c = x_tr.shape[-1]
+    net = nn.Sequential(nn.Conv1d(c, 64, 5, padding=2), nn.GELU(), nn.Conv1d(64, 64, 5, padding=2, stride=2), nn.GELU(),
+                        nn.Conv1d(64, 64, 5, padding=2, stride=2), nn.GELU(), nn.Conv1d(64, 64, 5, padding=2), nn.GELU(),
+                        nn.AdaptiveAvgPool1d(1), nn.Flatten(), nn.Linear(64, 2))
+    opt = torch.optim.AdamW(net.parameters(), 2e-3, weight_decay=1e-3)
+    xt, yt, xe = prep(x_tr), torch.from_numpy(y_tr), prep(x_te)
+    for _ in range(40):
+        net.train()
+        perm = torch.randperm(len(yt))
+        for i in range(0, len(perm), 64):
+            b = perm[i : i + 64]
+            loss = nn.functional.cross_entropy(net(xt[b]), yt[b])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    net.eval()
+    with torch.no_grad():
+        train_acc = float((net(xt).argmax(1).numpy() == y_tr).mean())
+        test_acc = float((net(xe).argmax(1).numpy() == y_te).mean())
+    click.echo(f"learned ceiling (1-D CNN, {len(y_tr)} training windows of seed {seed + 100}, "
+               f"{len(y_te)} test windows of seed {seed}): train {train_acc:.1%}, test {test_acc:.1%} "
+               f"({time.time() - t0:.0f} s)")
+
+
+@click.command()
+@click.option("--per-class", default=150, show_default=True, type=click.IntRange(10), help="Flights per rotorcraft.")
+@click.option("--seed", default=1, show_default=True, type=int)
+@click.option("--seconds", default=10.0, show_default=True, type=click.FloatRange(1.0), help="Window length.")
+@click.option("--rate", default="25", show_default=True, type=click.Choice(["25", "50", "100"]), help="Sample rate, Hz.")
+@click.option("--learned/--no-learned", default=False, show_default=True,
+              help="Also train the CNN ceiling (a few minutes).")
+def main(per_class: int, seed: int, seconds: float, rate: str, learned: bool) -> None:
+    """Quadcopter vs helicopter on missions: drag-law tests with and without knowing the wind."""
+    physics_table(per_class, seed, seconds, float(rate))
+    if learned:
+        learned_ceiling(per_class, seed)
+
+
+if __name__ == "__main__":
+    main()
