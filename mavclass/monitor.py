@@ -492,9 +492,10 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
     out_file = None
     display = None
     try:
+        replayed: dict[str, float] = {}
         if cfg.replay:
             replay_thread = threading.Thread(
-                target=replay_tlog, args=(cfg.replay, "127.0.0.1", port, cfg.speed, replay_stop),
+                target=lambda: replayed.update(replay_tlog(cfg.replay, "127.0.0.1", port, cfg.speed, replay_stop)),
                 name="mavclass-replay", daemon=True)
             replay_thread.start()
         monitor = Monitor(link, classifier, cfg.window, cfg.refresh, request_streams=cfg.request_streams)
@@ -541,6 +542,8 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
                 return time.monotonic() - done_at[0] > 0.5
 
         run_monitor(monitor, cfg.duration, run_stop, emit, on_tick, until=until)
+        if replay_thread is not None and not replay_thread.is_alive() and not replayed.get("packets"):
+            raise ListenError(f"{cfg.replay}: no MAVLink packets found (not a .tlog telemetry log?)")
         if sink.broken_pipe and stdout is sys.stdout:
             _silence_stdout()
         if sink.errors:

@@ -229,6 +229,8 @@ def load_dataset(path: str | Path) -> Dataset:
     path = Path(path)
     if not path.is_file():
         raise DatasetError(f"dataset file not found: {path}")
+    if not zipfile.is_zipfile(path):  # np.load would guess a pickle and talk about allow_pickle
+        raise DatasetError(f"{path} is not a mavclass dataset (an .npz file written by `mavclass dataset`)")
     try:
         with np.load(path, allow_pickle=False) as z:
             missing = [k for k in _KEYS if k not in z.files]

@@ -87,8 +87,9 @@ def test_load_errors_are_clear(tmp_path: Path) -> None:
         load_dataset(tmp_path / "missing.npz")
     junk = tmp_path / "junk.npz"
     junk.write_bytes(b"not a zip file at all")
-    with pytest.raises(DatasetError, match="cannot read"):
+    with pytest.raises(DatasetError, match="not a mavclass dataset") as err:
         load_dataset(junk)
+    assert "pickle" not in str(err.value)  # numpy's guess (a pickle) would only confuse
     other = tmp_path / "other.npz"
     np.savez(other, x=np.zeros(3))
     with pytest.raises(DatasetError, match="not a mavclass dataset"):

@@ -233,6 +233,19 @@ def test_listen_json_labels_every_simulated_vehicle_and_flags_the_spoofer(fleet,
 SPOOF_LOG = REPO / "logs" / "three-vehicles-spoof.tlog"
 
 
+def test_replay_of_a_file_without_mavlink_is_an_error_not_an_empty_table(tmp_path):
+    from click.testing import CliRunner
+
+    from mavclass.cli.main import cli
+
+    text = tmp_path / "notes.tlog"
+    text.write_text("this is not telemetry\n" * 50)
+    res = CliRunner().invoke(cli, ["listen", "--replay", str(text), "--json"])
+    assert res.exit_code == 1, res.output
+    assert "no MAVLink packets found" in res.output
+    assert "Traceback" not in res.output
+
+
 @pytest.mark.skipif(not SPOOF_LOG.exists(), reason="sample logs not generated")
 def test_replay_gives_the_same_labels_as_label_and_records_the_telemetry(tmp_path):
     from collections import Counter
