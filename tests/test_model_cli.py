@@ -73,3 +73,22 @@ def test_train_from_labelled_logs(tmp_path):
     bundle = load_model(model)
     assert bundle.class_names == ["quadcopter", "fixed-wing", "helicopter"] and bundle.window_seconds == 5.0
     assert bundle.training["data"]["trajectories"] == 4  # one group per labelled vehicle
+
+
+def test_evaluate_plots_write_every_sweep(tmp_path):
+    """--plots: confusion matrix and accuracy against window, telemetry rate and loss, as PNG and in the JSON."""
+    from mavclass.cli.evaluate_cmd import LOSS_SWEEP, RATE_SWEEP, WINDOW_SWEEP
+
+    out = tmp_path / "e.json"
+    res = CliRunner().invoke(cli, ["evaluate", "--family", "missions", "--per-class", "2", "--seed", "5",
+                                   "--plots", str(tmp_path / "p"), "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    for name in ("confusion", "accuracy_vs_window", "accuracy_vs_rate", "accuracy_vs_loss"):
+        png = tmp_path / "p" / f"{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+    sweeps = json.loads(out.read_text())["sweeps"]
+    assert [r["window_seconds"] for r in sweeps["window"]] == list(WINDOW_SWEEP)
+    assert [r["telemetry_rate"] for r in sweeps["rate"]] == list(RATE_SWEEP)
+    assert [r["packet_loss"] for r in sweeps["loss"]] == list(LOSS_SWEEP)
+    for rows in sweeps.values():
+        assert all(0.0 <= r["accuracy_informative"] <= 1.0 for r in rows)

@@ -11,6 +11,7 @@ import click
 from ..atomic import write_text_atomic
 
 WINDOW_SWEEP = (1.0, 2.0, 4.0, 6.0, 8.0, 10.0)
+SWEEP_KEYS = ("accuracy_informative", "ambiguous_share", "accuracy_paper_style")
 RATE_SWEEP = (4.0, 8.0, 12.5, 25.0, 50.0)
 LOSS_SWEEP = (0.0, 0.1, 0.2, 0.3, 0.5)
 
@@ -137,32 +138,29 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
         flights_secs = longest if derivatives == "analytic" else longest + 2.0
         flights = simulate(family, per_class, flights_secs, sim_rate if derivatives == "analytic" else 100.0,
                            seed + EVAL_SEED_OFFSET, names)
-        rows = []
-        for w in WINDOW_SWEEP:
-            s = summarise(clf.classify((lw2 := evaluation_windows(family, per_class, seed, derivatives, w, names,
-                                                            flight_seconds=flights_secs, batches=flights, **kw)).windows), lw2)
-            rows.append({"window_seconds": w, **{k: s[k] for k in ("accuracy_informative", "ambiguous_share", "accuracy_paper_style")}})
-        sweeps["window"] = pd.DataFrame(rows)
+        def sweep(param: str, values, windows_for) -> pd.DataFrame:
+            """One accuracy row per value of ``param``; ``windows_for(value)`` gives the labelled windows."""
+            rows = []
+            for v in values:
+                lw2 = windows_for(v)
+                s = summarise(clf.classify(lw2.windows), lw2)
+                rows.append({param: v, **{k: s[k] for k in SWEEP_KEYS}})
+            return pd.DataFrame(rows)
+
+        sweeps["window"] = sweep("window_seconds", WINDOW_SWEEP, lambda w: evaluation_windows(
+            family, per_class, seed, derivatives, w, names, flight_seconds=flights_secs, batches=flights, **kw))
         plot_sweep(sweeps["window"], "window_seconds", pdir / "accuracy_vs_window.png", "window (s)",
                    f"accuracy vs window length ({derivatives})")
         try:
             est = simulate(family, per_class, window + 2.0, 100.0, seed + EVAL_SEED_OFFSET, names)
-            rows = []
-            for r in RATE_SWEEP:
-                lw2 = evaluation_windows(family, per_class, seed, "estimated", window, names, grid_rate=clf.rate,
-                                   telemetry_rate=r, loss=loss, batches=est)
-                s = summarise(clf.classify(lw2.windows), lw2)
-                rows.append({"telemetry_rate": r, **{k: s[k] for k in ("accuracy_informative", "ambiguous_share", "accuracy_paper_style")}})
-            sweeps["rate"] = pd.DataFrame(rows)
+            sweeps["rate"] = sweep("telemetry_rate", RATE_SWEEP, lambda r: evaluation_windows(
+                family, per_class, seed, "estimated", window, names, grid_rate=clf.rate, telemetry_rate=r,
+                loss=loss, batches=est))
             plot_sweep(sweeps["rate"], "telemetry_rate", pdir / "accuracy_vs_rate.png", "telemetry rate (Hz)",
                        "accuracy vs telemetry rate (estimated derivatives)")
-            rows = []
-            for p in LOSS_SWEEP:
-                lw2 = evaluation_windows(family, per_class, seed, "estimated", window, names, grid_rate=clf.rate,
-                                   telemetry_rate=tel_rate, loss=p, batches=est)
-                s = summarise(clf.classify(lw2.windows), lw2)
-                rows.append({"packet_loss": p, **{k: s[k] for k in ("accuracy_informative", "ambiguous_share", "accuracy_paper_style")}})
-            sweeps["loss"] = pd.DataFrame(rows)
+            sweeps["loss"] = sweep("packet_loss", LOSS_SWEEP, lambda p: evaluation_windows(
+                family, per_class, seed, "estimated", window, names, grid_rate=clf.rate, telemetry_rate=tel_rate,
+                loss=p, batches=est))
             plot_sweep(sweeps["loss"], "packet_loss", pdir / "accuracy_vs_loss.png", "packet loss (fraction)",
                        "accuracy vs packet loss (estimated derivatives)")
         except (ImportError, RuntimeError, ValueError) as exc:
