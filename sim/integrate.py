@@ -18,6 +18,12 @@ Contract (relied on by scenarios, missions and autopilots):
   included: the first sample is x0). ``derivatives[:, k]`` is the analytic
   f(x_k, u_k, wind_k) with the control held from that instant, and
   ``controls[:, k]`` that (clipped) control.
+- ``ground``, if given, is a contact hook ``ground(t, state (N, 12)) -> (N,) bool``
+  called once per step before the controller (and at the final sample). It may
+  write a resting pose into rows of the state it receives (a touchdown); the
+  vehicles it returns True for are held: recorded with zero derivatives and not
+  integrated over the step (their state stays exactly as it is). Missions use
+  it for rotorcraft standing on the ground; None (the default) costs nothing.
 - Returned arrays are float64; ``states``, ``derivatives`` and ``controls`` may be
   non-contiguous (transposed) views, which numpy handles transparently.
 """
@@ -33,6 +39,7 @@ from .airframes.base import Airframe
 
 Controller = np.ndarray | Callable[[float, np.ndarray], np.ndarray]
 Wind = np.ndarray | Callable[[float], np.ndarray] | None
+Ground = Callable[[float, np.ndarray], np.ndarray] | None
 
 
 @dataclass
@@ -66,6 +73,7 @@ def rollout(
     sample_every: int = 1,
     wind: Wind = None,
     out: tuple[np.ndarray, np.ndarray] | None = None,
+    ground: Ground = None,
 ) -> Rollout:
     """Integrate N vehicles with classic RK4 at step ``dt``; see the module docstring.
 
@@ -113,9 +121,16 @@ def rollout(
     n_steps = (n_samples - 1) * sample_every
     for step in range(n_steps + 1):
         t = step * dt
+        held = None
+        if ground is not None:
+            held = ground(t, x.T)
+            if not held.any():
+                held = None
         u = u_const if u_const is not None else control_rows(t, x)
         w = w_const if wind_rows is None else wind_rows(t)
         k1 = f(x, u, w)
+        if held is not None:
+            k1[:, held] = 0.0
         if step % sample_every == 0:
             k = step // sample_every
             if out is None:
@@ -135,6 +150,8 @@ def rollout(
         k2 += k1
         k2 += k4
         k2 *= h6
+        if held is not None:
+            k2[:, held] = 0.0
         x = x + k2
     time = np.arange(n_samples) * (dt * sample_every)
     return Rollout(time=time, states=states, derivatives=derivs, controls=us.transpose(2, 0, 1))

@@ -2,10 +2,10 @@
 operators fly, as leg lists for :class:`sim.autopilot.mission_plan.MissionPlan`.
 
 Every mission starts on the ground (idle, then a vertical take-off) and ends
-with a vertical landing followed by a hold there. The simulator has no ground
-contact: "on the ground" is a hover with the centre of mass at GROUND_Z
-(0.2 m up, about where a landed vehicle's centre sits), which also keeps
-gust-driven height wobbles above z = 0.
+with a vertical landing followed by a hold there. On the ground the vehicle is
+parked by the autopilot's contact hook (:mod:`sim.autopilot.rotorcraft`): held
+still with its centre of mass at GROUND_Z (0.2 m up, about where a landed
+vehicle's centre sits), level, during the idle leg and after touchdown.
 Missions are made at least ``min_seconds`` long (by estimated flight time) so a
 long recording does not run out of mission.
 """

@@ -15,6 +15,19 @@ command (acceleration-limited) are shaped so thrust, tilt and yaw torque never
 step when a mission target switches. The last step is the only airframe-specific one (:func:`quad_motor_speeds`,
 :func:`heli_controls`). Limits on tilt, rates and speeds keep flights inside
 what small rotorcraft fly (tilt <= 30 deg commanded, rates <= 2.5 / 1.2 rad/s).
+
+Ground contact: a vehicle on its mission's idle leg (leg 0) or that has touched
+down on its final landing leg is *parked*: :meth:`RotorcraftAutopilot.ground`,
+the :func:`sim.integrate.rollout` contact hook, holds it exactly at rest on the
+ground (z = GROUND_Z, still, level, yaw frozen), because a vehicle standing on
+its skids does not move and the classifier must see it as static. While parked
+the loops are reset (the motors run at hover thrust, no torque), so take-off
+starts from rest without a state or actuator step when the idle hold ends; the
+wind feed-forward is blended in over ``LIFTOFF_BLEND_S`` after lift-off so the
+attitude demand does not step either. Landing legs slow down to
+``LAND_SPEED`` near the ground and keep it until touchdown (within ``TOUCH_HEIGHT`` of the ground below
+``TOUCH_SPEED``), then the vehicle snaps to parked: a velocity step of about
+the landing speed, as on real skids.
 """
 
 from __future__ import annotations
@@ -25,7 +38,8 @@ import numpy as np
 
 from ..airframes.helicopter import Helicopter
 from ..airframes.quadcopter import Quadcopter, RotorcraftBody
-from .mission_plan import MissionProgress
+from .mission_plan import PHASE_INDEX, MissionProgress
+from .rotor_missions import GROUND_Z
 from .shaping import clip, follow, wrap
 
 
@@ -60,6 +74,12 @@ class RotorGains:
     reach_speed: float = 0.5  # m/s: ...once the vehicle has slowed below this
     reach_pass: float = 1.5  # m: a fly-through target
 
+
+LAND_SPEED = 0.2  # m/s: slowest descent on a landing leg, so it reaches the ground
+LAND_SLOWING = 0.5  # 1/s: landing descent limited to LAND_SPEED + this * height above ground
+TOUCH_HEIGHT = 0.02  # m above GROUND_Z at which a slow landing vehicle is on its skids
+TOUCH_SPEED = 0.3  # m/s: touchdown vertical speed below which it parks (at or below ground: always)
+LIFTOFF_BLEND_S = 1.5  # s over which the wind feed-forward is blended in after lift-off
 
 # A helicopter's rotor and cyclic make it a slower, gentler platform than a small quadcopter.
 HELI_GAINS = RotorGains(k_att=4.0, k_rate=14.0, yaw_rate_max=1.0)
@@ -113,11 +133,13 @@ class RotorcraftAutopilot:
     ``yaw_fixed``). ``wind_estimate`` (N, 3) is the steady wind an autopilot's
     estimator converges to; gusts are not known to it. ``t_offset`` is added to the
     rollout clock so a warm-up and the recorded run share one mission clock.
+    ``parked`` (N,) bool: vehicles standing on the ground at the start (they must be
+    at rest at z = GROUND_Z); pass :meth:`ground` as the rollout's ``ground`` hook.
     """
 
     def __init__(self, frame: RotorcraftBody, progress: MissionProgress, face_heading: np.ndarray,
                  yaw_fixed: np.ndarray, wind_estimate: np.ndarray | None = None,
-                 gains: RotorGains | None = None) -> None:
+                 gains: RotorGains | None = None, parked: np.ndarray | None = None) -> None:
         if not isinstance(frame, (Quadcopter, Helicopter)):
             raise TypeError("RotorcraftAutopilot flies a Quadcopter or a Helicopter")
         self.frame = frame
@@ -145,6 +167,34 @@ class RotorcraftAutopilot:
         self._corner = _corner_speeds(plan.start, plan.target, plan.speed, plan.hold)
         air_max = 0.75 * self.grav * np.tan(self.gains.tilt_max) * self.m / self.k_v
         self._wind_excess = self.wind[:, 0] ** 2 + self.wind[:, 1] ** 2 - air_max**2
+        # ground contact: parked vehicles, the leg each parked on, the landing leg that ends on
+        # the ground (-1: none), and the wind feed-forward factor (0 on the ground, 1 in the air)
+        self.parked = np.zeros(n, bool) if parked is None else np.asarray(parked, bool).copy()
+        self._park_leg = np.where(self.parked, progress.leg, -1)
+        last = np.maximum(plan.n_legs - 1, 0)
+        self._touch_leg = np.where(plan.phase[progress.rows, last] == PHASE_INDEX["land"], last, -1)
+        self._lift = np.where(self.parked, 0.0, 1.0)
+
+    def ground(self, t: float, state: np.ndarray) -> np.ndarray:
+        """Rollout contact hook: the (N,) mask of parked vehicles, held still on the ground.
+
+        Releases vehicles whose mission has moved on from the leg they parked on (the idle
+        hold is over: take-off) and parks those touching down on their landing leg, writing
+        the resting pose (z = GROUND_Z, at rest, level, yaw kept) into their state rows."""
+        pr = self.progress
+        if self.parked.any():
+            self.parked &= pr.leg == self._park_leg
+        z, vz = state[:, 2], state[:, 5]
+        touch = ((pr.leg == self._touch_leg) & ~self.parked
+                 & (((z >= GROUND_Z - TOUCH_HEIGHT) & (np.abs(vz) < TOUCH_SPEED)) | (z >= GROUND_Z)))
+        if touch.any():
+            yaw = state[touch, 8]
+            state[touch, 2:] = 0.0
+            state[touch, 2] = GROUND_Z
+            state[touch, 8] = yaw
+            self.parked |= touch
+            self._park_leg[touch] = pr.leg[touch]
+        return self.parked
 
     def _airspeed_scale(self, vx: np.ndarray, vy: np.ndarray) -> np.ndarray:
         """Factor in [0, 1] on a horizontal velocity command so the airspeed it implies stays
@@ -175,6 +225,8 @@ class RotorcraftAutopilot:
         slow = x[:, 3] ** 2 + x[:, 4] ** 2 + x[:, 5] ** 2 < G.reach_speed**2
         reached = np.where(c.hold == 0.0, (to_go < G.reach_pass) & (err < 3.0 * G.reach_pass),
                            (err < G.reach_hold) & slow)
+        landing = pr.leg == self._touch_leg
+        reached = np.where(landing, self.parked, reached | self.parked)  # a landing ends on the skids
         pr.update(t, reached)
         if reached.any():  # the leg may have changed: recompute its geometry
             c, cross, off, err, to_go = self._leg_frame(pos)
@@ -191,6 +243,11 @@ class RotorcraftAutopilot:
         scale = np.minimum(1.0, np.maximum(c.speed, 0.5) / np.maximum(v_h, 1e-9))
         scale *= self._airspeed_scale(v_cmd[:, 0] * scale, v_cmd[:, 1] * scale)
         v_cmd[:, :2] *= scale[:, None]
+        # landing: slow down towards the ground, but keep descending until touchdown
+        landing = (pr.leg == self._touch_leg) & ~self.parked
+        if landing.any():
+            near = LAND_SPEED + LAND_SLOWING * np.maximum(GROUND_Z - pos[:, 2], 0.0)
+            v_cmd[:, 2] = np.where(landing, clip(v_cmd[:, 2], LAND_SPEED, near), v_cmd[:, 2])
         v_cmd[:, 2] = clip(v_cmd[:, 2], -G.v_up_max, G.v_down_max)
 
         # yaw: along the leg when it is mostly horizontal and long enough, pan or hold while holding
@@ -218,12 +275,21 @@ class RotorcraftAutopilot:
         # or tilt steps when a target switches); its acceleration is fed forward
         self.v_ref, self.a_ref = follow(self.v_ref, self.a_ref, v_cmd, G.k_ref, self._a_ref_max,
                                         G.jerk_max, step)
+        parked = self.parked
+        if parked.any():  # on the ground: loops at rest, so take-off starts from rest
+            self.v_ref[parked] = 0.0
+            self.a_ref[parked] = 0.0
+            self.i_acc[parked] = 0.0
+            self.dyaw[parked] = 0.0
+            self.yaw_ref[parked] = yaw[parked]
+        self._lift = np.where(parked, 0.0, np.minimum(self._lift + step / LIFTOFF_BLEND_S, 1.0))
         err = self.v_ref - vel
         self.i_acc = clip(self.i_acc + step * G.k_vel_i * err, -G.i_acc_max, G.i_acc_max)
         acc_h = G.k_vel_h * err[:, :2] + self.i_acc[:, :2] + self.a_ref[:, :2]
         acc_h *= np.minimum(1.0, G.a_h_max / np.maximum(np.hypot(acc_h[:, 0], acc_h[:, 1]), 1e-9))[:, None]
         acc_z = clip(G.k_vel_z * err[:, 2] + self.i_acc[:, 2] + self.a_ref[:, 2], -G.a_up_max, G.a_down_max)
-        drag = (self.k_v / self.m) * (vel - self.wind)  # cancel the drag the airframe will feel
+        # cancel the drag the airframe will feel (blended in after lift-off: none on the ground)
+        drag = (self.k_v / self.m) * (vel - self._lift[:, None] * self.wind)
         fx = acc_h[:, 0] + drag[:, 0]
         fy = acc_h[:, 1] + drag[:, 1]
         fz = np.minimum(acc_z + drag[:, 2] - self.grav, -0.3 * self.grav)  # thrust supplies a - g, upwards

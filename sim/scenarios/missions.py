@@ -11,16 +11,21 @@ a consistent state for that point (on the leg at the leg's speed, or at the
 hold point, or on the loiter circle) and flown for an unrecorded warm-up of
 ``WARMUP_S`` seconds so the recording starts without placement transients.
 Scenario names say the mission kind and the phase at the start of the
-recording, e.g. ``mission:survey@cruise``.
+recording, e.g. ``mission:survey@cruise``. ``start="beginning"`` records whole
+flights instead: from mission time 0 (rotorcraft parked on the ground before the
+idle hold ends, fixed-wing at launch), with no warm-up.
 
 Phases in names: rotorcraft takeoff (includes idle on the ground), climb,
 cruise, descent, turn, hold, land, landed; fixed-wing launch, climb, cruise,
 descent, turn, loiter, approach, flare, goaround.
 
-No ground contact is modelled: rotorcraft idle and "land" as a hover with the
-centre of mass 0.2 m up (GROUND_Z); the fixed-wing is hand/catapult launched
-at 3-6 m and ~15 m/s and "lands" with an approach down a 4.5 deg glide path
-and a flare floating at 2.5-3 m, then goes around (touch-and-go).
+Ground contact (rotorcraft only): a rotorcraft on its idle leg or after
+touchdown on its landing leg is parked, held exactly at rest with its centre of
+mass at GROUND_Z (0.2 m up), level, yaw frozen, with zero derivatives (the
+autopilot's contact hook, see :mod:`sim.autopilot.rotorcraft`); random start
+points in those phases start parked. The fixed-wing has no ground model: it is
+hand/catapult launched at 3-6 m and ~15 m/s and "lands" with an approach down a
+4.5 deg glide path and a flare floating at 2.5-3 m, then goes around (touch-and-go).
 
 Cost: about 1-3 ms per integration step for 1000 vehicles (1000 ten-second
 flights of one class take ~3 s of CPU), dominated by the airframe derivative
@@ -48,6 +53,7 @@ from ..trajectory import TrajectoryBatch
 from ..wind import WindField, calm, random_wind
 
 WARMUP_S = 3.0
+STARTS: tuple[str, ...] = ("random", "beginning")
 # (largest mean wind m/s, gust standard deviation m/s) per airframe. The reference quadcopter's
 # linear drag (k_v/m = 1/s) makes every m/s of wind cost ~6 deg of tilt, so it gets less.
 WIND_LIMITS: dict[str, tuple[float, float]] = {
@@ -159,6 +165,8 @@ def _phase_names(kinds: list[str], pr: MissionProgress, turning: np.ndarray) -> 
     for i in range(len(names)):
         if pr.holding[i] and codes[i] == land:
             names[i] = "landed"
+        elif pr.leg[i] == 0 and codes[i] == PHASE_INDEX["takeoff"]:
+            names[i] = "takeoff"  # idle on the ground before lift-off
         elif turning[i] and not pr.holding[i] and names[i] in ("cruise", "climb", "descent"):
             names[i] = "turn"
     return [f"mission:{k}@{p}" for k, p in zip(kinds, names, strict=True)]
@@ -200,39 +208,45 @@ class _Logged:
 
 
 def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
-                 dt: float = 0.01, wind: bool = True) -> MissionFlight:
+                 dt: float = 0.01, wind: bool = True, start: str = "random") -> MissionFlight:
     """:func:`mission_batch` with the mission bookkeeping kept (see :class:`MissionFlight`)."""
     if n < 1 or seconds <= 0:
         raise ValueError("need n >= 1 vehicles and seconds > 0")
+    if start not in STARTS:
+        raise ValueError(f"start must be one of {', '.join(STARTS)}, got {start!r}")
     every = int(round(1.0 / (rate * dt)))
     if every < 1 or abs(every * rate * dt - 1.0) > 1e-9:
         raise ValueError(f"rate {rate} Hz must divide the integration rate {1.0 / dt:g} Hz")
     n_samples = max(int(round(seconds * rate)), 1)
     frame = get_airframe(airframe)
-    plan_seconds = max(1.3 * seconds, 60.0) + WARMUP_S
+    warmup = WARMUP_S if start == "random" else 0.0
+    plan_seconds = max(1.3 * seconds, 60.0) + warmup
     fixed_wing = isinstance(frame, FixedWing)
 
     kinds, starts, legs, times, face = [], [], [], [], []
     for _ in range(n):
         if fixed_wing:
-            kind, start, ls = wing_mission(rng, plan_seconds)
-            times.append(wing_time(start, ls))
+            kind, origin, ls = wing_mission(rng, plan_seconds)
+            times.append(wing_time(origin, ls))
         else:
-            kind, start, ls, f = rotor_mission(airframe, rng, plan_seconds)
-            times.append(rotor_time(start, ls))
+            kind, origin, ls, f = rotor_mission(airframe, rng, plan_seconds)
+            times.append(rotor_time(origin, ls))
             face.append(f)
         kinds.append(kind)
-        starts.append(start)
+        starts.append(origin)
         legs.append(ls)
     plan = MissionPlan.from_legs(kinds, np.array(starts), legs)
-    leg, frac, holding, left = _start_points(times, plan.hold, seconds, rng)
+    if start == "random":
+        leg, frac, holding, left = _start_points(times, plan.hold, seconds, rng)
+    else:  # mission time 0: the first guidance call starts the idle hold
+        leg, frac, holding, left = np.zeros(n, int), np.zeros(n), np.zeros(n, bool), np.full(n, np.inf)
     pr = MissionProgress(plan, leg)
     pr.holding[:] = holding
     pr.hold_until[:] = np.where(holding, left, np.inf)
 
     max_mean, gust = WIND_LIMITS[airframe]
-    field: WindField = (random_wind(n, WARMUP_S + seconds + 1.0, rng, max_mean, gust) if wind
-                        else calm(n, WARMUP_S + seconds + 1.0))
+    field: WindField = (random_wind(n, warmup + seconds + 1.0, rng, max_mean, gust) if wind
+                        else calm(n, warmup + seconds + 1.0))
     ap: FixedWingAutopilot | RotorcraftAutopilot
     if fixed_wing:
         ap = FixedWingAutopilot(frame, pr, wind_estimate=field.mean)
@@ -241,24 +255,30 @@ def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.ran
         face_arr = np.array(face, bool)
         yaw_fixed = rng.uniform(-np.pi, np.pi, n)
         x0 = _rotor_start(plan, pr, frac, face_arr, yaw_fixed)
-        ap = RotorcraftAutopilot(frame, pr, face_arr, x0[:, 8], wind_estimate=field.mean)
+        # standing on the ground: the idle leg, or after touchdown (holding on the landing leg)
+        parked = (pr.leg == 0) | (pr.holding & (pr.leg == plan.n_legs - 1))
+        ap = RotorcraftAutopilot(frame, pr, face_arr, x0[:, 8], wind_estimate=field.mean, parked=parked)
+    ground = None if fixed_wing else ap.ground
 
-    warm_steps = int(round(WARMUP_S / dt))
-    warm = rollout(frame, x0, ap, dt=dt, n_samples=2, sample_every=warm_steps,
-                   wind=field if wind else None)
-    x_start = np.array(warm.states[:, -1])
-    if fixed_wing:
-        course = np.arctan2(x_start[:, 4], x_start[:, 3])
-        turning = np.abs(wrap(ap.course_cmd - course)) > 0.4
+    warm_steps = int(round(warmup / dt))
+    if warm_steps:
+        warm = rollout(frame, x0, ap, dt=dt, n_samples=2, sample_every=warm_steps,
+                       wind=field if wind else None, ground=ground)
+        x_start = np.array(warm.states[:, -1])
+        if fixed_wing:
+            course = np.arctan2(x_start[:, 4], x_start[:, 3])
+            turning = np.abs(wrap(ap.course_cmd - course)) > 0.4
+        else:
+            turning = ap.face & (np.abs(wrap(ap.yaw_ref - x_start[:, 8])) > 0.4)
     else:
-        turning = ap.face & (np.abs(wrap(ap.yaw_ref - x_start[:, 8])) > 0.4)
+        x_start, turning = x0, np.zeros(n, bool)
     names = _phase_names(kinds, pr, turning)
 
-    ap.t_offset = WARMUP_S
-    recorded = field.shifted(WARMUP_S)
+    ap.t_offset = warmup
+    recorded = field.shifted(warmup)
     logged = _Logged(ap, recorded, every, dt)
     run = rollout(frame, x_start, logged, dt=dt, n_samples=n_samples, sample_every=every,
-                  wind=recorded if wind else None)
+                  wind=recorded if wind else None, ground=ground)
     batch = TrajectoryBatch(
         airframe=airframe, time=run.time, states=np.ascontiguousarray(run.states),
         derivatives=np.ascontiguousarray(run.derivatives), scenarios=names,
@@ -269,10 +289,12 @@ def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.ran
 
 
 def mission_batch(airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
-                  dt: float = 0.01, wind: bool = True) -> TrajectoryBatch:
+                  dt: float = 0.01, wind: bool = True, start: str = "random") -> TrajectoryBatch:
     """N closed-loop mission flights of one airframe, ``seconds`` long, sampled at ``rate`` Hz.
 
     ``rate`` must divide 1/dt (100 Hz at dt = 0.01 records every step). ``wind`` turns on a
-    seeded mean wind and gusts per vehicle (:mod:`sim.wind`). Deterministic for a given ``rng`` state.
+    seeded mean wind and gusts per vehicle (:mod:`sim.wind`). ``start`` is "random" (a random
+    phase of each mission, after a warm-up) or "beginning" (whole flights from mission time 0).
+    Deterministic for a given ``rng`` state.
     """
-    return fly_missions(airframe, n, seconds, rate, rng, dt=dt, wind=wind).batch
+    return fly_missions(airframe, n, seconds, rate, rng, dt=dt, wind=wind, start=start).batch
