@@ -10,7 +10,8 @@ their thrust acts along z only, so the body x/y specific force is pure drag:
 with k_v / m = 1.0 /s for the quadcopter and 0.33 /s for the helicopter, and
 ``w`` the wind. The autopilot cancels everything else (inertia, angular drag,
 gyroscopic terms) in its rate loop. For each window the test picks the class
-whose drag law leaves the smaller residual, with the wind
+whose drag law leaves the smaller residual (informative windows only, as
+judged by :mod:`mavclass.motion`), with the wind
 
 - ``true``: the simulator's own wind at every sample (an oracle no observer has),
 - ``zero``: assumed calm,
@@ -37,6 +38,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from mavclass.model.features import _rotation_body_to_ned  # noqa: E402
+from mavclass.motion import is_informative  # noqa: E402
 from sim.airframes import get_airframe  # noqa: E402
 from sim.scenarios.missions import fly_missions  # noqa: E402
 
@@ -79,6 +81,9 @@ def physics_table(per_class: int, seed: int, seconds: float, rate: float) -> Non
     click.echo(f"missions, {per_class} flights per rotorcraft, {seconds:g}-s windows at {rate:g} Hz, "
                f"seed {seed} (data seeds {seed * 10}, {seed * 10 + 1}); drag/mass "
                + ", ".join(f"{n} {kappa[n]:.3f}/s" for n in ROTORCRAFT))
+    informative = {n: is_informative(f.batch.states, f.batch.derivatives) for n, f in flights.items()}
+    click.echo("informative windows (motion score >= 1; the rest are parked and left out): "
+               + ", ".join(f"{n} {int(m.sum())} of {len(m)}" for n, m in informative.items()))
     click.echo(f"{'wind assumed':<14s}" + "".join(f"{n:>12s}" for n in ROTORCRAFT) + f"{'both':>8s}")
     for wind in ("true", "zero", "constant", "poly3"):
         accs = []
@@ -87,7 +92,7 @@ def physics_table(per_class: int, seed: int, seconds: float, rate: float) -> Non
             res = {c: drag_residual(fl.batch.states, fl.batch.derivatives, kappa[c], wind, fl.wind)
                    for c in ROTORCRAFT}
             pred = np.where(res["quadcopter"] < res["helicopter"], "quadcopter", "helicopter")
-            accs.append(float(np.mean(pred == truth)))
+            accs.append(float(np.mean((pred == truth)[informative[truth]])))
         click.echo(f"{wind:<14s}" + "".join(f"{a:>11.1%} " for a in accs) + f"{np.mean(accs):>7.1%}")
 
 
