@@ -6,6 +6,11 @@
 Writes one .tlog per class, one three-vehicle .tlog with a spoofing vehicle,
 one DataFlash .bin per class in the current firmware layout and three in
 older layouts, then prints each file's size. logs/README.md describes them.
+
+Rotorcraft .bin logs are flights from the mission start, as a real log runs:
+parked before arming, armed and idle on the ground, take-off, then the mission.
+Fixed-wing missions have no ground phase (hand launch at a few metres), so their
+.bin logs keep the best of a few random-phase candidates after a parked stretch.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.autopilot.rotor_missions import GROUND_Z
 from sim.mavlink.dataflash_writer import VARIANTS, write_dataflash
 from sim.mavlink.encoder import declared_mav_type, encode_stream
 from sim.mavlink.fleet import FlownVehicle, fly_fleet, mav_type_name
@@ -24,7 +30,8 @@ START_UNIX = 1_765_000_000.0  # 2025-12-06 05:46:40 UTC: fixed, so files are byt
 TLOG_SECONDS = 30.0
 TLOG_RATE = 10.0
 MULTI_SECONDS = 20.0
-BIN_SECONDS = 15.0
+BIN_SECONDS = 15.0  # fixed-wing .bin flights
+ROTOR_BIN_SECONDS = 20.0  # rotorcraft .bin flights from the mission start: idle (0.5-8 s), take-off, mission
 GROUND_BEFORE, GROUND_AFTER = 3.0, 2.0
 BIN_CANDIDATES = 48
 BIN_RATES = {"att_rate": 10.0, "ekf_rate": 10.0, "imu_rate": 25.0}
@@ -41,9 +48,28 @@ BIN_FILES = (
 
 
 def fly(kind_counts: list[tuple[str, int]], family: str, seconds: float, seed: int,
-        rate: float = TLOG_RATE) -> list[FlownVehicle]:
+        rate: float = TLOG_RATE, start: str = "random") -> list[FlownVehicle]:
     return fly_fleet(kind_counts, family=family, duration=seconds, position_rate=rate, attitude_rate=rate,
-                     declare="true", seed=seed, sim_rate=50.0)
+                     declare="true", seed=seed, sim_rate=50.0, start=start)
+
+
+def bin_flight(kind: str, family: str, seed: int) -> tuple[FlownVehicle, np.ndarray, str]:
+    """The flight of one .bin log, its states as the log holds them, and how it starts.
+
+    Rotorcraft missions fly from the beginning, parked on the ground; the log's EKF origin is
+    on the ground where the vehicle stands (z = 0 parked, as the writer's stretch before
+    arming), so the simulator's centre-of-mass height GROUND_Z is taken off. Other flights
+    (fixed-wing, or the paper family) start at a random phase in the air: of a few candidates
+    keep the one that starts lowest and slowest (the smallest step from the parked stretch)."""
+    if family == "missions" and kind != "fixed-wing":
+        (f,) = fly([(kind, 1)], family, ROTOR_BIN_SECONDS, seed, start="beginning")
+        states = f.states.copy()
+        states[:, 2] -= GROUND_Z
+        idle = float(f.time[np.argmax(np.any(states[:, 3:6] != 0.0, axis=1))])
+        return f, states, f"flight from the mission start: armed and idle on the ground for {idle:.1f} s, take-off"
+    candidates = fly([(kind, BIN_CANDIDATES)], family, BIN_SECONDS, seed)
+    f = min(candidates, key=lambda c: abs(c.states[0, 2]) + 0.05 * np.abs(c.states[0, 3:6]).sum())
+    return f, f.states, f"flight starts at z = {f.states[0, 2]:.1f} m"
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -74,20 +100,16 @@ def main(argv: list[str] | None = None) -> None:
     written.append((path, who))
 
     for j, (name, kind, variant) in enumerate(BIN_FILES):
-        # The log is parked on the ground (z = 0, still) before arming. Mission recordings start at
-        # a random phase, so of a few candidate flights keep the one that starts lowest and slowest
-        # (smallest jump from the parked stretch); park after landing only if the flight ends on the
-        # ground (within 1 m), so the log never jumps down from altitude.
-        candidates = fly([(kind, BIN_CANDIDATES)], args.family, BIN_SECONDS, args.seed + 20 + j)
-        f = min(candidates, key=lambda c: abs(c.states[0, 2]) + 0.05 * np.abs(c.states[0, 3:6]).sum())
-        after = GROUND_AFTER if abs(f.states[-1, 2]) < 1.0 else 0.0
+        # The log is parked on the ground (z = 0, still) before arming; park after landing only if
+        # the flight ends on the ground (within 1 m), so the log never jumps down from altitude.
+        f, states, how = bin_flight(kind, args.family, args.seed + 20 + j)
+        after = GROUND_AFTER if abs(states[-1, 2]) < 1.0 else 0.0
         path = out / name
-        info = write_dataflash(path, f.time, f.states, kind, variant, ground_before=GROUND_BEFORE,
+        info = write_dataflash(path, f.time, states, kind, variant, ground_before=GROUND_BEFORE,
                                ground_after=after, **BIN_RATES)
-        parked = f"parked {GROUND_BEFORE:g} s before (flight starts at z = {f.states[0, 2]:.1f} m)" + (
-            f" and {after:g} s after" if after else "")
-        written.append((path, f"{kind} ({f.scenario}), {variant}, {VARIANTS[variant].ekf}, "
-                              f"'{info.firmware}'; {parked}"))
+        parked = f"parked {GROUND_BEFORE:g} s before arming" + (f" and {after:g} s after" if after else "")
+        written.append((path, f"{kind} ({f.scenario}), {f.time[-1] + f.time[1]:.0f} s, {variant}, "
+                              f"{VARIANTS[variant].ekf}, '{info.firmware}'; {parked}; {how}"))
 
     total = 0
     rows = []
@@ -120,11 +142,15 @@ def write_readme(path: Path, rows: list[tuple[str, int, str]], family: str, seed
         f"- `.tlog`: MAVLink 2 HEARTBEAT (1 Hz, MAV_AUTOPILOT_ARDUPILOTMEGA), LOCAL_POSITION_NED and "
         f"ATTITUDE at {TLOG_RATE:g} Hz each with 10% timing jitter; every vehicle component 1 with its own "
         "time_boot_ms.",
-        f"- `.bin`: ArduPilot DataFlash, {BIN_SECONDS:g} s of flight with the vehicle parked on the ground "
-        f"(z = 0, still, level) for {GROUND_BEFORE:g} s before arming and, if the flight ends on the ground, "
-        f"{GROUND_AFTER:g} s after landing. The simulated flight starts where its mission recording starts, "
-        "so the log steps from the parked state to the flight's first state (the table gives its height); "
-        "windows across that step are not physical. ATT "
+        f"- `.bin`: ArduPilot DataFlash, the vehicle parked on the ground (z = 0, still, level) for "
+        f"{GROUND_BEFORE:g} s before arming, then the flight (and, if it ends on the ground, "
+        f"{GROUND_AFTER:g} s parked after landing). Rotorcraft logs hold {ROTOR_BIN_SECONDS:g} s from the "
+        "mission start, with no step anywhere: armed and idle on the ground (exactly still: windows there "
+        "are `ambiguous`), take-off, climb and the mission's first legs; the log's EKF origin is on the "
+        "ground where the vehicle stands. Fixed-wing missions have no ground phase (hand launch), so their "
+        f"logs hold {BIN_SECONDS:g} s from a random phase of the mission, the lowest and slowest start of "
+        f"{BIN_CANDIDATES} candidates, and step from the parked state to the flight's first state (the table "
+        "gives its height); windows across that step are not physical. ATT "
         f"{BIN_RATES['att_rate']:g} Hz, EKF {BIN_RATES['ekf_rate']:g} Hz, IMU (and RATE) "
         f"{BIN_RATES['imu_rate']:g} Hz. Layouts (`variant`) are described in "
         "`sim/mavlink/dataflash_writer.py`: `xkf1-timeus` (EKF3, two cores, TimeUS, float ATT, UNIT/FMTU), "

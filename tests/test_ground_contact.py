@@ -155,3 +155,15 @@ def test_same_seed_same_flights(start: str) -> None:
 def test_unknown_start_is_an_error() -> None:
     with pytest.raises(ValueError, match="start"):
         fly_missions("quadcopter", 2, 1.0, 50.0, np.random.default_rng(0), start="middle")
+
+
+def test_start_passes_through_generate_batch_and_fly_fleet() -> None:
+    from sim.mavlink.fleet import fly_fleet
+    from sim.scenarios import generate_batch
+
+    b = generate_batch("missions", "helicopter", 3, 1.0, 50.0, np.random.default_rng(1), start="beginning")
+    assert (b.states[:, 0, 2] == GROUND_Z).all() and not b.derivatives[:, 0].any()
+    (v,) = fly_fleet([("quadcopter", 1)], duration=1.0, seed=1, sim_rate=50.0, start="beginning")
+    assert v.states[0, 2] == GROUND_Z and v.scenario.endswith("@takeoff")
+    with pytest.raises(ValueError, match="missions"):
+        generate_batch("paper", "quadcopter", 1, 1.0, 50.0, np.random.default_rng(1), start="beginning")

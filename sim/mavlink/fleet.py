@@ -75,12 +75,14 @@ def fly_fleet(
     sim_rate: float | None = None,
     autopilot: str = "ardupilotmega",
     first_sysid: int = 1,
+    start: str = "random",
 ) -> list[FlownVehicle]:
     """Simulate every vehicle and give each its own system id (first_sysid, first_sysid + 1, ...).
 
     Trajectories come from ``sim.scenarios.generate_batch(family, class, n,
     duration, sim_rate, rng)``; ``sim_rate`` defaults to 100 Hz, the
-    integration rate, and messages interpolate between those samples.
+    integration rate, and messages interpolate between those samples. ``start`` is passed
+    on ("beginning": whole mission flights from the ground, for logs that start parked).
     """
     from sim.scenarios import generate_batch
 
@@ -96,7 +98,7 @@ def fly_fleet(
     for kind, n in vehicles:
         if n == 0:
             continue
-        batch = generate_batch(family, kind, n, duration, rate, traj_rng)
+        batch = generate_batch(family, kind, n, duration, rate, traj_rng, start=start)
         for i in range(n):
             tel = vehicle_telemetry(batch.time, batch.states[i], position_rate, attitude_rate,
                                     jitter, tel_rng)

@@ -22,11 +22,13 @@ FAMILIES: dict[str, tuple[str, str, str]] = {
 
 def generate_batch(family: str, airframe: str, n: int, seconds: float, rate: float,
                    rng: np.random.Generator, dt: float = 0.01,
-                   out: tuple[np.ndarray, np.ndarray] | None = None) -> TrajectoryBatch:
+                   out: tuple[np.ndarray, np.ndarray] | None = None, start: str = "random") -> TrajectoryBatch:
     """n trajectories of one airframe from one scenario family, seeded by ``rng``.
 
     ``out``: optional (states, derivatives) arrays (n, T, 12) that receive the result
-    (the paper family writes into them directly, others are copied in)."""
+    (the paper family writes into them directly, others are copied in). ``start``: where
+    recordings begin, "random" (the family's default) or "beginning" (missions only: whole
+    flights from the mission start, rotorcraft parked on the ground)."""
     try:
         module_name, func_name, _ = FAMILIES[family]
     except KeyError:
@@ -40,9 +42,11 @@ def generate_batch(family: str, airframe: str, n: int, seconds: float, rate: flo
     func = getattr(module, func_name, None)
     if func is None:
         raise RuntimeError(f"scenario family {family!r}: {module_name}.{func_name} is missing")
+    if start != "random" and family != "missions":
+        raise ValueError(f"start={start!r} needs the missions family (scenario family {family!r} has no mission start)")
     if out is not None and family == "paper":
         return func(airframe, n, seconds, rate, rng, dt=dt, out=out)
-    batch = func(airframe, n, seconds, rate, rng, dt=dt)
+    batch = func(airframe, n, seconds, rate, rng, dt=dt, **({} if start == "random" else {"start": start}))
     if out is None:
         return batch
     if batch.states.shape != out[0].shape:
