@@ -20,7 +20,10 @@ holds argmin L_i, the label the paper would give every window.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +37,7 @@ from .modelfile import ModelBundle, ModelFileError, load_model
 
 AMBIGUOUS = "ambiguous"
 DEFAULT_MODEL_NAME = "default.pt"
-ROWS_PER_PASS = 2048  # samples per forward pass (times the classes): activations stay in cache (measured 2x faster than 32768)
+ROWS_PER_PASS = 1024  # samples per forward pass (times the classes): one worker's activations stay in its L2 (2048: ~4% slower, 32768: 2x)
 
 
 @dataclass
@@ -83,6 +86,38 @@ def sample_indices(n_samples: int, max_points: int) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, n_samples - 1, max_points)).astype(int))
 
 
+_POOLS: dict[tuple[int, int], ThreadPoolExecutor] = {}  # (pid, workers): a forked child makes its own
+
+
+def _single_thread_pass(fn: Callable[[int], None], lo: int) -> None:
+    """Run one pass with one intra-op thread (torch's setting is per thread, so the caller keeps its own)."""
+    if torch.get_num_threads() != 1:
+        torch.set_num_threads(1)
+    fn(lo)
+
+
+def _run_passes(fn: Callable[[int], None], starts: range) -> None:
+    """Run the passes on ``torch.get_num_threads()`` worker threads, each with one intra-op thread.
+
+    Whole passes need no synchronisation between threads, whereas torch's own
+    multi-threaded ops meet at a barrier after every layer: on a shared,
+    loaded machine one descheduled thread stalls the other there (batches
+    measured 5-10x slower, a single window ~70 ms instead of ~1 ms). With
+    one thread configured everything runs in the calling thread.
+    """
+    workers = min(torch.get_num_threads(), len(starts))
+    if torch.get_num_threads() <= 1:
+        for lo in starts:
+            fn(lo)
+        return
+    key = (os.getpid(), workers)
+    pool = _POOLS.get(key)
+    if pool is None:
+        pool = _POOLS[key] = ThreadPoolExecutor(workers, thread_name_prefix="mavclass-pass")
+    for _ in pool.map(partial(_single_thread_pass, fn), starts):
+        pass
+
+
 class Classifier:
     """A loaded PIRNN model that labels WindowBatches (fit elsewhere, predict here)."""
 
@@ -126,7 +161,12 @@ class Classifier:
 
     def window_losses(self, states: np.ndarray, derivatives: np.ndarray, max_points: int | None = None,
                       rate: float | None = None) -> np.ndarray:
-        """Per-class losses (W, C) for windows of states and derivatives (W, S, 12) on a ``rate`` Hz grid."""
+        """Per-class losses (W, C) for windows of states and derivatives (W, S, 12) on a ``rate`` Hz grid.
+
+        The windows go through in cache-sized passes, each one smoothed,
+        featurised and run through the network on its own, so the passes can
+        share the cores (:func:`_run_passes`).
+        """
         states = np.asarray(states)
         derivatives = np.asarray(derivatives)
         n_win, n_samp = states.shape[:2]
@@ -134,30 +174,36 @@ class Classifier:
         if n_win == 0:
             return np.zeros((0, n_cls))
         idx = sample_indices(n_samp, self.bundle.max_points if max_points is None else max_points)
-        st, de = smooth_windows(states, derivatives, rate or self.rate, self.bundle.smoothing_seconds, idx)
+        rate = rate or self.rate
+        out = np.empty((n_win, n_cls))
+        win_per_pass = max(1, ROWS_PER_PASS // len(idx))
+
+        def one_pass(lo: int) -> None:
+            sl = slice(lo, lo + win_per_pass)
+            out[sl] = self._pass_losses(states[sl], derivatives[sl], idx, rate)
+
+        _run_passes(one_pass, range(0, n_win, win_per_pass))
+        return out
+
+    def _pass_losses(self, states: np.ndarray, derivatives: np.ndarray, idx: np.ndarray, rate: float) -> np.ndarray:
+        """Losses (w, C) of a few windows, read at samples ``idx``: all classes in one forward pass."""
+        st, de = smooth_windows(states, derivatives, rate, self.bundle.smoothing_seconds, idx)
         x, y = make_inputs_targets(st, de, self.bundle.feature_key)
-        valid = np.isfinite(x).all(-1) & np.isfinite(y).all(-1)  # (W, P)
+        valid = np.isfinite(x).all(-1) & np.isfinite(y).all(-1)  # (w, P)
         x = np.where(valid[..., None], x, 0.0).astype(np.float32)
         y = np.where(valid[..., None], y, 0.0).astype(np.float32)
-        per_point = np.empty((n_win, len(idx), n_cls), dtype=np.float64)
         centring = self.bundle.centring
-        rot = None
-        if centring != "none":
-            rot = _rotation_body_to_ned(st[..., 6], st[..., 7], st[..., 8]).astype(np.float32)
-            rot = np.where(valid[..., None, None], rot, 0.0).astype(np.float32)
-        win_per_pass = max(1, ROWS_PER_PASS // len(idx))
         with torch.inference_mode():
-            for lo in range(0, n_win, win_per_pass):
-                xb = self._norm.inputs(torch.from_numpy(x[lo : lo + win_per_pass]))
-                yb = self._norm.targets(torch.from_numpy(y[lo : lo + win_per_pass]))
-                pred = self.network.forward_all_classes(xb)  # (w, P, C, 12)
-                res = pred - yb.unsqueeze(-2)
-                if rot is not None:
-                    res = centre_residuals(res, torch.from_numpy(rot[lo : lo + win_per_pass]),
-                                           self._norm.target_std, torch.from_numpy(valid[lo : lo + win_per_pass]),
-                                           horizontal=centring == "ned-window-h")
-                err = (res**2 * self._weights).sum(-1)
-                per_point[lo : lo + win_per_pass] = err.numpy()
+            xb = self._norm.inputs(torch.from_numpy(x))
+            yb = self._norm.targets(torch.from_numpy(y))
+            pred = self.network.forward_all_classes(xb)  # (w, P, C, 12)
+            res = pred - yb.unsqueeze(-2)
+            if centring != "none":
+                rot = _rotation_body_to_ned(st[..., 6], st[..., 7], st[..., 8]).astype(np.float32)
+                rot = np.where(valid[..., None, None], rot, 0.0).astype(np.float32)
+                res = centre_residuals(res, torch.from_numpy(rot), self._norm.target_std, torch.from_numpy(valid),
+                                       horizontal=centring == "ned-window-h")
+            per_point = (res**2 * self._weights).sum(-1).numpy().astype(np.float64)  # (w, P, C)
         counts = valid.sum(1)
         total = (per_point * valid[..., None]).sum(1)
         with np.errstate(invalid="ignore", divide="ignore"):

@@ -175,13 +175,21 @@ def smooth_windows(states: np.ndarray, derivatives: np.ndarray, rate: float, sec
     if k <= 1 or n < 2:
         return states[:, index], derivatives[:, index]
     h = k // 2
-    centre = np.asarray(states[:, index], dtype=np.float64)
-    acc_s = np.zeros_like(centre)
-    acc_d = np.zeros(centre.shape, dtype=np.float64)
+    centre = np.take(states, index, axis=1).astype(np.float64, copy=False)
+    acc_s = centre.copy()
+    acc_d = np.take(derivatives, index, axis=1).astype(np.float64, copy=False)
+    # Whole turns to take off each roll/pitch neighbour: the same as wrapping
+    # the difference from the centre to [-pi, pi), in one cheap pass per offset.
+    turns = np.zeros(centre[..., 6:8].shape)
     for off in range(-h, h + 1):
+        if off == 0:
+            continue
         j = np.clip(index + off, 0, n - 1)
-        nb = states[:, j]
+        nb = np.take(states, j, axis=1)
         acc_s += nb
-        acc_s[..., 6:8] += np.angle(np.exp(1j * (nb[..., 6:8] - centre[..., 6:8]))) - (nb[..., 6:8] - centre[..., 6:8])
-        acc_d += derivatives[:, j]
-    return acc_s / k, acc_d / k
+        turns += np.round((nb[..., 6:8] - centre[..., 6:8]) / (2 * np.pi))
+        acc_d += np.take(derivatives, j, axis=1)
+    acc_s[..., 6:8] -= 2 * np.pi * turns
+    acc_s /= k
+    acc_d /= k
+    return acc_s, acc_d
