@@ -81,11 +81,12 @@ def test_fast_path_matches_reference(name):
     wb = windows_for(clf)
     n_cls = len(clf.class_names)
     threads = torch.get_num_threads()
-    torch.set_num_threads(2)  # several passes on two workers (other tests leave one thread)
+    torch.set_num_threads(2)
     try:
-        small = WindowBatch.concat([wb] * 3)  # > one pass of windows
+        small = WindowBatch.concat([wb] * 3)  # > one pass of windows: several passes on two workers
         res = clf.classify(small)
         single = clf.classify(wb.subset(np.arange(5, 6)))
+        assert torch.get_num_threads() == 2  # the workers' single-thread setting does not leak out
     finally:
         torch.set_num_threads(threads)
     ref = np.tile(reference_losses(clf, wb), (3, 1))

@@ -90,23 +90,24 @@ _POOLS: dict[tuple[int, int], ThreadPoolExecutor] = {}  # (pid, workers): a fork
 
 
 def _single_thread_pass(fn: Callable[[int], None], lo: int) -> None:
-    """Run one pass with one intra-op thread (torch's setting is per thread, so the caller keeps its own)."""
+    """Run one pass with one intra-op thread (see :func:`_run_passes`)."""
     if torch.get_num_threads() != 1:
         torch.set_num_threads(1)
     fn(lo)
 
 
-def _run_passes(fn: Callable[[int], None], starts: range) -> None:
-    """Run the passes on ``torch.get_num_threads()`` worker threads, each with one intra-op thread.
+def _run_passes(fn: Callable[[int], None], starts: range, workers: int) -> None:
+    """Run the passes on ``workers`` threads, each with one intra-op torch thread.
 
     Whole passes need no synchronisation between threads, whereas torch's own
     multi-threaded ops meet at a barrier after every layer: on a shared,
     loaded machine one descheduled thread stalls the other there (batches
-    measured 5-10x slower, a single window ~70 ms instead of ~1 ms). With
-    one thread configured everything runs in the calling thread.
+    measured 5-10x slower, a single window ~70 ms instead of ~1 ms). torch's
+    thread count is process-wide, so the caller's setting is put back after
+    the passes. With one worker (or one pass) everything runs in the calling thread.
     """
-    workers = min(torch.get_num_threads(), len(starts))
-    if torch.get_num_threads() <= 1:
+    workers = min(workers, len(starts))
+    if workers <= 1:
         for lo in starts:
             fn(lo)
         return
@@ -114,8 +115,13 @@ def _run_passes(fn: Callable[[int], None], starts: range) -> None:
     pool = _POOLS.get(key)
     if pool is None:
         pool = _POOLS[key] = ThreadPoolExecutor(workers, thread_name_prefix="mavclass-pass")
-    for _ in pool.map(partial(_single_thread_pass, fn), starts):
-        pass
+    saved = torch.get_num_threads()
+    try:
+        for _ in pool.map(partial(_single_thread_pass, fn), starts):
+            pass
+    finally:
+        if torch.get_num_threads() != saved:
+            torch.set_num_threads(saved)
 
 
 class Classifier:
@@ -129,6 +135,7 @@ class Classifier:
             threads = min(2, os.cpu_count() or 1)
         if torch.get_num_threads() > threads:
             torch.set_num_threads(threads)
+        self.threads = threads  # worker threads for batched passes (each runs torch single-threaded)
         self._norm = bundle.normaliser
         w = bundle.target_weights.clone()
         self._weights = w / w.sum()
@@ -182,7 +189,7 @@ class Classifier:
             sl = slice(lo, lo + win_per_pass)
             out[sl] = self._pass_losses(states[sl], derivatives[sl], idx, rate)
 
-        _run_passes(one_pass, range(0, n_win, win_per_pass))
+        _run_passes(one_pass, range(0, n_win, win_per_pass), self.threads)
         return out
 
     def _pass_losses(self, states: np.ndarray, derivatives: np.ndarray, idx: np.ndarray, rate: float) -> np.ndarray:
