@@ -2,6 +2,7 @@
 
 import json
 import os
+import stat
 
 import numpy as np
 import pytest
@@ -33,7 +34,10 @@ def _windows() -> WindowBatch:
 def test_round_trip(tmp_path):
     b = _bundle()
     path = save_model(b, tmp_path / "m.pt")
-    assert not list(tmp_path.glob("*.tmp"))  # written atomically, nothing left behind
+    assert not list(tmp_path.glob("*.tmp")) and not list(tmp_path.glob(".*.tmp"))  # atomic, nothing left behind
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask  # a normal file, not the temp file's 0600
     loaded = load_model(path)
     assert loaded.class_names == b.class_names and loaded.feature_key == "body-v1"
     assert (loaded.window_seconds, loaded.rate, loaded.gamma, loaded.max_points) == (10.0, 25.0, 7.0, 32)

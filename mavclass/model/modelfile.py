@@ -10,7 +10,7 @@ code. Keys:
 - ``weights``: the network's state dict; ``input_mean``/``input_std``/
   ``target_mean``/``target_std``/``target_weights``: float32 vectors.
 
-Files are written atomically (temporary file then ``os.replace``).
+Files are written atomically (:mod:`mavclass.atomic`: temporary file, then ``os.replace``).
 """
 
 from __future__ import annotations
@@ -19,12 +19,12 @@ import json
 import os
 import pickle
 import re
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
 
+from ..atomic import atomic_write
 from .features import get_feature_set
 from .losses import CENTRINGS
 from .network import PIRNN
@@ -125,17 +125,8 @@ def save_model(bundle: ModelBundle, path: str | os.PathLike) -> Path:
         "target_std": n.target_std.float(),
         "target_weights": bundle.target_weights.float(),
     }
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            torch.save(payload, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_write(path, "wb") as fh:
+        torch.save(payload, fh)
     return path
 
 
