@@ -35,6 +35,25 @@ class Leg:
     yaw_rate: float = 0.0  # rotorcraft yaw pan rate while holding, rad/s (inspection)
 
 
+def estimated_leg_times(start: np.ndarray, legs: list[Leg], horizontal: bool = False,
+                        min_speed: float = 0.0) -> np.ndarray:
+    """Rough seconds each leg takes (distance / speed + hold + 1 s), for choosing a start phase.
+
+    ``horizontal`` measures only the horizontal distance (a fixed-wing's climbs cost no extra
+    time at its airspeed); ``min_speed`` keeps slow legs (vertical creeps) finite.
+    """
+    out = []
+    prev = np.asarray(start, float)
+    for leg in legs:
+        tgt = np.asarray(leg.target, float)
+        hold = leg.hold if np.isfinite(leg.hold) else 0.0
+        d = tgt - prev
+        dist = np.hypot(d[0], d[1]) if horizontal else np.linalg.norm(d)
+        out.append(dist / max(leg.speed, min_speed) + hold + 1.0)
+        prev = tgt
+    return np.array(out)
+
+
 @dataclass
 class MissionPlan:
     """N missions padded to K legs; row n is vehicle n."""

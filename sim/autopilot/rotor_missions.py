@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mission_plan import Leg
+from .mission_plan import Leg, estimated_leg_times
 
 GROUND_Z = -0.2  # NED z of a vehicle standing on the ground, m
 KINDS: tuple[str, ...] = ("survey", "patrol", "inspection", "hover", "delivery")
@@ -43,14 +43,7 @@ ENVELOPES: dict[str, RotorEnvelope] = {
 
 def estimated_time(start: np.ndarray, legs: list[Leg]) -> np.ndarray:
     """Rough seconds each leg takes (distance / speed + hold), for choosing a start phase."""
-    out = []
-    prev = np.asarray(start, float)
-    for leg in legs:
-        tgt = np.asarray(leg.target, float)
-        hold = leg.hold if np.isfinite(leg.hold) else 0.0
-        out.append(np.linalg.norm(tgt - prev) / max(leg.speed, 0.3) + hold + 1.0)
-        prev = tgt
-    return np.array(out)
+    return estimated_leg_times(start, legs, min_speed=0.3)
 
 
 class _Builder:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mission_plan import Leg
+from .mission_plan import Leg, estimated_leg_times
 
 KINDS: tuple[str, ...] = ("survey", "patrol", "loiter", "circuit")
 KIND_WEIGHTS: tuple[float, ...] = (0.25, 0.35, 0.2, 0.2)
@@ -30,14 +30,7 @@ def loiter_radius(speed: float, rng: np.random.Generator) -> float:
 
 def estimated_time(start: np.ndarray, legs: list[Leg]) -> np.ndarray:
     """Rough seconds each leg takes (horizontal distance / airspeed + hold)."""
-    out = []
-    prev = np.asarray(start, float)
-    for leg in legs:
-        tgt = np.asarray(leg.target, float)
-        hold = leg.hold if np.isfinite(leg.hold) else 0.0
-        out.append(np.hypot(*(tgt - prev)[:2]) / leg.speed + hold + 1.0)
-        prev = tgt
-    return np.array(out)
+    return estimated_leg_times(start, legs, horizontal=True)
 
 
 class _Builder:
