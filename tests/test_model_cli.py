@@ -86,9 +86,24 @@ def test_evaluate_plots_write_every_sweep(tmp_path):
     for name in ("confusion", "accuracy_vs_window", "accuracy_vs_rate", "accuracy_vs_loss"):
         png = tmp_path / "p" / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
-    sweeps = json.loads(out.read_text())["sweeps"]
+    report = json.loads(out.read_text())
+    by_scenario = report["by_scenario"]  # mission phases, every window counted once
+    assert sum(r["windows"] for r in by_scenario) == report["windows"]
+    from sim.autopilot.mission_plan import PHASES
+
+    assert {r["scenario"] for r in by_scenario} <= set(PHASES) | {"landed"}
+    sweeps = report["sweeps"]
     assert [r["window_seconds"] for r in sweeps["window"]] == list(WINDOW_SWEEP)
     assert [r["telemetry_rate"] for r in sweeps["rate"]] == list(RATE_SWEEP)
     assert [r["packet_loss"] for r in sweeps["loss"]] == list(LOSS_SWEEP)
     for rows in sweeps.values():
         assert all(0.0 <= r["accuracy_informative"] <= 1.0 for r in rows)
+
+
+def test_scenario_of_reads_fast_path_and_analytic_sources():
+    from mavclass.model.evaluation import scenario_of
+
+    assert scenario_of("sim:quadcopter:3:mission:patrol@cruise#4:1") == "cruise"
+    assert scenario_of("sim:helicopter:0:yaw_left") == "yaw_left"
+    assert scenario_of("sim:fixed-wing:1:pitch_down#2:1") == "pitch_down"
+    assert scenario_of("logs/x.tlog:1:1") == "?"

@@ -56,8 +56,8 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
     import pandas as pd
 
     from ..model.classifier import Classifier
+    from ..model.evaluation import accuracy_by_scenario, noise_table, summarise, to_jsonable
     from ..model.evaluation import evaluate as run_eval
-    from ..model.evaluation import noise_table, summarise, to_jsonable
     from ..model.modelfile import ModelFileError
     from ..model.sources import EVAL_SEED_OFFSET, evaluation_windows, moved_flights, simulate
 
@@ -97,6 +97,15 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
     click.echo(summary["report_informative"].to_string())
     click.echo("\nconfusion (rows true):")
     click.echo(summary["confusion"].to_string())
+    by_scenario = accuracy_by_scenario(result, lw)
+    if len(by_scenario):
+        table = by_scenario.pivot(index="scenario", columns="class", values="accuracy_informative")
+        counts = by_scenario.pivot(index="scenario", columns="class", values="informative")
+        cells = table.map(lambda v: "" if v != v else f"{v:.2f}") + counts.map(
+            lambda v: "" if v != v else f" ({int(v)})")
+        click.echo("\ninformative accuracy by " + ("mission phase" if family == "missions" else "scenario")
+                   + " (informative windows):")
+        click.echo(cells[[c for c in names if c in cells.columns]].fillna("").to_string())
     click.echo("\n" + _headline(summary))
     out: dict = {
         "model": str(clf.path), "model_training_seed": train_seed, "seed": seed, "data_seed": seed + EVAL_SEED_OFFSET,
@@ -108,6 +117,7 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
                                     "static_labelled_ambiguous")},
         "report": summary["report_paper_style"], "report_informative": summary["report_informative"],
         "confusion": summary["confusion"],
+        "by_scenario": by_scenario.to_dict(orient="records"),
     }
     # invariance: the same flights 10 km north, 10 km west, 1 km higher, and each turned by a random yaw
     yaw = np.random.default_rng(seed + 2).uniform(-np.pi, np.pi, per_class)

@@ -71,6 +71,39 @@ def summarise(result: Classification, lw: LabelledWindows) -> dict:
     }
 
 
+def scenario_of(source: str) -> str:
+    """The scenario or mission phase a simulated window comes from, from its source name.
+
+    ``sim:<airframe>:<i>:<scenario>[#...]``; a mission scenario ``mission:<kind>@<phase>``
+    gives its phase (cruise, hold, takeoff, ...), where the accuracy differences are.
+    """
+    parts = str(source).split(":", 3)
+    if len(parts) < 4 or parts[0] != "sim":
+        return "?"
+    name = parts[3].split("#", 1)[0]
+    return name.rsplit("@", 1)[-1] if name.startswith("mission:") else name
+
+
+def accuracy_by_scenario(result: Classification, lw: LabelledWindows) -> pd.DataFrame:
+    """Informative accuracy per true class and scenario (or mission phase), with window counts.
+
+    Shows where the errors are, e.g. rotorcraft holding in gusty air against flying legs.
+    """
+    names = lw.class_names
+    df = pd.DataFrame({
+        "class": [names[i] for i in lw.labels],
+        "scenario": [scenario_of(s) for s in lw.windows.source] if lw.windows.source else ["?"] * len(lw),
+        "informative": np.asarray(result.informative, dtype=bool),
+        "correct": np.asarray(result.labels, dtype=object) == np.asarray([names[i] for i in lw.labels], dtype=object),
+    })
+    rows = []
+    for (cls, scen), g in df.groupby(["class", "scenario"], sort=True):
+        inf = g[g.informative]
+        rows.append({"class": cls, "scenario": scen, "windows": len(g), "informative": len(inf),
+                     "accuracy_informative": float(inf.correct.mean()) if len(inf) else float("nan")})
+    return pd.DataFrame(rows, columns=["class", "scenario", "windows", "informative", "accuracy_informative"])
+
+
 def evaluate(classifier: Classifier, lw: LabelledWindows) -> tuple[dict, Classification]:
     """Classify ``lw`` and summarise it."""
     result = classifier.classify(lw.windows)

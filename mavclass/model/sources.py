@@ -74,9 +74,10 @@ def simulate(family: str, per_class: int, seconds: float, rate: float, seed: int
 def analytic_windows(batches: list, class_names: list[str], window_seconds: float | None = None,
                      info: dict | None = None) -> LabelledWindows:
     """The paper protocol: each trajectory's first ``window_seconds`` with analytic derivatives."""
-    states, derivs, labels = [], [], []
+    states, derivs, labels, source = [], [], [], []
     rate = None
     for c, b in enumerate(batches):
+        source += [f"sim:{b.airframe}:{i}:{name}" for i, name in enumerate(b.scenarios)]  # as the fast path names them
         r = round(1.0 / float(np.median(np.diff(b.time))), 6)
         rate = r if rate is None else rate
         if abs(r - rate) > 1e-6 * rate:
@@ -88,7 +89,7 @@ def analytic_windows(batches: list, class_names: list[str], window_seconds: floa
         derivs.append(b.derivatives[:, :n])
         labels.append(np.full(len(b), c))
     labels_a = np.concatenate(labels)
-    wb = WindowBatch(np.concatenate(states), np.concatenate(derivs), float(rate))
+    wb = WindowBatch(np.concatenate(states), np.concatenate(derivs), float(rate), source=source)
     return LabelledWindows(wb, labels_a, np.arange(len(labels_a)), list(class_names), dict(info or {}))
 
 
