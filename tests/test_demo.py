@@ -33,3 +33,27 @@ def test_demo_shows_every_vehicle_labelled_and_the_spoofer_flagged():
         if ("MISMATCH" in row) is not (int(sysid) in spoofers):
             problems.append(f"vehicle {sysid} flag wrong: {row}")
     assert not problems, "\n".join(problems)
+
+
+def test_demo_with_a_signing_key_signs_and_verifies_end_to_end():
+    """The simulator signs, the listener accepts only signed packets: every vehicle still shows up."""
+    import json
+
+    res = CliRunner().invoke(cli, ["demo", "--duration", "6", "--speed", "3", "--seed", "1",
+                                   "--signing-key", "demo passphrase", "--json"])
+    assert res.exit_code == 0, res.output
+    lines = [json.loads(line) for line in res.stdout.splitlines() if line.startswith("{")]
+    assert {r["system_id"] for r in lines} == {1, 2, 3, 4}
+
+
+def test_demo_signing_is_really_checked(monkeypatch):
+    """An unsigned simulator against the signing listener: nothing is accepted (so the test above can fail)."""
+    import json
+
+    from mavclass.telemetry import signing
+
+    monkeypatch.setattr(signing, "SigningSink", lambda sink, key, also=(): sink)  # the sim side forgets to sign
+    res = CliRunner().invoke(cli, ["demo", "--duration", "4", "--speed", "3", "--seed", "1",
+                                   "--signing-key", "demo passphrase", "--json"])
+    assert res.exit_code == 0, res.output
+    assert not [json.loads(line) for line in res.stdout.splitlines() if line.startswith("{")]

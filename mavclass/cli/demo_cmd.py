@@ -55,8 +55,11 @@ def build_demo_fleet(vehicles: str, spoof: str | None, duration: float, seed: in
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--model", type=click.Path(exists=True, dir_okay=False), default=None)
 @click.option("--json", "json_stdout", is_flag=True, help="JSON lines instead of the table.")
+@click.option("--signing-key", default=None, metavar="KEY",
+              help="MAVLink 2 signing on both sides: the simulator signs every packet, the listener "
+                   "accepts only packets signed with this key (64 hex digits, or a passphrase hashed with SHA-256).")
 def demo(duration: float, port: int, vehicles: str, spoof: str, speed: float, seed: int,
-         model: str | None, json_stdout: bool) -> None:
+         model: str | None, json_stdout: bool, signing_key: str | None) -> None:
     """Simulated vehicles (one spoofing its type) and the live classifier, on 127.0.0.1, for about a minute."""
     from sim.mavlink.fleet import mav_type_name
     from sim.mavlink.streamer import start_streaming
@@ -64,6 +67,13 @@ def demo(duration: float, port: int, vehicles: str, spoof: str, speed: float, se
     from ..monitor import ListenConfig, ListenError, free_udp_port, run_listen, stop_on_signals
     from .listen_cmd import load_classifier
 
+    if signing_key is not None:
+        from ..telemetry.signing import signing_key as derive_key
+
+        try:
+            derive_key(signing_key)
+        except ValueError as exc:
+            raise click.BadParameter(str(exc), param_hint="--signing-key") from None
     classifier = load_classifier(model)
     port = port or free_udp_port()
     err = click.get_text_stream("stderr")
@@ -76,9 +86,18 @@ def demo(duration: float, port: int, vehicles: str, spoof: str, speed: float, se
     for f in fleet:
         v = f.vehicle
         click.echo(f"sim: sysid {v.sysid}  {v.kind:<11s} declares {mav_type_name(v.declared_type)}", file=err)
+    signed = ", signed" if signing_key is not None else ""
     cfg = ListenConfig(connection=f"udpin:127.0.0.1:{port}", duration=duration, json_stdout=json_stdout,
-                       title=f"mavclass demo (udp 127.0.0.1:{port}, {duration:g} s)", request_streams=False)
-    thread, stop, _ = start_streaming([f.vehicle for f in fleet], f"udpout:127.0.0.1:{port}", speed)
+                       title=f"mavclass demo (udp 127.0.0.1:{port}, {duration:g} s{signed})", request_streams=False,
+                       signing_key=signing_key)
+    out = f"udpout:127.0.0.1:{port}"
+    if signing_key is not None:
+        from sim.mavlink.streamer import open_output
+
+        from ..telemetry.signing import SigningSink
+
+        out = SigningSink(open_output(out), signing_key)
+    thread, stop, _ = start_streaming([f.vehicle for f in fleet], out, speed)
     try:
         with stop_on_signals(stop):
             run_listen(cfg, classifier, stop=stop)
