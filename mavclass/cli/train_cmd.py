@@ -7,6 +7,8 @@ from pathlib import Path
 
 import click
 
+from ..model.features import FEATURE_SETS
+
 
 def _pair(text: str | None, name: str) -> tuple[float, float] | None:
     if text is None:
@@ -47,7 +49,7 @@ def _pair(text: str | None, name: str) -> tuple[float, float] | None:
 @click.option("--epochs", default=None, type=click.IntRange(1), help="Override the recipe's epochs.")
 @click.option("--targets", type=click.Choice(["dynamic", "all"]), default=None,
               help="Targets in the loss: dynamic (forces, angular accelerations) or all 12. Default: dynamic.")
-@click.option("--features", "feature_key", type=click.Choice(["body-v1", "heading-v1"]), default=None,
+@click.option("--features", "feature_key", type=click.Choice(sorted(FEATURE_SETS)), default=None,
               help="Invariant feature set (default body-v1).")
 @click.option("--normaliser", type=click.Choice(["standard", "robust-asinh"]), default=None,
               help="Standardisation of inputs/targets (default: the recipe's, standard).")
