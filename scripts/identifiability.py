@@ -11,7 +11,8 @@ with k_v / m = 1.0 /s for the quadcopter and 0.33 /s for the helicopter, and
 ``w`` the wind. The autopilot cancels everything else (inertia, angular drag,
 gyroscopic terms) in its rate loop. For each window the test picks the class
 whose drag law leaves the smaller residual (informative windows only, as
-judged by :mod:`mavclass.motion`), with the wind
+judged by :mod:`mavclass.motion`; samples parked on the ground are left out of
+the residual, since the ground holds the vehicle there), with the wind
 
 - ``true``: the simulator's own wind at every sample (an oracle no observer has),
 - ``zero``: assumed calm,
@@ -48,26 +49,36 @@ GRAVITY = np.array([0.0, 0.0, 9.81])
 
 def drag_residual(states: np.ndarray, derivs: np.ndarray, kappa: float, wind: str,
                   true_wind: np.ndarray) -> np.ndarray:
-    """Mean squared body-x/y drag residual per window (N,) for drag/mass ``kappa``."""
+    """Mean squared body-x/y drag residual per window (N,) for drag/mass ``kappa``.
+
+    Samples of a vehicle parked on the ground (all analytic derivatives exactly 0: the
+    ground, not drag, holds it) are left out; a window with none in the air gives NaN.
+    """
     rot = _rotation_body_to_ned(states[..., 6], states[..., 7], states[..., 8])  # (N, T, 3, 3)
     force = np.einsum("ntji,ntj->nti", rot, derivs[..., 3:6] - GRAVITY)[..., :2]
+    flying = np.any(derivs != 0.0, axis=-1)  # (N, T)
     n, t = states.shape[:2]
+    count = flying.sum(-1)
     if wind == "true":
         rel = states[..., 3:6] - true_wind
-        return ((force + kappa * np.einsum("ntji,ntj->nti", rot, rel)[..., :2]) ** 2).sum(-1).mean(-1)
+        sq = ((force + kappa * np.einsum("ntji,ntj->nti", rot, rel)[..., :2]) ** 2).sum(-1)
+        with np.errstate(invalid="ignore"):
+            return np.where(flying, sq, 0.0).sum(-1) / np.where(count > 0, count, np.nan)
     vel_b = np.einsum("ntji,ntj->nti", rot, states[..., 3:6])[..., :2]
-    y = (force + kappa * vel_b).reshape(n, -1)  # what the wind term must explain
-    if wind == "zero":
-        return (y**2).sum(-1) / t
-    order = {"constant": 0, "poly3": 3}[wind]
+    y = np.where(flying[..., None], force + kappa * vel_b, 0.0).reshape(n, -1)  # what the wind term must explain
+    order = {"zero": -1, "constant": 0, "poly3": 3}[wind]
+    out = np.full(n, np.nan)
+    if order < 0:
+        ok = count > 0
+        out[ok] = (y[ok] ** 2).sum(-1) / count[ok]
+        return out
     basis = np.polynomial.legendre.legvander(np.linspace(-1.0, 1.0, t), order)  # (T, K)
     # horizontal NED wind sum_k basis_k c_k seen in the body x/y axes: rot[:, :2, :2]^T
-    proj = rot[..., :2, :2].transpose(0, 1, 3, 2)  # (N, T, 2 body, 2 ned)
+    proj = rot[..., :2, :2].transpose(0, 1, 3, 2) * flying[..., None, None]  # (N, T, 2 body, 2 ned)
     design = kappa * np.einsum("ntbe,tk->ntbke", proj, basis).reshape(n, t * 2, -1)
-    out = np.empty(n)
-    for i in range(n):
+    for i in np.flatnonzero(count > 0):
         coef, *_ = np.linalg.lstsq(design[i], y[i], rcond=None)
-        out[i] = ((y[i] - design[i] @ coef) ** 2).sum() / t
+        out[i] = ((y[i] - design[i] @ coef) ** 2).sum() / count[i]
     return out
 
 
@@ -92,7 +103,8 @@ def physics_table(per_class: int, seed: int, seconds: float, rate: float) -> Non
             res = {c: drag_residual(fl.batch.states, fl.batch.derivatives, kappa[c], wind, fl.wind)
                    for c in ROTORCRAFT}
             pred = np.where(res["quadcopter"] < res["helicopter"], "quadcopter", "helicopter")
-            accs.append(float(np.mean((pred == truth)[informative[truth]])))
+            judged = informative[truth] & np.isfinite(res["quadcopter"])
+            accs.append(float(np.mean((pred == truth)[judged])))
         click.echo(f"{wind:<14s}" + "".join(f"{a:>11.1%} " for a in accs) + f"{np.mean(accs):>7.1%}")
 
 
