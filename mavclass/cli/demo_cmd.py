@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import click
 
+from .options import check_signing_key
+
 
 def _positive(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
     if value is not None and not value > 0:
@@ -55,7 +57,7 @@ def build_demo_fleet(vehicles: str, spoof: str | None, duration: float, seed: in
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--model", type=click.Path(exists=True, dir_okay=False), default=None)
 @click.option("--json", "json_stdout", is_flag=True, help="JSON lines instead of the table.")
-@click.option("--signing-key", default=None, metavar="KEY",
+@click.option("--signing-key", default=None, metavar="KEY", callback=check_signing_key,
               help="MAVLink 2 signing on both sides: the simulator signs every packet, the listener "
                    "accepts only packets signed with this key (64 hex digits, or a passphrase hashed with SHA-256).")
 def demo(duration: float, port: int, vehicles: str, spoof: str, speed: float, seed: int,
@@ -67,13 +69,6 @@ def demo(duration: float, port: int, vehicles: str, spoof: str, speed: float, se
     from ..monitor import ListenConfig, ListenError, free_udp_port, run_listen, stop_on_signals
     from .listen_cmd import load_classifier
 
-    if signing_key is not None:
-        from ..telemetry.signing import signing_key as derive_key
-
-        try:
-            derive_key(signing_key)
-        except ValueError as exc:
-            raise click.BadParameter(str(exc), param_hint="--signing-key") from None
     classifier = load_classifier(model)
     port = port or free_udp_port()
     err = click.get_text_stream("stderr")

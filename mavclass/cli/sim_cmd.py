@@ -8,6 +8,8 @@ from collections.abc import Callable
 
 import click
 
+from .options import check_signing_key
+
 DECLARE_CHOICES = ("true", "generic", "spoof")
 
 
@@ -58,7 +60,7 @@ def _positive(ctx: click.Context, param: click.Parameter, value: float) -> float
 @click.option("--record", type=click.Path(dir_okay=False, writable=True), default=None,
               help="Also write everything sent to this .tlog.")
 @click.option("--seed", default=0, show_default=True, help="Random seed (trajectories, timing, ids).")
-@click.option("--signing-key", default=None, metavar="KEY",
+@click.option("--signing-key", default=None, metavar="KEY", callback=check_signing_key,
               help="MAVLink 2 signing: sign every packet (and the --record copy) with this key "
                    "(64 hex characters: the raw key; anything else: a passphrase, hashed with SHA-256).")
 def sim(vehicles: str, to: str, family: str, duration: float, position_rate: float, attitude_rate: float,
@@ -71,13 +73,6 @@ def sim(vehicles: str, to: str, family: str, duration: float, position_rate: flo
     from sim.mavlink.streamer import open_output, stream_vehicles
     from sim.scenarios import FAMILIES
 
-    if signing_key is not None:
-        from mavclass.telemetry.signing import signing_key as derive_key
-
-        try:
-            derive_key(signing_key)
-        except ValueError as exc:
-            raise click.BadParameter(str(exc), param_hint="--signing-key") from None
     if speed < 0:
         raise click.BadParameter("must be >= 0", param_hint="--speed")
     if family not in FAMILIES:
