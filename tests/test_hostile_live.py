@@ -235,7 +235,7 @@ def test_listen_json_labels_honest_vehicles_under_a_flood() -> None:
     assert bad.get("bad_crc", 0) > 100 and bad.get("truncated", 0) > 100
 
 
-def test_stream_requests_go_to_the_vehicle_only_not_every_flooding_peer() -> None:
+def test_stream_requests_go_to_the_vehicle_only_not_every_flooding_peer(stream_requests) -> None:
     """On udpin, pymavlink writes to every address that ever spoke: 200 flooding sockets would each get a
     copy of every command (a reflection amplifier). A request goes to its vehicle's address alone."""
     import socket
@@ -258,17 +258,7 @@ def test_stream_requests_go_to_the_vehicle_only_not_every_flooding_peer() -> Non
         for i, p in enumerate(peers):  # every peer speaks once (a heartbeat of its own id)
             mav = mavlink2.MAVLink(None, srcSystem=1 + i % 250, srcComponent=50 + i // 250)
             p.sendto(mav.heartbeat_encode(2, 3, 0, 0, 4).pack(mav), ("127.0.0.1", port))
-        mav = mavlink2.MAVLink(None, srcSystem=7, srcComponent=1)
-        vehicle.sendto(mav.heartbeat_encode(2, 3, 0, 0, 4).pack(mav), ("127.0.0.1", port))
-        deadline = time.monotonic() + 3
-        while (7, 1) not in link.keys() and time.monotonic() < deadline:
-            time.sleep(0.02)
-        link.request_message_interval(7, 1, 25.0)
-        got = []
-        parser = mavlink2.MAVLink(None)
-        while len(got) < 2:
-            data, _ = vehicle.recvfrom(1024)
-            got += [m for m in parser.parse_buffer(data) or [] if m.get_type() == "COMMAND_LONG"]
+        got = stream_requests(link, vehicle, port)
         time.sleep(0.2)
         leaked = 0
         for p in peers:

@@ -203,26 +203,14 @@ def test_slow_consumer_does_not_stall_intake() -> None:
         sock.close()
 
 
-def test_set_message_interval_reaches_the_autopilot() -> None:
+def test_set_message_interval_reaches_the_autopilot(stream_requests) -> None:
     """The link answers a vehicle (udpin learns its address) with COMMAND_LONG 511 per stream."""
     port = free_udp_port()
     vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     vehicle.bind(("127.0.0.1", 0))
     vehicle.settimeout(2.0)
     with LiveLink(f"udpin:127.0.0.1:{port}") as link:
-        mav = mavlink2.MAVLink(None, srcSystem=7, srcComponent=1)
-        vehicle.sendto(mav.heartbeat_encode(2, 3, 0, 0, 4).pack(mav), ("127.0.0.1", port))
-        deadline = time.monotonic() + 3
-        while (7, 1) not in link.keys() and time.monotonic() < deadline:
-            time.sleep(0.02)
-        link.request_message_interval(7, 1, 25.0)
-        parser = mavlink2.MAVLink(None)
-        got = []
-        while len(got) < 2:
-            data, _ = vehicle.recvfrom(1024)
-            for m in parser.parse_buffer(data) or []:
-                if m.get_type() == "COMMAND_LONG":
-                    got.append(m)
+        got = stream_requests(link, vehicle, port)
     vehicle.close()
     assert {int(m.param1) for m in got} == {32, 30}
     assert all(m.command == 511 and m.target_system == 7 and m.param2 == pytest.approx(40_000) for m in got)
