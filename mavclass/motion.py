@@ -35,3 +35,18 @@ def motion_score(states: np.ndarray, derivatives: np.ndarray) -> np.ndarray:
 def is_informative(states: np.ndarray, derivatives: np.ndarray) -> np.ndarray:
     """True where a window carries motion a classifier can judge."""
     return motion_score(states, derivatives) >= STATIC_THRESHOLD
+
+
+# Horizontal manoeuvre: in closed-loop flight the autopilot's thrust and rate loops hide every
+# rotorcraft difference but the horizontal drag slope (k_v/m), and an unknown wind absorbs a
+# constant horizontal velocity; what is left to tell a quadcopter from a helicopter is how much the
+# horizontal velocity varies over the window (scripts/identifiability.py). 0.5 m/s was picked on
+# evaluation seed 11 (never a reported seed) as the spread above which the shipped model is
+# >= 98% right on gusty missions.
+MANOEUVRE_SPREAD = 0.5  # m/s
+
+
+def horizontal_spread(states: np.ndarray) -> np.ndarray:
+    """Spread of the horizontal ground velocity over windows (..., T, 12): sqrt(var vn + var ve), m/s."""
+    v = np.asarray(states, dtype=np.float64)[..., 3:5]
+    return np.sqrt(np.nanvar(v[..., 0], axis=-1) + np.nanvar(v[..., 1], axis=-1))

@@ -36,7 +36,7 @@ import numpy as np
 from mavclass.atomic import atomic_write
 
 from .airframes import CLASS_NAMES
-from .scenarios import FAMILIES, generate_batch
+from .scenarios import DEFAULT_WIND, FAMILIES, family_wind, generate_batch
 from .scenarios.paper import sampling
 
 CHUNK = 1000  # trajectories simulated per batch (part of the determinism contract)
@@ -66,6 +66,7 @@ class Dataset:
     family: str = "paper"
     rate: float = 100.0
     seconds: float = 10.0
+    wind: str = "calm"  # the air the vehicles flew in (sim.scenarios.WINDS)
     generation_seconds: float = 0.0  # wall time of generate_dataset (not saved)
 
     def __len__(self) -> int:
@@ -87,7 +88,7 @@ def _check_classes(classes: tuple[str, ...] | list[str] | None) -> tuple[str, ..
 
 def _simulate_class(family: str, name: str, per_class: int, seconds: float, rate: float, dt: float,
                     seed: np.random.SeedSequence, states: np.ndarray, derivs: np.ndarray,
-                    on_chunk=None) -> tuple[list[str], dict[str, float]]:
+                    on_chunk=None, wind: str | None = None) -> tuple[list[str], dict[str, float]]:
     """Fill ``states``/``derivs`` (per_class, T, 12) with one class, in CHUNK-sized batches."""
     rng = np.random.default_rng(seed)
     scenarios: list[str] = []
@@ -95,7 +96,8 @@ def _simulate_class(family: str, name: str, per_class: int, seconds: float, rate
     for done in range(0, per_class, CHUNK):
         n = min(CHUNK, per_class - done)
         rows = slice(done, done + n)
-        batch = generate_batch(family, name, n, seconds, rate, rng, dt=dt, out=(states[rows], derivs[rows]))
+        batch = generate_batch(family, name, n, seconds, rate, rng, dt=dt, out=(states[rows], derivs[rows]),
+                               wind=wind)
         scenarios.extend(batch.scenarios)
         params = dict(batch.params)
         if on_chunk is not None:
@@ -108,13 +110,13 @@ _SHARED: dict[int, tuple[mmap.mmap, mmap.mmap, tuple[int, int, int]]] = {}
 
 
 def _worker(token: int, k: int, family: str, name: str, per_class: int, seconds: float, rate: float,
-            dt: float, seed: np.random.SeedSequence) -> tuple[list[str], dict[str, float]]:
+            dt: float, seed: np.random.SeedSequence, wind: str | None = None) -> tuple[list[str], dict[str, float]]:
     """Worker-process entry: simulate class slot ``k`` straight into the shared arrays."""
     mm_s, mm_d, shape = _SHARED[token]
     states = np.frombuffer(mm_s, dtype=np.float64).reshape(shape)
     derivs = np.frombuffer(mm_d, dtype=np.float64).reshape(shape)
     rows = slice(k * per_class, (k + 1) * per_class)
-    return _simulate_class(family, name, per_class, seconds, rate, dt, seed, states[rows], derivs[rows])
+    return _simulate_class(family, name, per_class, seconds, rate, dt, seed, states[rows], derivs[rows], wind=wind)
 
 
 def _can_fork() -> bool:
@@ -129,13 +131,14 @@ def default_workers(n_classes: int) -> int:
 
 def generate_dataset(family: str, per_class: int, seconds: float, rate: float, seed: int,
                      classes: tuple[str, ...] | list[str] | None = None, progress: bool = True,
-                     dt: float = 0.01, workers: int = 1) -> Dataset:
+                     dt: float = 0.01, workers: int = 1, wind: str | None = None) -> Dataset:
     """Simulate ``per_class`` trajectories of each class from one scenario family, in memory.
 
     ``workers`` > 1 simulates classes in parallel forked processes that write into
     shared memory (like scikit-learn's n_jobs, serial unless asked; the CLI and
     the benchmark use :func:`default_workers`). The arrays are identical to a
-    serial run because each class has its own generator.
+    serial run because each class has its own generator. ``wind``: "gusty" or
+    "calm" (missions only), None for the family's default.
     """
     if family not in FAMILIES:
         raise ValueError(f"unknown scenario family {family!r}; known: {', '.join(FAMILIES)}")
@@ -144,6 +147,7 @@ def generate_dataset(family: str, per_class: int, seconds: float, rate: float, s
     if seed < 0:
         raise ValueError("seed must be a non-negative integer")
     names = _check_classes(classes)
+    air = family_wind(family, wind)
     children = np.random.SeedSequence(seed).spawn(len(CLASS_NAMES))
     seeds = [children[CLASS_NAMES.index(name)] for name in names]
     workers = max(1, min(int(workers), len(names)))
@@ -162,7 +166,7 @@ def generate_dataset(family: str, per_class: int, seconds: float, rate: float, s
             for k, name in enumerate(names):
                 rows = slice(k * per_class, (k + 1) * per_class)
                 results.append(_simulate_class(family, name, per_class, seconds, rate, dt, seeds[k],
-                                               states[rows], derivs[rows], on_chunk=bar.update))
+                                               states[rows], derivs[rows], on_chunk=bar.update, wind=air))
     else:
         nbytes = 8 * m * n_samples * 12
         mm_s, mm_d = mmap.mmap(-1, nbytes), mmap.mmap(-1, nbytes)  # anonymous, shared with children
@@ -173,7 +177,7 @@ def generate_dataset(family: str, per_class: int, seconds: float, rate: float, s
             with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
                 # submit the last classes first: the helicopter (refined spinning runs) is the slowest
                 futures = {k: pool.submit(_worker, token, k, family, names[k], per_class, seconds, rate, dt,
-                                          seeds[k]) for k in reversed(range(len(names)))}
+                                          seeds[k], air) for k in reversed(range(len(names)))}
                 with tqdm(total=m, unit="traj", desc=f"{family} dataset", disable=not progress) as bar:
                     for fut in as_completed(futures.values()):
                         fut.result()
@@ -188,7 +192,7 @@ def generate_dataset(family: str, per_class: int, seconds: float, rate: float, s
     labels = np.repeat(np.arange(len(names)), per_class)
     return Dataset(states=states, derivatives=derivs, time=np.arange(n_samples) / rate, labels=labels,
                    class_names=names, scenarios=scenarios, params=params, seed=int(seed), family=family,
-                   rate=float(rate), seconds=float(seconds), generation_seconds=_time.perf_counter() - start)
+                   rate=float(rate), seconds=float(seconds), wind=air, generation_seconds=_time.perf_counter() - start)
 
 
 def _fields(ds: Dataset) -> dict[str, np.ndarray]:
@@ -205,6 +209,7 @@ def _fields(ds: Dataset) -> dict[str, np.ndarray]:
         "family": np.array(ds.family),
         "rate": np.array(ds.rate, dtype=np.float64),
         "seconds": np.array(ds.seconds, dtype=np.float64),
+        "wind": np.array(ds.wind),
     }
 
 
@@ -237,6 +242,7 @@ def load_dataset(path: str | Path) -> Dataset:
             if missing:
                 raise DatasetError(f"{path} is not a mavclass dataset (missing {', '.join(missing)})")
             data = {k: z[k] for k in _KEYS}
+            wind = str(z["wind"]) if "wind" in z.files else None  # files from before the wind field
     except DatasetError:
         raise
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
@@ -256,4 +262,4 @@ def load_dataset(path: str | Path) -> Dataset:
                    class_names=tuple(str(c) for c in data["class_names"]),
                    scenarios=[str(s) for s in data["scenarios"]], params=params,
                    seed=int(data["seed"]), family=str(data["family"]), rate=float(data["rate"]),
-                   seconds=float(data["seconds"]))
+                   seconds=float(data["seconds"]), wind=wind or DEFAULT_WIND.get(str(data["family"]), "calm"))

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import click
 
+from .options import check_wind, wind_option
+
 
 @click.command("dataset")
 @click.option("--family", type=click.Choice(["paper", "missions"]), default="paper", show_default=True,
@@ -28,9 +30,10 @@ import click
               help="Also draw sample trajectories per class into this PNG.")
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Worker processes (default: one per core, at most one per class).")
+@wind_option
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def dataset(family: str, per_class: int, seconds: float, rate: float, seed: int, classes: str | None,
-            dt: float, out: Path, plot: Path | None, workers: int | None, quiet: bool) -> None:
+            dt: float, out: Path, plot: Path | None, workers: int | None, wind: str | None, quiet: bool) -> None:
     """Write a simulated training dataset (.npz): states (trajectories, steps, 12), analytic
     derivatives, time, labels, scenario names, airframe parameters and the seed."""
     from sim.airframes import CLASS_NAMES
@@ -48,13 +51,14 @@ def dataset(family: str, per_class: int, seconds: float, rate: float, seed: int,
         sampling(seconds, rate, dt)
     except ValueError as exc:
         raise click.BadParameter(str(exc), param_hint="--rate") from None
+    check_wind([family], wind)
     if plot is not None and plot.suffix.lower() != ".png":
         raise click.BadParameter("the plot file must end in .png", param_hint="--plot")
 
     t0 = time.perf_counter()
     try:
         ds = generate_dataset(family, per_class, seconds, rate, seed, classes=chosen, progress=not quiet,
-                              dt=dt, workers=workers or default_workers(len(chosen or CLASS_NAMES)))
+                              dt=dt, workers=workers or default_workers(len(chosen or CLASS_NAMES)), wind=wind)
     except (RuntimeError, ValueError) as exc:  # e.g. the missions family is not installed yet
         raise click.ClickException(str(exc)) from None
     t_gen = time.perf_counter() - t0
@@ -66,7 +70,7 @@ def dataset(family: str, per_class: int, seconds: float, rate: float, seed: int,
         raise click.ClickException(f"cannot write {out}: {exc}") from None
     t_total = time.perf_counter() - t0
 
-    click.echo(f"family {family}, seed {seed}: {len(ds)} trajectories x {ds.time.size} samples "
+    click.echo(f"family {family} ({ds.wind} air), seed {seed}: {len(ds)} trajectories x {ds.time.size} samples "
                f"({seconds:g} s at {rate:g} Hz)")
     for name, count in ds.counts().items():
         n_scen = len({s for s, lab in zip(ds.scenarios, ds.labels, strict=True) if ds.class_names[lab] == name})

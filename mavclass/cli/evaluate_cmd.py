@@ -5,10 +5,15 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from ..atomic import write_text_atomic
+from .options import check_wind, wind_option
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 WINDOW_SWEEP = (1.0, 2.0, 4.0, 6.0, 8.0, 10.0)
 SWEEP_KEYS = ("accuracy_informative", "ambiguous_share", "accuracy_paper_style")
@@ -25,6 +30,14 @@ def _headline(s: dict) -> str:
             f"(ambiguous {_pct(s['ambiguous_share'])}) | paper-style accuracy {_pct(s['accuracy_paper_style'])} "
             f"of {s['windows']} (static windows: {s['static_windows']}, "
             f"labelled ambiguous {_pct(s['static_labelled_ambiguous'])})")
+
+
+def _accuracy_cells(by: pd.DataFrame, column: str, names: list[str]) -> str:
+    """An accuracy-per-class table as text: one row per ``column`` value, "0.95 (163)" cells."""
+    table = by.pivot(index=column, columns="class", values="accuracy_informative")
+    counts = by.pivot(index=column, columns="class", values="informative")
+    cells = table.map(lambda v: "" if v != v else f"{v:.2f}") + counts.map(lambda v: "" if v != v else f" ({int(v)})")
+    return cells[[c for c in names if c in cells.columns]].fillna("").to_string()
 
 
 @click.command("evaluate")
@@ -48,18 +61,26 @@ def _headline(s: dict) -> str:
 @click.option("--gamma", default=None, type=click.FloatRange(min=0, min_open=True), help="Override the model's gamma.")
 @click.option("--min-gap", default=None, type=click.FloatRange(min=0),
               help="Override the model's min_loss_gap: informative windows whose two best losses differ by less are ambiguous.")
+@wind_option
 def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, derivatives, json_path, plots, gamma,
-             min_gap) -> None:
+             min_gap, wind) -> None:
     """Report like the paper's Tables IV and V on fresh flights (seeds printed)."""
 
     import numpy as np
     import pandas as pd
 
     from ..model.classifier import Classifier
-    from ..model.evaluation import accuracy_by_scenario, noise_table, summarise, to_jsonable
+    from ..model.evaluation import (
+        accuracy_by_manoeuvre,
+        accuracy_by_scenario,
+        noise_table,
+        summarise,
+        to_jsonable,
+    )
     from ..model.evaluation import evaluate as run_eval
     from ..model.modelfile import ModelFileError
     from ..model.sources import EVAL_SEED_OFFSET, evaluation_windows, moved_flights, simulate
+    from ..motion import MANOEUVRE_SPREAD
 
     try:
         clf = Classifier.load(model_path)
@@ -69,6 +90,10 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
         clf.gamma = gamma
     if min_gap is not None:
         clf.bundle.min_loss_gap = min_gap
+    check_wind([family], wind)
+    from sim.scenarios import family_wind
+
+    air = family_wind(family, wind)
     derivatives = derivatives or ("analytic" if family == "paper" else "estimated")
     if derivatives == "analytic" and loss:
         raise click.BadParameter("packet loss needs the telemetry path (--derivatives estimated)", param_hint="--loss")
@@ -77,7 +102,7 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
     tel_rate = rate or 25.0
     names = clf.class_names
     train_seed = clf.bundle.training.get("seed")
-    click.echo(f"model {clf.path} (trained with seed {train_seed}); test flights: family {family}, {per_class} per class, "
+    click.echo(f"model {clf.path} (trained with seed {train_seed}); test flights: family {family} ({air} air), {per_class} per class, "
                f"seed {seed} (data seed {seed + EVAL_SEED_OFFSET}); derivatives {derivatives}; window {window:g} s; "
                + (f"{sim_rate:g} Hz" if derivatives == "analytic" else f"telemetry {tel_rate:g} Hz, loss {loss:g}, grid {clf.rate:g} Hz"))
     t0 = time.perf_counter()
@@ -85,7 +110,7 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
     flight_secs = window if derivatives == "analytic" else window + 2.0
     try:
         flights = simulate(family, per_class, flight_secs, sim_rate if derivatives == "analytic" else 100.0,
-                           seed + EVAL_SEED_OFFSET, names)
+                           seed + EVAL_SEED_OFFSET, names, air)
         lw = evaluation_windows(family, per_class, seed, derivatives, window, names, batches=flights, **kw)
     except (ValueError, RuntimeError) as exc:
         raise click.ClickException(str(exc)) from None
@@ -99,17 +124,18 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
     click.echo(summary["confusion"].to_string())
     by_scenario = accuracy_by_scenario(result, lw)
     if len(by_scenario):
-        table = by_scenario.pivot(index="scenario", columns="class", values="accuracy_informative")
-        counts = by_scenario.pivot(index="scenario", columns="class", values="informative")
-        cells = table.map(lambda v: "" if v != v else f"{v:.2f}") + counts.map(
-            lambda v: "" if v != v else f" ({int(v)})")
         click.echo("\ninformative accuracy by " + ("mission phase" if family == "missions" else "scenario")
                    + " (informative windows):")
-        click.echo(cells[[c for c in names if c in cells.columns]].fillna("").to_string())
+        click.echo(_accuracy_cells(by_scenario, "scenario", names))
+    by_manoeuvre = accuracy_by_manoeuvre(result, lw)
+    if len(by_manoeuvre):
+        click.echo(f"\ninformative accuracy with and without a horizontal manoeuvre (horizontal velocity spread "
+                   f">= {MANOEUVRE_SPREAD:g} m/s over the window):")
+        click.echo(_accuracy_cells(by_manoeuvre, "manoeuvre", names))
     click.echo("\n" + _headline(summary))
     out: dict = {
         "model": str(clf.path), "model_training_seed": train_seed, "seed": seed, "data_seed": seed + EVAL_SEED_OFFSET,
-        "family": family, "per_class": per_class, "derivatives": derivatives, "window_seconds": window,
+        "family": family, "wind": air, "per_class": per_class, "derivatives": derivatives, "window_seconds": window,
         "rate": sim_rate if derivatives == "analytic" else tel_rate, "grid_rate": clf.rate if derivatives == "estimated" else sim_rate,
         "loss": loss, "gamma": clf.gamma, "min_loss_gap": clf.bundle.min_loss_gap,
         **{k: summary[k] for k in ("windows", "informative_windows", "static_windows", "accuracy_informative",
@@ -118,6 +144,7 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
         "report": summary["report_paper_style"], "report_informative": summary["report_informative"],
         "confusion": summary["confusion"],
         "by_scenario": by_scenario.to_dict(orient="records"),
+        "by_manoeuvre": by_manoeuvre.to_dict(orient="records"),
     }
     # invariance: the same flights 10 km north, 10 km west, 1 km higher, and each turned by a random yaw
     yaw = np.random.default_rng(seed + 2).uniform(-np.pi, np.pi, per_class)
@@ -147,7 +174,7 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
         longest = max(WINDOW_SWEEP)
         flights_secs = longest if derivatives == "analytic" else longest + 2.0
         flights = simulate(family, per_class, flights_secs, sim_rate if derivatives == "analytic" else 100.0,
-                           seed + EVAL_SEED_OFFSET, names)
+                           seed + EVAL_SEED_OFFSET, names, air)
         def sweep(param: str, values, windows_for) -> pd.DataFrame:
             """One accuracy row per value of ``param``; ``windows_for(value)`` gives the labelled windows."""
             rows = []
@@ -162,7 +189,7 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
         plot_sweep(sweeps["window"], "window_seconds", pdir / "accuracy_vs_window.png", "window (s)",
                    f"accuracy vs window length ({derivatives})")
         try:
-            est = simulate(family, per_class, window + 2.0, 100.0, seed + EVAL_SEED_OFFSET, names)
+            est = simulate(family, per_class, window + 2.0, 100.0, seed + EVAL_SEED_OFFSET, names, air)
             sweeps["rate"] = sweep("telemetry_rate", RATE_SWEEP, lambda r: evaluation_windows(
                 family, per_class, seed, "estimated", window, names, grid_rate=clf.rate, telemetry_rate=r,
                 loss=loss, batches=est))

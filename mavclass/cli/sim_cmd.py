@@ -8,7 +8,7 @@ from collections.abc import Callable
 
 import click
 
-from .options import check_signing_key
+from .options import check_signing_key, check_wind, wind_option
 
 DECLARE_CHOICES = ("true", "generic", "spoof")
 
@@ -63,8 +63,10 @@ def _positive(ctx: click.Context, param: click.Parameter, value: float) -> float
 @click.option("--signing-key", default=None, metavar="KEY", callback=check_signing_key,
               help="MAVLink 2 signing: sign every packet (and the --record copy) with this key "
                    "(64 hex characters: the raw key; anything else: a passphrase, hashed with SHA-256).")
+@wind_option
 def sim(vehicles: str, to: str, family: str, duration: float, position_rate: float, attitude_rate: float,
-        speed: float, declare: str, autopilot: str, record: str | None, seed: int, signing_key: str | None) -> None:
+        speed: float, declare: str, autopilot: str, record: str | None, seed: int, signing_key: str | None,
+        wind: str | None) -> None:
     """Simulate vehicles and stream their MAVLink telemetry (HEARTBEAT, LOCAL_POSITION_NED, ATTITUDE).
 
     Each vehicle is its own MAVLink 2 system (ids 1..N, component 1).
@@ -78,6 +80,7 @@ def sim(vehicles: str, to: str, family: str, duration: float, position_rate: flo
     if family not in FAMILIES:
         raise click.BadParameter(f"unknown family {family!r}; known: {', '.join(FAMILIES)}",
                                  param_hint="--family")
+    check_wind([family], wind)
     try:
         spec = parse_vehicles(vehicles)
     except ValueError as exc:
@@ -101,7 +104,7 @@ def sim(vehicles: str, to: str, family: str, duration: float, position_rate: flo
     click.echo(f"simulating {n_total} vehicles ({family}, {duration:g} s)...", err=True)
     try:
         fleet = fly_fleet(spec, family, duration, position_rate, attitude_rate, declare, seed,
-                          autopilot=autopilot)
+                          autopilot=autopilot, wind=wind)
     except RuntimeError as exc:  # e.g. a scenario family not available yet
         raise click.ClickException(str(exc)) from None
     for f in fleet:

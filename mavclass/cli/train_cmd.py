@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from ..model.features import FEATURE_SETS
+from .options import check_wind, wind_for, wind_option
 
 
 def _pair(text: str | None, name: str) -> tuple[float, float] | None:
@@ -65,10 +66,11 @@ def _pair(text: str | None, name: str) -> tuple[float, float] | None:
 @click.option("--output", "-o", default="models/model.pt", show_default=True, type=click.Path(dir_okay=False))
 @click.option("--plots", default=None, type=click.Path(file_okay=False), help="Directory for the loss curve PNG (default: next to --output).")
 @click.option("--threads", default=2, show_default=True, type=click.IntRange(1), help="torch threads for training.")
+@wind_option
 @click.option("--progress/--no-progress", default=True, show_default=True)
 def train(families, per_class, seconds, derivatives, rate, window, telemetry_rates, loss, datasets, logs, manifest,
           recipe, budget, epochs, targets, feature_key, normaliser, smoothing, centring, noise_augment, init, seed, output, plots, threads,
-          progress) -> None:
+          wind, progress) -> None:
     """Train a PIRNN model and write it (with its training record) to --output."""
     import numpy as np
 
@@ -94,6 +96,8 @@ def train(families, per_class, seconds, derivatives, rate, window, telemetry_rat
     augment = _pair(noise_augment, "--noise-augment")
     if not families and not datasets and not logs and not manifest:
         families = ("paper",)
+    if wind is not None:
+        check_wind(families, wind)
     if derivatives is None:
         derivatives = "analytic" if set(families) <= {"paper"} else "estimated"
     r = get_recipe(recipe)
@@ -119,19 +123,20 @@ def train(families, per_class, seconds, derivatives, rate, window, telemetry_rat
     click.echo(f"seed {seed}; recipe {r.name}; derivatives {derivatives}; families {', '.join(families) or '-'}")
     t0 = time.perf_counter()
     parts: list[LabelledWindows] = []
-    info: dict = {"families": list(families), "per_class": per_class, "derivatives": derivatives, "seed": seed}
+    info: dict = {"families": list(families), "per_class": per_class, "derivatives": derivatives, "seed": seed,
+                  "wind": wind}
     try:
         for k, fam in enumerate(families):
             if derivatives == "analytic":
                 sim_rate = rate or 100.0
                 secs = seconds or window
-                batches = simulate(fam, per_class, secs, sim_rate, seed * 1000 + k)
+                batches = simulate(fam, per_class, secs, sim_rate, seed * 1000 + k, wind=wind_for(fam, wind))
                 names = [b.airframe for b in batches]
                 parts.append(analytic_windows(batches, names, window, {"family": fam, "rate": sim_rate}))
             else:
                 grid = rate or 25.0
                 secs = seconds or window + 2.0
-                batches = simulate(fam, per_class, secs, 100.0, seed * 1000 + k)
+                batches = simulate(fam, per_class, secs, 100.0, seed * 1000 + k, wind=wind_for(fam, wind))
                 names = [b.airframe for b in batches]
                 settings = TelemetrySettings(window_seconds=window, grid_rate=grid, rates=rates, loss=losses)
                 parts.append(telemetry_windows(batches, names, settings, np.random.default_rng(seed * 1000 + k + 500),

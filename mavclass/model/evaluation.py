@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from ..motion import MANOEUVRE_SPREAD, horizontal_spread
 from .classifier import AMBIGUOUS, Classification, Classifier
 from .noise import PAPER_LEVELS, add_paper_noise, component_std
 from .sources import LabelledWindows
@@ -84,24 +85,47 @@ def scenario_of(source: str) -> str:
     return name.rsplit("@", 1)[-1] if name.startswith("mission:") else name
 
 
+def accuracy_by(result: Classification, lw: LabelledWindows, column: str, keys: list[str]) -> pd.DataFrame:
+    """Informative accuracy per true class and per value of ``keys`` (one per window), with window counts."""
+    names = lw.class_names
+    df = pd.DataFrame({
+        "class": [names[i] for i in lw.labels],
+        column: keys,
+        "informative": np.asarray(result.informative, dtype=bool),
+        "correct": np.asarray(result.labels, dtype=object) == np.asarray([names[i] for i in lw.labels], dtype=object),
+    })
+    rows = []
+    for (cls, key), g in df.groupby(["class", column], sort=True):
+        inf = g[g.informative]
+        rows.append({"class": cls, column: key, "windows": len(g), "informative": len(inf),
+                     "accuracy_informative": float(inf.correct.mean()) if len(inf) else float("nan")})
+    return pd.DataFrame(rows, columns=["class", column, "windows", "informative", "accuracy_informative"])
+
+
 def accuracy_by_scenario(result: Classification, lw: LabelledWindows) -> pd.DataFrame:
     """Informative accuracy per true class and scenario (or mission phase), with window counts.
 
     Shows where the errors are, e.g. rotorcraft holding in gusty air against flying legs.
     """
-    names = lw.class_names
-    df = pd.DataFrame({
-        "class": [names[i] for i in lw.labels],
-        "scenario": [scenario_of(s) for s in lw.windows.source] if lw.windows.source else ["?"] * len(lw),
-        "informative": np.asarray(result.informative, dtype=bool),
-        "correct": np.asarray(result.labels, dtype=object) == np.asarray([names[i] for i in lw.labels], dtype=object),
-    })
-    rows = []
-    for (cls, scen), g in df.groupby(["class", "scenario"], sort=True):
-        inf = g[g.informative]
-        rows.append({"class": cls, "scenario": scen, "windows": len(g), "informative": len(inf),
-                     "accuracy_informative": float(inf.correct.mean()) if len(inf) else float("nan")})
-    return pd.DataFrame(rows, columns=["class", "scenario", "windows", "informative", "accuracy_informative"])
+    keys = [scenario_of(s) for s in lw.windows.source] if lw.windows.source else ["?"] * len(lw)
+    return accuracy_by(result, lw, "scenario", keys)
+
+
+MANOEUVRING = "manoeuvring"
+STRAIGHT_OR_STILL = "no horizontal manoeuvre"
+
+
+def accuracy_by_manoeuvre(result: Classification, lw: LabelledWindows) -> pd.DataFrame:
+    """Informative accuracy per true class, for windows with and without a horizontal manoeuvre.
+
+    A window manoeuvres when its horizontal velocity spread reaches
+    :data:`mavclass.motion.MANOEUVRE_SPREAD`; judged from the data alone. Hovers,
+    vertical climbs and descents and steady straight legs fall below it: there an
+    autopilot-flown quadcopter and helicopter differ only through the unknown wind.
+    """
+    spread = horizontal_spread(lw.windows.states)
+    keys = [MANOEUVRING if s >= MANOEUVRE_SPREAD else STRAIGHT_OR_STILL for s in spread]
+    return accuracy_by(result, lw, "manoeuvre", keys)
 
 
 def evaluate(classifier: Classifier, lw: LabelledWindows) -> tuple[dict, Classification]:

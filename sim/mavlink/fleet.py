@@ -76,13 +76,15 @@ def fly_fleet(
     autopilot: str = "ardupilotmega",
     first_sysid: int = 1,
     start: str = "random",
+    wind: str | None = None,
 ) -> list[FlownVehicle]:
     """Simulate every vehicle and give each its own system id (first_sysid, first_sysid + 1, ...).
 
     Trajectories come from ``sim.scenarios.generate_batch(family, class, n,
     duration, sim_rate, rng)``; ``sim_rate`` defaults to 100 Hz, the
     integration rate, and messages interpolate between those samples. ``start`` is passed
-    on ("beginning": whole mission flights from the ground, for logs that start parked).
+    on ("beginning": whole mission flights from the ground, for logs that start parked), and so is
+    ``wind`` ("gusty" or "calm" missions; None: the family's default).
     """
     from sim.scenarios import generate_batch
 
@@ -98,7 +100,7 @@ def fly_fleet(
     for kind, n in vehicles:
         if n == 0:
             continue
-        batch = generate_batch(family, kind, n, duration, rate, traj_rng, start=start)
+        batch = generate_batch(family, kind, n, duration, rate, traj_rng, start=start, wind=wind)
         for i in range(n):
             tel = vehicle_telemetry(batch.time, batch.states[i], position_rate, attitude_rate,
                                     jitter, tel_rng)

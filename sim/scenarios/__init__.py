@@ -18,17 +18,35 @@ FAMILIES: dict[str, tuple[str, str, str]] = {
     "paper": ("sim.scenarios.paper", "paper_batch", "the paper's open-loop manoeuvres (10 s, constant inputs)"),
     "missions": ("sim.scenarios.missions", "mission_batch", "closed-loop autopilot missions with wind"),
 }
+# The air a family's vehicles fly in: "gusty" (a mean wind and gusts per vehicle, sim.wind) or "calm"
+# (still air). The paper's open-loop runs are always calm; missions default to gusty.
+WINDS: tuple[str, ...] = ("gusty", "calm")
+DEFAULT_WIND: dict[str, str] = {"paper": "calm", "missions": "gusty"}
+
+
+def family_wind(family: str, wind: str | None) -> str:
+    """The wind a family flies in when asked for ``wind`` (None: the family's default); checked."""
+    default = DEFAULT_WIND.get(family, "calm")
+    if wind is None:
+        return default
+    if wind not in WINDS:
+        raise ValueError(f"wind must be one of {', '.join(WINDS)}, got {wind!r}")
+    if wind != default and family != "missions":
+        raise ValueError(f"wind={wind!r} needs the missions family (the {family} family always flies in calm air)")
+    return wind
 
 
 def generate_batch(family: str, airframe: str, n: int, seconds: float, rate: float,
                    rng: np.random.Generator, dt: float = 0.01,
-                   out: tuple[np.ndarray, np.ndarray] | None = None, start: str = "random") -> TrajectoryBatch:
+                   out: tuple[np.ndarray, np.ndarray] | None = None, start: str = "random",
+                   wind: str | None = None) -> TrajectoryBatch:
     """n trajectories of one airframe from one scenario family, seeded by ``rng``.
 
     ``out``: optional (states, derivatives) arrays (n, T, 12) that receive the result
     (the paper family writes into them directly, others are copied in). ``start``: where
     recordings begin, "random" (the family's default) or "beginning" (missions only: whole
-    flights from the mission start, rotorcraft parked on the ground)."""
+    flights from the mission start, rotorcraft parked on the ground). ``wind``: one of
+    :data:`WINDS`, or None for the family's default (:data:`DEFAULT_WIND`)."""
     try:
         module_name, func_name, _ = FAMILIES[family]
     except KeyError:
@@ -44,9 +62,13 @@ def generate_batch(family: str, airframe: str, n: int, seconds: float, rate: flo
         raise RuntimeError(f"scenario family {family!r}: {module_name}.{func_name} is missing")
     if start != "random" and family != "missions":
         raise ValueError(f"start={start!r} needs the missions family (scenario family {family!r} has no mission start)")
+    air = family_wind(family, wind)
     if out is not None and family == "paper":
         return func(airframe, n, seconds, rate, rng, dt=dt, out=out)
-    batch = func(airframe, n, seconds, rate, rng, dt=dt, **({} if start == "random" else {"start": start}))
+    options: dict = {} if start == "random" else {"start": start}
+    if family == "missions" and air != DEFAULT_WIND["missions"]:
+        options["wind"] = air == "gusty"
+    batch = func(airframe, n, seconds, rate, rng, dt=dt, **options)
     if out is None:
         return batch
     if batch.states.shape != out[0].shape:
