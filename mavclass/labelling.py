@@ -27,7 +27,12 @@ LOG_SUFFIXES = (".tlog", ".bin")
 CHUNK = 512  # windows per classify call: bounds memory on long logs
 PATH_POINTS_PER_WINDOW = 20  # positions kept per window for --plot
 MAX_PLOT_VEHICLES = 12
-DEFAULT_HOP = 0.5  # windows overlap by half: twice the votes for the majority, each sample seen twice
+DEFAULT_HOP = 0.5  # windows overlap by half: each sample seen twice
+# How a vehicle's windows make its label: "loss" = the paper's rule over the whole log (argmin of the
+# per-class loss averaged over the informative windows: windows that tell classes apart weigh more);
+# "majority" = the most frequent window label.
+VOTES = ("loss", "majority")
+DEFAULT_GAMMA = 10.0
 
 
 @dataclass
@@ -79,16 +84,39 @@ def find_logs(paths: Iterable[str | os.PathLike]) -> list[Path]:
 # --- summaries ---------------------------------------------------------------------------------
 
 
+def _loss_vote(losses: np.ndarray, use: np.ndarray, class_names: Sequence[str], gamma: float) -> tuple[str, float]:
+    """The paper's rule over many windows: argmin of the mean per-class loss, p = softmax(-gamma * mean)."""
+    use = use & np.isfinite(losses).all(1)
+    if not use.any():
+        return AMBIGUOUS, math.nan
+    mean = losses[use].mean(0)
+    logits = -gamma * (mean - mean.min())
+    p = np.exp(logits) / np.exp(logits).sum()
+    best = int(np.argmin(mean))
+    return class_names[best], float(p[best])
+
+
 def summarise_track(file: str, key: tuple[int, int], declared: str | None, windows: Any, cls: Any,
                     class_names: Sequence[str], threshold: float = MISMATCH_CONFIDENCE,
-                    keep_path: bool = False) -> tuple[dict[str, Any], list[dict[str, Any]], dict[str, Any] | None]:
+                    keep_path: bool = False, vote: str = "loss", gamma: float = DEFAULT_GAMMA,
+                    ) -> tuple[dict[str, Any], list[dict[str, Any]], dict[str, Any] | None]:
     """Aggregate one vehicle's window classifications into its report row and timeline rows.
 
-    The label is the majority over informative windows (ties broken by mean
-    confidence); confidence is the mean probability of that label over those
-    windows (all of them, not only those that voted for it); shares count every window,
-    ``ambiguous`` included.
+    ``vote="loss"`` (default): the label is the argmin of the per-class losses
+    averaged over the informative windows (the paper's rule applied to the
+    whole log), its confidence softmax(-gamma * mean loss). Measured on fresh
+    60-s missions (seeds 1 and 3), this gets 3-13 points more helicopter
+    flights right than the majority: hover windows, which cannot tell
+    quadcopter from helicopter, have near-equal losses and weigh little.
+    ``vote="majority"``: the most frequent label over informative windows
+    (ties broken by mean confidence); confidence is the mean probability of
+    that label over those windows (all of them, not only those that voted for it).
+    Shares count every window, ``ambiguous`` included. ``manoeuvring`` counts
+    the informative windows with a horizontal manoeuvre: a quadcopter/helicopter
+    label resting on none of them is weak evidence (README, limits).
     """
+    if vote not in VOTES:
+        raise ValueError(f"vote must be one of {', '.join(VOTES)}, got {vote!r}")
     labels = [str(x) for x in cls.labels]
     probs = np.asarray(cls.probabilities, dtype=float).reshape(len(labels), len(class_names))
     informative = np.asarray(cls.informative, dtype=bool).reshape(len(labels))
@@ -97,7 +125,10 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
                            "declared": declared if declared in class_names else None,
                            "declared_name": declared}
     counts = Counter(lab for lab, inf in zip(labels, informative, strict=False) if inf and lab != AMBIGUOUS)
-    if counts:
+    if vote == "loss":
+        losses = np.asarray(cls.losses, dtype=float).reshape(n, len(class_names))
+        label, confidence = _loss_vote(losses, informative, class_names, gamma)
+    elif counts:
         top = max(counts.values())
         tied = [c for c, k in counts.items() if k == top]
 
@@ -116,6 +147,7 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
         "confidence": confidence,
         "windows": n,
         "informative": int(informative.sum()),
+        "manoeuvring": int((informative & np.asarray(windows.manoeuvring, dtype=bool)).sum()) if n else 0,
     })
     for c in [*class_names, AMBIGUOUS]:
         row[f"share_{c}"] = all_counts.get(c, 0) / n if n else math.nan
@@ -126,12 +158,14 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
     timeline = []
     t_start = np.asarray(windows.t_start, dtype=float) if n else np.zeros(0)
     motion = np.asarray(windows.motion, dtype=float) if n else np.zeros(0)
+    spread = np.asarray(windows.spread, dtype=float) if n else np.zeros(0)
     reasons = list(getattr(cls, "reasons", []) or [])
     for i in range(n):
         pos = windows.states[i, :, 0:3]
         rec = {"file": file, "system_id": int(key[0]), "component_id": int(key[1]), "window": i,
                "t_start": float(t_start[i]), "t_end": float(t_start[i] + windows.seconds),
-               "label": labels[i], "informative": bool(informative[i]), "motion": float(motion[i])}
+               "label": labels[i], "informative": bool(informative[i]), "motion": float(motion[i]),
+               "horizontal_spread": float(spread[i])}
         for j, c in enumerate(class_names):
             rec[f"p_{c}"] = float(probs[i, j])
         rec["north"], rec["east"], rec["down"] = (float(v) for v in np.mean(pos, axis=0))
@@ -150,7 +184,7 @@ def error_row(file: str, reason: str, class_names: Sequence[str] = ()) -> dict[s
     """The report row of a file that could not be labelled."""
     row: dict[str, Any] = {"file": file, "system_id": None, "component_id": None, "declared": None,
                            "declared_name": None,
-                           "label": None, "confidence": math.nan, "windows": 0, "informative": 0}
+                           "label": None, "confidence": math.nan, "windows": 0, "informative": 0, "manoeuvring": 0}
     for c in [*class_names, AMBIGUOUS]:
         row[f"share_{c}"] = math.nan
     row.update({"mismatch": False, "note": None, "error": reason})
@@ -220,7 +254,8 @@ def _file_reason(file: str, exc: BaseException) -> str:
 def label_file(path: str | os.PathLike, model: str | None = None, window: float | None = None,
                hop: float | None = None, keep_path: bool = False,
                threshold: float = MISMATCH_CONFIDENCE,
-               read_log: Callable | None = None, build_windows: Callable | None = None) -> LogResult:
+               read_log: Callable | None = None, build_windows: Callable | None = None,
+               vote: str = "loss") -> LogResult:
     """Label every vehicle of one log. Never raises: failures become an error row."""
     file = str(path)
     p = Path(file)
@@ -256,7 +291,7 @@ def label_file(path: str | os.PathLike, model: str | None = None, window: float 
             else:
                 cls = _EmptyClassification(len(class_names))
             row, timeline, fpath = summarise_track(file, key, declared, windows, cls, class_names,
-                                                   threshold, keep_path)
+                                                   threshold, keep_path, vote, classifier.gamma)
             if not len(windows):
                 row["note"] = _short_track_note(track, seconds)
         except Exception as exc:  # noqa: BLE001
@@ -315,10 +350,15 @@ def _init_worker(threads: int) -> None:
 def label_logs(paths: Iterable[str | os.PathLike], model: str | None = None, jobs: int = 1,
                dask: str | None = None, window: float | None = None, hop: float | None = None,
                keep_path: bool = False, progress: bool | None = False,
-               threshold: float = MISMATCH_CONFIDENCE) -> LabelReport:
-    """Label many logs locally (``jobs`` processes) or on a Dask cluster (``dask`` address)."""
+               threshold: float = MISMATCH_CONFIDENCE, vote: str = "loss") -> LabelReport:
+    """Label many logs locally (``jobs`` processes) or on a Dask cluster (``dask`` address).
+
+    ``vote``: how each vehicle's windows make its label (:data:`VOTES`, see :func:`summarise_track`)."""
+    if vote not in VOTES:
+        raise ValueError(f"vote must be one of {', '.join(VOTES)}, got {vote!r}")
     files = [str(p) for p in find_logs(paths)]
-    work = partial(label_file, model=model, window=window, hop=hop, keep_path=keep_path, threshold=threshold)
+    work = partial(label_file, model=model, window=window, hop=hop, keep_path=keep_path, threshold=threshold,
+                   vote=vote)
     if dask:
         results = _run_dask(dask, work, files)
     elif jobs != 1 and len(files) > 1:
@@ -407,13 +447,13 @@ def _class_names(model: str | None, results: list[LogResult]) -> list[str]:
 def _report(results: list[LogResult], class_names: list[str]) -> LabelReport:
     rows = [row for r in results for row in r.rows]
     columns = ["file", "system_id", "component_id", "declared", "label", "confidence", "windows",
-               "informative", *[f"share_{c}" for c in [*class_names, AMBIGUOUS]], "mismatch",
+               "informative", "manoeuvring", *[f"share_{c}" for c in [*class_names, AMBIGUOUS]], "mismatch",
                "declared_name", "note", "error"]
     df = pd.DataFrame(rows, columns=columns)
     for col in ("system_id", "component_id"):
         df[col] = df[col].astype("Int64")
     tl_cols = ["file", "system_id", "component_id", "window", "t_start", "t_end", "label", "informative",
-               "motion", *[f"p_{c}" for c in class_names], "north", "east", "down", "reason"]
+               "motion", "horizontal_spread", *[f"p_{c}" for c in class_names], "north", "east", "down", "reason"]
     timeline = pd.DataFrame([rec for r in results for rec in r.timeline], columns=tl_cols)
     return LabelReport(df, timeline, class_names, [p for r in results for p in r.paths])
 

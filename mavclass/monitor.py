@@ -53,6 +53,7 @@ class VehicleStatus:
     mismatch: bool = False
     reason: str = ""
     motion: float | None = None
+    spread: float | None = None  # horizontal velocity spread of the window, m/s (manoeuvre >= 0.5)
     window_fill: float = 0.0  # 0..1 share of the window that has data
     rates: dict[str, float] = field(default_factory=dict)  # message name -> Hz
     age: float | None = None  # seconds since the last message from this vehicle
@@ -86,6 +87,7 @@ class VehicleStatus:
             "declared_name": self.declared_name,
             "mav_type": self.mav_type,
             "motion": _finite(self.motion, 3),
+            "horizontal_spread": _finite(self.spread, 3),
             "window_fill": round(self.window_fill, 3),
             "rates": {k: _finite(v, 2) for k, v in self.rates.items()},
             "age": _finite(self.age, 3),
@@ -231,6 +233,7 @@ class Monitor:
             if prev is not None and prev.label is not None:  # keep the last label until a new one
                 st.label, st.confidences = prev.label, prev.confidences
                 st.reason, st.motion, st.latency, st.t_window_end = prev.reason, prev.motion, prev.latency, prev.t_window_end
+                st.spread = prev.spread
                 st.mismatch = is_mismatch(st.declared, st.label, st.confidence, self.class_names,
                                           self.mismatch_threshold)  # the declared type may have changed
             self.status[key] = st
@@ -287,6 +290,7 @@ class Monitor:
             label, conf, reason = label_from_classification(cls, i, self.class_names)
             st.label, st.confidences, st.reason = label, conf, reason
             st.motion = float(window.motion[0])
+            st.spread = float(window.spread[0])
             st.t_window_end = float(window.t_start[0] + window.seconds)
             st.mismatch = is_mismatch(st.declared, label, conf.get(label), self.class_names, self.mismatch_threshold)
             received = _last_received_wall(v)

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .motion import motion_score
+from .motion import MANOEUVRE_SPREAD, horizontal_spread, motion_score
 
 
 @dataclass
@@ -42,6 +42,16 @@ class WindowBatch:
     @property
     def seconds(self) -> float:
         return self.states.shape[1] / self.rate
+
+    @property
+    def spread(self) -> np.ndarray:
+        """(W,) horizontal velocity spread of each window, m/s (:func:`mavclass.motion.horizontal_spread`)."""
+        return horizontal_spread(self.states) if len(self) else np.zeros(0)
+
+    @property
+    def manoeuvring(self) -> np.ndarray:
+        """(W,) bool: the window carries a horizontal manoeuvre (what tells rotorcraft types apart)."""
+        return self.spread >= MANOEUVRE_SPREAD
 
     def subset(self, index: np.ndarray) -> WindowBatch:
         """The windows selected by a boolean mask or index array."""

@@ -7,10 +7,13 @@ Writes one .tlog per class, one three-vehicle .tlog with a spoofing vehicle,
 one DataFlash .bin per class in the current firmware layout and three in
 older layouts, then prints each file's size. logs/README.md describes them.
 
-Rotorcraft .bin logs are flights from the mission start, as a real log runs:
-parked before arming, armed and idle on the ground, take-off, then the mission.
+Rotorcraft logs (.tlog and .bin) are flights from the mission start, as a real log
+runs: (parked before arming,) armed and idle on the ground, take-off, then the
+mission's first legs, long enough for the horizontal manoeuvres that tell a
+quadcopter from a helicopter (a hover mission has none: README, limits).
 Fixed-wing missions have no ground phase (hand launch at a few metres), so their
-.bin logs keep the best of a few random-phase candidates after a parked stretch.
+.tlog starts at a random phase and their .bin logs keep the best of a few
+random-phase candidates after a parked stretch.
 """
 
 from __future__ import annotations
@@ -27,11 +30,11 @@ from sim.mavlink.fleet import FlownVehicle, fly_fleet, mav_type_name
 from sim.mavlink.tlog_writer import write_tlog
 
 START_UNIX = 1_765_000_000.0  # 2025-12-06 05:46:40 UTC: fixed, so files are byte-for-byte reproducible
-TLOG_SECONDS = 30.0
+TLOG_SECONDS = 90.0
 TLOG_RATE = 10.0
-MULTI_SECONDS = 20.0
+MULTI_SECONDS = 60.0
 BIN_SECONDS = 15.0  # fixed-wing .bin flights
-ROTOR_BIN_SECONDS = 20.0  # rotorcraft .bin flights from the mission start: idle (0.5-8 s), take-off, mission
+ROTOR_BIN_SECONDS = 45.0  # rotorcraft .bin flights from the mission start: idle (0.5-8 s), take-off, mission
 GROUND_BEFORE, GROUND_AFTER = 3.0, 2.0
 BIN_CANDIDATES = 48
 BIN_RATES = {"att_rate": 10.0, "ekf_rate": 10.0, "imu_rate": 25.0}
@@ -48,9 +51,14 @@ BIN_FILES = (
 
 
 def fly(kind_counts: list[tuple[str, int]], family: str, seconds: float, seed: int,
-        rate: float = TLOG_RATE, start: str = "random") -> list[FlownVehicle]:
+        rate: float = TLOG_RATE, start: str = "random", first_sysid: int = 1) -> list[FlownVehicle]:
     return fly_fleet(kind_counts, family=family, duration=seconds, position_rate=rate, attitude_rate=rate,
-                     declare="true", seed=seed, sim_rate=50.0, start=start)
+                     declare="true", seed=seed, sim_rate=50.0, start=start, first_sysid=first_sysid)
+
+
+def rotor_start(kind: str, family: str) -> str:
+    """Rotorcraft missions are logged from the ground; fixed-wing ones (hand launch) from a random phase."""
+    return "beginning" if family == "missions" and kind != "fixed-wing" else "random"
 
 
 def bin_flight(kind: str, family: str, seed: int) -> tuple[FlownVehicle, np.ndarray, str]:
@@ -84,13 +92,16 @@ def main(argv: list[str] | None = None) -> None:
     written: list[tuple[Path, str]] = []
 
     for i, kind in enumerate(classes):
-        (f,) = fly([(kind, 1)], args.family, TLOG_SECONDS, args.seed + i)
+        (f,) = fly([(kind, 1)], args.family, TLOG_SECONDS, args.seed + i, start=rotor_start(kind, args.family))
         path = out / f"{kind}.tlog"
         write_tlog(path, encode_stream([f.vehicle]), start_unix=START_UNIX)
         written.append((path, f"sysid 1 {kind} ({f.scenario}), {TLOG_SECONDS:g} s at {TLOG_RATE:g} Hz"))
 
-    fleet = fly([("quadcopter", 1), ("fixed-wing", 1), ("helicopter", 1)], args.family, MULTI_SECONDS,
-                args.seed + 10)
+    # the two rotorcraft from the ground, the fixed-wing in the air; system ids 1, 2 and 3
+    quad, heli = fly([("quadcopter", 1), ("helicopter", 1)], args.family, MULTI_SECONDS, args.seed + 10,
+                     start=rotor_start("quadcopter", args.family))
+    heli.vehicle.sysid = 3
+    fleet = [quad, *fly([("fixed-wing", 1)], args.family, MULTI_SECONDS, args.seed + 11, first_sysid=2), heli]
     spoofer = fleet[1].vehicle
     spoofer.declared_type = declared_mav_type(spoofer.kind, "spoof", np.random.default_rng(args.seed))
     path = out / "three-vehicles-spoof.tlog"
@@ -141,7 +152,8 @@ def write_readme(path: Path, rows: list[tuple[str, int, str]], family: str, seed
         "",
         f"- `.tlog`: MAVLink 2 HEARTBEAT (1 Hz, MAV_AUTOPILOT_ARDUPILOTMEGA), LOCAL_POSITION_NED and "
         f"ATTITUDE at {TLOG_RATE:g} Hz each with 10% timing jitter; every vehicle component 1 with its own "
-        "time_boot_ms.",
+        "time_boot_ms. Rotorcraft fly from the mission start (armed and idle on the ground, take-off, the "
+        "first legs); fixed-wing from a random phase of the mission.",
         f"- `.bin`: ArduPilot DataFlash, the vehicle parked on the ground (z = 0, still, level) for "
         f"{GROUND_BEFORE:g} s before arming, then the flight (and, if it ends on the ground, "
         f"{GROUND_AFTER:g} s parked after landing). Rotorcraft logs hold {ROTOR_BIN_SECONDS:g} s from the "

@@ -213,7 +213,8 @@ def test_sample_logs_are_listed_and_readable() -> None:
     rows = readme_rows()
     on_disk = {p.name for p in LOGS.iterdir() if p.suffix in (".tlog", ".bin")}
     assert set(rows) == on_disk, "logs/README.md lists exactly the sample files"
-    assert sum((LOGS / n).stat().st_size for n in on_disk) < 700 * 1024, "sample logs stay small"
+    # small, yet whole short flights: rotorcraft logs run from the ground to the mission's first legs
+    assert sum((LOGS / n).stat().st_size for n in on_disk) < 1200 * 1024, "sample logs stay small"
     names = {v: k for k, v in MAV_TYPES.items()}
     for name, what in rows.items():
         if name.endswith(".tlog"):

@@ -45,7 +45,9 @@ def fake_windows(n: int, s: int = 10) -> WindowBatch:
 
 
 def fake_cls(labels: list[str], probs: list[list[float]], informative: list[bool]) -> FakeClassification:
-    return FakeClassification(np.array(probs, dtype=float), labels, np.array(informative))
+    """Losses consistent with the probabilities: softmax(-gamma * loss) == p for the default gamma."""
+    p = np.array(probs, dtype=float)
+    return FakeClassification(p, labels, np.array(informative), losses=-np.log(p) / labelling.DEFAULT_GAMMA)
 
 
 class FakeClassifier:
@@ -54,6 +56,7 @@ class FakeClassifier:
     class_names = CLASSES
     window_seconds = 1.0
     rate = 10.0
+    gamma = 10.0
 
     def classify(self, windows: WindowBatch) -> FakeClassification:
         idx = np.clip(np.round(windows.states[:, :, 0].mean(axis=1)).astype(int), 0, 2)
@@ -103,7 +106,8 @@ def test_majority_over_informative_windows_and_shares():
     labels = ["quadcopter", "quadcopter", "helicopter", AMBIGUOUS, "helicopter", "helicopter"]
     probs = [[0.9, 0.05, 0.05], [0.8, 0.1, 0.1], [0.2, 0.1, 0.7], [1 / 3] * 3, [0.1, 0.1, 0.8], [0.1, 0.1, 0.8]]
     informative = [True, True, True, False, True, False]  # last helicopter window not informative
-    row, timeline, _ = summarise_track("a.tlog", (3, 1), "quadcopter", fake_windows(6), fake_cls(labels, probs, informative), CLASSES)
+    row, timeline, _ = summarise_track("a.tlog", (3, 1), "quadcopter", fake_windows(6), fake_cls(labels, probs, informative),
+                                       CLASSES, vote="majority")
     # informative votes: quad 2, heli 2 -> tie broken by mean p over informative windows
     # (quad (0.9+0.8+0.2+0.1)/4 = 0.5 > heli (0.05+0.1+0.7+0.8)/4)
     assert row["label"] == "quadcopter"
@@ -114,6 +118,21 @@ def test_majority_over_informative_windows_and_shares():
     assert sum(row[f"share_{c}"] for c in [*CLASSES, AMBIGUOUS]) == pytest.approx(1.0)
     assert row["mismatch"] is False
     assert len(timeline) == 6 and timeline[3]["label"] == AMBIGUOUS and timeline[0]["p_quadcopter"] == 0.9
+
+
+def test_loss_vote_weighs_windows_by_how_well_they_separate_the_classes():
+    """Three near-tied quadcopter windows lose to one clear helicopter window; the majority says quadcopter."""
+    probs = [[0.55, 0.01, 0.44]] * 3 + [[0.05, 0.01, 0.94], [1 / 3] * 3]
+    labels = ["quadcopter"] * 3 + ["helicopter", AMBIGUOUS]
+    cls = fake_cls(labels, probs, [True, True, True, True, False])  # the static window takes no part
+    row, _, _ = summarise_track("a.tlog", (1, 1), "quadcopter", fake_windows(5), cls, CLASSES)
+    geo = np.exp(np.log(np.array(probs[:4])).mean(0))  # softmax of the mean log-probability
+    assert row["label"] == "helicopter" and row["confidence"] == pytest.approx(geo[2] / geo.sum())
+    assert row["confidence"] < 0.8 and row["mismatch"] is False  # declared quadcopter, but not confidently wrong
+    assert summarise_track("a.tlog", (1, 1), "quadcopter", fake_windows(5), cls, CLASSES, vote="majority")[0]["label"] \
+        == "quadcopter"
+    with pytest.raises(ValueError, match="vote"):
+        summarise_track("a.tlog", (1, 1), None, fake_windows(5), cls, CLASSES, vote="mean")
 
 
 def test_mismatch_needs_a_known_declared_class_and_confidence():
@@ -224,8 +243,18 @@ def test_label_json_gives_the_right_class_for_every_sample_log_and_flags_the_spo
 
 
 @needs_logs
-@pytest.mark.xfail(strict=False, reason="known gap (issue 4): the shipped model confuses quadcopter and "
-                   "helicopter on the hover-heavy sample logs; see models/README.md")
+def test_label_tells_quadcopter_from_helicopter_on_every_sample_log_that_manoeuvres(json_rows):
+    """Where a log has windows with a horizontal manoeuvre (what separates the two), the rotorcraft type is right."""
+    manoeuvring = [r for r in json_rows if r["manoeuvring"] >= 1]
+    wrong = _wrong_rows(manoeuvring, {"quadcopter", "helicopter"})
+    assert not wrong, "\n".join(wrong)
+    assert sum(_truth(r["file"], r["system_id"])[0] != "fixed-wing" for r in manoeuvring) >= 6
+
+
+@needs_logs
+@pytest.mark.xfail(strict=False, reason="known limit (issue 4): helicopter.tlog is a hover mission with no "
+                   "horizontal manoeuvre, where an autopilot-flown quadcopter and helicopter differ only through "
+                   "the unknown wind; see README (limits) and models/README.md")
 def test_label_tells_quadcopter_from_helicopter_on_every_sample_log(json_rows):
     wrong = _wrong_rows(json_rows, {"quadcopter", "helicopter"})
     assert not wrong, "\n".join(wrong)
@@ -309,4 +338,12 @@ def test_timeline_and_plot(tmp_path):
     assert set(df["system_id"]) == {1, 2, 3}
     assert {"t_start", "t_end", "label", "informative", *[f"p_{c}" for c in CLASSES]} <= set(df.columns)
     assert np.allclose(df[[f"p_{c}" for c in CLASSES]].sum(axis=1), 1.0)
+    # each vehicle's "manoeuvring" count is its informative windows with a horizontal manoeuvre
+    from mavclass.motion import MANOEUVRE_SPREAD
+
+    rows = json.loads(_run([str(LOGS / SPOOF_LOG), "--format", "json"]).output)
+    for row in rows:
+        mine = df[df["system_id"] == row["system_id"]]
+        assert row["manoeuvring"] == int((mine["informative"] & (mine["horizontal_spread"] >= MANOEUVRE_SPREAD)).sum())
+    assert df["horizontal_spread"].max() >= MANOEUVRE_SPREAD > df["horizontal_spread"].min() >= 0.0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000

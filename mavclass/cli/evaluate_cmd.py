@@ -40,6 +40,28 @@ def _accuracy_cells(by: pd.DataFrame, column: str, names: list[str]) -> str:
     return cells[[c for c in names if c in cells.columns]].fillna("").to_string()
 
 
+def _whole_flights(out: dict, clf, per_class: int, seed: int, seconds: float, tel_rate: float, loss: float,
+                   air: str) -> None:
+    """Label whole missions flights as ``mavclass label`` does; print and record the flight accuracy."""
+    import numpy as np
+
+    from ..model.evaluation import flight_accuracy, flight_labels
+    from ..model.sources import EVAL_SEED_OFFSET, simulate
+
+    data_seed = seed + EVAL_SEED_OFFSET + 3  # apart from the window set's flights
+    try:
+        batches = simulate("missions", per_class, seconds, 100.0, data_seed, clf.class_names, air, start="beginning")
+    except (ValueError, RuntimeError) as exc:
+        raise click.ClickException(str(exc)) from None
+    flights = flight_labels(clf, batches, np.random.default_rng(data_seed + 1), tel_rate, loss)
+    table = flight_accuracy(flights)
+    click.echo(f"\nwhole flights ({seconds:g} s from the mission start, data seed {data_seed}, telemetry {tel_rate:g} Hz, "
+               f"loss {loss:g}), labelled as `mavclass label` labels a log; share labelled right:")
+    click.echo(table.to_string(float_format=lambda v: f"{v:.3f}"))
+    out["flights"] = {"seconds": seconds, "data_seed": data_seed, "accuracy": table,
+                      "manoeuvring_windows_per_flight": float(flights["manoeuvring"].mean()) if len(flights) else None}
+
+
 @click.command("evaluate")
 @click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
               help="Model file (default: models/default.pt).")
@@ -61,9 +83,12 @@ def _accuracy_cells(by: pd.DataFrame, column: str, names: list[str]) -> str:
 @click.option("--gamma", default=None, type=click.FloatRange(min=0, min_open=True), help="Override the model's gamma.")
 @click.option("--min-gap", default=None, type=click.FloatRange(min=0),
               help="Override the model's min_loss_gap: informative windows whose two best losses differ by less are ambiguous.")
+@click.option("--flight-seconds", default=None, type=click.FloatRange(min=0, min_open=True), metavar="S",
+              help="Also label whole missions flights of S seconds from the mission start as `mavclass label` "
+                   "labels a log (windows every half window), under both vote rules (telemetry path).")
 @wind_option
 def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, derivatives, json_path, plots, gamma,
-             min_gap, wind) -> None:
+             min_gap, flight_seconds, wind) -> None:
     """Report like the paper's Tables IV and V on fresh flights (seeds printed)."""
 
     import numpy as np
@@ -97,7 +122,13 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
     derivatives = derivatives or ("analytic" if family == "paper" else "estimated")
     if derivatives == "analytic" and loss:
         raise click.BadParameter("packet loss needs the telemetry path (--derivatives estimated)", param_hint="--loss")
+    if flight_seconds is not None and family != "missions":
+        raise click.BadParameter("whole flights need the missions family (they fly from the mission start)",
+                                 param_hint="--flight-seconds")
     window = window or clf.window_seconds
+    if flight_seconds is not None and flight_seconds < clf.window_seconds:
+        raise click.BadParameter(f"flights must be at least one window ({clf.window_seconds:g} s) long",
+                                 param_hint="--flight-seconds")
     sim_rate = rate or 100.0
     tel_rate = rate or 25.0
     names = clf.class_names
@@ -159,6 +190,8 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
     click.echo(f"invariance: labels unchanged after moving every flight by (10 km, -10 km, -1 km): "
                f"{_pct(inv['translated_labels_unchanged'])}; after a random yaw turn per flight: {_pct(inv['rotated_labels_unchanged'])}")
     out["invariance"] = inv
+    if flight_seconds is not None:
+        _whole_flights(out, clf, per_class, seed, flight_seconds, tel_rate, loss, air)
     if noise:
         table = noise_table(clf, lw, seed)
         click.echo("\nTable V (paper's noise levels on standardised states / derivatives):")

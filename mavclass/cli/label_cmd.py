@@ -22,9 +22,13 @@ from ..atomic import write_text_atomic
 @click.option("--plot", type=click.Path(dir_okay=False), default=None, help="PNG: flight paths by label and confidences over time.")
 @click.option("--jobs", "-j", type=int, default=1, show_default=True, help="Worker processes (0: one per core).")
 @click.option("--dask", "dask_address", default=None, metavar="ADDRESS", help="Run on a Dask distributed scheduler (tcp://host:8786).")
+@click.option("--vote", type=click.Choice(["loss", "majority"]), default="loss", show_default=True,
+              help="How a vehicle's windows make its label: loss = the class whose dynamics fit best over all its "
+                   "informative windows (the paper's rule on the whole log); majority = the most frequent window label.")
 @click.option("--progress/--no-progress", default=None, help="Progress bar on stderr (default: when it is a terminal).")
 def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | None, hop: float | None,
-          timeline: str | None, plot: str | None, jobs: int, dask_address: str | None, progress: bool | None) -> None:
+          timeline: str | None, plot: str | None, jobs: int, dask_address: str | None, vote: str,
+          progress: bool | None) -> None:
     """Label the vehicles in .tlog / .bin LOGS (files or folders): one row per log and vehicle.
 
     Exit status 1 when any file could not be read (its row says why).
@@ -47,7 +51,7 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
         raise click.BadParameter("must be > 0", param_hint="--hop")
     try:
         report = label_logs(logs, model=model, jobs=jobs, dask=dask_address, window=window, hop=hop,
-                            keep_path=plot is not None, progress=progress)
+                            keep_path=plot is not None, progress=progress, vote=vote)
     except OSError as exc:  # e.g. a Dask scheduler that cannot be reached
         raise click.ClickException(f"{type(exc).__name__}: {exc}") from None
     if report.rows.empty:

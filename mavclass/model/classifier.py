@@ -55,6 +55,13 @@ class Classification:
     def __len__(self) -> int:
         return len(self.labels)
 
+    def subset(self, index: np.ndarray) -> Classification:
+        """The results of the selected windows (an index array), aligned with ``WindowBatch.subset``."""
+        idx = np.asarray(index, dtype=int)
+        return Classification(self.class_names, self.losses[idx], self.probabilities[idx],
+                              [self.labels[i] for i in idx], self.informative[idx],
+                              [self.reasons[i] for i in idx], [self.paper_labels[i] for i in idx])
+
 
 def default_model_candidates() -> list[Path]:
     """Where ``Classifier.load()`` looks, in order: $MAVCLASS_MODEL, the repository's models/, ./models/."""

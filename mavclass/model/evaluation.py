@@ -128,6 +128,50 @@ def accuracy_by_manoeuvre(result: Classification, lw: LabelledWindows) -> pd.Dat
     return accuracy_by(result, lw, "manoeuvre", keys)
 
 
+def flight_labels(classifier: Classifier, batches: list, rng: np.random.Generator, telemetry_rate: float = 25.0,
+                  loss: float = 0.0) -> pd.DataFrame:
+    """One row per simulated flight: the label ``mavclass label`` gives it under each vote rule.
+
+    Each flight becomes telemetry, windows every half window (as ``label`` cuts
+    logs), and :func:`mavclass.labelling.summarise_track` makes its label, so
+    this scores the very aggregation users get on their logs.
+    """
+    from ..labelling import DEFAULT_HOP, VOTES, summarise_track
+    from ..telemetry.fastpath import windows_from_batch
+    from .sources import window_groups
+
+    names = classifier.class_names
+    rows = []
+    for c, batch in enumerate(batches):
+        wb = windows_from_batch(batch, telemetry_rate, telemetry_rate, loss, rng=rng, seconds=classifier.window_seconds,
+                                rate=classifier.rate, hop=classifier.window_seconds * DEFAULT_HOP)
+        if not len(wb):
+            continue
+        result = classifier.classify(wb)
+        flight = window_groups(wb, len(batch), 0)
+        for f in np.unique(flight):
+            idx = np.flatnonzero(flight == f)
+            row = {"class": names[c], "flight": int(f), "windows": int(len(idx))}
+            for vote in VOTES:
+                summary, _, _ = summarise_track("", (int(f), 1), None, wb.subset(idx), result.subset(idx), names,
+                                                vote=vote, gamma=classifier.gamma)
+                row[f"label_{vote}"] = summary["label"]
+            row["informative"], row["manoeuvring"] = summary["informative"], summary["manoeuvring"]
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def flight_accuracy(flights: pd.DataFrame) -> pd.DataFrame:
+    """Share of flights labelled right per true class (and in all), for each vote rule."""
+    votes = [c[len("label_"):] for c in flights.columns if c.startswith("label_")]
+    right = pd.DataFrame({v: flights[f"label_{v}"] == flights["class"] for v in votes})
+    right["class"] = flights["class"]
+    table = right.groupby("class", sort=False)[votes].mean()
+    table.loc["all"] = right[votes].mean()
+    table["flights"] = [*flights.groupby("class", sort=False).size(), len(flights)]
+    return table
+
+
 def evaluate(classifier: Classifier, lw: LabelledWindows) -> tuple[dict, Classification]:
     """Classify ``lw`` and summarise it."""
     result = classifier.classify(lw.windows)

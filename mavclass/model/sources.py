@@ -62,15 +62,16 @@ def default_class_names() -> list[str]:
 
 
 def simulate(family: str, per_class: int, seconds: float, rate: float, seed: int,
-             class_names: list[str] | None = None, wind: str | None = None):
+             class_names: list[str] | None = None, wind: str | None = None, start: str = "random"):
     """Trajectory batches, one per class, seeded (a list of sim.trajectory.TrajectoryBatch).
 
-    ``wind``: "gusty" or "calm" for missions (None: the family's default, see sim.scenarios.WINDS)."""
+    ``wind``: "gusty" or "calm" for missions (None: the family's default, see sim.scenarios.WINDS);
+    ``start``: "random" or "beginning" (missions from the ground, as logs run)."""
     from sim.scenarios import generate_batch
 
     names = class_names or default_class_names()
     rng = np.random.default_rng(seed)
-    return [generate_batch(family, name, per_class, seconds, rate, rng, wind=wind) for name in names]
+    return [generate_batch(family, name, per_class, seconds, rate, rng, wind=wind, start=start) for name in names]
 
 
 def analytic_windows(batches: list, class_names: list[str], window_seconds: float | None = None,
@@ -130,7 +131,7 @@ def _take(batch, idx: np.ndarray):
                            [batch.scenarios[i] for i in idx], None, dict(batch.params))
 
 
-def _window_groups(wb: WindowBatch, n_traj: int, offset: int) -> np.ndarray:
+def window_groups(wb: WindowBatch, n_traj: int, offset: int) -> np.ndarray:
     """Trajectory id per window from the fast path's ``source`` (``sim:<airframe>:<index>:<scenario>``)."""
     ids = []
     for s in wb.source:
@@ -161,7 +162,7 @@ def telemetry_windows(batches: list, class_names: list[str], settings: Telemetry
             wb = windows_from_batch(sub, position_rate=tel_rate, attitude_rate=tel_rate, loss=loss,
                                     seconds=settings.window_seconds, rate=settings.grid_rate, rng=rng)
             if len(wb):
-                parts.append(LabelledWindows(wb, np.full(len(wb), c), _window_groups(wb, len(idx), 0), list(class_names)))
+                parts.append(LabelledWindows(wb, np.full(len(wb), c), window_groups(wb, len(idx), 0), list(class_names)))
             draws.append({"class": class_names[c], "n": int(len(idx)), "rate": round(tel_rate, 2), "loss": round(loss, 3),
                           "windows": int(len(wb))})
             offset += len(idx)

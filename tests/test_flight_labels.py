@@ -1,0 +1,66 @@
+"""Whole-flight scores: ``evaluate --flight-seconds`` labels simulated flights as ``mavclass label`` labels logs."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+from click.testing import CliRunner
+
+from mavclass.cli.main import cli
+from mavclass.model.evaluation import flight_accuracy
+
+torch.set_num_threads(1)
+
+
+def test_flight_accuracy_counts_right_flights_per_class_and_vote():
+    flights = pd.DataFrame({
+        "class": ["quadcopter", "quadcopter", "helicopter", "helicopter", "helicopter"],
+        "label_loss": ["quadcopter", "quadcopter", "helicopter", "quadcopter", "helicopter"],
+        "label_majority": ["helicopter", "quadcopter", "quadcopter", "quadcopter", "ambiguous"],
+    })
+    table = flight_accuracy(flights)
+    assert table.loc["quadcopter", "loss"] == 1.0 and table.loc["quadcopter", "majority"] == 0.5
+    assert table.loc["helicopter", "loss"] == pytest.approx(2 / 3) and table.loc["helicopter", "majority"] == 0.0
+    assert table.loc["all", "loss"] == pytest.approx(4 / 5) and table.loc["all", "majority"] == pytest.approx(1 / 5)
+    assert list(table["flights"]) == [2, 3, 5]
+
+
+def test_classification_subset_keeps_windows_aligned():
+    from mavclass.model.classifier import Classifier
+    from mavclass.model.sources import evaluation_windows
+
+    clf = Classifier.load(None)
+    lw = evaluation_windows("missions", 2, 4, "estimated", 10.0, clf.class_names)
+    whole = clf.classify(lw.windows)
+    idx = np.array([4, 1])
+    part = whole.subset(idx)
+    again = clf.classify(lw.windows.subset(idx))
+    np.testing.assert_allclose(part.losses, again.losses, rtol=1e-5)
+    assert part.labels == again.labels and part.paper_labels == again.paper_labels
+    assert list(part.informative) == list(again.informative)
+
+
+def test_evaluate_scores_whole_flights_under_both_votes(tmp_path):
+    out = tmp_path / "e.json"
+    res = CliRunner().invoke(cli, ["evaluate", "--family", "missions", "--per-class", "2", "--seed", "6",
+                                   "--flight-seconds", "16", "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "whole flights (16 s from the mission start" in res.output
+    flights = json.loads(out.read_text())["flights"]
+    acc = flights["accuracy"]
+    assert set(acc) == {"quadcopter", "fixed-wing", "helicopter", "all"}
+    assert acc["all"]["flights"] == 6
+    for row in acc.values():
+        assert 0.0 <= row["loss"] <= 1.0 and 0.0 <= row["majority"] <= 1.0
+    assert acc["fixed-wing"]["loss"] == 1.0  # rotorcraft against fixed-wing is never in doubt
+
+
+@pytest.mark.parametrize("argv", [
+    ["--family", "paper", "--flight-seconds", "30"],
+    ["--family", "missions", "--flight-seconds", "4"],  # shorter than one 10-s window
+])
+def test_flight_seconds_user_errors_are_clean(argv):
+    res = CliRunner().invoke(cli, ["evaluate", "--per-class", "1", *argv])
+    assert res.exit_code == 2 and "--flight-seconds" in res.output and "Traceback" not in res.output
