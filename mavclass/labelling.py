@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .evidence import loss_vote
 from .monitor import AMBIGUOUS, MISMATCH_CONFIDENCE, is_mismatch
 
 LOG_SUFFIXES = (".tlog", ".bin")
@@ -84,18 +85,6 @@ def find_logs(paths: Iterable[str | os.PathLike]) -> list[Path]:
 # --- summaries ---------------------------------------------------------------------------------
 
 
-def _loss_vote(losses: np.ndarray, use: np.ndarray, class_names: Sequence[str], gamma: float) -> tuple[str, float]:
-    """The paper's rule over many windows: argmin of the mean per-class loss, p = softmax(-gamma * mean)."""
-    use = use & np.isfinite(losses).all(1)
-    if not use.any():
-        return AMBIGUOUS, math.nan
-    mean = losses[use].mean(0)
-    logits = -gamma * (mean - mean.min())
-    p = np.exp(logits) / np.exp(logits).sum()
-    best = int(np.argmin(mean))
-    return class_names[best], float(p[best])
-
-
 def summarise_track(file: str, key: tuple[int, int], declared: str | None, windows: Any, cls: Any,
                     class_names: Sequence[str], threshold: float = MISMATCH_CONFIDENCE,
                     keep_path: bool = False, vote: str = "loss", gamma: float = DEFAULT_GAMMA,
@@ -127,7 +116,7 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
     counts = Counter(lab for lab, inf in zip(labels, informative, strict=False) if inf and lab != AMBIGUOUS)
     if vote == "loss":
         losses = np.asarray(cls.losses, dtype=float).reshape(n, len(class_names))
-        label, confidence = _loss_vote(losses, informative, class_names, gamma)
+        label, confidence = loss_vote(losses, informative, class_names, gamma)
     elif counts:
         top = max(counts.values())
         tied = [c for c, k in counts.items() if k == top]

@@ -34,6 +34,14 @@ def _label_cell(st: VehicleStatus) -> Text:
     return Text(f"{st.label} {conf:.2f}" if conf is not None else st.label, style="bold green" if not st.mismatch else "bold red")
 
 
+def _flight_cell(st: VehicleStatus) -> Text:
+    """The best fit over every informative window seen so far, with the number of windows behind it."""
+    if st.flight_label is None:
+        return Text("-", style="dim")
+    conf = "" if st.flight_confidence is None else f" {st.flight_confidence:.2f}"
+    return Text(f"{st.flight_label}{conf} ({st.flight_windows})")
+
+
 def _confidence_cells(st: VehicleStatus, class_names: Sequence[str]) -> list[Text]:
     cells = []
     for name in class_names:
@@ -56,6 +64,7 @@ def render_table(rows: Sequence[VehicleStatus], class_names: Sequence[str],
     table.add_column("observed")
     for name in class_names:
         table.add_column(f"p({name})", justify="right")
+    table.add_column("since seen")
     table.add_column("flag")
     table.add_column("rates Hz")
     table.add_column("window", justify="right")
@@ -67,7 +76,7 @@ def render_table(rows: Sequence[VehicleStatus], class_names: Sequence[str],
         declared = st.declared or st.declared_name or (f"type {st.mav_type}" if st.mav_type is not None else "?")
         table.add_row(
             str(st.system_id), str(st.component_id), declared, _label_cell(st),
-            *_confidence_cells(st, class_names), flag, _fmt_rate(st.rates),
+            *_confidence_cells(st, class_names), _flight_cell(st), flag, _fmt_rate(st.rates),
             f"{st.window_fill:.0%}", age_text,
         )
     bad = bad_packets or {}

@@ -18,7 +18,9 @@ from typing import IO, Any
 
 import numpy as np
 
-AMBIGUOUS = "ambiguous"
+from .evidence import AMBIGUOUS as AMBIGUOUS  # re-exported: labelling, live_table
+from .evidence import Evidence
+
 MISMATCH_CONFIDENCE = 0.9  # observed class must be at least this sure to contradict the declared type
 REQUEST_AGAIN = 30.0  # seconds before asking an autopilot again for streams that stay slow
 
@@ -54,6 +56,10 @@ class VehicleStatus:
     reason: str = ""
     motion: float | None = None
     spread: float | None = None  # horizontal velocity spread of the window, m/s (manoeuvre >= 0.5)
+    # the class that fits best over every informative window seen of this vehicle (mavclass.evidence)
+    flight_label: str | None = None
+    flight_confidence: float | None = None
+    flight_windows: int = 0
     window_fill: float = 0.0  # 0..1 share of the window that has data
     rates: dict[str, float] = field(default_factory=dict)  # message name -> Hz
     age: float | None = None  # seconds since the last message from this vehicle
@@ -88,6 +94,9 @@ class VehicleStatus:
             "mav_type": self.mav_type,
             "motion": _finite(self.motion, 3),
             "horizontal_spread": _finite(self.spread, 3),
+            "flight_label": self.flight_label,
+            "flight_confidence": _finite(self.flight_confidence, 4),
+            "flight_windows": self.flight_windows,
             "window_fill": round(self.window_fill, 3),
             "rates": {k: _finite(v, 2) for k, v in self.rates.items()},
             "age": _finite(self.age, 3),
@@ -194,6 +203,7 @@ class Monitor:
         self._last_eval: dict[tuple[int, int], tuple[float, float]] = {}  # key -> (wall, newest sample t)
         self._requested: dict[tuple[int, int], float] = {}  # key -> wall time of the last stream request
         self._last_try: dict[tuple[int, int], float] = {}  # key -> wall time of a window attempt that failed
+        self._evidence: dict[tuple[int, int], Evidence] = {}  # key -> losses summed over its informative windows
         self._copy_seconds = self.window_seconds + 3.0  # what a window needs, with context and margin
         self.classify_calls = 0
         self.errors: dict[str, int] = {}  # "stage:ExceptionType" -> count (never raised)
@@ -219,6 +229,7 @@ class Monitor:
                 self._last_eval.pop(key, None)
                 self._last_try.pop(key, None)
                 self._requested.pop(key, None)
+                self._evidence.pop(key, None)
         candidates: list[tuple[float, int, Any, VehicleStatus]] = []
         for n, v in enumerate(vehicles):
             key = _key(v)
@@ -234,6 +245,8 @@ class Monitor:
                 st.label, st.confidences = prev.label, prev.confidences
                 st.reason, st.motion, st.latency, st.t_window_end = prev.reason, prev.motion, prev.latency, prev.t_window_end
                 st.spread = prev.spread
+                st.flight_label, st.flight_confidence = prev.flight_label, prev.flight_confidence
+                st.flight_windows = prev.flight_windows
                 st.mismatch = is_mismatch(st.declared, st.label, st.confidence, self.class_names,
                                           self.mismatch_threshold)  # the declared type may have changed
             self.status[key] = st
@@ -291,6 +304,11 @@ class Monitor:
             st.label, st.confidences, st.reason = label, conf, reason
             st.motion = float(window.motion[0])
             st.spread = float(window.spread[0])
+            evidence = self._evidence.setdefault(st.key, Evidence(len(self.class_names)))
+            if bool(cls.informative[i]):
+                evidence.add(cls.losses[i])
+            st.flight_label, st.flight_confidence = evidence.vote(self.class_names, float(self.classifier.gamma))
+            st.flight_windows = evidence.windows
             st.t_window_end = float(window.t_start[0] + window.seconds)
             st.mismatch = is_mismatch(st.declared, label, conf.get(label), self.class_names, self.mismatch_threshold)
             received = _last_received_wall(v)

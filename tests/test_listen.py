@@ -75,6 +75,7 @@ class FakeClassifier:
     class_names = CLASSES
     window_seconds = 2.0
     rate = 25.0
+    gamma = 10.0
 
     def __init__(self):
         self.calls = []
@@ -138,8 +139,14 @@ def test_monitor_batches_vehicles_flags_spoof_and_waits_for_a_full_window():
     assert 4 not in by and mon.status[(4, 1)].label is None and 0.4 < mon.status[(4, 1)].window_fill < 0.6
     assert by[1].latency is not None and by[1].latency > 0  # wall time from last receipt to label
     assert sorted(r[0] for r in link.requests) == [1, 2, 3, 4]  # autopilots asked for the streams, once
+    # the evidence since first seen: one informative window each so far, the same best fit
+    assert by[2].flight_label == "fixed-wing" and by[2].flight_windows == 1
+    assert by[2].flight_confidence == pytest.approx(1 / (1 + 2 * math.exp(-10 * 0.94)))
+    doc = by[1].to_json()
+    assert doc["flight_label"] == "quadcopter" and doc["flight_windows"] == 1
     # no new data: nothing re-evaluated, the label is kept
     assert mon.poll(now=1002.0) == [] and mon.status[(2, 1)].mismatch
+    assert mon.status[(2, 1)].flight_label == "fixed-wing" and mon.status[(2, 1)].flight_windows == 1
     # a vehicle evicted by the link is forgotten
     del link.tracks[(3, 1)]
     mon.poll(now=1003.0)
@@ -167,6 +174,18 @@ def test_monitor_caps_the_batch_and_serves_the_longest_waiting_first():
     second = [st.system_id for st in mon.poll(now=1000.1)]
     assert len(first) == 3 and len(second) == 3 and not set(first) & set(second)
     assert clf.calls == [3, 3]
+    for tr in link.tracks.values():
+        tr.position.extend(np.array([tr.position.last_time + 40.0]), np.zeros((1, 6)))
+    # every classification of a vehicle adds one informative window to its evidence since first seen
+    times_classified = {i: int(i in first) + int(i in second) for i in range(1, 11)}
+    for k in range(6):
+        for st in mon.poll(now=1001.0 + k):
+            times_classified[st.system_id] += 1
+        for tr in link.tracks.values():
+            tr.position.extend(np.array([tr.position.last_time + 40.0]), np.zeros((1, 6)))
+    assert max(times_classified.values()) >= 2
+    for i, n in times_classified.items():
+        assert mon.status[(i, 1)].flight_windows == n and mon.status[(i, 1)].flight_label == "quadcopter"
 
 
 # --- loopback: the simulator streaming to `mavclass listen --json` --------------------------------

@@ -29,13 +29,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..evidence import AMBIGUOUS as AMBIGUOUS  # one name for "no class", re-exported
 from ..motion import STATIC_THRESHOLD
 from ..windowbatch import WindowBatch
 from .features import _rotation_body_to_ned, make_inputs_targets, smooth_windows
 from .losses import centre_residuals
 from .modelfile import ModelBundle, ModelFileError, load_model
 
-AMBIGUOUS = "ambiguous"
 DEFAULT_MODEL_NAME = "default.pt"
 ROWS_PER_PASS = 1024  # samples per forward pass (times the classes): one worker's activations stay in its L2 (2048: ~4% slower, 32768: 2x)
 
