@@ -19,6 +19,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from ..motion import is_informative
 from .features import (
     DYNAMIC_TARGETS,
     _rotation_body_to_ned,
@@ -41,30 +42,35 @@ class Sequences:
     labels: np.ndarray
     rate: float
     rot: np.ndarray | None = None  # (M, T, 3, 3) body-to-NED rotations, only for residual centring
+    informative: np.ndarray | None = None  # (M,) bool: motion in the data (mavclass.motion), for the ranking term
 
     @classmethod
     def from_states(cls, states: np.ndarray, derivatives: np.ndarray, labels: np.ndarray, rate: float,
                     feature_key: str, smoothing_seconds: float = 0.0, with_rotations: bool = False) -> Sequences:
+        informative = is_informative(states, derivatives)  # judged as the classifier judges a window
         states, derivatives = smooth_windows(states, derivatives, rate, smoothing_seconds)
         x, y = make_inputs_targets(states, derivatives, feature_key)
         rot = None
         if with_rotations:
             rot = np.nan_to_num(_rotation_body_to_ned(states[..., 6], states[..., 7], states[..., 8])).astype(np.float32)
-        return cls(x, y, np.asarray(labels, dtype=np.int64), float(rate), rot)
+        return cls(x, y, np.asarray(labels, dtype=np.int64), float(rate), rot, informative)
 
     def __len__(self) -> int:
         return self.x.shape[0]
 
     def subset(self, idx: np.ndarray) -> Sequences:
         return Sequences(self.x[idx], self.y[idx], self.labels[idx], self.rate,
-                         None if self.rot is None else self.rot[idx])
+                         None if self.rot is None else self.rot[idx],
+                         None if self.informative is None else self.informative[idx])
 
     @staticmethod
     def concat(parts: list[Sequences]) -> Sequences:
         rots = [p.rot for p in parts]
+        infos = [p.informative for p in parts]
         return Sequences(np.concatenate([p.x for p in parts]), np.concatenate([p.y for p in parts]),
                          np.concatenate([p.labels for p in parts]), parts[0].rate,
-                         None if any(r is None for r in rots) else np.concatenate(rots))
+                         None if any(r is None for r in rots) else np.concatenate(rots),
+                         None if any(i is None for i in infos) else np.concatenate(infos))
 
 
 def split_indices(labels: np.ndarray, fractions: tuple[float, float, float], rng: np.random.Generator
@@ -297,6 +303,66 @@ class _ChunkBatches:
         return _eval_loss(net, *self.val, self.weights, self.recipe)
 
 
+def rank_loss(net: PIRNN, x: torch.Tensor, y: torch.Tensor, labels: torch.Tensor, weights: torch.Tensor,
+              margin: float) -> torch.Tensor:
+    """Hinge on the classifier's own window losses: mean over windows and wrong classes j of
+    relu(L_true - L_j + margin).
+
+    ``x``, ``y`` (G, P, F / 12) are P points spread over each of G windows; L_c is the
+    weighted mean squared error of class c's prediction over them, as the classifier
+    computes it. The regression loss alone never tells a class model to fit another
+    class's data badly; this term does, and keeps the argmin rule.
+    """
+    w = weights / weights.sum()
+    pred = net.forward_all_classes(x)  # (G, P, C, 12)
+    losses = (((pred - y.unsqueeze(-2)) ** 2) * w).sum(-1).mean(1)  # (G, C)
+    n_cls = losses.shape[1]
+    true = losses.gather(1, labels[:, None])
+    wrong = torch.ones_like(losses, dtype=torch.bool)
+    wrong[torch.arange(len(labels)), labels] = False
+    return (torch.relu(true - losses + margin) * wrong).sum(1).div(max(n_cls - 1, 1)).mean()
+
+
+class _RankedBatches:
+    """Plain training plus the ranking term: each step also scores ``rank_windows`` whole windows.
+
+    The windows are informative, finite training windows (a static window fits every
+    class alike and has nothing to rank); ``centre_chunks`` chunks of ``chunk`` steps
+    spread over each, as classification samples a window.
+    """
+
+    def __init__(self, inner: _ChunkBatches, train: Sequences, recipe: Recipe, chunk: int) -> None:
+        self.inner, self.recipe, self.chunk = inner, recipe, chunk
+        informative = np.ones(len(train), bool) if train.informative is None else train.informative
+        self.rankable = np.flatnonzero(inner.ok.numpy() & informative)
+        if not len(self.rankable):
+            raise ValueError("the ranking term needs informative training windows; there are none")
+        self.length = train.x.shape[1]
+        self.k = max(1, min(recipe.centre_chunks, self.length // chunk))
+        self.steps_per_epoch, self.has_val = inner.steps_per_epoch, inner.has_val
+
+    def epoch(self, rng: np.random.Generator) -> Iterator[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
+        g = min(self.recipe.rank_windows, len(self.rankable))
+        order, pos = rng.permutation(self.rankable), 0
+        for batch in self.inner.epoch(rng):
+            if pos + g > len(order):
+                order, pos = rng.permutation(self.rankable), 0
+            sel = order[pos : pos + g]
+            pos += g
+            tt = group_index(_group_starts(len(sel), self.length, self.chunk, self.k, rng), self.chunk)
+            yield batch, torch.from_numpy(sel)[:, None], torch.from_numpy(tt)
+
+    def loss(self, net: PIRNN, batch: tuple[torch.Tensor, torch.Tensor, torch.Tensor]) -> torch.Tensor:
+        chunks, ti, tt = batch
+        inner = self.inner
+        rank = rank_loss(net, inner.x[ti, tt], inner.y[ti, tt], inner.labels[ti[:, 0]], inner.weights,
+                         self.recipe.rank_margin)
+        return inner.loss(net, chunks) + self.recipe.rank_weight * rank
+
+    def val_loss(self, net: PIRNN) -> float:
+        return self.inner.val_loss(net)
+
+
 class _GroupBatches:
     """Residual-centred training: each batch is groups of ``k`` chunks spread over one window; the centred loss.
 
@@ -523,9 +589,14 @@ def train_network(
     net.train()
     chunk = min(recipe.chunk_len, train.x.shape[1])
     batches: _Batches
+    if recipe.rank_weight > 0 and centring != "none":
+        raise ValueError("the ranking term (rank_weight) works with plain training only (centring none)")
     if centring == "none":
         batches = _ChunkBatches(train, val, norm, weights, recipe, chunk, seed)
         desc = f"train {recipe.name}"
+        if recipe.rank_weight > 0:
+            batches = _RankedBatches(batches, train, recipe, chunk)
+            desc += f" (ranking x{recipe.rank_weight:g})"
     else:
         batches = _GroupBatches(train, val, norm, weights, recipe, chunk, seed, centring)
         desc = f"train {recipe.name} ({centring})"
