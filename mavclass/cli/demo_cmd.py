@@ -71,8 +71,7 @@ def demo(duration: float, port: int, vehicles: str, spoof: str, speed: float, se
 
     classifier = load_classifier(model)
     port = port or free_udp_port()
-    err = click.get_text_stream("stderr")
-    click.echo(f"sim: flying {duration * speed + 5.0:g} s of closed-loop missions (takes a few seconds)...", file=err)
+    click.echo(f"sim: flying {duration * speed + 5.0:g} s of closed-loop missions (takes a few seconds)...", err=True)
     try:
         # a little more flight than listening time, so the table never shows the end of telemetry
         fleet = build_demo_fleet(vehicles, spoof or None, duration * speed + 5.0, seed)
@@ -80,7 +79,7 @@ def demo(duration: float, port: int, vehicles: str, spoof: str, speed: float, se
         raise click.BadParameter(str(exc)) from None
     for f in fleet:
         v = f.vehicle
-        click.echo(f"sim: sysid {v.sysid}  {v.kind:<11s} declares {mav_type_name(v.declared_type)}", file=err)
+        click.echo(f"sim: sysid {v.sysid}  {v.kind:<11s} declares {mav_type_name(v.declared_type)}", err=True)
     signed = ", signed" if signing_key is not None else ""
     cfg = ListenConfig(connection=f"udpin:127.0.0.1:{port}", duration=duration, json_stdout=json_stdout,
                        title=f"mavclass demo (udp 127.0.0.1:{port}, {duration:g} s{signed})", request_streams=False,
