@@ -55,6 +55,9 @@ def test_evaluate_scores_whole_flights_under_both_votes(tmp_path):
     for row in acc.values():
         assert 0.0 <= row["loss"] <= 1.0 and 0.0 <= row["majority"] <= 1.0
     assert acc["fixed-wing"]["loss"] == 1.0  # rotorcraft against fixed-wing is never in doubt
+    split = [flights[k]["all"]["flights"] for k in ("accuracy_with_manoeuvre", "accuracy_without_manoeuvre")
+             if k in flights]
+    assert sum(split) == 6  # every flight in exactly one of the two
 
 
 @pytest.mark.parametrize("argv", [

@@ -60,6 +60,12 @@ def _whole_flights(out: dict, clf, per_class: int, seed: int, seconds: float, te
     click.echo(table.to_string(float_format=lambda v: f"{v:.3f}"))
     out["flights"] = {"seconds": seconds, "data_seed": data_seed, "accuracy": table,
                       "manoeuvring_windows_per_flight": float(flights["manoeuvring"].mean()) if len(flights) else None}
+    for name, part in (("with", flights[flights["manoeuvring"] > 0]), ("without", flights[flights["manoeuvring"] == 0])):
+        if len(part):
+            split = flight_accuracy(part)
+            click.echo(f"flights {name} any window with a horizontal manoeuvre:")
+            click.echo(split.to_string(float_format=lambda v: f"{v:.3f}"))
+            out["flights"][f"accuracy_{name}_manoeuvre"] = split
 
 
 @click.command("evaluate")
