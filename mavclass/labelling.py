@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .evidence import loss_vote
+from .evidence import covered_windows, loss_vote
 from .monitor import AMBIGUOUS, MISMATCH_CONFIDENCE, is_mismatch
 
 LOG_SUFFIXES = (".tlog", ".bin")
@@ -93,7 +93,8 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
 
     ``vote="loss"`` (default): the label is the argmin of the per-class losses
     averaged over the informative windows (the paper's rule applied to the
-    whole log), its confidence softmax(-gamma * mean loss). Measured on fresh
+    whole log), its confidence softmax(-gamma * n * mean loss) with n the data
+    those windows cover in window lengths (:mod:`mavclass.evidence`). Measured on fresh
     60-s missions (seeds 1 and 3), this gets 3-13 points more helicopter
     flights right than the majority: hover windows, which cannot tell
     quadcopter from helicopter, have near-equal losses and weigh little.
@@ -116,7 +117,9 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
     counts = Counter(lab for lab, inf in zip(labels, informative, strict=False) if inf and lab != AMBIGUOUS)
     if vote == "loss":
         losses = np.asarray(cls.losses, dtype=float).reshape(n, len(class_names))
-        label, confidence = loss_vote(losses, informative, class_names, gamma)
+        used = informative & np.isfinite(losses).all(1)
+        evidence = covered_windows(np.asarray(windows.t_start, dtype=float)[used], windows.seconds) if n else 0.0
+        label, confidence = loss_vote(losses, used, class_names, gamma, evidence)
     elif counts:
         top = max(counts.values())
         tied = [c for c, k in counts.items() if k == top]

@@ -306,7 +306,7 @@ class Monitor:
             st.spread = float(window.spread[0])
             evidence = self._evidence.setdefault(st.key, Evidence(len(self.class_names)))
             if bool(cls.informative[i]):
-                evidence.add(cls.losses[i])
+                evidence.add(cls.losses[i], float(window.t_start[0] + window.seconds), float(window.seconds))
             st.flight_label, st.flight_confidence = evidence.vote(self.class_names, float(self.classifier.gamma))
             st.flight_windows = evidence.windows
             st.t_window_end = float(window.t_start[0] + window.seconds)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from mavclass.evidence import AMBIGUOUS, Evidence, loss_vote
+from mavclass.evidence import AMBIGUOUS, Evidence, covered_windows, loss_vote
 
 NAMES = ["quadcopter", "fixed-wing", "helicopter"]
 
@@ -32,5 +32,23 @@ def test_running_evidence_equals_the_vote_over_the_same_windows_and_stays_bounde
     assert not ev.add(np.array([np.inf, 0.0, 0.0])) and ev.windows == 500
     assert ev.sums.shape == (3,)  # a few numbers per vehicle, however long it flies
     label, conf = ev.vote(NAMES, 10.0)
-    want = loss_vote(losses, np.ones(500, bool), NAMES, 10.0)
-    assert label == want[0] and conf == pytest.approx(want[1])
+    want = loss_vote(losses, np.ones(500, bool), NAMES, 10.0, evidence=ev.covered)
+    assert ev.covered == 500 and label == want[0] and conf == pytest.approx(want[1])
+
+
+def test_covered_windows_counts_overlapping_data_once():
+    assert covered_windows(np.arange(0.0, 51.0, 5.0), 10.0) == pytest.approx(6.0)  # 60 s, half-overlapping
+    assert covered_windows(np.array([0.0, 20.0, 25.0]), 10.0) == pytest.approx(2.5)  # a gap, then an overlap
+    assert covered_windows(np.zeros(0), 10.0) == 0.0
+
+
+def test_live_evidence_adds_only_the_new_data_of_each_window():
+    ev = Evidence(3)
+    for t_end in (10.0, 10.5, 11.0, 11.0, 31.0):  # refreshes every half second, a repeat, then a jump
+        ev.add(np.array([0.1, 0.5, 0.2]), t_end, 10.0)
+    assert ev.windows == 5 and ev.covered == pytest.approx(1.0 + 0.05 + 0.05 + 0.0 + 1.0)
+    ev.add(np.array([0.1, 0.5, 0.2]), 5.0, 10.0)  # a reboot: the clock steps back, nothing new counted
+    assert ev.covered == pytest.approx(2.1)
+    more = Evidence(3)
+    more.sums, more.windows, more.covered = ev.sums.copy(), ev.windows, 10.0
+    assert more.vote(NAMES, 10.0)[1] > ev.vote(NAMES, 10.0)[1]  # the same fit over more data: surer

@@ -27,6 +27,22 @@ def test_flight_accuracy_counts_right_flights_per_class_and_vote():
     assert list(table["flights"]) == [2, 3, 5]
 
 
+def test_confident_flights_share_and_accuracy():
+    from mavclass.model.evaluation import confident_flights
+
+    flights = pd.DataFrame({
+        "class": ["quadcopter", "helicopter", "helicopter", "fixed-wing"],
+        "label_loss": ["quadcopter", "quadcopter", "helicopter", "fixed-wing"],
+        "confidence_loss": [0.95, 0.91, 0.5, 1.0],
+        "label_majority": ["quadcopter", "helicopter", "helicopter", "fixed-wing"],
+        "confidence_majority": [0.6, 0.7, np.nan, 0.99],
+    })
+    table = confident_flights(flights, 0.9).set_index("vote")
+    assert table.loc["loss", "confident_flights"] == 3 and table.loc["loss", "share_confident"] == 0.75
+    assert table.loc["loss", "accuracy_confident"] == pytest.approx(2 / 3)  # one confident flight is wrong
+    assert table.loc["majority", "confident_flights"] == 1 and table.loc["majority", "accuracy_confident"] == 1.0
+
+
 def test_classification_subset_keeps_windows_aligned():
     from mavclass.model.classifier import Classifier
     from mavclass.model.sources import evaluation_windows
@@ -58,6 +74,7 @@ def test_evaluate_scores_whole_flights_under_both_votes(tmp_path):
     split = [flights[k]["all"]["flights"] for k in ("accuracy_with_manoeuvre", "accuracy_without_manoeuvre")
              if k in flights]
     assert sum(split) == 6  # every flight in exactly one of the two
+    assert {r["vote"] for r in flights["confident"]} == {"loss", "majority"}
 
 
 @pytest.mark.parametrize("argv", [

@@ -126,9 +126,10 @@ def test_loss_vote_weighs_windows_by_how_well_they_separate_the_classes():
     labels = ["quadcopter"] * 3 + ["helicopter", AMBIGUOUS]
     cls = fake_cls(labels, probs, [True, True, True, True, False])  # the static window takes no part
     row, _, _ = summarise_track("a.tlog", (1, 1), "quadcopter", fake_windows(5), cls, CLASSES)
-    geo = np.exp(np.log(np.array(probs[:4])).mean(0))  # softmax of the mean log-probability
-    assert row["label"] == "helicopter" and row["confidence"] == pytest.approx(geo[2] / geo.sum())
-    assert row["confidence"] < 0.8 and row["mismatch"] is False  # declared quadcopter, but not confidently wrong
+    # softmax(-gamma * n * mean loss): the four informative 1-s windows tile 4 s, so n = 4
+    geo4 = np.exp(4 * np.log(np.array(probs[:4])).mean(0))
+    assert row["label"] == "helicopter" and row["confidence"] == pytest.approx(geo4[2] / geo4.sum())
+    assert row["mismatch"] is (row["confidence"] >= 0.9)  # declared quadcopter
     assert summarise_track("a.tlog", (1, 1), "quadcopter", fake_windows(5), cls, CLASSES, vote="majority")[0]["label"] \
         == "quadcopter"
     with pytest.raises(ValueError, match="vote"):

@@ -45,8 +45,9 @@ def _whole_flights(out: dict, clf, per_class: int, seed: int, seconds: float, te
     """Label whole missions flights as ``mavclass label`` does; print and record the flight accuracy."""
     import numpy as np
 
-    from ..model.evaluation import flight_accuracy, flight_labels
+    from ..model.evaluation import confident_flights, flight_accuracy, flight_labels
     from ..model.sources import EVAL_SEED_OFFSET, simulate
+    from ..monitor import MISMATCH_CONFIDENCE
 
     data_seed = seed + EVAL_SEED_OFFSET + 3  # apart from the window set's flights
     try:
@@ -66,6 +67,10 @@ def _whole_flights(out: dict, clf, per_class: int, seed: int, seconds: float, te
             click.echo(f"flights {name} any window with a horizontal manoeuvre:")
             click.echo(split.to_string(float_format=lambda v: f"{v:.3f}"))
             out["flights"][f"accuracy_{name}_manoeuvre"] = split
+    sure = confident_flights(flights, MISMATCH_CONFIDENCE)
+    click.echo(f"flights labelled with confidence >= {MISMATCH_CONFIDENCE:g} (where a MISMATCH flag can be raised):")
+    click.echo(sure.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    out["flights"]["confident"] = sure.to_dict(orient="records")
 
 
 @click.command("evaluate")

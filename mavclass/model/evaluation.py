@@ -156,6 +156,7 @@ def flight_labels(classifier: Classifier, batches: list, rng: np.random.Generato
                 summary, _, _ = summarise_track("", (int(f), 1), None, wb.subset(idx), result.subset(idx), names,
                                                 vote=vote, gamma=classifier.gamma)
                 row[f"label_{vote}"] = summary["label"]
+                row[f"confidence_{vote}"] = summary["confidence"]
             row["informative"], row["manoeuvring"] = summary["informative"], summary["manoeuvring"]
             rows.append(row)
     return pd.DataFrame(rows)
@@ -170,6 +171,22 @@ def flight_accuracy(flights: pd.DataFrame) -> pd.DataFrame:
     table.loc["all"] = right[votes].mean()
     table["flights"] = [*flights.groupby("class", sort=False).size(), len(flights)]
     return table
+
+
+def confident_flights(flights: pd.DataFrame, threshold: float) -> pd.DataFrame:
+    """Per vote rule: share of flights labelled with confidence >= ``threshold`` and the accuracy of those.
+
+    The MISMATCH flag trusts a label only from this confidence on, so this says how often
+    it can speak up over a whole log, and how often it would then be right.
+    """
+    rows = []
+    for vote in [c[len("label_"):] for c in flights.columns if c.startswith("label_")]:
+        sure = flights[f"confidence_{vote}"].to_numpy(float) >= threshold
+        right = (flights[f"label_{vote}"] == flights["class"]).to_numpy()
+        rows.append({"vote": vote, "threshold": threshold, "share_confident": float(sure.mean()) if len(sure) else np.nan,
+                     "accuracy_confident": float(right[sure].mean()) if sure.any() else np.nan,
+                     "confident_flights": int(sure.sum())})
+    return pd.DataFrame(rows)
 
 
 def evaluate(classifier: Classifier, lw: LabelledWindows) -> tuple[dict, Classification]:
