@@ -70,7 +70,12 @@ def render_table(rows: Sequence[VehicleStatus], class_names: Sequence[str],
     table.add_column("window", justify="right")
     table.add_column("last msg", justify="right")
     for st in rows:
-        flag = Text("MISMATCH", style="bold white on red") if st.mismatch else Text("")
+        if st.mismatch:
+            flag = Text("MISMATCH", style="bold white on red")
+        elif st.flight_mismatch:  # the latest window is unsure, but everything seen so far contradicts it
+            flag = Text("MISMATCH (seen)", style="bold red")
+        else:
+            flag = Text("")
         age = "-" if st.age is None else f"{st.age:.1f}s"
         age_text = Text(age, style="red" if st.age is not None and st.age > STALE_AFTER else "")
         declared = st.declared or st.declared_name or (f"type {st.mav_type}" if st.mav_type is not None else "?")

@@ -60,6 +60,7 @@ class VehicleStatus:
     flight_label: str | None = None
     flight_confidence: float | None = None
     flight_windows: int = 0
+    flight_mismatch: bool = False  # the since-seen evidence confidently contradicts the declared type
     window_fill: float = 0.0  # 0..1 share of the window that has data
     rates: dict[str, float] = field(default_factory=dict)  # message name -> Hz
     age: float | None = None  # seconds since the last message from this vehicle
@@ -97,6 +98,7 @@ class VehicleStatus:
             "flight_label": self.flight_label,
             "flight_confidence": _finite(self.flight_confidence, 4),
             "flight_windows": self.flight_windows,
+            "flight_mismatch": bool(self.flight_mismatch),
             "window_fill": round(self.window_fill, 3),
             "rates": {k: _finite(v, 2) for k, v in self.rates.items()},
             "age": _finite(self.age, 3),
@@ -247,8 +249,7 @@ class Monitor:
                 st.spread = prev.spread
                 st.flight_label, st.flight_confidence = prev.flight_label, prev.flight_confidence
                 st.flight_windows = prev.flight_windows
-                st.mismatch = is_mismatch(st.declared, st.label, st.confidence, self.class_names,
-                                          self.mismatch_threshold)  # the declared type may have changed
+                self._set_mismatch(st, st.confidence)  # the declared type may have changed
             self.status[key] = st
             self._maybe_request_streams(v, key, now, st.rates)
             newest = _newest_sample_time(v)
@@ -310,7 +311,7 @@ class Monitor:
             st.flight_label, st.flight_confidence = evidence.vote(self.class_names, float(self.classifier.gamma))
             st.flight_windows = evidence.windows
             st.t_window_end = float(window.t_start[0] + window.seconds)
-            st.mismatch = is_mismatch(st.declared, label, conf.get(label), self.class_names, self.mismatch_threshold)
+            self._set_mismatch(st, conf.get(label))
             received = _last_received_wall(v)
             st.latency = (done - received) if received is not None else None
             st.time = done
@@ -320,6 +321,12 @@ class Monitor:
             self._last_eval[st.key] = (now, _newest_sample_time(v) or 0.0)
             fresh.append(st)
         return fresh
+
+    def _set_mismatch(self, st: VehicleStatus, confidence: float | None) -> None:
+        """Both flags: the latest window's label, and the evidence since first seen, against the declared type."""
+        st.mismatch = is_mismatch(st.declared, st.label, confidence, self.class_names, self.mismatch_threshold)
+        st.flight_mismatch = is_mismatch(st.declared, st.flight_label, st.flight_confidence, self.class_names,
+                                         self.mismatch_threshold)
 
     def _window(self, vehicle: Any) -> Any | None:
         """The vehicle's latest full window, or None (not enough data, or unusable data)."""

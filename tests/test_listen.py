@@ -58,12 +58,18 @@ def test_table_shows_rows_flags_and_bad_packets():
                       confidences={"quadcopter": 0.01, "fixed-wing": 0.98, "helicopter": 0.01},
                       mismatch=True, window_fill=1.0, age=5.0),
         VehicleStatus(time=0, system_id=3, component_id=1, declared=None, mav_type=0, window_fill=0.4),
+        VehicleStatus(time=0, system_id=4, component_id=1, declared="helicopter", label="quadcopter",
+                      confidences={"quadcopter": 0.6, "fixed-wing": 0.0, "helicopter": 0.4}, window_fill=1.0,
+                      flight_label="quadcopter", flight_confidence=0.97, flight_windows=40, flight_mismatch=True),
     ]
-    console = Console(file=io.StringIO(), width=200, color_system=None)
+    console = Console(file=io.StringIO(), width=220, color_system=None)
     console.print(render_table(rows, CLASSES, {"crc": 2, "unknown": 1}))
     text = console.file.getvalue()
     assert "MISMATCH" in text and "filling 40%" in text and "type 0" in text
     assert "bad packets 3" in text and "crc 2" in text and "0.98" in text
+    row4 = next(line for line in text.splitlines() if line.strip("│ ").startswith("4 "))
+    assert "MISMATCH (seen)" in row4 and "quadcopter 0.97 (40)" in row4
+    assert "(seen)" not in next(line for line in text.splitlines() if line.strip("│ ").startswith("2 "))
 
 
 # --- unit: the monitor loop over real Tracks and the real window builder, fake classifier ---------
@@ -142,8 +148,9 @@ def test_monitor_batches_vehicles_flags_spoof_and_waits_for_a_full_window():
     # the evidence since first seen: one informative window each so far, the same best fit
     assert by[2].flight_label == "fixed-wing" and by[2].flight_windows == 1
     assert by[2].flight_confidence == pytest.approx(1 / (1 + 2 * math.exp(-10 * 0.94)))
+    assert by[2].flight_mismatch and not by[1].flight_mismatch and not by[3].flight_mismatch
     doc = by[1].to_json()
-    assert doc["flight_label"] == "quadcopter" and doc["flight_windows"] == 1
+    assert doc["flight_label"] == "quadcopter" and doc["flight_windows"] == 1 and doc["flight_mismatch"] is False
     # no new data: nothing re-evaluated, the label is kept
     assert mon.poll(now=1002.0) == [] and mon.status[(2, 1)].mismatch
     assert mon.status[(2, 1)].flight_label == "fixed-wing" and mon.status[(2, 1)].flight_windows == 1
