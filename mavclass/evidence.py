@@ -44,21 +44,21 @@ def covered_windows(t_start: np.ndarray, seconds: float) -> float:
 
 
 def loss_vote(losses: np.ndarray, use: np.ndarray, class_names: Sequence[str], gamma: float,
-              evidence: float = 1.0) -> tuple[str, float]:
-    """(label, confidence) from the windows selected by ``use``: argmin of the mean loss,
-    softmax(-gamma * evidence * mean loss), ``evidence`` = the data covered in window lengths."""
+              evidence: float = 1.0) -> tuple[str, float, dict[str, float]]:
+    """(label, confidence, probabilities) from the windows selected by ``use``: argmin of the mean
+    loss, softmax(-gamma * evidence * mean loss), ``evidence`` = the data covered in window lengths."""
     losses = np.asarray(losses, dtype=float).reshape(-1, len(class_names))
     use = np.asarray(use, dtype=bool).reshape(len(losses)) & np.isfinite(losses).all(1)
     if not use.any():
-        return AMBIGUOUS, math.nan
+        return AMBIGUOUS, math.nan, {}
     return _vote(losses[use].mean(0), class_names, gamma * max(evidence, 1.0))
 
 
-def _vote(mean: np.ndarray, class_names: Sequence[str], gamma: float) -> tuple[str, float]:
+def _vote(mean: np.ndarray, class_names: Sequence[str], gamma: float) -> tuple[str, float, dict[str, float]]:
     logits = -gamma * (mean - mean.min())
     p = np.exp(logits) / np.exp(logits).sum()
     best = int(np.argmin(mean))
-    return class_names[best], float(p[best])
+    return class_names[best], float(p[best]), {c: float(v) for c, v in zip(class_names, p, strict=True)}
 
 
 @dataclass
@@ -93,8 +93,8 @@ class Evidence:
             self._last_end = t_end  # a reboot's clock step back counts nothing, then goes on from there
         return True
 
-    def vote(self, class_names: Sequence[str], gamma: float) -> tuple[str | None, float | None]:
-        """(label, confidence) over every window counted so far; (None, None) before the first."""
+    def vote(self, class_names: Sequence[str], gamma: float) -> tuple[str | None, float | None, dict[str, float]]:
+        """(label, confidence, probabilities) over every window counted so far; (None, None, {}) before the first."""
         if not self.windows:
-            return None, None
+            return None, None, {}
         return _vote(self.sums / self.windows, class_names, gamma * max(self.covered, 1.0))

@@ -119,7 +119,7 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
         losses = np.asarray(cls.losses, dtype=float).reshape(n, len(class_names))
         used = informative & np.isfinite(losses).all(1)
         evidence = covered_windows(np.asarray(windows.t_start, dtype=float)[used], windows.seconds) if n else 0.0
-        label, confidence = loss_vote(losses, used, class_names, gamma, evidence)
+        label, confidence, probabilities = loss_vote(losses, used, class_names, gamma, evidence)
     elif counts:
         top = max(counts.values())
         tied = [c for c, k in counts.items() if k == top]
@@ -131,8 +131,9 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
 
         label = max(tied, key=mean_conf)
         confidence = mean_conf(label)
+        probabilities = {c: mean_conf(c) for c in class_names}
     else:
-        label, confidence = AMBIGUOUS, math.nan
+        label, confidence, probabilities = AMBIGUOUS, math.nan, {}
     all_counts = Counter(labels)
     row.update({
         "label": label,
@@ -143,7 +144,8 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
     })
     for c in [*class_names, AMBIGUOUS]:
         row[f"share_{c}"] = all_counts.get(c, 0) / n if n else math.nan
-    row["mismatch"] = is_mismatch(declared, label, confidence, class_names, threshold)
+    row["mismatch"] = is_mismatch(declared, label, confidence, class_names, threshold,
+                                  probabilities.get(declared) if declared else None)
     row["note"] = None if n else "shorter than one window"
     row["error"] = None
 

@@ -26,18 +26,23 @@ REQUEST_AGAIN = 30.0  # seconds before asking an autopilot again for streams tha
 
 
 def is_mismatch(declared: str | None, label: str | None, confidence: float | None,
-                class_names: Iterable[str], threshold: float = MISMATCH_CONFIDENCE) -> bool:
-    """True when a vehicle confidently moves like another class than it declares.
+                class_names: Iterable[str], threshold: float = MISMATCH_CONFIDENCE,
+                p_declared: float | None = None) -> bool:
+    """True when a vehicle confidently moves unlike the class it declares.
 
-    A declared type we cannot map to a class (generic, unknown, None) never
-    mismatches: there is nothing to contradict. Neither does an ambiguous window.
+    Either the observed class (not the declared one) has at least ``threshold``,
+    or the declared class has at most 1 - ``threshold`` (``p_declared``): a
+    rotorcraft that declares itself a fixed-wing is flagged even while its
+    probability is split between quadcopter and helicopter. A declared type we
+    cannot map to a class (generic, unknown, None) never mismatches: there is
+    nothing to contradict. Neither does an ambiguous window.
     """
     names = set(class_names)
     if declared not in names or label not in names or label == declared:
         return False
-    if confidence is None or not math.isfinite(confidence):
-        return False
-    return confidence >= threshold
+    if confidence is not None and math.isfinite(confidence) and confidence >= threshold:
+        return True
+    return p_declared is not None and math.isfinite(p_declared) and p_declared <= 1.0 - threshold
 
 
 @dataclass
@@ -61,6 +66,7 @@ class VehicleStatus:
     flight_confidence: float | None = None
     flight_windows: int = 0
     flight_mismatch: bool = False  # the since-seen evidence confidently contradicts the declared type
+    flight_probabilities: dict[str, float] = field(default_factory=dict)
     window_fill: float = 0.0  # 0..1 share of the window that has data
     rates: dict[str, float] = field(default_factory=dict)  # message name -> Hz
     age: float | None = None  # seconds since the last message from this vehicle
@@ -248,6 +254,7 @@ class Monitor:
                 st.reason, st.motion, st.latency, st.t_window_end = prev.reason, prev.motion, prev.latency, prev.t_window_end
                 st.spread = prev.spread
                 st.flight_label, st.flight_confidence = prev.flight_label, prev.flight_confidence
+                st.flight_probabilities = prev.flight_probabilities
                 st.flight_windows = prev.flight_windows
                 self._set_mismatch(st, st.confidence)  # the declared type may have changed
             self.status[key] = st
@@ -308,7 +315,8 @@ class Monitor:
             evidence = self._evidence.setdefault(st.key, Evidence(len(self.class_names)))
             if bool(cls.informative[i]):
                 evidence.add(cls.losses[i], float(window.t_start[0] + window.seconds), float(window.seconds))
-            st.flight_label, st.flight_confidence = evidence.vote(self.class_names, float(self.classifier.gamma))
+            st.flight_label, st.flight_confidence, st.flight_probabilities = evidence.vote(
+                self.class_names, float(self.classifier.gamma))
             st.flight_windows = evidence.windows
             st.t_window_end = float(window.t_start[0] + window.seconds)
             self._set_mismatch(st, conf.get(label))
@@ -324,9 +332,11 @@ class Monitor:
 
     def _set_mismatch(self, st: VehicleStatus, confidence: float | None) -> None:
         """Both flags: the latest window's label, and the evidence since first seen, against the declared type."""
-        st.mismatch = is_mismatch(st.declared, st.label, confidence, self.class_names, self.mismatch_threshold)
+        st.mismatch = is_mismatch(st.declared, st.label, confidence, self.class_names, self.mismatch_threshold,
+                                  st.confidences.get(st.declared) if st.declared else None)
         st.flight_mismatch = is_mismatch(st.declared, st.flight_label, st.flight_confidence, self.class_names,
-                                         self.mismatch_threshold)
+                                         self.mismatch_threshold,
+                                         st.flight_probabilities.get(st.declared) if st.declared else None)
 
     def _window(self, vehicle: Any) -> Any | None:
         """The vehicle's latest full window, or None (not enough data, or unusable data)."""

@@ -145,6 +145,11 @@ def test_mismatch_needs_a_known_declared_class_and_confidence():
     assert summarise_track("f", (1, 1), None, fake_windows(3), cls, CLASSES)[0]["mismatch"] is False
     unsure = fake_cls(["fixed-wing"] * 3, [[0.3, 0.6, 0.1]] * 3, [True] * 3)
     assert summarise_track("f", (1, 1), "quadcopter", fake_windows(3), unsure, CLASSES)[0]["mismatch"] is False
+    # a rotorcraft declaring fixed-wing: unsure which rotorcraft, certain it is no fixed-wing
+    split = fake_cls(["quadcopter"] * 3, [[0.55, 0.01, 0.44]] * 3, [True] * 3)
+    for vote in ("loss", "majority"):
+        row = summarise_track("f", (1, 1), "fixed-wing", fake_windows(3), split, CLASSES, vote=vote)[0]
+        assert row["confidence"] < 0.9 and row["mismatch"] is True, vote
 
 
 def test_only_static_windows_give_ambiguous_and_no_confidence():

@@ -33,6 +33,11 @@ def test_mismatch_rule():
     assert not is_mismatch(None, "fixed-wing", 0.99, CLASSES)
     assert not is_mismatch("quadcopter", "ambiguous", 0.99, CLASSES)
     assert not is_mismatch("quadcopter", "fixed-wing", float("nan"), CLASSES)
+    # certainly not what it declares, though unsure which rotorcraft: a fixed-wing claim is contradicted
+    assert is_mismatch("fixed-wing", "quadcopter", 0.55, CLASSES, p_declared=0.01)
+    assert not is_mismatch("fixed-wing", "quadcopter", 0.55, CLASSES, p_declared=0.2)
+    assert not is_mismatch("helicopter", "quadcopter", 0.55, CLASSES, p_declared=0.45)  # a coin flip
+    assert not is_mismatch("fixed-wing", "ambiguous", 0.33, CLASSES, p_declared=0.0)
 
 
 def test_json_line_has_the_contract_keys_and_no_nan():
