@@ -69,7 +69,7 @@ class Evidence:
     sums: np.ndarray = field(init=False)
     windows: int = 0
     covered: float = 0.0  # informative data seen, in window lengths (overlaps counted once)
-    _last_end: float | None = None
+    _last_end: float | None = field(default=None, repr=False)  # the previous window's last sample time
 
     def __post_init__(self) -> None:
         self.sums = np.zeros(self.n_classes)

@@ -66,7 +66,7 @@ def generate_batch(family: str, airframe: str, n: int, seconds: float, rate: flo
     if out is not None and family == "paper":
         return func(airframe, n, seconds, rate, rng, dt=dt, out=out)
     options: dict = {} if start == "random" else {"start": start}
-    if family == "missions" and air != DEFAULT_WIND["missions"]:
+    if family == "missions":
         options["wind"] = air == "gusty"
     batch = func(airframe, n, seconds, rate, rng, dt=dt, **options)
     if out is None:
