@@ -13,7 +13,6 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from ..motion import MANOEUVRE_SPREAD, horizontal_spread
 from .classifier import AMBIGUOUS, Classification, Classifier
 from .noise import PAPER_LEVELS, add_paper_noise, component_std
 from .sources import LabelledWindows
@@ -123,8 +122,7 @@ def accuracy_by_manoeuvre(result: Classification, lw: LabelledWindows) -> pd.Dat
     vertical climbs and descents and steady straight legs fall below it: there an
     autopilot-flown quadcopter and helicopter differ only through the unknown wind.
     """
-    spread = horizontal_spread(lw.windows.states)
-    keys = [MANOEUVRING if s >= MANOEUVRE_SPREAD else STRAIGHT_OR_STILL for s in spread]
+    keys = [MANOEUVRING if m else STRAIGHT_OR_STILL for m in lw.windows.manoeuvring]
     return accuracy_by(result, lw, "manoeuvre", keys)
 
 
@@ -152,8 +150,9 @@ def flight_labels(classifier: Classifier, batches: list, rng: np.random.Generato
         for f in np.unique(flight):
             idx = np.flatnonzero(flight == f)
             row = {"class": names[c], "flight": int(f), "windows": int(len(idx))}
+            windows, results = wb.subset(idx), result.subset(idx)
             for vote in VOTES:
-                summary, _, _ = summarise_track("", (int(f), 1), None, wb.subset(idx), result.subset(idx), names,
+                summary, _, _ = summarise_track("", (int(f), 1), None, windows, results, names,
                                                 vote=vote, gamma=classifier.gamma)
                 row[f"label_{vote}"] = summary["label"]
                 row[f"confidence_{vote}"] = summary["confidence"]
