@@ -117,6 +117,11 @@ class VehicleStatus:
         return doc
 
 
+# what a classification sets on a status, kept on the fresh status of each poll until the next one
+CLASSIFICATION_FIELDS = ("label", "confidences", "reason", "motion", "spread", "latency", "t_window_end",
+                         "flight_label", "flight_confidence", "flight_probabilities", "flight_windows")
+
+
 def _finite(value: float | None, ndigits: int) -> float | None:
     """JSON has no NaN/Inf: map them to null."""
     if value is None:
@@ -250,12 +255,8 @@ class Monitor:
             if prev is not None:  # rates and fill are measured on full copies, kept in between
                 st.rates, st.window_fill = prev.rates, prev.window_fill
             if prev is not None and prev.label is not None:  # keep the last label until a new one
-                st.label, st.confidences = prev.label, prev.confidences
-                st.reason, st.motion, st.latency, st.t_window_end = prev.reason, prev.motion, prev.latency, prev.t_window_end
-                st.spread = prev.spread
-                st.flight_label, st.flight_confidence = prev.flight_label, prev.flight_confidence
-                st.flight_probabilities = prev.flight_probabilities
-                st.flight_windows = prev.flight_windows
+                for name in CLASSIFICATION_FIELDS:
+                    setattr(st, name, getattr(prev, name))
                 self._set_mismatch(st, st.confidence)  # the declared type may have changed
             self.status[key] = st
             self._maybe_request_streams(v, key, now, st.rates)
