@@ -8,6 +8,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from rich import box
 from rich.console import Console, Group
 from rich.live import Live
 from rich.table import Table
@@ -18,11 +19,18 @@ from .monitor import AMBIGUOUS, VehicleStatus
 STALE_AFTER = 3.0  # seconds without a message before the age turns red
 
 
+RATE_KEYS = (("position", "LOCAL_POSITION_NED"), ("attitude", "ATTITUDE"))  # the "pos/att Hz" column
+
+
 def _fmt_rate(rates: dict[str, float]) -> str:
+    """'25/25': LOCAL_POSITION_NED and ATTITUDE rates, '-' for a stream not seen."""
     if not rates:
         return "-"
-    short = {"position": "pos", "attitude": "att", "LOCAL_POSITION_NED": "pos", "ATTITUDE": "att"}
-    return " ".join(f"{short.get(k, k.lower()[:4])} {v:.0f}" for k, v in sorted(rates.items()))
+    cells = []
+    for keys in RATE_KEYS:
+        v = next((rates[k] for k in keys if k in rates), None)
+        cells.append("-" if v is None else f"{v:.0f}")
+    return "/".join(cells)
 
 
 def _label_cell(st: VehicleStatus) -> Text:
@@ -34,12 +42,18 @@ def _label_cell(st: VehicleStatus) -> Text:
     return Text(f"{st.label} {conf:.2f}" if conf is not None else st.label, style="bold green" if not st.mismatch else "bold red")
 
 
+def _short(name: str) -> str:
+    """A class name for a narrow header: initials of a hyphenated name (fixed-wing: fw), else 4 letters."""
+    parts = [x for x in name.split("-") if x]
+    return "".join(x[0] for x in parts) if len(parts) > 1 else name[:4]
+
+
 def _flight_cell(st: VehicleStatus) -> Text:
-    """The best fit over every informative window seen so far, with the number of windows behind it."""
+    """The best fit over every informative window seen so far (JSON lines also give how many windows)."""
     if st.flight_label is None:
         return Text("-", style="dim")
     conf = "" if st.flight_confidence is None else f" {st.flight_confidence:.2f}"
-    return Text(f"{st.flight_label}{conf} ({st.flight_windows})")
+    return Text(f"{st.flight_label}{conf}")
 
 
 def _confidence_cells(st: VehicleStatus, class_names: Sequence[str]) -> list[Text]:
@@ -57,18 +71,19 @@ def render_table(rows: Sequence[VehicleStatus], class_names: Sequence[str],
                  bad_packets: dict[str, int] | None = None, title: str = "mavclass listen",
                  window_seconds: float | None = None) -> Group:
     """One row per vehicle, plus a footer line with the link's bad-packet counters."""
-    table = Table(title=title, expand=False, header_style="bold")
-    table.add_column("sys", justify="right")
-    table.add_column("comp", justify="right")
-    table.add_column("declared")
-    table.add_column("observed")
+    # compact, so that a 120-column terminal shows every cell whole
+    table = Table(title=title, expand=False, header_style="bold", box=box.SIMPLE_HEAD, collapse_padding=True)
+    table.add_column("sys", justify="right", no_wrap=True)
+    table.add_column("comp", justify="right", no_wrap=True)
+    table.add_column("declared", no_wrap=True)
+    table.add_column("observed", no_wrap=True)
     for name in class_names:
-        table.add_column(f"p({name})", justify="right")
-    table.add_column("since seen")
-    table.add_column("flag")
-    table.add_column("rates Hz")
-    table.add_column("window", justify="right")
-    table.add_column("last msg", justify="right")
+        table.add_column(f"p {_short(name)}", justify="right", no_wrap=True)
+    table.add_column("since seen", no_wrap=True)
+    table.add_column("flag", no_wrap=True)
+    table.add_column("Hz", justify="right", no_wrap=True)  # LOCAL_POSITION_NED / ATTITUDE
+    table.add_column("fill", justify="right", no_wrap=True)  # of the window
+    table.add_column("age", justify="right", no_wrap=True)  # since the last message
     for st in rows:
         if st.mismatch:
             flag = Text("MISMATCH", style="bold white on red")

@@ -23,12 +23,14 @@ def test_demo_shows_every_vehicle_labelled_and_the_spoofer_flagged():
     spoofers = {int(s) for s, kind, decl in kinds if declared_of.get(decl) != kind}
     assert len(spoofers) == 1
     final = out[out.rindex("mavclass demo (udp"):]  # the last table drawn
-    rows = {int(m.group(1)): m.group(0) for m in re.finditer(r"│\s+(\d+) │\s+1 │[^\n]*", final)}
+    # rows: "  sys  comp  declared  observed  p ...": cells are apart by two or more spaces
+    rows = {int(m.group(1)): m.group(0) for m in re.finditer(r"(?m)^\s+(\d+)\s+1\s{2,}\S[^\n]*", final)}
     assert sorted(rows) == [1, 2, 3, 4], final
     problems = []
     for sysid, kind, _ in kinds:
         row = rows[int(sysid)]
-        if "filling" in row or f" {kind} " not in row.split("│")[4]:
+        observed = re.split(r"\s{2,}", row.strip())[3]
+        if "filling" in row or not observed.startswith(f"{kind} "):
             problems.append(f"vehicle {sysid} ({kind}): {row}")
         if ("MISMATCH" in row) is not (int(sysid) in spoofers):
             problems.append(f"vehicle {sysid} flag wrong: {row}")

@@ -73,7 +73,7 @@ def test_table_shows_rows_flags_and_bad_packets():
     assert "MISMATCH" in text and "filling 40%" in text and "type 0" in text
     assert "bad packets 3" in text and "crc 2" in text and "0.98" in text
     row4 = next(line for line in text.splitlines() if line.strip("│ ").startswith("4 "))
-    assert "MISMATCH (seen)" in row4 and "quadcopter 0.97 (40)" in row4
+    assert "MISMATCH (seen)" in row4 and "quadcopter 0.97" in row4
     assert "(seen)" not in next(line for line in text.splitlines() if line.strip("│ ").startswith("2 "))
 
 
