@@ -104,8 +104,7 @@ def train(families, per_class, seconds, derivatives, rate, window, telemetry_rat
     augment = _pair(noise_augment, "--noise-augment")
     if not families and not datasets and not logs and not manifest:
         families = ("paper",)
-    if wind is not None:
-        check_wind(families, wind)
+    check_wind(families, wind)
     if derivatives is None:
         derivatives = "analytic" if set(families) <= {"paper"} else "estimated"
     r = get_recipe(recipe)

@@ -338,7 +338,6 @@ class _RankedBatches:
         if not len(self.rankable):
             raise ValueError("the ranking term needs informative training windows; there are none")
         self.length = train.x.shape[1]
-        self.k = max(1, min(recipe.centre_chunks, self.length // chunk))
         self.steps_per_epoch, self.has_val = inner.steps_per_epoch, inner.has_val
 
     def epoch(self, rng: np.random.Generator) -> Iterator[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
@@ -349,7 +348,8 @@ class _RankedBatches:
                 order, pos = rng.permutation(self.rankable), 0
             sel = order[pos : pos + g]
             pos += g
-            tt = group_index(_group_starts(len(sel), self.length, self.chunk, self.k, rng), self.chunk)
+            starts = _group_starts(len(sel), self.length, self.chunk, self.recipe.centre_chunks, rng)  # clamps k
+            tt = group_index(starts, self.chunk)
             yield batch, torch.from_numpy(sel)[:, None], torch.from_numpy(tt)
 
     def loss(self, net: PIRNN, batch: tuple[torch.Tensor, torch.Tensor, torch.Tensor]) -> torch.Tensor:
