@@ -19,6 +19,13 @@ the residual, since the ground holds the vehicle there), with the wind
 - ``constant``: one horizontal wind per window and class, fitted by least squares,
 - ``poly3``: a cubic in time per window and class (gusts), fitted the same way.
 
+``--twins`` flies twin flights: the same missions (the quadcopter's envelope) with both
+rotorcraft, in calm air, or in gusts with the helicopter's wind 3x the quadcopter's
+(equal drag force on a vehicle at rest in the air, since k_v/m differs by 3). It
+reports how many informative windows the two fly alike, within the motion floor of
+:mod:`mavclass.motion`, and how often the shipped model gives both twins one label
+(then one of them is wrong whatever the label).
+
 ``--learned`` also trains a small 1-D CNN on whole telemetry windows
 (supervised, not the PIRNN) as a rough ceiling for any window classifier.
 States and derivatives here are the simulator's (analytic); the learned
@@ -39,7 +46,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from mavclass.model.features import _rotation_body_to_ned  # noqa: E402
-from mavclass.motion import is_informative  # noqa: E402
+from mavclass.motion import RATE_SCALE, SPEED_SCALE, is_informative  # noqa: E402
 from sim.airframes import get_airframe  # noqa: E402
 from sim.scenarios.missions import fly_missions  # noqa: E402
 
@@ -108,6 +115,87 @@ def physics_table(per_class: int, seed: int, seconds: float, rate: float) -> Non
         click.echo(f"{wind:<14s}" + "".join(f"{a:>11.1%} " for a in accs) + f"{np.mean(accs):>7.1%}")
 
 
+# Twins: windows that differ by less than these everywhere (velocity and rate: the motion floor
+# below which mavclass.motion calls a window static; position relative to the window start).
+TWIN_POSITION = 0.05  # m
+TWIN_ATTITUDE = 0.01  # rad
+SPEED_BINS = (0.0, 0.1, 0.3, 1.0, np.inf)  # largest horizontal ground speed in the window, m/s
+
+
+def twin_flights(per_class: int, seconds: float, seed: int, gusty: bool) -> dict:
+    """Both rotorcraft on the same missions from the ground; in gusts the helicopter's wind is scaled
+    by the drag-per-mass ratio, so a vehicle hovering in the air feels the same drag force."""
+    q, h = (get_airframe(n).params for n in ROTORCRAFT)
+    ratio = (q.k_drag_linear / q.m) / (h.k_drag_linear / h.m)
+    return {name: fly_missions(name, per_class, seconds, 25.0, np.random.default_rng(seed), wind=gusty,
+                               start="beginning", missions_of="quadcopter", wind_scale=scale)
+            for name, scale in zip(ROTORCRAFT, (1.0, ratio), strict=True)}
+
+
+def _cut(x: np.ndarray, size: int, hop: int) -> np.ndarray:
+    """(N, T, D) -> (N * K, size, D): windows of ``size`` samples every ``hop``."""
+    starts = range(0, x.shape[1] - size + 1, hop)
+    return np.stack([x[:, s : s + size] for s in starts], axis=1).reshape(-1, size, x.shape[-1])
+
+
+def twin_windows(flights: dict, window_s: float, rate: float = 25.0) -> dict[str, np.ndarray]:
+    """Per window of the twin flights: informative (both), twins (alike everywhere), largest horizontal speed."""
+    size, hop = int(round(window_s * rate)), int(round(window_s * rate / 2))
+    sq, sh = (_cut(flights[n].batch.states, size, hop) for n in ROTORCRAFT)
+    dq, dh = (_cut(flights[n].batch.derivatives, size, hop) for n in ROTORCRAFT)
+    diff = sq - sh
+    pos = np.abs(diff[..., 0:3] - diff[:, :1, 0:3]).max((1, 2))
+    att = np.abs(np.angle(np.exp(1j * diff[..., 6:9]))).max((1, 2))
+    vel = np.linalg.norm(diff[..., 3:6], axis=-1).max(1)
+    rates = np.linalg.norm(diff[..., 9:12], axis=-1).max(1)
+    return {
+        "informative": is_informative(sq, dq) & is_informative(sh, dh),
+        "twins": (pos < TWIN_POSITION) & (att < TWIN_ATTITUDE) & (vel < SPEED_SCALE) & (rates < RATE_SCALE),
+        "speed": np.maximum(np.hypot(sq[..., 3], sq[..., 4]).max(1), np.hypot(sh[..., 3], sh[..., 4]).max(1)),
+    }
+
+
+def same_label_share(flights: dict, window_s: float, seed: int) -> tuple[int, float]:
+    """Twin telemetry windows (25 Hz, no loss) the shipped model labels alike: (pairs, share)."""
+    from mavclass.model.classifier import Classifier
+    from mavclass.telemetry.fastpath import windows_from_batch
+
+    clf = Classifier.load(None)
+    out = {}
+    for name in ROTORCRAFT:
+        wb = windows_from_batch(flights[name].batch, rng=np.random.default_rng(seed), seconds=window_s)
+        res = clf.classify(wb)
+        keys = [(s.split(":")[2], round(float(t), 2)) for s, t in zip(wb.source, wb.t_start, strict=True)]
+        out[name] = {k: (lab, inf) for k, lab, inf in zip(keys, res.labels, res.informative, strict=True)}
+    pairs = [k for k in out["quadcopter"] if k in out["helicopter"]
+             and out["quadcopter"][k][1] and out["helicopter"][k][1]]
+    same = sum(out["quadcopter"][k][0] == out["helicopter"][k][0] for k in pairs)
+    return len(pairs), same / len(pairs) if pairs else float("nan")
+
+
+def twin_table(per_class: int, seed: int, window_s: float, flight_s: float = 60.0) -> None:
+    click.echo(f"\ntwin flights: {per_class} missions (quadcopter envelope) flown by both rotorcraft from the "
+               f"ground, {flight_s:g} s, data seed {seed}; {window_s:g}-s windows every {window_s / 2:g} s at 25 Hz")
+    click.echo(f"twins: alike within {TWIN_POSITION:g} m, {TWIN_ATTITUDE:g} rad, {SPEED_SCALE:g} m/s and "
+               f"{RATE_SCALE:g} rad/s at every sample (the motion floor of mavclass.motion)")
+    for gusty in (False, True):
+        flights = twin_flights(per_class, flight_s, seed, gusty)
+        w = twin_windows(flights, window_s)
+        inf = w["informative"]
+        share = float(np.mean(w["twins"][inf]))
+        air = "calm air" if not gusty else "gusts, helicopter wind 3x"
+        click.echo(f"{air}: {int(inf.sum())} informative window pairs, {share:.1%} twins "
+                   f"-> any classifier at most {1 - share / 2:.1%} right on these windows")
+        for lo, hi in zip(SPEED_BINS[:-1], SPEED_BINS[1:], strict=True):
+            m = inf & (w["speed"] > lo) & (w["speed"] <= hi) if lo else inf & (w["speed"] <= hi)
+            if m.any():
+                click.echo(f"  largest horizontal speed {'<=' if not lo else '>'}{lo if lo else hi:g}"
+                           f"{'' if not lo else ('-' + format(hi, 'g') if np.isfinite(hi) else '')} m/s: "
+                           f"{int(m.sum()):4d} pairs, {np.mean(w['twins'][m]):6.1%} twins")
+        pairs, same = same_label_share(flights, window_s, seed)
+        click.echo(f"  shipped model, telemetry path: same label on both twins in {same:.1%} of {pairs} pairs")
+
+
 def learned_ceiling(per_class: int, seed: int) -> None:
     """A supervised 1-D CNN on whole 10-s telemetry windows (quadcopter vs helicopter)."""
     import torch
@@ -165,9 +253,13 @@ def learned_ceiling(per_class: int, seed: int) -> None:
 @click.option("--rate", default="25", show_default=True, type=click.Choice(["25", "50", "100"]), help="Sample rate, Hz.")
 @click.option("--learned/--no-learned", default=False, show_default=True,
               help="Also train the CNN ceiling (a few minutes).")
-def main(per_class: int, seed: int, seconds: float, rate: str, learned: bool) -> None:
+@click.option("--twins/--no-twins", default=False, show_default=True,
+              help="Also fly twin flights (same missions, both rotorcraft) and count the windows they fly alike.")
+def main(per_class: int, seed: int, seconds: float, rate: str, learned: bool, twins: bool) -> None:
     """Quadcopter vs helicopter on missions: drag-law tests with and without knowing the wind."""
     physics_table(per_class, seed, seconds, float(rate))
+    if twins:
+        twin_table(per_class, seed, seconds)
     if learned:
         learned_ceiling(per_class, seed)
 

@@ -38,6 +38,10 @@ class WindField:
             return self.mean + self.gusts[:, 0]
         return self.mean + (1.0 - f) * self.gusts[:, k] + f * self.gusts[:, k + 1]
 
+    def scaled(self, factor: float) -> WindField:
+        """The same wind, mean and gusts, ``factor`` times as strong (twin flights)."""
+        return WindField(self.mean * factor, self.gusts * factor, self.grid_dt, self.t_offset)
+
     def shifted(self, t_offset: float) -> WindField:
         """The same wind seen from a clock that starts ``t_offset`` seconds later."""
         return WindField(self.mean, self.gusts, self.grid_dt, self.t_offset + t_offset)

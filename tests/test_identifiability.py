@@ -54,3 +54,27 @@ def test_fitted_wind_never_fits_worse_than_calm():
     ok = np.isfinite(calm)
     assert ok.any()
     assert np.all(const[ok] <= calm[ok] + 1e-9) and np.all(cubic[ok] <= const[ok] + 1e-9)  # nested fits
+
+
+def test_twin_flights_share_plans_and_scale_the_wind():
+    ident = _script()
+    fl = ident.twin_flights(4, 12.0, 7, gusty=True)
+    q, h = fl["quadcopter"], fl["helicopter"]
+    assert np.array_equal(q.plan.target, h.plan.target) and q.plan.kinds == h.plan.kinds
+    assert np.abs(q.wind).max() > 0.1  # gusty
+    np.testing.assert_allclose(h.wind, 3.0 * q.wind, rtol=1e-9, atol=1e-12)  # k_v/m differs by 3
+    with pytest.raises(ValueError, match="cannot fly"):
+        fly_missions("quadcopter", 2, 5.0, 25.0, np.random.default_rng(0), missions_of="fixed-wing")
+
+
+def test_in_calm_air_both_rotorcraft_fly_vertical_windows_alike_and_horizontal_ones_not():
+    """The limit the missions targets run into: a take-off, climb or landing with no horizontal motion
+    gives the same telemetry for a quadcopter and a helicopter; moving horizontally, never."""
+    ident = _script()
+    w = ident.twin_windows(ident.twin_flights(12, 60.0, 11, gusty=False), 10.0)
+    inf = w["informative"]
+    vertical = inf & (w["speed"] <= 0.1)
+    moving = inf & (w["speed"] > 1.0)
+    assert vertical.sum() >= 10 and moving.sum() >= 10
+    assert w["twins"][vertical].mean() >= 0.7
+    assert not w["twins"][moving].any()

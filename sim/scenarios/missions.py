@@ -208,8 +208,15 @@ class _Logged:
 
 
 def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
-                 dt: float = 0.01, wind: bool = True, start: str = "random") -> MissionFlight:
-    """:func:`mission_batch` with the mission bookkeeping kept (see :class:`MissionFlight`)."""
+                 dt: float = 0.01, wind: bool = True, start: str = "random", missions_of: str | None = None,
+                 wind_scale: float = 1.0) -> MissionFlight:
+    """:func:`mission_batch` with the mission bookkeeping kept (see :class:`MissionFlight`).
+
+    ``missions_of`` draws the missions and the wind as for that airframe (same kind:
+    rotorcraft or fixed-wing), so two airframes given equal ``rng`` states fly the very
+    same plans in the same air: twin flights. ``wind_scale`` multiplies the whole wind
+    (mean and gusts), e.g. by the ratio of two airframes' drag per unit mass.
+    """
     if n < 1 or seconds <= 0:
         raise ValueError("need n >= 1 vehicles and seconds > 0")
     if start not in STARTS:
@@ -219,6 +226,11 @@ def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.ran
         raise ValueError(f"rate {rate} Hz must divide the integration rate {1.0 / dt:g} Hz")
     n_samples = max(int(round(seconds * rate)), 1)
     frame = get_airframe(airframe)
+    plans = missions_of or airframe
+    if isinstance(get_airframe(plans), FixedWing) != isinstance(frame, FixedWing):
+        raise ValueError(f"a {airframe} cannot fly {plans} missions")
+    if not wind_scale >= 0.0:
+        raise ValueError(f"wind_scale must be >= 0, got {wind_scale}")
     warmup = WARMUP_S if start == "random" else 0.0
     plan_seconds = max(1.3 * seconds, 60.0) + warmup
     fixed_wing = isinstance(frame, FixedWing)
@@ -229,7 +241,7 @@ def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.ran
             kind, origin, ls = wing_mission(rng, plan_seconds)
             times.append(wing_time(origin, ls))
         else:
-            kind, origin, ls, f = rotor_mission(airframe, rng, plan_seconds)
+            kind, origin, ls, f = rotor_mission(plans, rng, plan_seconds)
             times.append(rotor_time(origin, ls))
             face.append(f)
         kinds.append(kind)
@@ -244,8 +256,8 @@ def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.ran
     pr.holding[:] = holding
     pr.hold_until[:] = np.where(holding, left, np.inf)
 
-    max_mean, gust = WIND_LIMITS[airframe]
-    field: WindField = (random_wind(n, warmup + seconds + 1.0, rng, max_mean, gust) if wind
+    max_mean, gust = WIND_LIMITS[plans]
+    field: WindField = (random_wind(n, warmup + seconds + 1.0, rng, max_mean, gust).scaled(wind_scale) if wind
                         else calm(n, warmup + seconds + 1.0))
     ap: FixedWingAutopilot | RotorcraftAutopilot
     if fixed_wing:
