@@ -48,7 +48,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from mavclass.model.features import _rotation_body_to_ned  # noqa: E402
 from mavclass.motion import RATE_SCALE, SPEED_SCALE, is_informative  # noqa: E402
 from sim.airframes import get_airframe  # noqa: E402
-from sim.scenarios.missions import fly_missions  # noqa: E402
+from sim.scenarios.missions import WIND_LIMITS, fly_missions  # noqa: E402
 
 ROTORCRAFT = ("quadcopter", "helicopter")
 GRAVITY = np.array([0.0, 0.0, 9.81])
@@ -186,6 +186,16 @@ def twin_table(per_class: int, seed: int, window_s: float, flight_s: float = 60.
         air = "calm air" if not gusty else "gusts, helicopter wind 3x"
         click.echo(f"{air}: {int(inf.sum())} informative window pairs, {share:.1%} twins "
                    f"-> any classifier at most {1 - share / 2:.1%} right on these windows")
+        if gusty:  # only pairs whose 3x helicopter wind is one the helicopter's own missions draw
+            heli = flights["helicopter"]
+            max_mean, max_gust = WIND_LIMITS["helicopter"]
+            mean = np.hypot(heli.wind_estimate[:, 0], heli.wind_estimate[:, 1])
+            gust = (heli.wind[..., :2] - heli.wind_estimate[:, None, :2]).std(1).max(-1)
+            plausible = np.repeat((mean <= max_mean) & (gust <= max_gust), len(w["twins"]) // len(mean))
+            m = inf & plausible
+            click.echo(f"  of them with a helicopter wind inside the helicopter's range (mean <= {max_mean:g} m/s, "
+                       f"gust std <= {max_gust:g} m/s): {int(m.sum())} pairs, {np.mean(w['twins'][m]):.1%} twins "
+                       f"-> at most {1 - np.mean(w['twins'][m]) / 2:.1%} right")
         for lo, hi in zip(SPEED_BINS[:-1], SPEED_BINS[1:], strict=True):
             m = inf & (w["speed"] > lo) & (w["speed"] <= hi) if lo else inf & (w["speed"] <= hi)
             if m.any():
