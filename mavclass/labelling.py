@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .classnames import short_name
 from .evidence import covered_windows, loss_vote
 from .monitor import AMBIGUOUS, MISMATCH_CONFIDENCE, is_mismatch
 
@@ -477,8 +478,13 @@ def _clean(v: Any) -> Any:
     return v
 
 
+# Narrow headers for the terminal table (CSV and JSON keep the full names).
+TABLE_HEADERS = {"system_id": "sys", "component_id": "comp", "confidence": "conf", "informative": "inform",
+                 "manoeuvring": "manoeuv"}
+
+
 def format_table(report: LabelReport) -> str:
-    """A compact fixed-width table for terminals (pandas, shares as percentages)."""
+    """A compact fixed-width table for terminals (pandas, shares as percentages, short headers)."""
     df = report.rows.copy()
     if df.empty:
         return "(no logs)"
@@ -488,11 +494,14 @@ def format_table(report: LabelReport) -> str:
         if c.startswith("share_"):
             df[c] = df[c].map(lambda v: "" if pd.isna(v) else f"{v:.0%}")
     df["mismatch"] = df["mismatch"].map(lambda v: "MISMATCH" if v else "")
-    df = df.rename(columns={c: c.replace("share_", "%") for c in df.columns})
     df["declared"] = df["declared"].fillna(df["declared_name"]).fillna("?")
     df = df.drop(columns=["declared_name"])
     df = df.astype(object).where(df.notna(), "")  # Int64 ids of error rows have no "" of their own
-    return df.to_string(index=False)
+    empty = [c for c in ("note", "error") if c in df and not df[c].astype(str).str.len().any()]
+    df = df.drop(columns=empty)  # CSV and JSON keep every column; the terminal only what has text
+    short = {c: f"%{short_name(c[len('share_'):])}" if c[len("share_"):] != AMBIGUOUS else "%amb"
+             for c in df.columns if c.startswith("share_")}
+    return df.rename(columns={**TABLE_HEADERS, **short}).to_string(index=False)
 
 
 def plot_report(report: LabelReport, path: str | os.PathLike) -> None:

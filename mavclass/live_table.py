@@ -14,6 +14,7 @@ from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
+from .classnames import short_name
 from .monitor import AMBIGUOUS, VehicleStatus
 
 STALE_AFTER = 3.0  # seconds without a message before the age turns red
@@ -40,12 +41,6 @@ def _label_cell(st: VehicleStatus) -> Text:
         return Text(AMBIGUOUS, style="yellow")
     conf = st.confidence
     return Text(f"{st.label} {conf:.2f}" if conf is not None else st.label, style="bold green" if not st.mismatch else "bold red")
-
-
-def _short(name: str) -> str:
-    """A class name for a narrow header: initials of a hyphenated name (fixed-wing: fw), else 4 letters."""
-    parts = [x for x in name.split("-") if x]
-    return "".join(x[0] for x in parts) if len(parts) > 1 else name[:4]
 
 
 def _flight_cell(st: VehicleStatus) -> Text:
@@ -78,7 +73,7 @@ def render_table(rows: Sequence[VehicleStatus], class_names: Sequence[str],
     table.add_column("declared", no_wrap=True)
     table.add_column("observed", no_wrap=True)
     for name in class_names:
-        table.add_column(f"p {_short(name)}", justify="right", no_wrap=True)
+        table.add_column(f"p {short_name(name)}", justify="right", no_wrap=True)
     table.add_column("since seen", no_wrap=True)
     table.add_column("flag", no_wrap=True)
     table.add_column("Hz", justify="right", no_wrap=True)  # LOCAL_POSITION_NED / ATTITUDE

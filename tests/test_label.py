@@ -276,7 +276,8 @@ def test_label_table_and_csv_agree_with_json(json_rows):
     res = _run([str(LOGS)])
     assert res.exit_code == 0
     table = res.stdout.splitlines()
-    assert table[0].split()[:5] == ["file", "system_id", "component_id", "declared", "label"]
+    assert table[0].split()[:5] == ["file", "sys", "comp", "declared", "label"]
+    assert max(map(len, table)) <= 120, "the table fits a 120-column terminal"
     for line, r in zip(table[1:], json_rows, strict=True):
         cells = line.split()
         assert cells[0] == Path(r["file"]).name and int(cells[1]) == r["system_id"] and cells[4] == r["label"]
