@@ -148,6 +148,11 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
     row["mismatch"] = is_mismatch(declared, label, confidence, class_names, threshold,
                                   probabilities.get(declared) if declared else None)
     row["note"] = None if n else "shorter than one window"
+    if n and row["manoeuvring"] == 0 and label != AMBIGUOUS and not confidence >= MISMATCH_CONFIDENCE:
+        others = {c: p for c, p in probabilities.items() if c != label}
+        if others:  # hovers, vertical legs, steady legs: the drag slope that parts the rotorcraft never shows
+            second = max(others, key=lambda c: others[c])
+            row["note"] = f"no horizontal manoeuvre: {label} or {second}, a guess"
     row["error"] = None
 
     timeline = []

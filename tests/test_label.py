@@ -277,10 +277,21 @@ def test_label_table_and_csv_agree_with_json(json_rows):
     assert res.exit_code == 0
     table = res.stdout.splitlines()
     assert table[0].split()[:5] == ["file", "sys", "comp", "declared", "label"]
-    assert max(map(len, table)) <= 120, "the table fits a 120-column terminal"
+    data_width = table[0].index("mismatch") + len("mismatch")  # then only free text: note, error
+    assert data_width <= 120, "the table's data columns fit a 120-column terminal"
     for line, r in zip(table[1:], json_rows, strict=True):
         cells = line.split()
         assert cells[0] == Path(r["file"]).name and int(cells[1]) == r["system_id"] and cells[4] == r["label"]
+
+
+@needs_logs
+def test_a_rotorcraft_label_without_any_manoeuvring_window_is_marked_a_guess(json_rows):
+    marked = {(Path(r["file"]).name, r["system_id"]) for r in json_rows
+              if "no horizontal manoeuvre" in (r["note"] or "")}
+    assert ("helicopter.tlog", 1) in marked  # the hover mission
+    for r in json_rows:
+        if r["manoeuvring"] or r["confidence"] >= 0.9:
+            assert (Path(r["file"]).name, r["system_id"]) not in marked, r
 
 
 @needs_logs
