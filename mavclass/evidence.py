@@ -68,13 +68,15 @@ class Evidence:
     n_classes: int
     sums: np.ndarray = field(init=False)
     windows: int = 0
+    manoeuvring: int = 0  # of those windows, how many had a horizontal manoeuvre (mavclass.motion)
     covered: float = 0.0  # informative data seen, in window lengths (overlaps counted once)
     _last_end: float | None = field(default=None, repr=False)  # the previous window's last sample time
 
     def __post_init__(self) -> None:
         self.sums = np.zeros(self.n_classes)
 
-    def add(self, losses: np.ndarray, t_end: float | None = None, seconds: float | None = None) -> bool:
+    def add(self, losses: np.ndarray, t_end: float | None = None, seconds: float | None = None,
+            manoeuvring: bool = False) -> bool:
         """Count one informative window's losses (C,); a non-finite row is ignored. True when counted.
 
         ``t_end`` / ``seconds`` (the window's last sample time and length) add the new data it
@@ -85,6 +87,7 @@ class Evidence:
             return False
         self.sums += row
         self.windows += 1
+        self.manoeuvring += bool(manoeuvring)
         if t_end is None or not seconds or not math.isfinite(t_end):
             self.covered += 1.0
         else:

@@ -65,6 +65,7 @@ class VehicleStatus:
     flight_label: str | None = None
     flight_confidence: float | None = None
     flight_windows: int = 0
+    flight_manoeuvring: int = 0  # of them, windows with a horizontal manoeuvre (none: a rotorcraft type is a guess)
     flight_mismatch: bool = False  # the since-seen evidence confidently contradicts the declared type
     flight_probabilities: dict[str, float] = field(default_factory=dict)
     window_fill: float = 0.0  # 0..1 share of the window that has data
@@ -104,6 +105,7 @@ class VehicleStatus:
             "flight_label": self.flight_label,
             "flight_confidence": _finite(self.flight_confidence, 4),
             "flight_windows": self.flight_windows,
+            "flight_manoeuvring": self.flight_manoeuvring,
             "flight_mismatch": bool(self.flight_mismatch),
             "window_fill": round(self.window_fill, 3),
             "rates": {k: _finite(v, 2) for k, v in self.rates.items()},
@@ -119,7 +121,8 @@ class VehicleStatus:
 
 # what a classification sets on a status, kept on the fresh status of each poll until the next one
 CLASSIFICATION_FIELDS = ("label", "confidences", "reason", "motion", "spread", "latency", "t_window_end",
-                         "flight_label", "flight_confidence", "flight_probabilities", "flight_windows")
+                         "flight_label", "flight_confidence", "flight_probabilities", "flight_windows",
+                         "flight_manoeuvring")
 
 
 def _finite(value: float | None, ndigits: int) -> float | None:
@@ -315,10 +318,12 @@ class Monitor:
             st.spread = float(window.spread[0])
             evidence = self._evidence.setdefault(st.key, Evidence(len(self.class_names)))
             if bool(cls.informative[i]):
-                evidence.add(cls.losses[i], float(window.t_start[0] + window.seconds), float(window.seconds))
+                evidence.add(cls.losses[i], float(window.t_start[0] + window.seconds), float(window.seconds),
+                             bool(window.manoeuvring[0]))
             st.flight_label, st.flight_confidence, st.flight_probabilities = evidence.vote(
                 self.class_names, float(self.classifier.gamma))
             st.flight_windows = evidence.windows
+            st.flight_manoeuvring = evidence.manoeuvring
             st.t_window_end = float(window.t_start[0] + window.seconds)
             self._set_mismatch(st, conf.get(label))
             received = _last_received_wall(v)

@@ -53,3 +53,11 @@ def test_live_evidence_adds_only_the_new_data_of_each_window():
     more = Evidence(3)
     more.sums, more.windows, more.covered = ev.sums.copy(), ev.windows, 10.0
     assert more.vote(NAMES, 10.0)[1] > ev.vote(NAMES, 10.0)[1]  # the same fit over more data: surer
+
+
+def test_evidence_counts_the_windows_that_manoeuvre():
+    ev = Evidence(3)
+    for manoeuvring in (False, True, False, True, True):
+        ev.add(np.array([0.1, 0.5, 0.2]), manoeuvring=manoeuvring)
+    assert ev.add(np.array([np.nan, 0.5, 0.2]), manoeuvring=True) is False  # not counted at all
+    assert ev.windows == 5 and ev.manoeuvring == 3

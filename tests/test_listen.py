@@ -75,6 +75,24 @@ def test_table_shows_rows_flags_and_bad_packets():
     row4 = next(line for line in text.splitlines() if line.strip("│ ").startswith("4 "))
     assert "MISMATCH (seen)" in row4 and "quadcopter 0.97" in row4
     assert "(seen)" not in next(line for line in text.splitlines() if line.strip("│ ").startswith("2 "))
+    assert "quadcopter?" not in text and "no horizontal manoeuvre" not in text  # row 4 is sure: 0.97
+
+
+def test_live_table_marks_a_since_seen_rotorcraft_label_without_a_manoeuvre_as_a_guess():
+    def row(sys_id: int, manoeuvring: int) -> VehicleStatus:
+        return VehicleStatus(time=0, system_id=sys_id, component_id=1, declared="helicopter", label="quadcopter",
+                             confidences={"quadcopter": 0.55, "fixed-wing": 0.0, "helicopter": 0.45},
+                             window_fill=1.0, flight_label="quadcopter", flight_confidence=0.55, flight_windows=6,
+                             flight_manoeuvring=manoeuvring)
+
+    console = Console(file=io.StringIO(), width=220, color_system=None)
+    console.print(render_table([row(7, 0), row(8, 2)], CLASSES, {}))
+    lines = console.file.getvalue().splitlines()
+    assert "quadcopter? 0.55" in next(line for line in lines if line.strip().startswith("7 "))
+    row8 = next(line for line in lines if line.strip().startswith("8 "))
+    assert "quadcopter 0.55" in row8 and "?" not in row8
+    assert any("no horizontal manoeuvre seen yet" in line for line in lines)
+    assert row(7, 0).to_json()["flight_manoeuvring"] == 0 and row(8, 2).to_json()["flight_manoeuvring"] == 2
 
 
 # --- unit: the monitor loop over real Tracks and the real window builder, fake classifier ---------
@@ -431,3 +449,22 @@ def test_an_autopilot_peer_is_asked_for_both_streams_at_the_model_rate():
     runner.join(10)
     peer.close()
     assert asked == {32: 1e6 / FakeClassifier.rate, 30: 1e6 / FakeClassifier.rate}
+
+
+def test_monitor_counts_the_manoeuvring_windows_of_each_vehicle_since_first_seen():
+    steady = moving_track(1, 2.0, 3, 2)  # a straight line at constant speed: no manoeuvre
+    t_ms = np.arange(0, 3000, 40.0) + 5000
+    t = (t_ms - t_ms[0]) / 1000.0
+    pos = np.zeros((len(t), 6))  # a circle at 2 m/s: the ground velocity swings by +-2 m/s
+    pos[:, 0], pos[:, 1] = np.sin(2.0 * t), 1.0 - np.cos(2.0 * t)
+    pos[:, 3], pos[:, 4] = 2.0 * np.cos(2.0 * t), 2.0 * np.sin(2.0 * t)
+    att = np.zeros((len(t), 6))
+    att[:, 2], att[:, 5] = 2.0 * t, 2.0
+    turning = Track.from_arrays(t_ms, pos, t_ms + 7, att, key=(2, 1), mav_type=2, autopilot=3, ring=True,
+                                capacity=4096)
+    turning.last_seen = 1000.0
+    mon = Monitor(FakeLink([steady, turning]), FakeClassifier(), refresh=0.5)
+    by = {st.system_id: st for st in mon.poll(now=1000.0)}
+    assert by[1].flight_windows == 1 and by[1].flight_manoeuvring == 0
+    assert by[2].flight_windows == 1 and by[2].flight_manoeuvring == 1
+    assert by[2].to_json()["flight_manoeuvring"] == 1
