@@ -50,3 +50,16 @@ def horizontal_spread(states: np.ndarray) -> np.ndarray:
     """Spread of the horizontal ground velocity over windows (..., T, 12): sqrt(var vn + var ve), m/s."""
     v = np.asarray(states, dtype=np.float64)[..., 3:5]
     return np.sqrt(np.nanvar(v[..., 0], axis=-1) + np.nanvar(v[..., 1], axis=-1))
+
+
+# Horizontally still: a window whose horizontal ground speed never exceeds this is a take-off,
+# climb, descent or landing, or a still hover. In calm air an autopilot-flown quadcopter and
+# helicopter fly such windows alike to within the motion floor above
+# (scripts/identifiability.py --twins), so they cannot be told apart from the data.
+HORIZONTAL_STILL = 0.1  # m/s
+
+
+def max_horizontal_speed(states: np.ndarray) -> np.ndarray:
+    """Largest horizontal ground speed over windows (..., T, 12), m/s."""
+    v = np.asarray(states, dtype=np.float64)[..., 3:5]
+    return np.nanmax(np.hypot(v[..., 0], v[..., 1]), axis=-1)

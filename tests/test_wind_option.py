@@ -11,7 +11,12 @@ import torch
 from click.testing import CliRunner
 
 from mavclass.cli.main import cli
-from mavclass.motion import MANOEUVRE_SPREAD, horizontal_spread
+from mavclass.motion import (
+    HORIZONTAL_STILL,
+    MANOEUVRE_SPREAD,
+    horizontal_spread,
+    max_horizontal_speed,
+)
 from sim.scenarios import family_wind, generate_batch
 from sim.scenarios.missions import fly_missions
 
@@ -79,6 +84,19 @@ def test_evaluate_reports_wind_and_manoeuvre_breakdown(tmp_path):
     rows = report["by_manoeuvre"]
     assert sum(r["windows"] for r in rows) == report["windows"]
     assert {r["manoeuvre"] for r in rows} <= {"manoeuvring", "no horizontal manoeuvre"}
+    still = report["by_horizontal_motion"]
+    assert "horizontally still" in res.output
+    assert sum(r["windows"] for r in still) == report["windows"]
+    assert {r["horizontal"] for r in still} <= {"horizontally still", "moving horizontally"}
+
+
+def test_max_horizontal_speed_ignores_vertical_motion():
+    w = np.zeros((2, 50, 12))
+    w[0, :, 5] = -3.0  # a climb at 3 m/s, no horizontal motion
+    w[1, :, 3], w[1, 10, 4] = 0.06, 0.08  # a drift, with one sample at 0.1 m/s
+    speed = max_horizontal_speed(w)
+    np.testing.assert_allclose(speed, [0.0, 0.1], atol=1e-12)
+    assert np.all(speed <= HORIZONTAL_STILL)
 
 
 def test_horizontal_spread_measures_the_velocity_variation():

@@ -107,6 +107,7 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
 
     from ..model.classifier import Classifier
     from ..model.evaluation import (
+        accuracy_by_horizontal_motion,
         accuracy_by_manoeuvre,
         accuracy_by_scenario,
         noise_table,
@@ -116,7 +117,7 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
     from ..model.evaluation import evaluate as run_eval
     from ..model.modelfile import ModelFileError
     from ..model.sources import EVAL_SEED_OFFSET, evaluation_windows, moved_flights, simulate
-    from ..motion import MANOEUVRE_SPREAD
+    from ..motion import HORIZONTAL_STILL, MANOEUVRE_SPREAD
 
     try:
         clf = Classifier.load(model_path)
@@ -174,6 +175,11 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
         click.echo(f"\ninformative accuracy with and without a horizontal manoeuvre (horizontal velocity spread "
                    f">= {MANOEUVRE_SPREAD:g} m/s over the window):")
         click.echo(_accuracy_cells(by_manoeuvre, "manoeuvre", names))
+    by_horizontal = accuracy_by_horizontal_motion(result, lw)
+    if len(by_horizontal):
+        click.echo(f"\ninformative accuracy of windows that stay horizontally still (ground speed <= "
+                   f"{HORIZONTAL_STILL:g} m/s throughout: take-offs, climbs, landings) and of the rest:")
+        click.echo(_accuracy_cells(by_horizontal, "horizontal", names))
     click.echo("\n" + _headline(summary))
     out: dict = {
         "model": str(clf.path), "model_training_seed": train_seed, "seed": seed, "data_seed": seed + EVAL_SEED_OFFSET,
@@ -187,6 +193,7 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
         "confusion": summary["confusion"],
         "by_scenario": by_scenario.to_dict(orient="records"),
         "by_manoeuvre": by_manoeuvre.to_dict(orient="records"),
+        "by_horizontal_motion": by_horizontal.to_dict(orient="records"),
     }
     # invariance: the same flights 10 km north, 10 km west, 1 km higher, and each turned by a random yaw
     yaw = np.random.default_rng(seed + 2).uniform(-np.pi, np.pi, per_class)

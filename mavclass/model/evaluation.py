@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from ..motion import HORIZONTAL_STILL, max_horizontal_speed
 from .classifier import AMBIGUOUS, Classification, Classifier
 from .noise import PAPER_LEVELS, add_paper_noise, component_std
 from .sources import LabelledWindows
@@ -124,6 +125,18 @@ def accuracy_by_manoeuvre(result: Classification, lw: LabelledWindows) -> pd.Dat
     """
     keys = [MANOEUVRING if m else STRAIGHT_OR_STILL for m in lw.windows.manoeuvring]
     return accuracy_by(result, lw, "manoeuvre", keys)
+
+
+HORIZONTALLY_STILL = "horizontally still"
+MOVING_HORIZONTALLY = "moving horizontally"
+
+
+def accuracy_by_horizontal_motion(result: Classification, lw: LabelledWindows) -> pd.DataFrame:
+    """Informative accuracy per true class, for windows whose horizontal ground speed never exceeds
+    :data:`mavclass.motion.HORIZONTAL_STILL` (take-offs, climbs, landings: in calm air the two
+    rotorcraft fly them alike) and for the rest; judged from the data alone."""
+    still = max_horizontal_speed(lw.windows.states) <= HORIZONTAL_STILL
+    return accuracy_by(result, lw, "horizontal", [HORIZONTALLY_STILL if s else MOVING_HORIZONTALLY for s in still])
 
 
 def flight_labels(classifier: Classifier, batches: list, rng: np.random.Generator, telemetry_rate: float = 25.0,
