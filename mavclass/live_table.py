@@ -110,7 +110,8 @@ def render_table(rows: Sequence[VehicleStatus], class_names: Sequence[str],
         footer += f" | window {window_seconds:g} s"
     footer += f" | bad packets {total}" + (f" ({detail})" if detail else "")
     if any(is_guess(st) for st in rows):
-        footer += "\n?: no horizontal manoeuvre seen yet; quadcopter or helicopter is a guess until one"
+        footer += (f"\n?: no horizontal manoeuvre seen yet and below {MISMATCH_CONFIDENCE:g}: a guess (the rotorcraft "
+                   "types differ only in how they manoeuvre)")
     return Group(table, Text(footer, style="dim"))
 
 

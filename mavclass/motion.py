@@ -9,6 +9,8 @@ small reference scale: a score below 1 means the window is static.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 # Reference scales: well above float32 / millisecond quantisation noise of
@@ -62,4 +64,6 @@ HORIZONTAL_STILL = 0.1  # m/s
 def max_horizontal_speed(states: np.ndarray) -> np.ndarray:
     """Largest horizontal ground speed over windows (..., T, 12), m/s."""
     v = np.asarray(states, dtype=np.float64)[..., 3:5]
-    return np.nanmax(np.hypot(v[..., 0], v[..., 1]), axis=-1)
+    with warnings.catch_warnings():  # a window without a finite sample gives NaN, quietly
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmax(np.hypot(v[..., 0], v[..., 1]), axis=-1)
