@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 import click
 
 from ..atomic import write_text_atomic
-from .options import check_wind, wind_option
+from .options import OutputDir, OutputFile, check_wind, wind_option
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -88,8 +88,8 @@ def _whole_flights(out: dict, clf, per_class: int, seed: int, seconds: float, te
               help="Packet loss fraction (estimated path).")
 @click.option("--derivatives", type=click.Choice(["analytic", "estimated"]), default=None,
               help="analytic = paper protocol (default for --family paper); estimated = telemetry path (default for missions).")
-@click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None, help="Write the results as JSON.")
-@click.option("--plots", type=click.Path(file_okay=False), default=None,
+@click.option("--json", "json_path", type=OutputFile(), default=None, help="Write the results as JSON.")
+@click.option("--plots", type=OutputDir(), default=None,
               help="Write confusion matrix and accuracy-vs-window/rate/loss PNGs here.")
 @click.option("--gamma", default=None, type=click.FloatRange(min=0, min_open=True), help="Override the model's gamma.")
 @click.option("--min-gap", default=None, type=click.FloatRange(min=0),
@@ -260,6 +260,9 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
         click.echo(f"\nplots in {pdir}")
     out["seconds"] = round(time.perf_counter() - t0, 1)
     if json_path:
-        write_text_atomic(json_path, json.dumps(to_jsonable(out), indent=2))
+        try:
+            write_text_atomic(json_path, json.dumps(to_jsonable(out), indent=2))
+        except OSError as exc:  # the figures are printed above: nothing else is lost
+            raise click.ClickException(f"cannot write {json_path}: {exc.strerror or exc}") from None
         click.echo(f"wrote {json_path}")
 

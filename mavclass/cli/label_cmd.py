@@ -9,6 +9,7 @@ from pathlib import Path
 import click
 
 from ..atomic import write_text_atomic
+from .options import OutputFile
 
 
 @click.command()
@@ -18,8 +19,8 @@ from ..atomic import write_text_atomic
 @click.option("--model", type=click.Path(dir_okay=False), default=None, help="Model file (default: the shipped model).")
 @click.option("--window", type=float, default=None, help="Window length in seconds (default: the model's).")
 @click.option("--hop", type=float, default=None, help="Seconds between window starts (default: half a window).")
-@click.option("--timeline", type=click.Path(dir_okay=False), default=None, help="Write one CSV row per window here.")
-@click.option("--plot", type=click.Path(dir_okay=False), default=None, help="PNG: flight paths by label and confidences over time.")
+@click.option("--timeline", type=OutputFile(), default=None, help="Write one CSV row per window here.")
+@click.option("--plot", type=OutputFile(), default=None, help="PNG: flight paths by label and confidences over time.")
 @click.option("--jobs", "-j", type=int, default=1, show_default=True, help="Worker processes (0: one per core).")
 @click.option("--dask", "dask_address", default=None, metavar="ADDRESS", help="Run on a Dask distributed scheduler (tcp://host:8786).")
 @click.option("--vote", type=click.Choice(["loss", "majority"]), default="loss", show_default=True,
@@ -62,10 +63,13 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
         click.echo(report.rows.to_csv(index=False), nl=False)
     else:
         click.echo(format_table(report))
-    if timeline:
-        write_text_atomic(timeline, report.timeline.to_csv(index=False), newline="")
-    if plot:
-        plot_report(report, plot)
+    try:  # the report is on stdout already: a failed extra file loses nothing else
+        if timeline:
+            write_text_atomic(timeline, report.timeline.to_csv(index=False), newline="")
+        if plot:
+            plot_report(report, plot)
+    except OSError as exc:
+        raise click.ClickException(f"cannot write {exc.filename or timeline or plot}: {exc.strerror or exc}") from None
     if report.failed:
         n = int(report.rows["error"].notna().sum())
         click.echo(f"mavclass label: {n} row(s) with errors", err=True)

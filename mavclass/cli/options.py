@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import tempfile
+from pathlib import Path
+
 import click
 
 
@@ -39,3 +42,43 @@ def check_wind(families: list[str] | tuple[str, ...], wind: str | None) -> None:
 def wind_for(family: str, wind: str | None) -> str | None:
     """The ``--wind`` value a family is simulated with: only missions take it."""
     return wind if family == "missions" else None
+
+
+def writable_folder_error(folder: Path) -> str | None:
+    """Why files cannot be written in ``folder`` (made if missing), or None: a probe file is made and removed."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".mavclass-probe-"):
+            pass
+    except OSError as exc:
+        return f"cannot write in {folder}: {exc.strerror or exc}"
+    return None
+
+
+class OutputFile(click.Path):
+    """An output file, checked when the command line is read: its folder is made if missing and must
+    take a file, so a wrong place is a usage error before the work, not a traceback after it."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(dir_okay=False, **kwargs)
+
+    def convert(self, value, param, ctx):
+        path = super().convert(value, param, ctx)
+        error = writable_folder_error(Path(path).parent)
+        if error:
+            self.fail(error, param, ctx)
+        return path
+
+
+class OutputDir(click.Path):
+    """An output folder (made if missing), checked the same way as :class:`OutputFile`."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(file_okay=False, **kwargs)
+
+    def convert(self, value, param, ctx):
+        path = super().convert(value, param, ctx)
+        error = writable_folder_error(Path(path))
+        if error:
+            self.fail(error, param, ctx)
+        return path

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ..model.features import FEATURE_SETS
-from .options import check_wind, wind_for, wind_option
+from .options import OutputDir, OutputFile, check_wind, wind_for, wind_option
 
 
 def _pair(text: str | None, name: str) -> tuple[float, float] | None:
@@ -71,8 +71,8 @@ def _pair(text: str | None, name: str) -> tuple[float, float] | None:
 @click.option("--init", "init", type=click.Path(exists=True, dir_okay=False), default=None,
               help="Start from this model file (fine-tune; keeps its normalisation).")
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of data, split and training.")
-@click.option("--output", "-o", default="models/model.pt", show_default=True, type=click.Path(dir_okay=False))
-@click.option("--plots", default=None, type=click.Path(file_okay=False), help="Directory for the loss curve PNG (default: next to --output).")
+@click.option("--output", "-o", default="models/model.pt", show_default=True, type=OutputFile())
+@click.option("--plots", default=None, type=OutputDir(), help="Directory for the loss curve PNG (default: next to --output).")
 @click.option("--threads", default=2, show_default=True, type=click.IntRange(1), help="torch threads for training.")
 @wind_option
 @click.option("--progress/--no-progress", default=True, show_default=True)
@@ -82,7 +82,7 @@ def train(families, per_class, seconds, derivatives, rate, window, telemetry_rat
     """Train a PIRNN model and write it (with its training record) to --output."""
     import numpy as np
 
-    from ..model.modelfile import ModelFileError, load_model, save_model
+    from ..model.modelfile import ModelFileError, load_model
     from ..model.pipeline import run_training
     from ..model.plots import plot_loss_curves
     from ..model.recipes import get_recipe
@@ -175,7 +175,7 @@ def train(families, per_class, seconds, derivatives, rate, window, telemetry_rat
     except ValueError as exc:
         raise click.ClickException(str(exc)) from None
     run.bundle.training["data_seconds"] = round(prep, 1)
-    out = save_model(run.bundle, output)
+    out = _save_or_rescue(run.bundle, output)
     plot_dir = Path(plots) if plots else out.parent
     plot_dir.mkdir(parents=True, exist_ok=True)
     png = plot_loss_curves(run.history.as_dict(), plot_dir / f"{out.stem}.loss.png")
@@ -185,3 +185,22 @@ def train(families, per_class, seconds, derivatives, rate, window, telemetry_rat
         t = run.test
         click.echo(f"held-out test split ({t['windows']} windows): informative accuracy {100 * t['accuracy_informative']:.2f}% "
                    f"(ambiguous {100 * t['ambiguous_share']:.2f}%), paper-style accuracy {100 * t['accuracy_paper_style']:.2f}%")
+
+
+def _save_or_rescue(bundle, output: str) -> Path:
+    """Write the trained model; if ``output`` fails after the training (disk full, folder gone), keep
+    it in the temporary folder and say where, so the training time is not lost."""
+    import tempfile
+
+    from ..model.modelfile import save_model
+
+    try:
+        return save_model(bundle, output)
+    except OSError as exc:
+        rescue = Path(tempfile.gettempdir()) / f"mavclass-rescued-{time.strftime('%Y%m%d-%H%M%S')}.pt"
+        try:
+            save_model(bundle, rescue)
+        except OSError:
+            raise click.ClickException(f"cannot write {output} ({exc.strerror or exc}), nor {rescue}") from None
+        raise click.ClickException(f"cannot write {output} ({exc.strerror or exc}); "
+                                   f"the trained model is saved as {rescue}") from None

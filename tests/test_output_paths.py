@@ -1,0 +1,65 @@
+"""An output that cannot be written is a usage error before any work, never a traceback after it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+import pytest
+from click.testing import CliRunner
+
+from mavclass.cli.main import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+LOG = str(ROOT / "logs" / "quadcopter.tlog")
+
+
+@pytest.fixture
+def blocked(tmp_path) -> Path:
+    """A path whose folder is a regular file: nothing can be written under it (whoever runs the tests)."""
+    (tmp_path / "a-file").write_text("x")
+    return tmp_path / "a-file" / "sub"
+
+
+@pytest.mark.parametrize("argv", [
+    ["label", LOG, "--timeline", "{p}/t.csv"],
+    ["label", LOG, "--plot", "{p}/f.png"],
+    ["evaluate", "--family", "paper", "--per-class", "2", "--json", "{p}/e.json"],
+    ["evaluate", "--family", "paper", "--per-class", "2", "--plots", "{p}/plots"],
+    ["train", "--per-class", "2", "--budget", "1", "-o", "{p}/m.pt"],
+    ["train", "--per-class", "2", "--budget", "1", "--plots", "{p}/plots"],
+    ["listen", "--replay", LOG, "--json", "--out", "{p}/l.jsonl"],
+    ["listen", "--replay", LOG, "--record", "{p}/r.tlog"],
+    ["sim", "--duration", "1", "--speed", "0", "--record", "{p}/s.tlog"],
+    ["dataset", "--family", "paper", "--per-class", "2", "--out", "{p}/d.npz"],
+    ["dataset", "--family", "paper", "--per-class", "2", "--out", "{tmp}/d.npz", "--plot", "{p}/d.png"],
+])
+def test_unwritable_output_is_a_usage_error_before_any_work(argv, blocked, tmp_path):
+    args = [a.format(p=blocked, tmp=tmp_path) for a in argv]
+    res = CliRunner().invoke(cli, args)
+    assert res.exit_code == 2, res.output
+    assert "cannot write in" in res.output and "Traceback" not in res.output
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["a-file"]  # nothing was made, not even the good output
+
+
+def test_missing_output_folders_are_made(tmp_path):
+    out = tmp_path / "new" / "deeper" / "t.csv"
+    res = CliRunner().invoke(cli, ["label", LOG, "--format", "csv", "--timeline", str(out)])
+    assert res.exit_code == 0, res.output
+    assert out.read_text().startswith("file,")
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".mavclass-probe")]  # the probe is gone
+
+
+def test_a_model_that_cannot_be_saved_after_training_is_kept_in_the_temp_folder(blocked, tmp_path, monkeypatch):
+    import tempfile
+
+    from mavclass.cli.train_cmd import _save_or_rescue
+    from mavclass.model.modelfile import load_model
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    bundle = load_model(ROOT / "models" / "default.pt")
+    with pytest.raises(click.ClickException) as err:
+        _save_or_rescue(bundle, str(blocked / "m.pt"))
+    rescued = list(tmp_path.glob("mavclass-rescued-*.pt"))
+    assert len(rescued) == 1 and str(rescued[0]) in err.value.message
+    assert load_model(rescued[0]).class_names == bundle.class_names
