@@ -1,4 +1,4 @@
-"""An output that cannot be written is a usage error before any work, never a traceback after it."""
+"""Command lines that cannot work are usage errors before any work (unwritable outputs, options that do not apply), never tracebacks after it."""
 
 from __future__ import annotations
 
@@ -63,3 +63,13 @@ def test_a_model_that_cannot_be_saved_after_training_is_kept_in_the_temp_folder(
     rescued = list(tmp_path.glob("mavclass-rescued-*.pt"))
     assert len(rescued) == 1 and str(rescued[0]) in err.value.message
     assert load_model(rescued[0]).class_names == bundle.class_names
+
+
+@pytest.mark.parametrize("argv, hint", [
+    (["listen", "--speed", "5"], "--speed"),  # a live link has no speed; only a replay does
+    (["evaluate", "--family", "paper", "--per-class", "2", "--rate", "33"], "--rate"),  # 100 Hz steps
+    (["label", LOG, "--jobs", "-3"], "--jobs"),
+])
+def test_options_that_cannot_apply_are_usage_errors(argv, hint):
+    res = CliRunner().invoke(cli, argv)
+    assert res.exit_code == 2 and hint in res.output and "Traceback" not in res.output, res.output

@@ -143,6 +143,9 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
                                  param_hint="--flight-seconds")
     sim_rate = rate or 100.0
     tel_rate = rate or 25.0
+    if derivatives == "analytic" and abs(100.0 / sim_rate - round(100.0 / sim_rate)) > 1e-9:
+        raise click.BadParameter(f"the analytic path samples the simulator's 100 Hz steps: the rate must divide "
+                                 f"100 Hz (100, 50, 25, 20, 10, ...), got {sim_rate:g}", param_hint="--rate")
     names = clf.class_names
     train_seed = clf.bundle.training.get("seed")
     click.echo(f"model {clf.path} (trained with seed {train_seed}); test flights: family {family} ({air} air), {per_class} per class, "

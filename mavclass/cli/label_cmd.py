@@ -21,7 +21,7 @@ from .options import OutputFile
 @click.option("--hop", type=float, default=None, help="Seconds between window starts (default: half a window).")
 @click.option("--timeline", type=OutputFile(), default=None, help="Write one CSV row per window here.")
 @click.option("--plot", type=OutputFile(), default=None, help="PNG: flight paths by label and confidences over time.")
-@click.option("--jobs", "-j", type=int, default=1, show_default=True, help="Worker processes (0: one per core).")
+@click.option("--jobs", "-j", type=click.IntRange(min=0), default=1, show_default=True, help="Worker processes (0: one per core).")
 @click.option("--dask", "dask_address", default=None, metavar="ADDRESS", help="Run on a Dask distributed scheduler (tcp://host:8786).")
 @click.option("--vote", type=click.Choice(["loss", "majority"]), default="loss", show_default=True,
               help="How a vehicle's windows make its label: loss = the class whose dynamics fit best over all its "

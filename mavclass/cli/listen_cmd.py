@@ -68,6 +68,9 @@ def listen(connection: str, replay: str | None, speed: float, json_stdout: bool,
 
     from ..monitor import ListenConfig, ListenError, run_listen, stop_on_signals
 
+    ctx = click.get_current_context()
+    if replay is None and ctx.get_parameter_source("speed") == click.core.ParameterSource.COMMANDLINE:
+        raise click.BadParameter("only a replay has a speed (give --replay FILE.tlog)", param_hint="--speed")
     if model is not None and not Path(model).is_file():
         raise click.ClickException(f"model file not found: {model}")
     classifier = load_classifier(model)
