@@ -82,7 +82,8 @@ def _whole_flights(out: dict, clf, per_class: int, seed: int, seconds: float, te
               help="Seed of the test flights (simulated with seed + 7777777, apart from any training seed).")
 @click.option("--noise", type=click.Choice(["paper"]), default=None, help="Also run the paper's four noise levels (Table V).")
 @click.option("--rate", default=None, type=click.FloatRange(min=0.1),
-              help="Hz: simulator rate on the analytic path (default 100), telemetry rate on the estimated path (default 25).")
+              help="Hz: simulator rate on the analytic path (default 100; it must divide 100), telemetry rate on the "
+                   "estimated path (default 25).")
 @click.option("--window", default=None, type=click.FloatRange(min=0.1), help="Window seconds (default: the model's).")
 @click.option("--loss", default=0.0, show_default=True, type=click.FloatRange(0, 1, max_open=True),
               help="Packet loss fraction (estimated path).")
