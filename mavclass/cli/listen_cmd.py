@@ -42,7 +42,7 @@ def _positive(ctx: click.Context, param: click.Parameter, value: float | None) -
 @click.option("--replay", type=click.Path(exists=True, dir_okay=False), default=None,
               help="Replay a .tlog through the live path instead of listening.")
 @click.option("--speed", type=float, default=1.0, show_default=True, callback=_positive,
-              help="Replay pace (times real time).")
+              help="Pace of a --replay (times real time).")
 @click.option("--json", "json_stdout", is_flag=True, help="One JSON object per line per vehicle update on stdout (no table).")
 @click.option("--out", type=OutputFile(), default=None, help="Append the JSON lines to this file (flushed per line).")
 @click.option("--record", type=OutputFile(), default=None, help="Keep the raw telemetry in this .tlog.")
