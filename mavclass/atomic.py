@@ -112,6 +112,13 @@ def write_text_atomic(path: str | os.PathLike, text: str, encoding: str = "utf-8
     return Path(path)
 
 
+def with_parent(path: str | os.PathLike) -> Path:
+    """``path`` after making the folder it goes in: output options may name a folder that is not there yet."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path
+
+
 def save_figure_atomic(fig: Any, path: str | os.PathLike, **savefig_kwargs: Any) -> Path:
     """Save a matplotlib figure so an interrupted run never leaves half a PNG in place of a good one."""
     fmt = savefig_kwargs.pop("format", None) or (Path(path).suffix.lstrip(".") or "png")

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .atomic import save_figure_atomic
 from .classnames import short_name
 from .evidence import covered_windows, loss_vote
 from .monitor import AMBIGUOUS, MISMATCH_CONFIDENCE, is_mismatch
@@ -550,7 +551,7 @@ def plot_report(report: LabelReport, path: str | os.PathLike) -> None:
     if len(report.paths) > len(vehicles):
         fig.suptitle(f"first {len(vehicles)} of {len(report.paths)} vehicles", x=0.02, ha="left", fontsize=8)
     fig.tight_layout(rect=(0, 0, 1, 0.97))
-    tmp = Path(str(path) + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        save_figure_atomic(fig, path, dpi=110)
+    finally:
+        plt.close(fig)

@@ -18,6 +18,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from .atomic import with_parent
 from .evidence import AMBIGUOUS as AMBIGUOUS  # re-exported: labelling, live_table
 from .evidence import Evidence
 
@@ -549,7 +550,7 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
             streams.append(stdout)
         if cfg.out:
             try:
-                out_file = open(cfg.out, "a", encoding="utf-8")  # noqa: SIM115 - closed in finally
+                out_file = open(with_parent(cfg.out), "a", encoding="utf-8")  # noqa: SIM115 - closed in finally
             except OSError as exc:
                 raise ListenError(f"cannot open {cfg.out!r} for the JSON lines: {exc.strerror or exc}") from None
             streams.append(out_file)

@@ -42,12 +42,22 @@ def test_unwritable_output_is_a_usage_error_before_any_work(argv, blocked, tmp_p
     assert sorted(x.name for x in tmp_path.iterdir()) == ["a-file"]  # nothing was made, not even the good output
 
 
-def test_missing_output_folders_are_made(tmp_path):
-    out = tmp_path / "new" / "deeper" / "t.csv"
-    res = CliRunner().invoke(cli, ["label", LOG, "--format", "csv", "--timeline", str(out)])
+def test_missing_output_folders_are_made_when_written_and_probes_leave_nothing(tmp_path):
+    new = tmp_path / "new" / "deeper"
+    res = CliRunner().invoke(cli, ["label", LOG, "--format", "csv", "--timeline", str(new / "t.csv"),
+                                   "--plot", str(new / "p" / "f.png")])
     assert res.exit_code == 0, res.output
-    assert out.read_text().startswith("file,")
-    assert not [p for p in out.parent.iterdir() if p.name.startswith(".mavclass-probe")]  # the probe is gone
+    assert (new / "t.csv").read_text().startswith("file,") and (new / "p" / "f.png").stat().st_size > 1000
+    res = CliRunner().invoke(cli, ["listen", "--replay", LOG, "--speed", "50", "--json",
+                                   "--out", str(tmp_path / "l" / "x.jsonl"), "--record", str(tmp_path / "r" / "x.tlog")])
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "l" / "x.jsonl").read_text().count("\n") >= 1 and (tmp_path / "r" / "x.tlog").stat().st_size > 0
+    assert not list(tmp_path.rglob(".mavclass-probe*"))  # the probes are gone
+
+
+def test_a_usage_error_makes_no_output_folder(tmp_path):
+    res = CliRunner().invoke(cli, ["train", "--family", "paper", "--wind", "gusty", "-o", str(tmp_path / "new" / "m.pt")])
+    assert res.exit_code == 2 and not list(tmp_path.iterdir())
 
 
 def test_a_model_that_cannot_be_saved_after_training_is_kept_in_the_temp_folder(blocked, tmp_path, monkeypatch):

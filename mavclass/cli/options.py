@@ -45,10 +45,15 @@ def wind_for(family: str, wind: str | None) -> str | None:
 
 
 def writable_folder_error(folder: Path) -> str | None:
-    """Why files cannot be written in ``folder`` (made if missing), or None: a probe file is made and removed."""
+    """Why files cannot be written in ``folder``, or None. Nothing is made: a missing folder is judged by
+    its nearest existing ancestor, where a probe file is made and removed (the writers make the folder)."""
+    existing = folder
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=".mavclass-probe-"):
+        while not existing.exists() and existing.parent != existing:
+            existing = existing.parent
+        if not existing.is_dir():
+            return f"cannot write in {folder}: {existing} is not a folder"
+        with tempfile.NamedTemporaryFile(dir=existing, prefix=".mavclass-probe-"):
             pass
     except OSError as exc:
         return f"cannot write in {folder}: {exc.strerror or exc}"
@@ -56,8 +61,9 @@ def writable_folder_error(folder: Path) -> str | None:
 
 
 class OutputFile(click.Path):
-    """An output file, checked when the command line is read: its folder is made if missing and must
-    take a file, so a wrong place is a usage error before the work, not a traceback after it."""
+    """An output file, checked when the command line is read: its folder (or, if missing, the nearest
+    existing one above it) must take a file, so a wrong place is a usage error before the work, not a
+    traceback after it."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__(dir_okay=False, **kwargs)
@@ -71,7 +77,7 @@ class OutputFile(click.Path):
 
 
 class OutputDir(click.Path):
-    """An output folder (made if missing), checked the same way as :class:`OutputFile`."""
+    """An output folder (made by the command when it writes), checked the same way as :class:`OutputFile`."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__(file_okay=False, **kwargs)

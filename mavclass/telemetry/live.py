@@ -44,6 +44,7 @@ import time
 from collections import OrderedDict, deque
 from typing import Any
 
+from ..atomic import with_parent
 from .signing import SignatureVerifier, reject_reason
 from .tlog import NON_VEHICLE_TYPES
 from .track import LIVE_CAPACITY, Track
@@ -146,7 +147,7 @@ class LiveLink:
 
             enable_signing(self._encoder, self.verifier.key)  # what we send is signed too
             self.verifier.install(self._conn.mav)
-        self._record = open(record, "ab") if record else None  # noqa: SIM115 - closed in stop()
+        self._record = open(with_parent(record), "ab") if record else None  # noqa: SIM115 - closed in stop()
         # a ground station announces itself at 1 Hz; on links where we speak first (udpout, tcp,
         # serial) the autopilot would otherwise never learn where to send
         self.heartbeat = (not connection.startswith("udpin:")) if heartbeat is None else bool(heartbeat)

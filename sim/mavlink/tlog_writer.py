@@ -20,7 +20,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import BinaryIO
 
-from mavclass.atomic import atomic_write
+from mavclass.atomic import atomic_write, with_parent
 
 _STAMP = struct.Struct(">Q")
 
@@ -34,7 +34,7 @@ class TlogRecorder:
     """Appends timestamped packets to a ``.tlog`` as they are sent (used by the live streamer)."""
 
     def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
+        self.path = with_parent(path)
         self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         self.packets = 0
 
