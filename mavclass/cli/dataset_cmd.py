@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from .options import OutputFile, check_wind, wind_option
+from .options import OutputPath, check_wind, wind_option
 
 
 @click.command("dataset")
@@ -24,9 +24,9 @@ from .options import OutputFile, check_wind, wind_option
               help="Comma-separated subset of quadcopter,fixed-wing,helicopter (default: all).")
 @click.option("--dt", type=click.FloatRange(min=0, min_open=True), default=0.01, show_default=True,
               help="Integration step (s).")
-@click.option("--out", "out", type=OutputFile(path_type=Path), required=True,
+@click.option("--out", "out", type=OutputPath(path_type=Path), required=True,
               help="Output .npz file.")
-@click.option("--plot", "plot", type=OutputFile(path_type=Path), default=None,
+@click.option("--plot", "plot", type=OutputPath(path_type=Path), default=None,
               help="Also draw sample trajectories per class into this PNG.")
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Worker processes (default: one per core, at most one per class).")

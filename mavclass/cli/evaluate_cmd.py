@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 import click
 
 from ..atomic import write_text_atomic
-from .options import OutputDir, OutputFile, check_wind, wind_option
+from .options import OutputPath, check_wind, wind_option
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -89,8 +89,8 @@ def _whole_flights(out: dict, clf, per_class: int, seed: int, seconds: float, te
               help="Packet loss fraction (estimated path).")
 @click.option("--derivatives", type=click.Choice(["analytic", "estimated"]), default=None,
               help="analytic = paper protocol (default for --family paper); estimated = telemetry path (default for missions).")
-@click.option("--json", "json_path", type=OutputFile(), default=None, help="Write the results as JSON.")
-@click.option("--plots", type=OutputDir(), default=None,
+@click.option("--json", "json_path", type=OutputPath(), default=None, help="Write the results as JSON.")
+@click.option("--plots", type=OutputPath(folder=True), default=None,
               help="Write confusion matrix and accuracy-vs-window/rate/loss PNGs here.")
 @click.option("--gamma", default=None, type=click.FloatRange(min=0, min_open=True), help="Override the model's gamma.")
 @click.option("--min-gap", default=None, type=click.FloatRange(min=0),

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from ..atomic import write_text_atomic
-from .options import OutputFile
+from .options import OutputPath
 
 
 @click.command()
@@ -19,8 +19,8 @@ from .options import OutputFile
 @click.option("--model", type=click.Path(dir_okay=False), default=None, help="Model file (default: the shipped model).")
 @click.option("--window", type=float, default=None, help="Window length in seconds (default: the model's).")
 @click.option("--hop", type=float, default=None, help="Seconds between window starts (default: half a window).")
-@click.option("--timeline", type=OutputFile(), default=None, help="Write one CSV row per window here.")
-@click.option("--plot", type=OutputFile(), default=None, help="PNG: flight paths by label and confidences over time.")
+@click.option("--timeline", type=OutputPath(), default=None, help="Write one CSV row per window here.")
+@click.option("--plot", type=OutputPath(), default=None, help="PNG: flight paths by label and confidences over time.")
 @click.option("--jobs", "-j", type=click.IntRange(min=0), default=1, show_default=True, help="Worker processes (0: one per core).")
 @click.option("--dask", "dask_address", default=None, metavar="ADDRESS", help="Run on a Dask distributed scheduler (tcp://host:8786).")
 @click.option("--vote", type=click.Choice(["loss", "majority"]), default="loss", show_default=True,

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from .options import OutputFile
+from .options import OutputPath
 
 
 def load_classifier(model: str | None, threads: int | None = 1):  # -> Classifier (torch imported only here)
@@ -44,8 +44,8 @@ def _positive(ctx: click.Context, param: click.Parameter, value: float | None) -
 @click.option("--speed", type=float, default=1.0, show_default=True, callback=_positive,
               help="Pace of a --replay (times real time).")
 @click.option("--json", "json_stdout", is_flag=True, help="One JSON object per line per vehicle update on stdout (no table).")
-@click.option("--out", type=OutputFile(), default=None, help="Append the JSON lines to this file (flushed per line).")
-@click.option("--record", type=OutputFile(), default=None, help="Keep the raw telemetry in this .tlog.")
+@click.option("--out", type=OutputPath(), default=None, help="Append the JSON lines to this file (flushed per line).")
+@click.option("--record", type=OutputPath(), default=None, help="Keep the raw telemetry in this .tlog.")
 @click.option("--model", type=click.Path(dir_okay=False), default=None, help="Model file (default: the shipped model).")
 @click.option("--window", type=float, default=None, callback=_positive, help="Window seconds (default: the model's).")
 @click.option("--refresh", type=float, default=0.5, show_default=True, callback=_positive,

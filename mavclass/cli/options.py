@@ -60,31 +60,18 @@ def writable_folder_error(folder: Path) -> str | None:
     return None
 
 
-class OutputFile(click.Path):
-    """An output file, checked when the command line is read: its folder (or, if missing, the nearest
-    existing one above it) must take a file, so a wrong place is a usage error before the work, not a
-    traceback after it."""
+class OutputPath(click.Path):
+    """An output file (or, with ``folder``, an output folder), checked when the command line is read: the
+    folder it goes in, or if missing the nearest existing one above, must take a file. A wrong place is
+    then a usage error before the work, not a traceback after it; the writers make missing folders."""
 
-    def __init__(self, **kwargs) -> None:
-        super().__init__(dir_okay=False, **kwargs)
-
-    def convert(self, value, param, ctx):
-        path = super().convert(value, param, ctx)
-        error = writable_folder_error(Path(path).parent)
-        if error:
-            self.fail(error, param, ctx)
-        return path
-
-
-class OutputDir(click.Path):
-    """An output folder (made by the command when it writes), checked the same way as :class:`OutputFile`."""
-
-    def __init__(self, **kwargs) -> None:
-        super().__init__(file_okay=False, **kwargs)
+    def __init__(self, folder: bool = False, **kwargs) -> None:
+        super().__init__(file_okay=not folder, dir_okay=folder, **kwargs)
+        self.folder = folder
 
     def convert(self, value, param, ctx):
         path = super().convert(value, param, ctx)
-        error = writable_folder_error(Path(path))
+        error = writable_folder_error(Path(path) if self.folder else Path(path).parent)
         if error:
             self.fail(error, param, ctx)
         return path

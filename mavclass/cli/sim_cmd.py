@@ -8,7 +8,7 @@ from collections.abc import Callable
 
 import click
 
-from .options import OutputFile, check_signing_key, check_wind, wind_option
+from .options import OutputPath, check_signing_key, check_wind, wind_option
 
 DECLARE_CHOICES = ("true", "generic", "spoof")
 
@@ -57,7 +57,7 @@ def _positive(ctx: click.Context, param: click.Parameter, value: float) -> float
               help="HEARTBEAT type: the true one, MAV_TYPE_GENERIC, or a wrong class (spoof).")
 @click.option("--autopilot", type=click.Choice(("ardupilotmega", "generic")), default="ardupilotmega",
               show_default=True, help="HEARTBEAT.autopilot: MAV_AUTOPILOT_ARDUPILOTMEGA or _GENERIC.")
-@click.option("--record", type=OutputFile(writable=True), default=None,
+@click.option("--record", type=OutputPath(writable=True), default=None,
               help="Also write everything sent to this .tlog.")
 @click.option("--seed", default=0, show_default=True, help="Random seed (trajectories, timing, ids).")
 @click.option("--signing-key", default=None, metavar="KEY", callback=check_signing_key,

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ..model.features import FEATURE_SETS
-from .options import OutputDir, OutputFile, check_wind, wind_for, wind_option
+from .options import OutputPath, check_wind, wind_for, wind_option
 
 
 def _pair(text: str | None, name: str) -> tuple[float, float] | None:
@@ -71,8 +71,8 @@ def _pair(text: str | None, name: str) -> tuple[float, float] | None:
 @click.option("--init", "init", type=click.Path(exists=True, dir_okay=False), default=None,
               help="Start from this model file (fine-tune; keeps its normalisation).")
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of data, split and training.")
-@click.option("--output", "-o", default="models/model.pt", show_default=True, type=OutputFile())
-@click.option("--plots", default=None, type=OutputDir(), help="Directory for the loss curve PNG (default: next to --output).")
+@click.option("--output", "-o", default="models/model.pt", show_default=True, type=OutputPath())
+@click.option("--plots", default=None, type=OutputPath(folder=True), help="Directory for the loss curve PNG (default: next to --output).")
 @click.option("--threads", default=2, show_default=True, type=click.IntRange(1), help="torch threads for training.")
 @wind_option
 @click.option("--progress/--no-progress", default=True, show_default=True)
