@@ -106,7 +106,8 @@ def train(families, per_class, seconds, derivatives, rate, window, telemetry_rat
         families = ("paper",)
     check_wind(families, wind)
     if derivatives is None:
-        derivatives = "analytic" if set(families) <= {"paper"} else "estimated"
+        # logs always go through the telemetry path; simulated flights mixed with them must too
+        derivatives = "analytic" if set(families) <= {"paper"} and not (logs or manifest) else "estimated"
     r = get_recipe(recipe)
     changes = {"targets": targets or "dynamic"}
     if feature_key:
