@@ -83,3 +83,11 @@ def test_a_model_that_cannot_be_saved_after_training_is_kept_in_the_temp_folder(
 def test_options_that_cannot_apply_are_usage_errors(argv, hint):
     res = CliRunner().invoke(cli, argv)
     assert res.exit_code == 2 and hint in res.output and "Traceback" not in res.output, res.output
+
+
+def test_sim_to_a_plain_path_says_it_writes_a_file(tmp_path):
+    raw = tmp_path / "udpout127.0.0.1"  # a mistyped link is a plain path: pymavlink writes a file there
+    res = CliRunner().invoke(cli, ["sim", "--to", str(raw), "--duration", "1", "--speed", "0"])
+    assert res.exit_code == 0, res.output
+    assert f"to the file {raw}" in res.output
+    assert raw.read_bytes()[:1] in (b"\xfd", b"\xfe")  # MAVLink 2 / 1 start bytes

@@ -89,6 +89,9 @@ def sim(vehicles: str, to: str, family: str, duration: float, position_rate: flo
         sink = open_output(to)
     except Exception as exc:  # pymavlink raises many kinds for bad connection strings
         raise click.BadParameter(f"cannot open {to!r}: {exc}", param_hint="--to") from None
+    from pymavlink import mavutil
+
+    raw_file = isinstance(sink, mavutil.mavlogfile)  # a plain path: say so, it may be a mistyped link
     stream_record = record
     if signing_key is not None:  # sign on the way out; the recording gets the same signed packets
         from mavclass.telemetry.signing import SigningSink
@@ -112,7 +115,9 @@ def sim(vehicles: str, to: str, family: str, duration: float, position_rate: flo
         click.echo(f"sysid {v.sysid:3d}  {v.kind:<11s}  declares {mav_type_name(v.declared_type)}"
                    f"  ({f.scenario})")
     pace = "as fast as possible" if speed == 0 else f"{speed:g}x real time"
-    click.echo(f"sending {duration:g} s of telemetry to {to}, {pace}" + (f", recording {record}" if record else "")
+    target = (f"the file {to} (raw MAVLink bytes: no link scheme such as udpout: given)"
+              if raw_file else to)
+    click.echo(f"sending {duration:g} s of telemetry to {target}, {pace}" + (f", recording {record}" if record else "")
                + (", signed (MAVLink 2)" if signing_key is not None else ""))
     stop, done = threading.Event(), threading.Event()
     result: list = []
