@@ -24,7 +24,7 @@ import pandas as pd
 from .atomic import save_figure_atomic
 from .classnames import short_name
 from .evidence import covered_windows, loss_vote
-from .monitor import AMBIGUOUS, MISMATCH_CONFIDENCE, is_mismatch
+from .monitor import AMBIGUOUS, MISMATCH_CONFIDENCE, is_guess, is_mismatch
 
 LOG_SUFFIXES = (".tlog", ".bin")
 CHUNK = 512  # windows per classify call: bounds memory on long logs
@@ -149,7 +149,7 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
     row["mismatch"] = is_mismatch(declared, label, confidence, class_names, threshold,
                                   probabilities.get(declared) if declared else None)
     row["note"] = None if n else "shorter than one window"
-    if n and row["manoeuvring"] == 0 and label != AMBIGUOUS and not confidence >= MISMATCH_CONFIDENCE:
+    if n and is_guess(label, None if math.isnan(confidence) else confidence, row["manoeuvring"]):
         others = {c: p for c, p in probabilities.items() if c != label}
         if others:  # hovers, vertical legs, steady legs: the drag slope that parts the rotorcraft never shows
             second = max(others, key=lambda c: others[c])

@@ -15,7 +15,7 @@ from rich.table import Table
 from rich.text import Text
 
 from .classnames import short_name
-from .monitor import AMBIGUOUS, MISMATCH_CONFIDENCE, VehicleStatus
+from .monitor import AMBIGUOUS, MISMATCH_CONFIDENCE, VehicleStatus, is_guess
 
 STALE_AFTER = 3.0  # seconds without a message before the age turns red
 
@@ -43,10 +43,8 @@ def _label_cell(st: VehicleStatus) -> Text:
     return Text(f"{st.label} {conf:.2f}" if conf is not None else st.label, style="bold green" if not st.mismatch else "bold red")
 
 
-def is_guess(st: VehicleStatus) -> bool:
-    """The since-seen label rests on no horizontal manoeuvre and is unsure: between the rotorcraft, a guess."""
-    return (st.flight_label not in (None, AMBIGUOUS) and st.flight_manoeuvring == 0
-            and not (st.flight_confidence or 0.0) >= MISMATCH_CONFIDENCE)
+def _guess(st: VehicleStatus) -> bool:
+    return is_guess(st.flight_label, st.flight_confidence, st.flight_manoeuvring)
 
 
 def _flight_cell(st: VehicleStatus) -> Text:
@@ -54,7 +52,7 @@ def _flight_cell(st: VehicleStatus) -> Text:
     if st.flight_label is None:
         return Text("-", style="dim")
     conf = "" if st.flight_confidence is None else f" {st.flight_confidence:.2f}"
-    if is_guess(st):
+    if _guess(st):
         return Text(f"{st.flight_label}?{conf}", style="dim")
     return Text(f"{st.flight_label}{conf}")
 
@@ -109,7 +107,7 @@ def render_table(rows: Sequence[VehicleStatus], class_names: Sequence[str],
     if window_seconds:
         footer += f" | window {window_seconds:g} s"
     footer += f" | bad packets {total}" + (f" ({detail})" if detail else "")
-    if any(is_guess(st) for st in rows):
+    if any(_guess(st) for st in rows):
         footer += (f"\n?: no horizontal manoeuvre seen yet and below {MISMATCH_CONFIDENCE:g}: a guess (the rotorcraft "
                    "types differ only in how they manoeuvre)")
     return Group(table, Text(footer, style="dim"))

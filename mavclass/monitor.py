@@ -23,6 +23,13 @@ from .evidence import AMBIGUOUS as AMBIGUOUS  # re-exported: labelling, live_tab
 from .evidence import Evidence
 
 MISMATCH_CONFIDENCE = 0.9  # observed class must be at least this sure to contradict the declared type
+
+
+def is_guess(label: str | None, confidence: float | None, manoeuvring: int) -> bool:
+    """A label over many windows that rests on no horizontal manoeuvre and is unsure: between the
+    rotorcraft, whose types differ only in how they manoeuvre, it is a guess (live table and ``label``)."""
+    return (label not in (None, AMBIGUOUS) and manoeuvring == 0
+            and not (confidence if confidence is not None else 0.0) >= MISMATCH_CONFIDENCE)
 REQUEST_AGAIN = 30.0  # seconds before asking an autopilot again for streams that stay slow
 
 
