@@ -45,6 +45,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .status import StatusSeries
+
 REBOOT_TOLERANCE_MS = 1000.0
 """Time going back by more than this (ms) is a reboot; less is a late (reordered) packet."""
 REBOOT_CONFIRM_MS = 5000.0
@@ -488,12 +490,16 @@ class Track:
     last_seen: float | None = None  # wall time of the latest message
     source: str = ""  # where the track came from (file path, connection string)
     address: object = None  # live UDP: the (host, port) its packets come from, where replies go
+    status: StatusSeries = field(default=None)  # type: ignore[assignment]  # armed, landed, fix... (status.py)
+    position_source: str = ""  # what fed the position stream: LOCAL_POSITION_NED, GLOBAL_POSITION_INT, XKF1, POS, GPS...
 
     def __post_init__(self) -> None:
         if self.position is None:
             self.position = position_stream(self.capacity, self.ring)
         if self.attitude is None:
             self.attitude = attitude_stream(self.capacity, self.ring)
+        if self.status is None:
+            self.status = StatusSeries(ring=self.ring)
 
     # ---- feeding -----------------------------------------------------------
     def seen(self, msg_type: str, wall_time: float | None = None, n: int = 1) -> None:
@@ -555,6 +561,7 @@ class Track:
             mav_type=self.mav_type, autopilot=self.autopilot, declared=self.declared,
             message_counts=dict(self.message_counts), first_seen=self.first_seen,
             last_seen=self.last_seen, source=self.source, address=self.address,
+            status=self.status.copy(), position_source=self.position_source,
         )
 
     def summary(self) -> dict:
