@@ -33,9 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mavclass.atomic import atomic_write
-
 from .airframes import CLASS_NAMES
+from .atomic import atomic_write
 from .scenarios import DEFAULT_WIND, FAMILIES, family_wind, generate_batch
 from .scenarios.paper import sampling
 

@@ -11,8 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mavclass.atomic import save_figure_atomic
-
+from .atomic import save_figure_atomic
 from .dataset import Dataset
 
 

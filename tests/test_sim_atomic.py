@@ -74,11 +74,13 @@ def tlog_packets(path: Path) -> list[bytes]:
         conn.close()
 
 
-def test_sim_import_of_atomic_stays_light() -> None:
-    """sim may use mavclass.atomic only while importing it does not pull in the classifier (torch)."""
-    code = "import sys, mavclass.atomic, sim.dataset, sim.plot, sim.mavlink; print('torch' in sys.modules)"
+def test_sim_imports_nothing_from_mavclass() -> None:
+    """The simulator knows nothing of the classifier: importing every sim module loads no mavclass module."""
+    code = ("import sys, sim.dataset, sim.plot, sim.mavlink, sim.mavlink.tlog_writer, sim.mavlink.dataflash_writer, "
+            "sim.scenarios.missions, sim.scenarios.paper; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'mavclass'))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"
+    assert out.stdout.strip() == "[]"
 
 
 def test_dataset_round_trip_and_failed_save_keeps_old(tmp_path, monkeypatch) -> None:

@@ -41,8 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mavclass.atomic import atomic_write
-
+from ..atomic import atomic_write
 from .schedule import interpolate_states
 
 HEAD = b"\xa3\x95"

@@ -4,7 +4,7 @@ A record is the 8-byte big-endian UNIX time in microseconds, then the packet
 bytes, the layout pymavlink's ``mavutil.mavlink_connection(path)`` and
 MAVProxy use.
 
-:func:`write_tlog` writes a whole file atomically (:mod:`mavclass.atomic`):
+:func:`write_tlog` writes a whole file atomically (:mod:`sim.atomic`):
 a stream that fails part-way leaves the previous file, not half a log.
 :class:`TlogRecorder` is a live recording, read while it grows (the
 ``sim --record`` file appears as soon as streaming starts), so it writes to
@@ -20,7 +20,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import BinaryIO
 
-from mavclass.atomic import atomic_write, with_parent
+from ..atomic import atomic_write, with_parent
 
 _STAMP = struct.Struct(">Q")
 
