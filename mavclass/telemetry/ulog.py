@@ -19,6 +19,7 @@ it becomes the canonical streams (checked on PX4 1.6-era logs, 1.12-era and
   derivatives, as for DataFlash (a warning says so).
 - time: ``timestamp_sample`` (when the measurement was taken, PX4 1.11+) where
   logged and non-zero, else ``timestamp``; both in µs since boot, stored as ms.
+  Status values take the same time as the sample they came with.
   SITL logs may stamp wall-clock µs, beyond the uint32 ``time_boot_ms`` range
   a Track accepts: then every time is taken from the log's first timestamp
   (a warning says so).
@@ -227,7 +228,8 @@ def _times_us(d: dict[str, np.ndarray]) -> np.ndarray:
 def _cols(d: dict[str, np.ndarray], names: list[str]) -> np.ndarray | None:
     if not all(n in d for n in names):
         return None
-    return np.stack([d[n].astype(np.float64) for n in names], axis=1)
+    with np.errstate(invalid="ignore"):  # signalling NaNs in a damaged log: NaN, dropped by the Track
+        return np.stack([d[n].astype(np.float64) for n in names], axis=1)
 
 
 def quaternion_to_euler(q: np.ndarray) -> np.ndarray:
@@ -317,11 +319,11 @@ def _status(log: ULog) -> list[tuple[str, np.ndarray, np.ndarray]]:
     ):
         d = _topic(log, topic)
         if d is not None and field in d:
-            out.append((name, d["timestamp"].astype(np.float64), conv(d[field])))
+            out.append((name, _times_us(d), conv(d[field])))
     for topic in ("vehicle_gps_position", "sensor_gps"):
         d = _topic(log, topic)
         if d is not None and "fix_type" in d:
-            out.append(("gps_fix", d["timestamp"].astype(np.float64), d["fix_type"].astype(float)))
+            out.append(("gps_fix", _times_us(d), d["fix_type"].astype(float)))
             break
     return out
 
@@ -371,7 +373,7 @@ def read_ulog(
     source = str(path)
     log = _open(source, capacity)
     if log.n_data == 0:
-        raise TelemetryFileError(f"{source}: no data messages in the ULog file (truncated before its data?)")
+        raise TelemetryFileError(f"{source}: no data messages could be read (truncated or damaged before its data?)")
     warnings: list[str] = []
     if log.file_corruption:
         warnings.append("corrupt data in the log: pyulog skipped it")
