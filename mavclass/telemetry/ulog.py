@@ -30,8 +30,10 @@ it becomes the canonical streams (checked on PX4 1.6-era logs, 1.12-era and
   ``vehicle_local_position`` xy_valid -> "position_ok".
 - declared type: ``vehicle_status`` system_type (the MAV_TYPE, in all three
   generations), else the ``MAV_TYPE`` parameter, else vehicle_type (1 rotary
-  wing, 2 fixed wing; 1.8+) or is_rotary_wing (older). ``is_vtol`` (or a VTOL
-  MAV_TYPE) declares "vtol". ``autopilot`` is 12 (MAV_AUTOPILOT_PX4).
+  wing, 2 fixed wing; 1.8+) or is_rotary_wing (older), named by
+  :func:`~mavclass.telemetry.declared.declared_name`. ``is_vtol`` (or a VTOL
+  MAV_TYPE 19-25) declares a VTOL: declared.py's name for its MAV_TYPE if that
+  is a VTOL name ("vtol-fixedrotor"), else "vtol". ``autopilot`` is 12 (MAV_AUTOPILOT_PX4).
 - key: (``MAV_SYS_ID`` parameter if logged, else 1; component 1).
 
 Only instance 0 of each topic is read. pyulog is given bounded containers and
@@ -340,8 +342,9 @@ def _declared(log: ULog) -> tuple[int | None, str | None]:
         p = log.initial_parameters.get("MAV_TYPE")
         mav_type = int(p) if isinstance(p, (int, np.integer)) and 0 < int(p) < 256 else None
     vtol = bool("is_vtol" in d and d["is_vtol"].any()) or mav_type in VTOL_MAV_TYPES
-    if vtol:
-        return mav_type, "vtol"
+    if vtol:  # declared.py's name for a VTOL MAV_TYPE where it has one ("vtol-fixedrotor"), else "vtol"
+        name = declared_name(mav_type) if mav_type is not None else None
+        return mav_type, name if name and name.startswith("vtol") else "vtol"
     if mav_type is not None:
         return mav_type, declared_name(mav_type)
     if "vehicle_type" in d and d["vehicle_type"].size:
