@@ -332,8 +332,7 @@ def _status(log: ULog) -> list[tuple[str, np.ndarray, np.ndarray]]:
 
 def _declared(log: ULog) -> tuple[int | None, str | None]:
     """(MAV_TYPE or None, declared name) from vehicle_status, else the MAV_TYPE parameter."""
-    d = _topic(log, "vehicle_status")
-    d = d or {}
+    d = _topic(log, "vehicle_status") or {}
     mav_type = None
     if "system_type" in d:
         st = d["system_type"][d["system_type"] > 0]
@@ -355,6 +354,15 @@ def _declared(log: ULog) -> tuple[int | None, str | None]:
     return None, None
 
 
+def _clock_offset_us(times: list[np.ndarray]) -> float:
+    """0, or the earliest time (µs) if any time is beyond the uint32 ms range a Track accepts (wall-clock SITL)."""
+    finite = [t[np.isfinite(t)] for t in times]
+    finite = [t for t in finite if t.size]
+    if not finite or max(float(t.max()) for t in finite) / 1000.0 < MAX_TIME_MS:
+        return 0.0
+    return min(float(t.min()) for t in finite)
+
+
 def _add_changes(tr: Track, name: str, t_ms: np.ndarray, values: np.ndarray) -> None:
     """Only the changes of a status field go to the Track (the series keeps changes anyway)."""
     keep = np.ones(values.shape[0], dtype=bool)
@@ -372,6 +380,8 @@ def read_ulog(
 
     Raises :class:`TelemetryFileError` if pyulog cannot read the file or it
     holds no data at all; a log without the topics gives a Track with empty streams.
+    ``stats`` receives "messages" (data messages read), "warnings" (list of str)
+    and "rates_source" (the topic the body rates came from), as for DataFlash.
     """
     source = str(path)
     log = _open(source, capacity)
@@ -386,13 +396,8 @@ def read_ulog(
     pos = _position(log, warnings)
     att = _attitude(log, warnings)
     status = _status(log)
-    firsts = [s[0][np.isfinite(s[0])].min() for s in (pos, att) if s is not None and np.isfinite(s[0]).any()]
-    firsts += [s[1].min() for s in status if s[1].size]
-    offset_us = 0.0
-    last = max([s[0][np.isfinite(s[0])].max() for s in (pos, att) if s is not None and np.isfinite(s[0]).any()]
-               + [s[1].max() for s in status if s[1].size], default=0.0)
-    if last / 1000.0 >= MAX_TIME_MS and firsts:
-        offset_us = min(firsts)
+    offset_us = _clock_offset_us([s[0] for s in (pos, att) if s is not None] + [s[1] for s in status])
+    if offset_us:
         warnings.append(f"timestamps beyond the uint32 ms range (wall-clock SITL log?): times taken from "
                         f"{offset_us:.0f} µs")
 
