@@ -18,7 +18,23 @@ how it becomes the canonical streams:
   samples outside the gyro's time range are left out rather than extrapolated.
   A log with neither gets body rates from the Euler-angle derivatives
   (p = phi' - psi' sin theta, ...), noted in ``stats["warnings"]``.
-- time: ``TimeUS`` (µs) or ``TimeMS`` (ms) since boot, stored as ms.
+- position fallbacks, for logs without EKF messages (old ArduCopter 3.1 logs
+  carry only ATT and GPS): ``POS`` Lat, Lng, Alt (degrees, m AMSL) about its
+  first fix, with velocity from ``GPS`` (Spd m/s, GCrs deg, VZ m/s down)
+  interpolated onto POS times (north/east components, not the course angle);
+  else ``GPS`` alone (instance 0; lat = lon = 0 rows, no fix, skipped).
+  ``Track.position_source`` names the message used.
+- status (``Track.status``): ``ARM`` ArmState and ``EV`` events (10 armed,
+  11 disarmed, 18 land complete, 28 not landed: ArduPilot's LogEvent ids)
+  -> armed / landed; ``GPS`` Status (instance 0; AP_GPS status numbers match
+  MAVLink's fix_type) -> gps_fix; the EKF health of the newest generation
+  logged (``XKF4`` / ``NKF4`` / ``EKF4``, lowest core) -> position_ok: the
+  solution status SS (nav_filter_status: horizontal position rel or abs
+  valid, not constant-position mode) and the innovation test ratios SV, SP,
+  SH all <= 1 (above 1 the filter rejects its measurements). Messages
+  without a time of their own (old EV) take the latest time seen.
+- time: ``TimeUS`` (µs) or ``TimeMS`` (ms) since boot, stored as ms; old
+  ``GPS`` records carry GPS week time in TimeMS and the boot time in ``T``.
 - declared kind: ``MSG`` texts ("ArduCopter V3.3", "APM:Copter V3.4",
   "ArduPlane V3.1.2", "Frame: QUAD", "Frame: HELI", TradHeli ...), and the
   copter parameter ``FRAME_CLASS`` if logged.
@@ -34,16 +50,22 @@ from typing import Any
 
 import numpy as np
 
-from .declared import CLASS_MAV_TYPE, combine_kinds, firmware_kind
-from .tlog import TelemetryFileError, read_log  # noqa: F401 - read_log re-exported for callers of this module
+from .declared import CLASS_MAV_TYPE, NAME_MAV_TYPE, combine_kinds, firmware_kind
+from .errors import TelemetryFileError
+from .geo import course_to_ne, geodetic_to_ned, valid_fix
 from .track import FILE_CAPACITY, Track
 
 EKF_MESSAGES = ("XKF1", "NKF1", "EKF1")
+HEALTH_MESSAGES = ("XKF4", "NKF4", "EKF4")
+# ArduPilot LogEvent ids -> (status field, value)
+EVENTS = {10: ("armed", 1.0), 11: ("armed", 0.0), 18: ("landed", 1.0), 28: ("landed", 0.0)}
+NAV_POS_HORIZ = 8 | 16  # nav_filter_status: horizontal position relative / absolute valid
+NAV_CONST_POS_MODE = 128
 GYRO_MESSAGES = ("IMU", "IMU2")
 # ArduCopter FRAME_CLASS -> declared name
 FRAME_CLASS = {1: "quadcopter", 2: "hexarotor", 3: "octorotor", 4: "octorotor", 5: "hexarotor", 6: "helicopter",
                7: "tricopter", 11: "helicopter", 12: "dodecarotor", 13: "helicopter", 14: "decarotor"}
-_TYPES = ["ATT", *EKF_MESSAGES, *GYRO_MESSAGES, "RATE", "MSG", "PARM"]
+_TYPES = ["ATT", *EKF_MESSAGES, *GYRO_MESSAGES, "RATE", "MSG", "PARM", "GPS", "POS", "EV", "ARM", *HEALTH_MESSAGES]
 
 
 class _Rows:
@@ -73,6 +95,20 @@ def _time_ms(m) -> float | None:
         return t / 1000.0
     t = getattr(m, "TimeMS", None)
     return None if t is None else float(t)
+
+
+def _gps_time_ms(m) -> float | None:
+    """Boot time of a GPS record: ``T`` in old logs (where TimeMS is the GPS week time), else as any record."""
+    t = getattr(m, "T", None)
+    if t is not None:
+        return float(t)
+    return _time_ms(m)
+
+
+def _num(m, name: str) -> float:
+    """A numeric field, NaN when the record lacks it."""
+    v = getattr(m, name, None)
+    return float("nan") if v is None else float(v)
 
 
 class _Quiet:
@@ -226,6 +262,81 @@ def _euler_rates(t_ms: np.ndarray, att: np.ndarray) -> np.ndarray:
     return np.stack([p, q, r], axis=1)
 
 
+def _geodetic_position(tr: Track, pos: _Rows, gps: _Rows, warnings: list[str]) -> None:
+    """No EKF messages: the position stream from POS (velocity from GPS) or from GPS alone, about the first fix."""
+    g = gps.array() if gps else np.zeros((0, 8))
+    g = g[valid_fix(g[:, 2], g[:, 3])]
+    if g.shape[0]:  # GPS velocity NED: north/east from speed and course, down from VZ
+        order = np.argsort(g[:, 0], kind="stable")
+        g = g[order]
+        g = g[np.concatenate(([True], np.diff(g[:, 0]) > 0))]
+        vn, ve = course_to_ne(g[:, 5], g[:, 6])
+        g_vel = np.stack([vn, ve, g[:, 7]], axis=1)
+    p = pos.array() if pos else np.zeros((0, 4))
+    p = p[valid_fix(p[:, 1], p[:, 2])]
+    if p.shape[0]:
+        t, lla, source = p[:, 0], p[:, 1:4], "POS"
+        if g.shape[0] >= 2:
+            inside = (t >= g[0, 0]) & (t <= g[-1, 0])
+            t, lla = t[inside], lla[inside]
+            vel = np.stack([np.interp(t, g[:, 0], g_vel[:, k]) for k in range(3)], axis=1)
+        else:
+            warnings.append("POS without GPS velocity: velocity differenced from the positions")
+            vel = None
+    elif g.shape[0]:
+        t, lla, vel, source = g[:, 0], g[:, 2:5], g_vel, "GPS"
+    else:
+        return
+    if t.shape[0] == 0:
+        return
+    ned = geodetic_to_ned(lla[:, 0], lla[:, 1], lla[:, 2], (lla[0, 0], lla[0, 1], lla[0, 2]))
+    if vel is None:
+        if t.shape[0] < 2:
+            return
+        with np.errstate(all="ignore"):  # repeated times: non-finite, dropped by the Track
+            vel = np.stack([np.gradient(ned[:, k], t / 1000.0) for k in range(3)], axis=1)
+    tr.position.extend(t, np.concatenate([ned, vel], axis=1))
+    tr.position_source = source
+    tr.message_counts[source] = len(pos) if source == "POS" else len(gps)
+
+
+def _changes(t: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rows where a step function changes value (the first row included): what a StatusSeries stores."""
+    keep = np.isfinite(t) & np.isfinite(v)
+    t, v = t[keep], v[keep]
+    if t.shape[0] == 0:
+        return t, v
+    change = np.concatenate(([True], np.diff(v) != 0))
+    return t[change], v[change]
+
+
+def _status(tr: Track, events: list, gps: _Rows, health: dict[str, _Rows]) -> None:
+    """Fill ``tr.status`` from ARM / EV events, GPS fix and the EKF health (see the module docstring)."""
+    add = tr.status.add
+    for t, name, value in events:
+        add(name, t, value)
+    if gps:
+        g = gps.array()
+        for t, v in zip(*(a.tolist() for a in _changes(g[:, 0], g[:, 1])), strict=True):
+            add("gps_fix", t, v)
+    for name in HEALTH_MESSAGES:
+        if not health[name]:
+            continue
+        h = health[name].array()
+        h = h[h[:, 1] == np.nanmin(h[:, 1])]
+        ss, ratio = h[:, 2], h[:, 3]
+        if np.isnan(ss).all() and np.isnan(ratio).all():
+            continue
+        ss_int = np.where(np.isfinite(ss), ss, 0).astype(np.int64)
+        ss_ok = ~np.isfinite(ss) | (((ss_int & NAV_POS_HORIZ) != 0) & ((ss_int & NAV_CONST_POS_MODE) == 0))
+        with np.errstate(invalid="ignore"):
+            ratio_ok = ~np.isfinite(ratio) | (ratio <= 1.0)
+        ok = (ss_ok & ratio_ok).astype(np.float64)
+        for t, v in zip(*(a.tolist() for a in _changes(h[:, 0], ok)), strict=True):
+            add("position_ok", t, v)
+        break
+
+
 def read_dataflash(
     path: str | os.PathLike,
     capacity: int = FILE_CAPACITY,
@@ -242,6 +353,12 @@ def read_dataflash(
     ekf = {name: _Rows(8) for name in EKF_MESSAGES}
     gyro = {name: _Rows(5) for name in GYRO_MESSAGES}
     rate = _Rows(4)
+    gps = _Rows(8)  # t, Status, Lat, Lng, Alt, Spd, GCrs, VZ (instance 0)
+    pos = _Rows(4)  # t, Lat, Lng, Alt
+    health = {name: _Rows(4) for name in HEALTH_MESSAGES}  # t, core, SS, max(SV, SP, SH)
+    events: list[tuple[float, str, float]] = []  # (t, status field, value) from ARM / EV
+    q_enable: float | None = None
+    last_t = 0.0  # latest time seen: the stamp of records without one
     kinds: list[str] = []
     texts: list[str] = []
     frame_class: int | None = None
@@ -259,8 +376,10 @@ def read_dataflash(
                 name = m.get_type()
                 if name == "ATT":
                     t = _time_ms(m)
-                    if t is not None and len(att) < capacity:
-                        att.append((t, m.Roll, m.Pitch, m.Yaw))
+                    if t is not None:
+                        last_t = t
+                        if len(att) < capacity:
+                            att.append((t, m.Roll, m.Pitch, m.Yaw))
                 elif name in ekf:
                     t = _time_ms(m)
                     if t is not None and len(ekf[name]) < raw_cap:
@@ -273,6 +392,33 @@ def read_dataflash(
                     t = _time_ms(m)
                     if t is not None and len(rate) < raw_cap:
                         rate.append((t, m.R, m.P, m.Y))
+                elif name == "GPS":
+                    t = _gps_time_ms(m)
+                    if t is not None and getattr(m, "I", 0) == 0 and len(gps) < raw_cap:
+                        last_t = t
+                        gps.append((t, _num(m, "Status"), _num(m, "Lat"), _num(m, "Lng"), _num(m, "Alt"),
+                                    _num(m, "Spd"), _num(m, "GCrs"), _num(m, "VZ")))
+                elif name == "POS":
+                    t = _time_ms(m)
+                    if t is not None and len(pos) < raw_cap:
+                        last_t = t
+                        pos.append((t, m.Lat, m.Lng, m.Alt))
+                elif name in health:
+                    t = _time_ms(m)
+                    if t is not None and len(health[name]) < raw_cap:
+                        last_t = t
+                        ratio = max(_num(m, "SV"), _num(m, "SP"), _num(m, "SH"))  # NaN if all missing
+                        health[name].append((t, getattr(m, "C", 0), _num(m, "SS"), ratio))
+                elif name in ("EV", "ARM"):
+                    t = _time_ms(m)
+                    t = last_t if t is None else t
+                    last_t = t
+                    if name == "EV":
+                        ev = EVENTS.get(int(m.Id))
+                    else:
+                        ev = ("armed", 1.0 if int(m.ArmState) else 0.0)
+                    if ev is not None and len(events) < raw_cap:
+                        events.append((t, ev[0], ev[1]))
                 elif name == "MSG":
                     text = str(getattr(m, "Message", ""))
                     texts.append(text)
@@ -283,6 +429,8 @@ def read_dataflash(
                     pname = str(getattr(m, "Name", ""))
                     if pname == "FRAME_CLASS":
                         frame_class = int(m.Value)
+                    elif pname == "Q_ENABLE":
+                        q_enable = float(m.Value)
                     elif pname == "SYSID_THISMAV" and 1 <= int(m.Value) <= 255:
                         sysid = int(m.Value)
     except Exception as exc:  # damaged log: keep what was read before the damage
@@ -296,7 +444,7 @@ def read_dataflash(
         warnings.append(f"log longer than the cap of {capacity} samples per stream: later records ignored")
     tr = Track(key=(sysid, 1), capacity=capacity, source=source)
     tr.autopilot = 3  # MAV_AUTOPILOT_ARDUPILOTMEGA: DataFlash logs come from ArduPilot
-    # position stream: newest EKF generation present, lowest core
+    # position stream: newest EKF generation present, lowest core; else POS (+ GPS velocity); else GPS
     for name in EKF_MESSAGES:
         rows = ekf[name]
         if rows:
@@ -305,7 +453,11 @@ def read_dataflash(
             a = a[a[:, 1] == core]
             tr.position.extend(a[:, 0], a[:, 2:8])
             tr.message_counts[name] = len(rows)
+            tr.position_source = name
             break
+    else:
+        _geodetic_position(tr, pos, gps, warnings)
+    _status(tr, events, gps, health)
     # attitude stream: ATT angles + body rates merged onto ATT times
     if att:
         a = att.array()
@@ -335,8 +487,13 @@ def read_dataflash(
         declared = FRAME_CLASS[frame_class]  # a bare "ArduCopter" text: the frame parameter says which
     else:
         declared = combine_kinds(kinds)
+    if q_enable is not None:
+        tr.set_parameter("Q_ENABLE", q_enable)
+        if declared == "fixed-wing" and q_enable == 1:
+            declared = "quadplane"  # an ArduPlane flying as a quadplane: a VTOL
     tr.declared = declared
-    tr.mav_type = CLASS_MAV_TYPE.get(declared) if declared else None
+    tr.mav_type = (1 if declared == "quadplane" else CLASS_MAV_TYPE.get(declared, NAME_MAV_TYPE.get(declared))) \
+        if declared else None
     if stats is not None:
         stats["messages"] = n
         stats["firmware"] = texts

@@ -42,6 +42,7 @@ import time as _time
 from array import array
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -63,6 +64,9 @@ POSITION_LIMIT_M = 1e6
 VELOCITY_LIMIT_MS = 500.0
 ANGLE_LIMIT_RAD = 2.0 * np.pi + 0.01
 RATE_LIMIT_RADS = 100.0
+
+TRACKED_PARAMETERS = frozenset({"Q_ENABLE"})
+"""Vehicle parameters a Track keeps (Q_ENABLE = 1: an ArduPlane quadplane, declared "vtol")."""
 
 FILE_CAPACITY = 2_000_000
 """Default cap of samples per stream for Tracks read from files."""
@@ -492,6 +496,8 @@ class Track:
     address: object = None  # live UDP: the (host, port) its packets come from, where replies go
     status: StatusSeries = field(default=None)  # type: ignore[assignment]  # armed, landed, fix... (status.py)
     position_source: str = ""  # what fed the position stream: LOCAL_POSITION_NED, GLOBAL_POSITION_INT, XKF1, POS, GPS...
+    parameters: dict[str, float] = field(default_factory=dict)  # the few that refine the declaration (TRACKED_PARAMETERS)
+    route: Any = field(default=None, repr=False, compare=False)  # a reader's routing state (routing.py); never copied
 
     def __post_init__(self) -> None:
         if self.position is None:
@@ -516,9 +522,34 @@ class Track:
 
         self.mav_type = int(mav_type)
         self.autopilot = None if autopilot is None else int(autopilot)
-        self.declared = declared_name(self.mav_type)
+        self.declared = declared_name(self.mav_type, self.parameters)
+
+    def set_parameter(self, name: str, value: float) -> None:
+        """Note a vehicle parameter that refines what it declares (only :data:`TRACKED_PARAMETERS`:
+        a hostile stream of PARAM_VALUEs cannot grow the Track)."""
+        if name not in TRACKED_PARAMETERS:
+            return
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            return
+        if v != v:  # NaN
+            return
+        self.parameters[name] = v
+        if self.mav_type is not None:
+            from .declared import declared_name
+
+            self.declared = declared_name(self.mav_type, self.parameters)
 
     # ---- reading -----------------------------------------------------------
+    @property
+    def declared_class(self) -> str | None:
+        """The class of what the vehicle declares: "quadcopter" (any multirotor), "fixed-wing",
+        "helicopter", "vtol", or None (see :func:`mavclass.telemetry.declared.declared_class`)."""
+        from .declared import declared_class
+
+        return declared_class(self.declared if self.declared is not None else self.mav_type)
+
     @property
     def dropped(self) -> dict[str, int]:
         """Dropped samples by reason, both streams together."""
@@ -562,6 +593,7 @@ class Track:
             message_counts=dict(self.message_counts), first_seen=self.first_seen,
             last_seen=self.last_seen, source=self.source, address=self.address,
             status=self.status.copy(), position_source=self.position_source,
+            parameters=dict(self.parameters),
         )
 
     def summary(self) -> dict:
@@ -569,6 +601,8 @@ class Track:
         return {
             "system_id": self.key[0], "component_id": self.key[1],
             "mav_type": self.mav_type, "autopilot": self.autopilot, "declared": self.declared,
+            "declared_class": self.declared_class, "position_source": self.position_source,
+            "status_fields": self.status.fields(),
             "position_samples": len(self.position), "attitude_samples": len(self.attitude),
             "segments": len(self.segments()), "rates_hz": self.rates(),
             "messages": dict(self.message_counts), "dropped": self.dropped,
