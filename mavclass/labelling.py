@@ -22,19 +22,27 @@ import numpy as np
 import pandas as pd
 
 from .atomic import save_figure_atomic
+from .calibration import Calibration
 from .classnames import short_name
-from .evidence import covered_windows, loss_vote
-from .monitor import AMBIGUOUS, MISMATCH_CONFIDENCE, is_guess, is_mismatch
+from .evidence import AMBIGUOUS
+from .validity import gate_windows
+from .verdict import (
+    DEFAULT_CONFIG,
+    INVALID,
+    NOT_AIRCRAFT,
+    ROTORCRAFT,
+    UNFAMILIAR,
+    VTOL,
+    VerdictConfig,
+    judge_log,
+    judge_windows,
+)
 
-LOG_SUFFIXES = (".tlog", ".bin")
+LOG_SUFFIXES = (".tlog", ".bin", ".ulg")
 CHUNK = 512  # windows per classify call: bounds memory on long logs
 PATH_POINTS_PER_WINDOW = 20  # positions kept per window for --plot
 MAX_PLOT_VEHICLES = 12
 DEFAULT_HOP = 0.5  # windows overlap by half: each sample seen twice
-# How a vehicle's windows make its label: "loss" = the paper's rule over the whole log (argmin of the
-# per-class loss averaged over the informative windows: windows that tell classes apart weigh more);
-# "majority" = the most frequent window label.
-VOTES = ("loss", "majority")
 DEFAULT_GAMMA = 10.0
 
 
@@ -88,97 +96,71 @@ def find_logs(paths: Iterable[str | os.PathLike]) -> list[Path]:
 
 
 def summarise_track(file: str, key: tuple[int, int], declared: str | None, windows: Any, cls: Any,
-                    class_names: Sequence[str], threshold: float = MISMATCH_CONFIDENCE,
-                    keep_path: bool = False, vote: str = "loss", gamma: float = DEFAULT_GAMMA,
+                    class_names: Sequence[str], keep_path: bool = False, gamma: float = DEFAULT_GAMMA,
+                    calibration: Calibration | None = None, track: Any = None,
+                    declared_class: str | None = None, config: VerdictConfig = DEFAULT_CONFIG,
                     ) -> tuple[dict[str, Any], list[dict[str, Any]], dict[str, Any] | None]:
-    """Aggregate one vehicle's window classifications into its report row and timeline rows.
+    """One vehicle's report row, timeline rows and optional flight path, from its classified windows.
 
-    ``vote="loss"`` (default): the label is the argmin of the per-class losses
-    averaged over the informative windows (the paper's rule applied to the
-    whole log), its confidence softmax(-gamma * n * mean loss) with n the data
-    those windows cover in window lengths (:mod:`mavclass.evidence`). Measured on fresh
-    60-s missions (seeds 1 and 3), this gets 3-13 points more helicopter
-    flights right than the majority: hover windows, which cannot tell
-    quadcopter from helicopter, have near-equal losses and weigh little.
-    ``vote="majority"``: the most frequent label over informative windows
-    (ties broken by mean confidence); confidence is the mean probability of
-    that label over those windows (all of them, not only those that voted for it).
-    Shares count every window, ``ambiguous`` included. ``manoeuvring`` counts
-    the informative windows with a horizontal manoeuvre: a quadcopter/helicopter
-    label resting on none of them is weak evidence (README, limits).
+    The windows pass the validity gate (:mod:`mavclass.validity`, with the track's status and raw
+    sample times when ``track`` is given), get their verdicts, and make the vehicle's verdict through
+    the same evidence as the live "since seen" column (:mod:`mavclass.verdict`).
     """
-    if vote not in VOTES:
-        raise ValueError(f"vote must be one of {', '.join(VOTES)}, got {vote!r}")
-    labels = [str(x) for x in cls.labels]
-    probs = np.asarray(cls.probabilities, dtype=float).reshape(len(labels), len(class_names))
-    informative = np.asarray(cls.informative, dtype=bool).reshape(len(labels))
-    n = len(labels)
+    n = len(cls.labels)
+    gate = gate_windows(windows, track) if n else []
+    verdicts = judge_windows(cls.losses, cls.informative, gate, class_names, gamma, calibration, config)
+    manoeuvring = np.asarray(windows.manoeuvring, dtype=bool) if n else np.zeros(0, bool)
+    t_start = np.asarray(windows.t_start, dtype=float) if n else np.zeros(0)
+    if declared_class is None and declared in class_names:
+        declared_class = declared
+    vv, _ = judge_log(verdicts, t_start, windows.seconds if n else 0.0, manoeuvring, class_names, gamma,
+                      calibration, declared_class, config)
+    valid = np.array([lab != INVALID for lab in verdicts.labels], dtype=bool)
+    informative = np.asarray(cls.informative, dtype=bool).reshape(n) & valid
     row: dict[str, Any] = {"file": file, "system_id": int(key[0]), "component_id": int(key[1]),
-                           "declared": declared if declared in class_names else None,
-                           "declared_name": declared}
-    counts = Counter(lab for lab, inf in zip(labels, informative, strict=False) if inf and lab != AMBIGUOUS)
-    if vote == "loss":
-        losses = np.asarray(cls.losses, dtype=float).reshape(n, len(class_names))
-        used = informative & np.isfinite(losses).all(1)
-        evidence = covered_windows(np.asarray(windows.t_start, dtype=float)[used], windows.seconds) if n else 0.0
-        label, confidence, probabilities = loss_vote(losses, used, class_names, gamma, evidence)
-    elif counts:
-        top = max(counts.values())
-        tied = [c for c, k in counts.items() if k == top]
-
-        def mean_conf(c: str) -> float:
-            j = class_names.index(c)
-            mask = np.array([inf and lab != AMBIGUOUS for lab, inf in zip(labels, informative, strict=False)])
-            return float(np.mean(probs[mask, j]))
-
-        label = max(tied, key=mean_conf)
-        confidence = mean_conf(label)
-        probabilities = {c: mean_conf(c) for c in class_names}
-    else:
-        label, confidence, probabilities = AMBIGUOUS, math.nan, {}
-    all_counts = Counter(labels)
-    row.update({
-        "label": label,
-        "confidence": confidence,
-        "windows": n,
-        "informative": int(informative.sum()),
-        "manoeuvring": int((informative & np.asarray(windows.manoeuvring, dtype=bool)).sum()) if n else 0,
-    })
-    for c in [*class_names, AMBIGUOUS]:
-        row[f"share_{c}"] = all_counts.get(c, 0) / n if n else math.nan
-    row["mismatch"] = is_mismatch(declared, label, confidence, class_names, threshold,
-                                  probabilities.get(declared) if declared else None)
+                           "declared": declared_class, "declared_name": declared,
+                           "label": vv.label if n else None, "confidence": vv.confidence}
+    for c in class_names:
+        row[f"p_{c}"] = vv.probabilities.get(c, math.nan)
+    row.update({"windows": n, "informative": int(informative.sum()), "evidence": vv.evidence_windows,
+                "manoeuvring": int((informative & manoeuvring).sum())})
+    counts = Counter(verdicts.labels)
+    for v in share_names(class_names):
+        row[f"share_{v}"] = counts.get(v, 0) / n if n else math.nan
+    row["mismatch"] = bool(vv.mismatch)
+    row["reason"] = vv.reason or None
+    row["phases"] = ", ".join(f"{k} {v}" for k, v in sorted(vv.phases.items())) if vv.label == VTOL else None
     row["note"] = None if n else "shorter than one window"
-    if n and is_guess(label, None if math.isnan(confidence) else confidence, row["manoeuvring"]):
-        others = {c: p for c, p in probabilities.items() if c != label}
-        if others:  # hovers, vertical legs, steady legs: the drag slope that parts the rotorcraft never shows
-            second = max(others, key=lambda c: others[c])
-            row["note"] = f"no horizontal manoeuvre: {label} or {second}, a guess"
     row["error"] = None
 
     timeline = []
-    t_start = np.asarray(windows.t_start, dtype=float) if n else np.zeros(0)
     motion = np.asarray(windows.motion, dtype=float) if n else np.zeros(0)
     spread = np.asarray(windows.spread, dtype=float) if n else np.zeros(0)
-    reasons = list(getattr(cls, "reasons", []) or [])
     for i in range(n):
         pos = windows.states[i, :, 0:3]
         rec = {"file": file, "system_id": int(key[0]), "component_id": int(key[1]), "window": i,
                "t_start": float(t_start[i]), "t_end": float(t_start[i] + windows.seconds),
-               "label": labels[i], "informative": bool(informative[i]), "motion": float(motion[i]),
+               "label": verdicts.labels[i], "confidence": float(verdicts.confidences[i]),
+               "informative": bool(informative[i]), "motion": float(motion[i]),
                "horizontal_spread": float(spread[i])}
         for j, c in enumerate(class_names):
-            rec[f"p_{c}"] = float(probs[i, j])
+            rec[f"p_{c}"] = float(verdicts.probabilities[i, j])
         rec["north"], rec["east"], rec["down"] = (float(v) for v in np.mean(pos, axis=0))
-        rec["reason"] = reasons[i] if i < len(reasons) else ""
+        rec["reason"] = verdicts.reasons[i]
         timeline.append(rec)
     path = None
     if keep_path and n:
         step = max(1, windows.states.shape[1] // PATH_POINTS_PER_WINDOW)
         path = {"file": file, "system_id": int(key[0]), "component_id": int(key[1]),
-                "label": labels, "t": [t_start[i] + np.arange(0, windows.states.shape[1], step) / windows.rate for i in range(n)],
+                "label": list(verdicts.labels),
+                "t": [t_start[i] + np.arange(0, windows.states.shape[1], step) / windows.rate for i in range(n)],
                 "north": windows.states[:, ::step, 0], "east": windows.states[:, ::step, 1]}
     return row, timeline, path
+
+
+def share_names(class_names: Sequence[str]) -> list[str]:
+    """Every verdict a window can get, in report order."""
+    return [*class_names, ROTORCRAFT, AMBIGUOUS, INVALID, UNFAMILIAR]
 
 
 def error_row(file: str, reason: str, class_names: Sequence[str] = ()) -> dict[str, Any]:
@@ -186,9 +168,12 @@ def error_row(file: str, reason: str, class_names: Sequence[str] = ()) -> dict[s
     row: dict[str, Any] = {"file": file, "system_id": None, "component_id": None, "declared": None,
                            "declared_name": None,
                            "label": None, "confidence": math.nan, "windows": 0, "informative": 0, "manoeuvring": 0}
-    for c in [*class_names, AMBIGUOUS]:
+    for c in class_names:
+        row[f"p_{c}"] = math.nan
+    row["evidence"] = 0
+    for c in share_names(class_names):
         row[f"share_{c}"] = math.nan
-    row.update({"mismatch": False, "note": None, "error": reason})
+    row.update({"mismatch": False, "reason": None, "phases": None, "note": None, "error": reason})
     return row
 
 
@@ -254,9 +239,8 @@ def _file_reason(file: str, exc: BaseException) -> str:
 
 def label_file(path: str | os.PathLike, model: str | None = None, window: float | None = None,
                hop: float | None = None, keep_path: bool = False,
-               threshold: float = MISMATCH_CONFIDENCE,
-               read_log: Callable | None = None, build_windows: Callable | None = None,
-               vote: str = "loss") -> LogResult:
+               config: VerdictConfig = DEFAULT_CONFIG,
+               read_log: Callable | None = None, build_windows: Callable | None = None) -> LogResult:
     """Label every vehicle of one log. Never raises: failures become an error row."""
     file = str(path)
     p = Path(file)
@@ -285,20 +269,29 @@ def label_file(path: str | os.PathLike, model: str | None = None, window: float 
     for key in sorted(tracks):
         track = tracks[key]
         declared = getattr(track, "declared", None)
+        declared_class = _declared_class(track, class_names)
+        if not _is_aircraft(track):
+            row = error_row(file, None, class_names)
+            row.update({"system_id": int(key[0]), "component_id": int(key[1]), "declared_name": declared,
+                        "reason": f"{NOT_AIRCRAFT}: it declares {declared}; not classified"})
+            result.rows.append(row)
+            continue
         try:
             windows = build_windows(track, seconds, classifier.rate, hop=hop if hop else seconds * DEFAULT_HOP)
             if len(windows):
                 cls = _classify_chunked(classifier, windows)
             else:
                 cls = _EmptyClassification(len(class_names))
-            row, timeline, fpath = summarise_track(file, key, declared, windows, cls, class_names,
-                                                   threshold, keep_path, vote, classifier.gamma)
+            row, timeline, fpath = summarise_track(file, key, declared, windows, cls, class_names, keep_path,
+                                                   classifier.gamma, classifier.calibration, track,
+                                                   declared_class, config)
             if not len(windows):
-                row["note"] = _short_track_note(track, seconds)
+                row["label"] = INVALID
+                row["reason"] = _short_track_note(track, seconds)
         except Exception as exc:  # noqa: BLE001
             row = error_row(file, f"vehicle {key[0]}/{key[1]}: {_describe(exc)}", class_names)
             row.update({"system_id": int(key[0]), "component_id": int(key[1]),
-                        "declared": declared if declared in class_names else None, "declared_name": declared})
+                        "declared": declared_class, "declared_name": declared})
             timeline, fpath = [], None
         result.rows.append(row)
         result.timeline.extend(timeline)
@@ -307,9 +300,28 @@ def label_file(path: str | os.PathLike, model: str | None = None, window: float 
     return result
 
 
+def _declared_class(track: Any, class_names: Sequence[str]) -> str | None:
+    """The class a vehicle declares (any multirotor: quadcopter; a quadplane: vtol), or None."""
+    value = getattr(track, "declared_class", None)
+    if isinstance(value, str):
+        return value
+    declared = getattr(track, "declared", None)
+    return declared if declared in class_names else None
+
+
+def _is_aircraft(track: Any) -> bool:
+    """False only for a vehicle that declares a kind that does not fly (rover, boat, submarine...)."""
+    try:
+        from .telemetry.declared import is_aircraft
+    except ImportError:
+        return True
+    declared = getattr(track, "declared", None)
+    return declared is None or bool(is_aircraft(declared))
+
+
 def _short_track_note(track: Any, seconds: float) -> str:
     """Why a vehicle has no window: too little telemetry, or samples the Track rejected."""
-    note = f"no complete {seconds:g} s window"
+    note = f"too short: no complete {seconds:g} s window"
     try:
         note += f" ({track.duration():.1f} s of position+attitude)"
         dropped = {k: v for k, v in track.dropped.items() if v}
@@ -351,15 +363,10 @@ def _init_worker(threads: int) -> None:
 def label_logs(paths: Iterable[str | os.PathLike], model: str | None = None, jobs: int = 1,
                dask: str | None = None, window: float | None = None, hop: float | None = None,
                keep_path: bool = False, progress: bool | None = False,
-               threshold: float = MISMATCH_CONFIDENCE, vote: str = "loss") -> LabelReport:
-    """Label many logs locally (``jobs`` processes) or on a Dask cluster (``dask`` address).
-
-    ``vote``: how each vehicle's windows make its label (:data:`VOTES`, see :func:`summarise_track`)."""
-    if vote not in VOTES:
-        raise ValueError(f"vote must be one of {', '.join(VOTES)}, got {vote!r}")
+               config: VerdictConfig = DEFAULT_CONFIG) -> LabelReport:
+    """Label many logs locally (``jobs`` processes) or on a Dask cluster (``dask`` address)."""
     files = [str(p) for p in find_logs(paths)]
-    work = partial(label_file, model=model, window=window, hop=hop, keep_path=keep_path, threshold=threshold,
-                   vote=vote)
+    work = partial(label_file, model=model, window=window, hop=hop, keep_path=keep_path, config=config)
     if dask:
         results = _run_dask(dask, work, files)
     elif jobs != 1 and len(files) > 1:
@@ -435,8 +442,7 @@ def _run_dask(address: str, work: Callable, files: list[str]) -> list[LogResult]
 def _class_names(model: str | None, results: list[LogResult]) -> list[str]:
     for r in results:
         for row in r.rows:
-            names = [k[len("share_"):] for k in row if k.startswith("share_")]
-            names = [n for n in names if n != AMBIGUOUS]
+            names = [k[len("p_"):] for k in row if k.startswith("p_")]
             if names:
                 return names
     try:
@@ -447,13 +453,14 @@ def _class_names(model: str | None, results: list[LogResult]) -> list[str]:
 
 def _report(results: list[LogResult], class_names: list[str]) -> LabelReport:
     rows = [row for r in results for row in r.rows]
-    columns = ["file", "system_id", "component_id", "declared", "label", "confidence", "windows",
-               "informative", "manoeuvring", *[f"share_{c}" for c in [*class_names, AMBIGUOUS]], "mismatch",
+    columns = ["file", "system_id", "component_id", "declared", "label", "confidence",
+               *[f"p_{c}" for c in class_names], "windows", "informative", "evidence", "manoeuvring",
+               *[f"share_{c}" for c in share_names(class_names)], "mismatch", "reason", "phases",
                "declared_name", "note", "error"]
     df = pd.DataFrame(rows, columns=columns)
     for col in ("system_id", "component_id"):
         df[col] = df[col].astype("Int64")
-    tl_cols = ["file", "system_id", "component_id", "window", "t_start", "t_end", "label", "informative",
+    tl_cols = ["file", "system_id", "component_id", "window", "t_start", "t_end", "label", "confidence", "informative",
                "motion", "horizontal_spread", *[f"p_{c}" for c in class_names], "north", "east", "down", "reason"]
     timeline = pd.DataFrame([rec for r in results for rec in r.timeline], columns=tl_cols)
     return LabelReport(df, timeline, class_names, [p for r in results for p in r.paths])
@@ -484,29 +491,32 @@ def _clean(v: Any) -> Any:
     return v
 
 
-# Narrow headers for the terminal table (CSV and JSON keep the full names).
-TABLE_HEADERS = {"system_id": "sys", "component_id": "comp", "confidence": "conf", "informative": "inform",
-                 "manoeuvring": "manoeuv"}
+# Narrow headers for the terminal table (CSV and JSON keep every column with its full name).
+TABLE_HEADERS = {"system_id": "sys", "component_id": "comp", "confidence": "conf", "windows": "win",
+                 "evidence": "evid", "manoeuvring": "manoeuv", "mismatch": "flag"}
+REASON_WIDTH = 60  # characters of a row's reason / note / error shown in the terminal
 
 
 def format_table(report: LabelReport) -> str:
-    """A compact fixed-width table for terminals (pandas, shares as percentages, short headers)."""
+    """A compact fixed-width table for terminals: the verdict, both rotorcraft probabilities, the flag, why."""
     df = report.rows.copy()
     if df.empty:
         return "(no logs)"
     df["file"] = df["file"].map(lambda f: Path(f).name)
     df["confidence"] = df["confidence"].map(lambda v: "" if pd.isna(v) else f"{v:.2f}")
-    for c in df.columns:
-        if c.startswith("share_"):
-            df[c] = df[c].map(lambda v: "" if pd.isna(v) else f"{v:.0%}")
+    probs = [f"p_{c}" for c in report.class_names]
+    for c in probs:
+        df[c] = df[c].map(lambda v: "" if pd.isna(v) else f"{v:.2f}")
     df["mismatch"] = df["mismatch"].map(lambda v: "MISMATCH" if v else "")
-    df["declared"] = df["declared"].fillna(df["declared_name"]).fillna("?")
-    df = df.drop(columns=["declared_name"])
-    df = df.astype(object).where(df.notna(), "")  # Int64 ids of error rows have no "" of their own
-    empty = [c for c in ("note", "error") if c in df and not df[c].astype(str).str.len().any()]
-    df = df.drop(columns=empty)  # CSV and JSON keep every column; the terminal only what has text
-    short = {c: f"%{short_name(c[len('share_'):])}" if c[len("share_"):] != AMBIGUOUS else "%amb"
-             for c in df.columns if c.startswith("share_")}
+    df["declared"] = df["declared_name"].fillna(df["declared"]).fillna("?")
+    why = df["error"].fillna(df["reason"]).fillna(df["phases"]).fillna(df["note"]).fillna("")
+    df["why"] = why.map(lambda t: t if len(t) <= REASON_WIDTH else t[:REASON_WIDTH - 1] + "…")
+    keep = ["file", "system_id", "declared", "label", "confidence", *probs, "windows", "evidence", "manoeuvring",
+            "mismatch", "why"]
+    df = df[keep].astype(object).where(df[keep].notna(), "")
+    if not df["why"].astype(str).str.len().any():
+        df = df.drop(columns=["why"])
+    short = {c: f"p {short_name(c[len('p_'):])}" for c in probs}
     return df.rename(columns={**TABLE_HEADERS, **short}).to_string(index=False)
 
 

@@ -23,14 +23,20 @@ from .options import OutputPath
 @click.option("--plot", type=OutputPath(), default=None, help="PNG: flight paths by label and confidences over time.")
 @click.option("--jobs", "-j", type=click.IntRange(min=0), default=1, show_default=True, help="Worker processes (0: one per core).")
 @click.option("--dask", "dask_address", default=None, metavar="ADDRESS", help="Run on a Dask distributed scheduler (tcp://host:8786).")
-@click.option("--vote", type=click.Choice(["loss", "majority"]), default="loss", show_default=True,
-              help="How a vehicle's windows make its label: loss = the class whose dynamics fit best over all its "
-                   "informative windows (the paper's rule on the whole log); majority = the most frequent window label.")
+@click.option("--truth", type=click.Path(dir_okay=False, path_type=str), default=None,
+              help="CSV of file,class[,flight] rows: score the fleet (accuracy, confident errors, false MISMATCH, "
+                   "shares of invalid / unfamiliar / rotorcraft verdicts) after the report.")
+@click.option("--score-json", type=OutputPath(), default=None, help="With --truth: write the scores here (JSON).")
 @click.option("--progress/--no-progress", default=None, help="Progress bar on stderr (default: when it is a terminal).")
 def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | None, hop: float | None,
-          timeline: str | None, plot: str | None, jobs: int, dask_address: str | None, vote: str,
-          progress: bool | None) -> None:
-    """Label the vehicles in .tlog / .bin LOGS (files or folders): one row per log and vehicle.
+          timeline: str | None, plot: str | None, jobs: int, dask_address: str | None, truth: str | None,
+          score_json: str | None, progress: bool | None) -> None:
+    """Label the vehicles in .tlog / .bin / .ulg LOGS (files or folders): one row per log and vehicle.
+
+    Each vehicle gets one verdict: a class (quadcopter = any multirotor, fixed-wing, helicopter),
+    rotorcraft (not fixed-wing, quadcopter vs helicopter unresolved), ambiguous (no motion), invalid
+    (not flight data: the reason says why), unfamiliar (no class's dynamics fit) or vtol (fixed-wing
+    and rotorcraft phases). MISMATCH: a confident verdict contradicts the declared type.
 
     Exit status 1 when any file could not be read (its row says why).
     """
@@ -50,9 +56,19 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
         raise click.BadParameter("must be > 0", param_hint="--window")
     if hop is not None and hop <= 0:
         raise click.BadParameter("must be > 0", param_hint="--hop")
+    truth_rows = None
+    if truth is not None:
+        from ..scoring import TruthFileError, read_truth
+
+        try:
+            truth_rows = read_truth(truth)
+        except TruthFileError as exc:
+            raise click.BadParameter(str(exc), param_hint="--truth") from None
+    elif score_json is not None:
+        raise click.BadParameter("needs --truth", param_hint="--score-json")
     try:
         report = label_logs(logs, model=model, jobs=jobs, dask=dask_address, window=window, hop=hop,
-                            keep_path=plot is not None, progress=progress, vote=vote)
+                            keep_path=plot is not None, progress=progress)
     except OSError as exc:  # e.g. a Dask scheduler that cannot be reached
         raise click.ClickException(f"{type(exc).__name__}: {exc}") from None
     if report.rows.empty:
@@ -70,7 +86,24 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
             plot_report(report, plot)
     except OSError as exc:
         raise click.ClickException(f"cannot write {exc.filename or timeline or plot}: {exc.strerror or exc}") from None
+    if truth_rows is not None:
+        _score(report, truth_rows, score_json, err=fmt != "table")
     if report.failed:
         n = int(report.rows["error"].notna().sum())
         click.echo(f"mavclass label: {n} row(s) with errors", err=True)
         sys.exit(1)
+
+
+def _score(report, truth_rows: dict, score_json: str | None, err: bool) -> None:
+    """Print the fleet's scores (on stderr when stdout carries CSV / JSON) and write them as JSON."""
+    from ..labelling import _clean
+    from ..scoring import format_score, score_report
+
+    score = score_report(report.rows, truth_rows, report.class_names)
+    click.echo(("\n" if not err else "") + format_score(score), err=err)
+    if score_json:
+        doc = json.dumps(score, indent=2, allow_nan=False, default=_clean)
+        try:
+            write_text_atomic(score_json, doc + "\n")
+        except OSError as exc:
+            raise click.ClickException(f"cannot write {score_json}: {exc.strerror or exc}") from None

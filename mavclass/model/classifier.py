@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..calibration import Calibration
 from ..evidence import AMBIGUOUS as AMBIGUOUS  # one name for "no class", re-exported
 from ..motion import STATIC_THRESHOLD
 from ..windowbatch import WindowBatch
@@ -168,6 +169,11 @@ class Classifier:
     @property
     def gamma(self) -> float:
         return self.bundle.gamma
+
+    @property
+    def calibration(self) -> Calibration:
+        """How far this model's losses can be trusted (fitted on held-out simulated flights)."""
+        return self.bundle.calibration
 
     @gamma.setter
     def gamma(self, value: float) -> None:

@@ -6,7 +6,7 @@ code. Keys:
 
 - ``format``: the string ``"mavclass-pirnn"``; ``format_version``: int;
 - ``metadata``: JSON text (class names, feature set, network config, window
-  settings, gamma, training record);
+  settings, gamma, training record, confidence calibration);
 - ``weights``: the network's state dict; ``input_mean``/``input_std``/
   ``target_mean``/``target_std``/``target_weights``: float32 vectors.
 
@@ -25,6 +25,7 @@ from pathlib import Path
 import torch
 
 from ..atomic import atomic_write
+from ..calibration import Calibration
 from .features import get_feature_set
 from .losses import CENTRINGS
 from .network import PIRNN
@@ -90,6 +91,7 @@ class ModelBundle:
     min_loss_gap: float = 0.0  # absolute gap of the two best losses under which an informative window is ambiguous
     centring: str = "none"  # "ned-window": window-mean NED specific-force residual removed (losses.py)
     training: dict = field(default_factory=dict)  # recipe, seed, data, time, metrics
+    calibration: Calibration = field(default_factory=Calibration)  # fitted on held-out flights (calibration.py)
 
     def metadata(self) -> dict:
         return {
@@ -106,6 +108,7 @@ class ModelBundle:
             "centring": self.centring,
             "normaliser": self.normaliser.kind,
             "training": self.training,
+            "calibration": self.calibration.to_dict(),
         }
 
 
@@ -217,6 +220,7 @@ def load_model(path: str | os.PathLike) -> ModelBundle:
             min_loss_gap=float(meta.get("min_loss_gap", 0.0)),
             centring=centring,
             training=dict(meta.get("training", {})),
+            calibration=Calibration.from_dict(meta.get("calibration")),
         )
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise ModelFileError(path, f"bad settings ({type(exc).__name__}: {exc})") from None
