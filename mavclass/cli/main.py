@@ -15,6 +15,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "dataset": ("mavclass.cli.dataset_cmd:dataset", "Write a simulated training dataset (.npz)."),
     "train": ("mavclass.cli.train_cmd:train", "Train a PIRNN model."),
     "evaluate": ("mavclass.cli.evaluate_cmd:evaluate", "Evaluate a model on unseen simulated data."),
+    "calibrate": ("mavclass.cli.calibrate_cmd:calibrate", "Fit a model's confidence calibration (held-out flights)."),
     "bench": ("mavclass.cli.bench_cmd:bench", "Benchmarks that print speed figures."),
 }
 

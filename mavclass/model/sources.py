@@ -118,10 +118,11 @@ class TelemetrySettings:
     rates: tuple[float, float] = (4.0, 50.0)  # telemetry message rate range, Hz (log-uniform draw)
     loss: tuple[float, float] = (0.0, 0.3)  # packet loss fraction range
     groups: int = 4  # rate/loss draws per class (each is one fast-path call)
+    hop: float | None = None  # seconds between window starts (None: back to back)
 
     def as_dict(self) -> dict:
         return {"window_seconds": self.window_seconds, "grid_rate": self.grid_rate, "rates": list(self.rates),
-                "loss": list(self.loss), "groups": self.groups}
+                "loss": list(self.loss), "groups": self.groups, "hop": self.hop}
 
 
 def _take(batch, idx: np.ndarray):
@@ -160,7 +161,8 @@ def telemetry_windows(batches: list, class_names: list[str], settings: Telemetry
             loss = float(rng.uniform(*settings.loss)) if settings.loss[1] > settings.loss[0] else float(settings.loss[0])
             sub = _take(b, idx)
             wb = windows_from_batch(sub, position_rate=tel_rate, attitude_rate=tel_rate, loss=loss,
-                                    seconds=settings.window_seconds, rate=settings.grid_rate, rng=rng)
+                                    seconds=settings.window_seconds, rate=settings.grid_rate, rng=rng,
+                                    hop=settings.hop)
             if len(wb):
                 parts.append(LabelledWindows(wb, np.full(len(wb), c), window_groups(wb, len(idx), 0), list(class_names)))
             draws.append({"class": class_names[c], "n": int(len(idx)), "rate": round(tel_rate, 2), "loss": round(loss, 3),

@@ -1,0 +1,53 @@
+"""``mavclass calibrate MODEL``: fit the model's confidence calibration on held-out simulated flights."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import click
+
+from .options import OutputPath
+
+
+@click.command()
+@click.argument("model", type=click.Path(dir_okay=False, exists=True, path_type=str))
+@click.option("-o", "--output", type=OutputPath(), default=None,
+              help="Write the calibrated model here (default: replace MODEL).")
+@click.option("--family", type=click.Choice(["missions", "paper"]), default="missions", show_default=True,
+              help="Simulated flights to calibrate on (through the telemetry path, windows every half window).")
+@click.option("--per-class", type=click.IntRange(min=10), default=150, show_default=True,
+              help="Held-out flights per class.")
+@click.option("--seconds", type=click.FloatRange(min=10.0), default=60.0, show_default=True,
+              help="Seconds per flight (missions fly from their start, as logs do).")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Calibration flights use seed + 3333333 (never a training or evaluation seed).")
+def calibrate(model: str, output: str | None, family: str, per_class: int, seconds: float, seed: int) -> None:
+    """Fit how far MODEL's confidences can be trusted and store it in the model file.
+
+    Window temperature, the flight-evidence exponent (windows of one flight are correlated), a
+    probability floor, and per-class residual limits beyond which a window is `unfamiliar`.
+    """
+    from ..model.calibrate import fit_calibration
+    from ..model.classifier import Classifier
+    from ..model.modelfile import ModelFileError, save_model
+
+    try:
+        clf = Classifier.load(model)
+    except ModelFileError as exc:
+        raise click.ClickException(str(exc)) from None
+    click.echo(f"calibrating {model} on {per_class} held-out {family} flights per class ({seconds:g} s, "
+               f"seed {seed} + 3333333)...", err=True)
+    t0 = time.perf_counter()
+    try:
+        cal = fit_calibration(clf, per_class, seed, seconds, family)
+    except ValueError as exc:
+        raise click.ClickException(str(exc)) from None
+    clf.bundle.calibration = cal
+    out = output or model
+    try:
+        save_model(clf.bundle, out)
+    except OSError as exc:
+        raise click.ClickException(f"cannot write {out}: {exc.strerror or exc}") from None
+    click.echo(json.dumps(cal.to_dict(), indent=1))
+    click.echo(f"wrote {out} ({time.perf_counter() - t0:.0f} s)", err=True)
