@@ -26,6 +26,12 @@ reports how many informative windows the two fly alike, within the motion floor 
 :mod:`mavclass.motion`, and how often the shipped model gives both twins one label
 (then one of them is wrong whatever the label).
 
+With randomised airframes (the ``missions`` family's default since issue 13, ``--airframes
+random``) every flight is its own vehicle: the drag-law table (one k_v/m per class) is then
+not defined and is skipped; twin flights fly the same missions in the same (unscaled) air
+with a drawn quadcopter and a drawn helicopter (tail rotor, roll trim, lags). ``--airframes
+reference`` gives the paper constants and the original tables.
+
 ``--learned`` also trains a small 1-D CNN on whole telemetry windows
 (supervised, not the PIRNN) as a rough ceiling for any window classifier.
 States and derivatives here are the simulator's (analytic); the learned
@@ -90,12 +96,14 @@ def drag_residual(states: np.ndarray, derivs: np.ndarray, kappa: float, wind: st
 
 
 def physics_table(per_class: int, seed: int, seconds: float, rate: float) -> None:
+    """Drag-law tests on the reference airframes (one k_v/m per class)."""
     kappa = {}
     flights = {}
     for k, name in enumerate(ROTORCRAFT):
         p = get_airframe(name).params
         kappa[name] = p.k_drag_linear / p.m
-        flights[name] = fly_missions(name, per_class, seconds, rate, np.random.default_rng(seed * 10 + k))
+        flights[name] = fly_missions(name, per_class, seconds, rate, np.random.default_rng(seed * 10 + k),
+                                     airframes="reference")
     click.echo(f"missions, {per_class} flights per rotorcraft, {seconds:g}-s windows at {rate:g} Hz, "
                f"seed {seed} (data seeds {seed * 10}, {seed * 10 + 1}); drag/mass "
                + ", ".join(f"{n} {kappa[n]:.3f}/s" for n in ROTORCRAFT))
@@ -122,13 +130,14 @@ TWIN_ATTITUDE = 0.01  # rad
 SPEED_BINS = (0.0, 0.1, 0.3, 1.0, np.inf)  # largest horizontal ground speed in the window, m/s
 
 
-def twin_flights(per_class: int, seconds: float, seed: int, gusty: bool) -> dict:
-    """Both rotorcraft on the same missions from the ground; in gusts the helicopter's wind is scaled
-    by the drag-per-mass ratio, so a vehicle hovering in the air feels the same drag force."""
+def twin_flights(per_class: int, seconds: float, seed: int, gusty: bool, airframes: str = "random") -> dict:
+    """Both rotorcraft on the same missions from the ground. Reference airframes: in gusts the
+    helicopter's wind is scaled by the drag-per-mass ratio, so a vehicle hovering in the air feels
+    the same drag force. Randomised airframes: the same air for both (drag per mass is drawn)."""
     q, h = (get_airframe(n).params for n in ROTORCRAFT)
-    ratio = (q.k_drag_linear / q.m) / (h.k_drag_linear / h.m)
+    ratio = (q.k_drag_linear / q.m) / (h.k_drag_linear / h.m) if airframes == "reference" else 1.0
     return {name: fly_missions(name, per_class, seconds, 25.0, np.random.default_rng(seed), wind=gusty,
-                               start="beginning", missions_of="quadcopter", wind_scale=scale)
+                               start="beginning", missions_of="quadcopter", wind_scale=scale, airframes=airframes)
             for name, scale in zip(ROTORCRAFT, (1.0, ratio), strict=True)}
 
 
@@ -173,20 +182,21 @@ def same_label_share(flights: dict, window_s: float, seed: int) -> tuple[int, fl
     return len(pairs), same / len(pairs) if pairs else float("nan")
 
 
-def twin_table(per_class: int, seed: int, window_s: float, flight_s: float = 60.0) -> None:
-    click.echo(f"\ntwin flights: {per_class} missions (quadcopter envelope) flown by both rotorcraft from the "
-               f"ground, {flight_s:g} s, data seed {seed}; {window_s:g}-s windows every {window_s / 2:g} s at 25 Hz")
+def twin_table(per_class: int, seed: int, window_s: float, flight_s: float = 60.0, airframes: str = "random") -> None:
+    click.echo(f"\ntwin flights ({airframes} airframes): {per_class} missions (quadcopter envelope) flown by both "
+               f"rotorcraft from the ground, {flight_s:g} s, data seed {seed}; {window_s:g}-s windows every "
+               f"{window_s / 2:g} s at 25 Hz")
     click.echo(f"twins: alike within {TWIN_POSITION:g} m, {TWIN_ATTITUDE:g} rad, {SPEED_SCALE:g} m/s and "
                f"{RATE_SCALE:g} rad/s at every sample (the motion floor of mavclass.motion)")
     for gusty in (False, True):
-        flights = twin_flights(per_class, flight_s, seed, gusty)
+        flights = twin_flights(per_class, flight_s, seed, gusty, airframes)
         w = twin_windows(flights, window_s)
         inf = w["informative"]
         share = float(np.mean(w["twins"][inf]))
-        air = "calm air" if not gusty else "gusts, helicopter wind 3x"
+        air = "calm air" if not gusty else ("gusts, helicopter wind 3x" if airframes == "reference" else "gusts")
         click.echo(f"{air}: {int(inf.sum())} informative window pairs, {share:.1%} twins "
                    f"-> any classifier at most {1 - share / 2:.1%} right on these windows")
-        if gusty:  # only pairs whose 3x helicopter wind is one the helicopter's own missions draw
+        if gusty and airframes == "reference":  # only pairs whose 3x helicopter wind is one the helicopter's own missions draw
             heli = flights["helicopter"]
             max_mean, max_gust = WIND_LIMITS["helicopter"]
             mean = np.hypot(heli.wind_estimate[:, 0], heli.wind_estimate[:, 1])
@@ -265,11 +275,16 @@ def learned_ceiling(per_class: int, seed: int) -> None:
               help="Also train the CNN ceiling (a few minutes).")
 @click.option("--twins/--no-twins", default=False, show_default=True,
               help="Also fly twin flights (same missions, both rotorcraft) and count the windows they fly alike.")
-def main(per_class: int, seed: int, seconds: float, rate: str, learned: bool, twins: bool) -> None:
+@click.option("--airframes", default="random", show_default=True, type=click.Choice(["random", "reference"]),
+              help="Randomised airframes (the missions family's) or the paper's constants.")
+def main(per_class: int, seed: int, seconds: float, rate: str, learned: bool, twins: bool, airframes: str) -> None:
     """Quadcopter vs helicopter on missions: drag-law tests with and without knowing the wind."""
-    physics_table(per_class, seed, seconds, float(rate))
+    if airframes == "reference":
+        physics_table(per_class, seed, seconds, float(rate))
+    else:
+        click.echo("randomised airframes: the per-class drag-law table needs --airframes reference (skipped)")
     if twins:
-        twin_table(per_class, seed, seconds)
+        twin_table(per_class, seed, seconds, airframes=airframes)
     if learned:
         learned_ceiling(per_class, seed)
 

@@ -23,6 +23,8 @@ class TrajectoryBatch:
     scenarios: list[str]  # (N,) scenario or mission name of each trajectory
     controls: np.ndarray | None = None  # (N, T, n_controls) actuator commands, if kept
     params: dict[str, float] = field(default_factory=dict)
+    # per-flight airframe parameters and autopilot limits (N,) of randomised airframes, else None
+    airframe_params: dict[str, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         n, t, k = self.states.shape

@@ -32,7 +32,7 @@ def test_body_xy_specific_force_is_drag_on_airspeed(airframe):
     own = p.k_drag_linear / p.m
     other = {"quadcopter": "helicopter", "helicopter": "quadcopter"}[airframe]
     q = get_airframe(other).params
-    fl = fly_missions(airframe, 12, 6.0, 25.0, np.random.default_rng(3))
+    fl = fly_missions(airframe, 12, 6.0, 25.0, np.random.default_rng(3), airframes="reference")
     st, de = fl.batch.states, fl.batch.derivatives
     right = ident.drag_residual(st, de, own, "true", fl.wind)
     wrong = ident.drag_residual(st, de, q.k_drag_linear / q.m, "true", fl.wind)
@@ -45,7 +45,7 @@ def test_body_xy_specific_force_is_drag_on_airspeed(airframe):
 def test_fitted_wind_never_fits_worse_than_calm():
     ident = _script()
     p = get_airframe("quadcopter").params
-    fl = fly_missions("quadcopter", 8, 6.0, 25.0, np.random.default_rng(4))
+    fl = fly_missions("quadcopter", 8, 6.0, 25.0, np.random.default_rng(4), airframes="reference")
     st, de = fl.batch.states, fl.batch.derivatives
     k = p.k_drag_linear / p.m
     calm = ident.drag_residual(st, de, k, "zero", fl.wind)
@@ -58,7 +58,7 @@ def test_fitted_wind_never_fits_worse_than_calm():
 
 def test_twin_flights_share_plans_and_scale_the_wind():
     ident = _script()
-    fl = ident.twin_flights(4, 12.0, 7, gusty=True)
+    fl = ident.twin_flights(4, 12.0, 7, gusty=True, airframes="reference")
     q, h = fl["quadcopter"], fl["helicopter"]
     assert np.array_equal(q.plan.target, h.plan.target) and q.plan.kinds == h.plan.kinds
     assert np.abs(q.wind).max() > 0.1  # gusty
@@ -67,14 +67,24 @@ def test_twin_flights_share_plans_and_scale_the_wind():
         fly_missions("quadcopter", 2, 5.0, 25.0, np.random.default_rng(0), missions_of="fixed-wing")
 
 
-def test_in_calm_air_both_rotorcraft_fly_vertical_windows_alike_and_horizontal_ones_not():
-    """The limit the missions targets run into: a take-off, climb or landing with no horizontal motion
+def test_in_calm_air_reference_rotorcraft_fly_vertical_windows_alike_and_horizontal_ones_not():
+    """The limit the paper's airframes run into: a take-off, climb or landing with no horizontal motion
     gives the same telemetry for a quadcopter and a helicopter; moving horizontally, never."""
     ident = _script()
-    w = ident.twin_windows(ident.twin_flights(12, 60.0, 11, gusty=False), 10.0)
+    w = ident.twin_windows(ident.twin_flights(12, 60.0, 11, gusty=False, airframes="reference"), 10.0)
     inf = w["informative"]
     vertical = inf & (w["speed"] <= 0.1)
     moving = inf & (w["speed"] > 1.0)
     assert vertical.sum() >= 10 and moving.sum() >= 10
     assert w["twins"][vertical].mean() >= 0.7
     assert not w["twins"][moving].any()
+
+
+def test_randomised_helicopter_with_its_tail_rotor_has_no_calm_air_twins():
+    """With a tail rotor the helicopter hangs rolled in hover and its yaw loop fights collective
+    changes: even its vertical flight no longer matches a quadcopter's."""
+    ident = _script()
+    w = ident.twin_windows(ident.twin_flights(12, 60.0, 11, gusty=False, airframes="random"), 10.0)
+    inf = w["informative"]
+    assert inf.sum() >= 20
+    assert w["twins"][inf].mean() <= 0.05

@@ -8,12 +8,37 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 
+def col(v: float | np.ndarray) -> float | np.ndarray:
+    """A per-vehicle parameter as a column (N, 1) for (N, k) arrays; a plain float stays a float."""
+    return v[:, None] if isinstance(v, np.ndarray) and v.ndim == 1 else v
+
+
 @dataclass(frozen=True)
 class AirframeParams:
-    """Base for an airframe's physical parameters (plain floats, saved into datasets as JSON)."""
+    """Base for an airframe's physical parameters, saved into datasets as JSON.
+
+    Fields are plain floats (one airframe for the whole batch, e.g. the paper's) or
+    per-vehicle arrays (N,) (randomised airframes, :mod:`sim.airframes.ranges`): the
+    batched dynamics broadcast either.
+    """
+
+    @property
+    def per_vehicle(self) -> bool:
+        return any(isinstance(v, np.ndarray) and v.ndim > 0 for v in asdict(self).values())
 
     def as_dict(self) -> dict[str, float]:
-        return {k: float(v) for k, v in asdict(self).items()}
+        """Plain floats; per-vehicle fields are summarised as NAME_min / NAME_max (JSON-safe)."""
+        out: dict[str, float] = {}
+        for k, v in asdict(self).items():
+            if isinstance(v, np.ndarray) and v.ndim > 0:
+                out[f"{k}_min"], out[f"{k}_max"] = float(v.min()), float(v.max())
+            else:
+                out[k] = float(v)
+        return out
+
+    def arrays(self, n: int) -> dict[str, np.ndarray]:
+        """Every field as an (n,) array (the per-flight record of a batch)."""
+        return {k: np.broadcast_to(np.asarray(v, float), (n,)).copy() for k, v in asdict(self).items()}
 
 
 class Airframe(ABC):

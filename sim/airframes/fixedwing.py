@@ -90,24 +90,32 @@ class FixedWing(Airframe):
 
     def __init__(self, params: FixedWingParams | None = None) -> None:
         self.params = P = params or FixedWingParams()
-        self._inertia = np.array([[P.Ixx, 0.0, -P.Ixz], [0.0, P.Iyy, 0.0], [-P.Ixz, 0.0, P.Izz]])
-        self._inv_inertia = np.linalg.inv(self._inertia)
+        # per-vehicle parameters (randomised airframes) make the inertia (3, 3, N) and the
+        # coefficient table (6, 8, N); one airframe keeps plain matrices (the paper's fast path)
+        self._batched = P.per_vehicle
+        z = np.zeros_like(np.asarray(P.m * P.Ixx * P.b * P.c, float))
+        self._inertia = np.array([[P.Ixx + z, z, -P.Ixz + z], [z, P.Iyy + z, z], [-P.Ixz + z, z, P.Izz + z]])
+        if self._batched:
+            self._inv_inertia = np.linalg.inv(self._inertia.transpose(2, 0, 1)).transpose(1, 2, 0)
+        else:
+            self._inv_inertia = np.linalg.inv(self._inertia)
         omega_max = P.prop_rpm_max * 2.0 * np.pi / 60.0
         self._k_prop_m = P.rho * P.prop_diameter**4 / (4.0 * np.pi**2) * omega_max**2 * P.Ct / P.m
         # coefficient table over features (1, alpha, beta, qc/2V, pb/2V, aileron, elevator, rudder);
         # force rows are divided by m, moment rows multiplied by their reference length
+        o = 0.0 + z
         coef = np.array([
-            [P.CL0, P.CL_alpha, 0.0, P.CL_q, 0.0, 0.0, P.CL_de, 0.0],
-            [P.CD0, P.CD_alpha, 0.0, P.CD_q, 0.0, 0.0, P.CD_de, 0.0],
-            [P.CY0, 0.0, P.CY_beta, 0.0, P.CY_p, 0.0, 0.0, P.CY_dr],
-            [P.Cl0, 0.0, P.Cl_beta, 0.0, P.Cl_p, P.Cl_da, 0.0, 0.0],
-            [P.Cm0, P.Cm_alpha, 0.0, P.Cm_q, 0.0, 0.0, P.Cm_de, 0.0],
-            [P.Cn0, 0.0, P.Cn_beta, 0.0, P.Cn_p, 0.0, 0.0, P.Cn_dr],
+            [P.CL0 + z, P.CL_alpha + z, o, P.CL_q + z, o, o, P.CL_de + z, o],
+            [P.CD0 + z, P.CD_alpha + z, o, P.CD_q + z, o, o, P.CD_de + z, o],
+            [P.CY0 + z, o, P.CY_beta + z, o, P.CY_p + z, o, o, P.CY_dr + z],
+            [P.Cl0 + z, o, P.Cl_beta + z, o, P.Cl_p + z, P.Cl_da + z, o, o],
+            [P.Cm0 + z, P.Cm_alpha + z, o, P.Cm_q + z, o, o, P.Cm_de + z, o],
+            [P.Cn0 + z, o, P.Cn_beta + z, o, P.Cn_p + z, o, o, P.Cn_dr + z],
         ])
-        self._coef = coef * np.array([1 / P.m, 1 / P.m, 1 / P.m, P.b, P.c, P.b])[:, None]
+        self._coef = coef * np.array([1 / P.m + z, 1 / P.m + z, 1 / P.m + z, P.b + z, P.c + z, P.b + z])[:, None]
         self._half_rho_S = 0.5 * P.rho * P.S
-        self._lo = np.array([0.0, -P.aileron_max, -P.elevator_max, -P.rudder_max])
-        self._hi = np.array([1.0, P.aileron_max, P.elevator_max, P.rudder_max])
+        self._lo = np.stack(np.broadcast_arrays(o, -P.aileron_max + z, -P.elevator_max + z, -P.rudder_max + z), -1)
+        self._hi = np.stack(np.broadcast_arrays(1.0 + z, P.aileron_max + z, P.elevator_max + z, P.rudder_max + z), -1)
 
     def rows_derivative(self, x: np.ndarray, u: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
         """d(state)/dt in row layout: x (12, N), u (4, N), wind (3, N) or None -> (12, N)."""
@@ -127,7 +135,8 @@ class FixedWing(Airframe):
         feat[3] = x[10] * (P.c * inv2V)  # q c / 2V
         feat[4] = x[9] * (P.b * inv2V)  # p b / 2V
         feat[5:8] = u[1:4]
-        C = self._coef @ feat  # rows CL/m, CD/m, CY/m, b Cl, c Cm, b Cn
+        # rows CL/m, CD/m, CY/m, b Cl, c Cm, b Cn
+        C = np.einsum("ijn,jn->in", self._coef, feat) if self._batched else self._coef @ feat
         qS = self._half_rho_S * V * V
         ca, sa = np.cos(alpha), np.sin(alpha)
         F = np.empty((3, n))  # body specific force (aero + propeller), m/s^2
@@ -140,23 +149,29 @@ class FixedWing(Airframe):
         out[5] += P.g
         euler_rates(out, x, cr, sr, cp, sp)
         p, q, r = x[9], x[10], x[11]
-        h = self._inertia @ x[9:12]
+        h = np.einsum("ijn,jn->in", self._inertia, x[9:12]) if self._batched else self._inertia @ x[9:12]
         M = qS * C[3:6]
         M[0] -= q * h[2] - r * h[1]  # minus w x I w
         M[1] -= r * h[0] - p * h[2]
         M[2] -= p * h[1] - q * h[0]
-        out[9:12] = self._inv_inertia @ M
+        out[9:12] = np.einsum("ijn,jn->in", self._inv_inertia, M) if self._batched else self._inv_inertia @ M
         return out
 
     def clip_control(self, control: np.ndarray) -> np.ndarray:
         return np.clip(control, self._lo, self._hi)
 
-    def trim_elevator_alpha(self) -> tuple[float, float]:
-        """(elevator, alpha) of wings-level flight at trim airspeed: lift = weight, Cm = 0."""
+    def trim_elevator_alpha(self) -> tuple[float | np.ndarray, float | np.ndarray]:
+        """(elevator, alpha) of wings-level flight at trim airspeed: lift = weight, Cm = 0
+        (per vehicle if the parameters are)."""
         P = self.params
         cl_req = P.m * P.g / (self._half_rho_S * P.trim_airspeed**2)
-        a = np.array([[P.CL_alpha, P.CL_de], [P.Cm_alpha, P.Cm_de]])
-        alpha, de = np.linalg.solve(a, [cl_req - P.CL0, -P.Cm0])
+        # [[CL_alpha, CL_de], [Cm_alpha, Cm_de]] (alpha, de) = (cl_req - CL0, -Cm0), by Cramer's rule
+        det = P.CL_alpha * P.Cm_de - P.CL_de * P.Cm_alpha
+        r1, r2 = cl_req - P.CL0, -P.Cm0
+        alpha = (r1 * P.Cm_de - P.CL_de * r2) / det
+        de = (P.CL_alpha * r2 - P.Cm_alpha * r1) / det
+        if np.ndim(alpha):
+            return de, alpha
         return float(de), float(alpha)
 
     def trim_control(self, n: int) -> np.ndarray:

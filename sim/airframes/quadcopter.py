@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Airframe, AirframeParams
+from .base import Airframe, AirframeParams, col
 from .kinematics import euler_rates
 
 
@@ -61,9 +61,16 @@ class QuadcopterParams(AirframeParams):
     omega_max: float = 400.0
 
     @property
-    def hover_omega(self) -> float:
-        """Motor speed at which four rotors carry the weight: sqrt(m g / (4 kT))."""
-        return float(np.sqrt(self.m * self.g / (4.0 * self.kT)))
+    def hover_omega(self) -> float | np.ndarray:
+        """Motor speed at which four rotors carry the weight: sqrt(m g / (4 kT)) (per vehicle if drawn)."""
+        w = np.sqrt(self.m * self.g / (4.0 * self.kT))
+        return w if isinstance(w, np.ndarray) and w.ndim else float(w)
+
+
+def _rows(*values: float | np.ndarray) -> np.ndarray:
+    """Stack scalars or (N,) arrays into row factors (k, 1) or (k, N) for the (k, N) row layout."""
+    vals = np.broadcast_arrays(*[np.asarray(v, float) for v in values])
+    return np.stack(vals).reshape(len(values), -1)
 
 
 class RotorcraftBody(Airframe):
@@ -72,13 +79,14 @@ class RotorcraftBody(Airframe):
 
     def _init_body(self, m: float, g: float, k_v: float, k_w: float,
                    Ixx: float, Iyy: float, Izz: float) -> None:
+        # parameters are floats or per-vehicle (N,) arrays; the row factors below are (k, 1) or (k, N)
         self.g = g
         self._kv_m = k_v / m
         # scaling of (u1, u2, u3, u4) into NED accelerations: (-u1/m, u2/Ixx, -u3/Iyy, -u4/Izz)
-        self._wrench_scale = np.array([-1.0 / m, 1.0 / Ixx, -1.0 / Iyy, -1.0 / Izz])
-        self._kw_I = (k_w / np.array([Ixx, Iyy, Izz]))[:, None]
+        self._wrench_scale = _rows(-1.0 / m, 1.0 / Ixx, -1.0 / Iyy, -1.0 / Izz)
+        self._kw_I = k_w / _rows(Ixx, Iyy, Izz)
         # gyroscopic factors of -I^-1 (w x I w) for a diagonal I
-        self._gyro = np.array([(Izz - Iyy) / Ixx, (Ixx - Izz) / Iyy, (Iyy - Ixx) / Izz])[:, None]
+        self._gyro = _rows((Izz - Iyy) / Ixx, (Ixx - Izz) / Iyy, (Iyy - Ixx) / Izz)
 
     def _accelerations(self, u: np.ndarray) -> np.ndarray:
         """(4, N) rows (-u1/m, u2/Ixx, -u3/Iyy, -u4/Izz) from control rows (nc, N)."""
@@ -121,7 +129,7 @@ class Quadcopter(RotorcraftBody):
         self._init_body(P.m, P.g, P.k_drag_linear, P.k_drag_angular, P.Ixx, P.Iyy, P.Izz)
         # u1 = kT sum w^2, u2 = l kT (w4^2 - w2^2), u3 = l kT (w1^2 - w3^2),
         # u4 = kD (w1^2 - w2^2 + w3^2 - w4^2), each times its factor of _wrench_scale
-        self._scale = self._wrench_scale * np.array([P.kT, P.l * P.kT, P.l * P.kT, P.kD])
+        self._scale = self._wrench_scale * _rows(P.kT, P.l * P.kT, P.l * P.kT, P.kD)
 
     def _accelerations(self, u: np.ndarray) -> np.ndarray:
         # explicit differences (not a mixer matrix product): equal motor speeds give exactly zero torque
@@ -131,12 +139,12 @@ class Quadcopter(RotorcraftBody):
         out[1] = s[3] - s[1]
         out[2] = s[0] - s[2]
         out[3] = (s[0] + s[2]) - (s[1] + s[3])
-        out *= self._scale[:, None]
+        out *= self._scale
         return out
 
     def clip_control(self, control: np.ndarray) -> np.ndarray:
-        return np.clip(control, self.params.omega_min, self.params.omega_max)
+        return np.clip(control, col(self.params.omega_min), col(self.params.omega_max))
 
     def trim_control(self, n: int) -> np.ndarray:
         """All four motors at hover speed (202.2 rad/s with the reference parameters)."""
-        return np.full((n, 4), self.params.hover_omega)
+        return np.broadcast_to(col(self.params.hover_omega), (n, 4)).copy()

@@ -64,9 +64,19 @@ class _Builder:
         self.pos = target
 
 
-def rotor_mission(airframe: str, rng: np.random.Generator, min_seconds: float) -> tuple[str, np.ndarray, list[Leg], bool]:
-    """(kind, start point (3,), legs, face_heading) of one random mission."""
-    env = ENVELOPES[airframe]
+def vehicle_envelope(speed_max: float, climb_max: float) -> RotorEnvelope:
+    """One randomised vehicle's envelope: its own WPNAV-like top speed and climb rate, in the
+    geometry (heights, leg lengths) both rotorcraft classes share, so where and how far a
+    mission goes says nothing about the class."""
+    return RotorEnvelope((min(1.0, 0.5 * speed_max), speed_max), (min(0.5, 0.5 * climb_max), climb_max),
+                         (5.0, 60.0), (15.0, 200.0), (60.0, 500.0))
+
+
+def rotor_mission(airframe: str, rng: np.random.Generator, min_seconds: float,
+                  envelope: RotorEnvelope | None = None) -> tuple[str, np.ndarray, list[Leg], bool]:
+    """(kind, start point (3,), legs, face_heading) of one random mission (``envelope``: the
+    vehicle's own, else the class's reference :data:`ENVELOPES`)."""
+    env = envelope or ENVELOPES[airframe]
     kind = str(rng.choice(KINDS, p=KIND_WEIGHTS))
     start = np.array([rng.uniform(-50, 50), rng.uniform(-50, 50), GROUND_Z])
     b = _Builder(start)

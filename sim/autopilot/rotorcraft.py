@@ -32,10 +32,11 @@ the landing speed, as on real skids.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..airframes.base import col
 from ..airframes.helicopter import Helicopter
 from ..airframes.quadcopter import Quadcopter, RotorcraftBody
 from .mission_plan import PHASE_INDEX, MissionProgress
@@ -73,12 +74,16 @@ class RotorGains:
     reach_hold: float = 0.5  # m: a hold target counts as reached within this distance...
     reach_speed: float = 0.5  # m/s: ...once the vehicle has slowed below this
     reach_pass: float = 1.5  # m: a fly-through target
+    accel_rp_max: float = np.inf  # rad/s^2: roll/pitch angular acceleration limit (ATC_ACCEL_R/P_MAX)
+    accel_y_max: float = np.inf  # rad/s^2: yaw (ATC_ACCEL_Y_MAX)
+    k_yaw_i: float = 0.0  # 1/s^2: yaw-rate integrator (trims out an uncancelled rotor torque)
 
 
 LAND_SPEED = 0.2  # m/s: slowest descent on a landing leg, so it reaches the ground
 LAND_SLOWING = 0.5  # 1/s: landing descent limited to LAND_SPEED + this * height above ground
 TOUCH_HEIGHT = 0.02  # m above GROUND_Z at which a slow landing vehicle is on its skids
 TOUCH_SPEED = 0.3  # m/s: touchdown vertical speed below which it parks (at or below ground: always)
+I_YAW_MAX = 40.0  # rad/s^2: bound on the helicopter's yaw-rate integrator
 LIFTOFF_BLEND_S = 1.5  # s over which the wind feed-forward is blended in after lift-off
 
 # A helicopter's rotor and cyclic make it a slower, gentler platform than a small quadcopter.
@@ -106,23 +111,26 @@ def quad_motor_speeds(frame: Quadcopter, thrust: np.ndarray, tau: np.ndarray) ->
     base[:, 1] = quarter - roll_d
     base[:, 2] = quarter - pitch_d
     base[:, 3] = quarter + roll_d
+    t_min, t_max = col(t_min), col(t_max)
     base = clip(base, t_min, t_max)
     y = u4 * (P.kT / (4 * P.kD))
     y = np.where(np.abs(y) < 1e-12, 1e-12, y)[:, None] * _YAW_SIGNS  # per-motor yaw share, never 0
     room = np.where(y > 0, t_max - base, t_min - base) / y  # >= 0: how much of the yaw share fits
     scale = clip(room.min(axis=1), 0.0, 1.0)
-    return np.sqrt(clip(base + scale[:, None] * y, t_min, t_max) * (1.0 / P.kT))
+    return np.sqrt(clip(base + scale[:, None] * y, t_min, t_max) * (1.0 / col(P.kT)))
 
 
-def heli_controls(frame: Helicopter, thrust: np.ndarray, tau: np.ndarray) -> np.ndarray:
+def heli_controls(frame: Helicopter, thrust: np.ndarray, tau: np.ndarray,
+                  rotor_torque: np.ndarray | float = 0.0) -> np.ndarray:
     """Main thrust, tail thrust and cyclic angles from the torque equations
-    u2 = Tm l sin(cyclic roll), u3 = Tm l sin(cyclic pitch), u4 = Tr d, FRD torque (u2, -u3, -u4)."""
+    u2 = Tm l sin(cyclic roll), u3 = Tm l sin(cyclic pitch), u4 = Tr d + Q, FRD torque (u2, -u3, -u4);
+    ``rotor_torque`` is the autopilot's estimate of the main rotor's reaction torque Q (H_COL2YAW)."""
     P = frame.params
     tm = clip(thrust, 0.2 * P.m * P.g, 2.5 * P.m * P.g)
     s_max = np.sin(P.cyclic_max)
     roll_c = np.arcsin(clip(tau[:, 0] / (tm * P.l), -s_max, s_max))
     pitch_c = np.arcsin(clip(-tau[:, 1] / (tm * P.l), -s_max, s_max))
-    tail = clip(-tau[:, 2] / P.d, -2.0 * P.m * P.g, 2.0 * P.m * P.g)
+    tail = clip((-tau[:, 2] - rotor_torque) / P.d, -2.0 * P.m * P.g, 2.0 * P.m * P.g)
     return np.stack([tm, tail, roll_c, pitch_c], axis=1)
 
 
@@ -135,11 +143,16 @@ class RotorcraftAutopilot:
     rollout clock so a warm-up and the recorded run share one mission clock.
     ``parked`` (N,) bool: vehicles standing on the ground at the start (they must be
     at rest at z = GROUND_Z); pass :meth:`ground` as the rollout's ``ground`` hook.
+    ``limits``: per-vehicle settings drawn with a randomised airframe
+    (:func:`sim.airframes.ranges.draw_airframes`): tilt, acceleration and speed limits,
+    loop gains, actuator lags (motor time constant, rotor flapping lag) and the
+    helicopter's tail-rotor handling (roll trim, collective-to-yaw feed-forward).
     """
 
     def __init__(self, frame: RotorcraftBody, progress: MissionProgress, face_heading: np.ndarray,
                  yaw_fixed: np.ndarray, wind_estimate: np.ndarray | None = None,
-                 gains: RotorGains | None = None, parked: np.ndarray | None = None) -> None:
+                 gains: RotorGains | None = None, parked: np.ndarray | None = None,
+                 limits: dict[str, np.ndarray] | None = None) -> None:
         if not isinstance(frame, (Quadcopter, Helicopter)):
             raise TypeError("RotorcraftAutopilot flies a Quadcopter or a Helicopter")
         self.frame = frame
@@ -155,6 +168,27 @@ class RotorcraftAutopilot:
         n = len(progress.plan)
         self.wind = np.zeros((n, 3)) if wind_estimate is None else np.asarray(wind_estimate, float)
         self.gains = gains or (HELI_GAINS if isinstance(frame, Helicopter) else RotorGains())
+        heli = isinstance(frame, Helicopter)
+        self._tail = heli and frame._tail
+        # actuator lags (s) per control: motors for a multirotor, the cyclic (flapping) for a helicopter
+        self._lag = np.zeros((n, 4))
+        self._col2yaw = np.zeros(n)
+        self._col2yaw_lag = np.full(n, 0.1)
+        if limits is not None:
+            self.gains = _gains_from_limits(self.gains, limits)
+            if heli:
+                self._lag[:, 2:4] = limits["flap_tau"][:, None]
+                self._col2yaw, self._col2yaw_lag = limits["col2yaw"], limits["col2yaw_lag"]
+            else:
+                self._lag[:] = limits["motor_tau"][:, None]
+        self._u_act: np.ndarray | None = None  # lagged actuator state
+        self._tm_lag: np.ndarray | None = None  # collective as the yaw feed-forward sees it
+        self._tail_last = np.zeros(n)
+        self.i_yaw = np.zeros(n)
+        self._rate_cmd: np.ndarray | None = None  # acceleration-limited body-rate targets
+        self._acc_lim = np.stack(np.broadcast_arrays(self.gains.accel_rp_max, self.gains.accel_rp_max,
+                                                     self.gains.accel_y_max), axis=-1)
+        self._shaped = bool(np.isfinite(self._acc_lim).any())
         self.t_offset = 0.0
         self.yaw_ref = self.yaw_fixed.copy()
         self.i_acc = np.zeros((n, 3))  # velocity-loop integrator: gusts and wind-estimate errors
@@ -162,7 +196,8 @@ class RotorcraftAutopilot:
         self.v_ref: np.ndarray | None = None  # (N, 3) smoothed velocity reference
         self.a_ref = np.zeros((n, 3))  # its acceleration
         self.dyaw = np.zeros(n)  # smoothed heading-rate command
-        self._a_ref_max = np.array([self.gains.a_slew, self.gains.a_slew, self.gains.a_slew_z])
+        self._a_ref_max = np.stack(np.broadcast_arrays(self.gains.a_slew, self.gains.a_slew, self.gains.a_slew_z),
+                                   axis=-1)
         plan = progress.plan
         self._corner = _corner_speeds(plan.start, plan.target, plan.speed, plan.hold)
         air_max = 0.75 * self.grav * np.tan(self.gains.tilt_max) * self.m / self.k_v
@@ -289,7 +324,7 @@ class RotorcraftAutopilot:
         acc_h *= np.minimum(1.0, G.a_h_max / np.maximum(np.hypot(acc_h[:, 0], acc_h[:, 1]), 1e-9))[:, None]
         acc_z = clip(G.k_vel_z * err[:, 2] + self.i_acc[:, 2] + self.a_ref[:, 2], -G.a_up_max, G.a_down_max)
         # cancel the drag the airframe will feel (blended in after lift-off: none on the ground)
-        drag = (self.k_v / self.m) * (vel - self._lift[:, None] * self.wind)
+        drag = col(self.k_v / self.m) * (vel - self._lift[:, None] * self.wind)
         fx = acc_h[:, 0] + drag[:, 0]
         fy = acc_h[:, 1] + drag[:, 1]
         fz = np.minimum(acc_z + drag[:, 2] - self.grav, -0.3 * self.grav)  # thrust supplies a - g, upwards
@@ -307,6 +342,8 @@ class RotorcraftAutopilot:
         norm = np.sqrt(bx * bx + by * by + bz * bz)
         roll_d = np.arcsin(clip(-by / norm, -1.0, 1.0))
         pitch_d = np.arctan2(bx, bz)
+        if self._tail:  # lean against the tail rotor's side force (ATC_HOVR_ROL_TRM), ramped in after lift-off
+            roll_d = roll_d - self._lift * np.arctan(self._tail_last / np.maximum(self.m * norm, 1e-6))
 
         # thrust along the actual body z axis, so a transient tilt does not drop the vehicle
         cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
@@ -326,13 +363,57 @@ class RotorcraftAutopilot:
         # rate loop: torque that gives the wanted angular acceleration, with drag and gyroscopic terms
         p, q, r = rates[:, 0], rates[:, 1], rates[:, 2]
         (ix, iy, iz), (gx, gy, gz), kr, kw = self.inertia, self.gyro, G.k_rate, self.k_w
+        # the rate targets move with limited angular acceleration (input shaping with ATC_ACCEL_*_MAX;
+        # no limit: inf), the rate loop's feedback itself is not limited
+        if self._shaped:
+            if self._rate_cmd is None:
+                self._rate_cmd = np.stack([p_c, q_c, r_c], axis=1)
+            lim = self._acc_lim * step
+            self._rate_cmd = self._rate_cmd + clip(np.stack([p_c, q_c, r_c], axis=1) - self._rate_cmd, -lim, lim)
+            p_c, q_c, r_c = self._rate_cmd[:, 0], self._rate_cmd[:, 1], self._rate_cmd[:, 2]
+        acc_p = kr * (p_c - p)
+        acc_q = kr * (q_c - q)
+        if self._tail:
+            self.i_yaw = clip(self.i_yaw + step * G.k_yaw_i * (r_c - r), -I_YAW_MAX, I_YAW_MAX)
+            self.i_yaw[parked] = 0.0
+        acc_r = kr * (r_c - r) + self.i_yaw
         tau = np.empty((len(p), 3))
-        tau[:, 0] = ix * (kr * (p_c - p) + gx * q * r) + kw * p
-        tau[:, 1] = iy * (kr * (q_c - q) + gy * p * r) + kw * q
-        tau[:, 2] = iz * (kr * (r_c - r) + gz * p * q) + kw * r
+        tau[:, 0] = ix * (acc_p + gx * q * r) + kw * p
+        tau[:, 1] = iy * (acc_q + gy * p * r) + kw * q
+        tau[:, 2] = iz * (acc_r + gz * p * q) + kw * r
         if isinstance(F, Quadcopter):
-            return quad_motor_speeds(F, thrust, tau)
-        return heli_controls(F, thrust, tau)
+            return self._lagged(quad_motor_speeds(F, thrust, tau), step)
+        q_ff = 0.0
+        if self._tail:  # collective-to-yaw feed-forward on a lagged collective (H_COL2YAW)
+            tm = np.maximum(thrust, 0.0)
+            if self._tm_lag is None:
+                self._tm_lag = tm.copy()
+            self._tm_lag = self._tm_lag + (tm - self._tm_lag) * (1.0 - np.exp(-step / self._col2yaw_lag))
+            q_ff = self._col2yaw * F.params.torque_coeff * self._tm_lag**1.5
+        u = self._lagged(heli_controls(F, thrust, tau, q_ff), step)
+        self._tail_last = u[:, 1]
+        return u
+
+    def _lagged(self, u: np.ndarray, step: float) -> np.ndarray:
+        """Actuators follow their commands with first-order lags (motor spin-up, rotor flapping)."""
+        if self._u_act is None or not self._lag.any():
+            self._u_act = u
+            return u
+        a = 1.0 - np.exp(-step / np.maximum(self._lag, 1e-9))
+        self._u_act = self._u_act + a * (u - self._u_act)
+        return self._u_act
+
+
+def _gains_from_limits(base: RotorGains, lim: dict[str, np.ndarray]) -> RotorGains:
+    """The base gains with a randomised vehicle's per-vehicle settings (arrays (N,)) put in."""
+    return replace(
+        base, tilt_max=lim["tilt_max"], accel_rp_max=lim["accel_rp_max"], accel_y_max=lim["accel_y_max"],
+        k_rate=lim["k_rate"], k_att=lim["k_att"], yaw_rate_max=lim["yaw_rate_max"],
+        v_up_max=lim["climb_max"], v_down_max=lim["descent_max"], a_slew=lim["wp_accel"],
+        a_slew_z=np.minimum(lim["wp_accel"], 2.5), a_h_max=lim["wp_accel"] + 2.0, jerk_max=lim["jerk_max"][:, None],
+        a_brake=0.6 * lim["wp_accel"], yaw_acc_max=np.minimum(lim["accel_y_max"], 4.0),
+        k_yaw_i=0.25 * lim["k_rate"] ** 2 if "trim_roll" in lim else 0.0,
+    )
 
 
 def _corner_speeds(start: np.ndarray, target: np.ndarray, speed: np.ndarray, hold: np.ndarray) -> np.ndarray:

@@ -10,6 +10,8 @@ and a bank of 15-28 deg, inside the autopilot's 35 deg bank limit.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from .mission_plan import Leg, estimated_leg_times
@@ -23,9 +25,23 @@ FLARE_START_M = 5.0  # height where the glide path ends and the flare begins
 FLARE_HEIGHT_M = (2.5, 3.0)  # float height: gusts move it by up to ~1.5 m, it must stay airborne
 
 
-def loiter_radius(speed: float, rng: np.random.Generator) -> float:
-    """Circle radius for a bank angle drawn in 15-28 deg at this airspeed."""
-    return float(speed**2 / (9.81 * np.tan(np.radians(rng.uniform(15.0, 28.0)))))
+def loiter_radius(speed: float, rng: np.random.Generator, bank_scale: float = 1.0) -> float:
+    """Circle radius for a bank angle drawn in 15-28 deg (times ``bank_scale``) at this airspeed."""
+    return float(speed**2 / (9.81 * np.tan(np.radians(rng.uniform(15.0, 28.0) * bank_scale))))
+
+
+def speed_map(cruise_lo: float, cruise_hi: float) -> Callable[[float], float]:
+    """Maps the reference plane's mission speeds (launch and flare at 15 m/s, cruise up to 26 m/s)
+    onto one vehicle's own range, so a slow foam plane and a fast one fly the same kinds of legs."""
+    def v(ref: float) -> float:
+        if ref <= 15.0:
+            return cruise_lo * ref / 15.0
+        return cruise_lo + (ref - 15.0) / 11.0 * (cruise_hi - cruise_lo)
+    return v
+
+
+def _same(ref: float) -> float:
+    return ref
 
 
 def estimated_time(start: np.ndarray, legs: list[Leg]) -> np.ndarray:
@@ -36,7 +52,8 @@ def estimated_time(start: np.ndarray, legs: list[Leg]) -> np.ndarray:
 class _Builder:
     """Appends legs, stretching climbs and descents so their slope stays flyable."""
 
-    def __init__(self, start: np.ndarray, heading: float) -> None:
+    def __init__(self, start: np.ndarray, heading: float, v: Callable[[float], float] = _same) -> None:
+        self.v = v
         self.pos = np.asarray(start, float).copy()
         self.heading = heading
         self.legs: list[Leg] = []
@@ -54,7 +71,7 @@ class _Builder:
             phase = "cruise" if abs(up) < 5.0 else ("climb" if up > 0 else "descent")
         if horiz > 1.0:
             self.heading = float(np.arctan2(target[1] - self.pos[1], target[0] - self.pos[0]))
-        self.legs.append(Leg(tuple(target), float(speed), phase, hold=float(hold),
+        self.legs.append(Leg(tuple(target), float(self.v(speed)), phase, hold=float(hold),
                              radius=float(radius), direction=float(direction)))
         self.pos = target
 
@@ -83,12 +100,14 @@ class _Builder:
         self.go(climb_out, 17.0, phase="goaround")
 
 
-def wing_mission(rng: np.random.Generator, min_seconds: float) -> tuple[str, np.ndarray, list[Leg]]:
-    """(kind, launch point (3,), legs) of one random mission."""
+def wing_mission(rng: np.random.Generator, min_seconds: float, v: Callable[[float], float] = _same,
+                 bank_scale: float = 1.0) -> tuple[str, np.ndarray, list[Leg]]:
+    """(kind, launch point (3,), legs) of one random mission. ``v`` maps the reference plane's
+    speeds onto this vehicle's (:func:`speed_map`), ``bank_scale`` its loiter banks."""
     kind = str(rng.choice(KINDS, p=KIND_WEIGHTS))
     heading = rng.uniform(-np.pi, np.pi)
     start = np.array([rng.uniform(-200, 200), rng.uniform(-200, 200), -rng.uniform(3.0, 6.0)])
-    b = _Builder(start, heading)
+    b = _Builder(start, heading, v)
     cruise_alt = rng.uniform(50.0, 150.0)
     b.go(b.ahead(250.0) + [0, 0, -25.0 - b.pos[2]], rng.uniform(15.0, 16.0), phase="launch")
     b.go(b.ahead(300.0, rng.uniform(-0.5, 0.5)) * [1, 1, 0] + [0, 0, -cruise_alt],
@@ -115,7 +134,7 @@ def wing_mission(rng: np.random.Generator, min_seconds: float) -> tuple[str, np.
             tgt[2] = -rng.uniform(50.0, 200.0) if rng.random() < 0.4 else b.pos[2]  # altitude changes
             speed = rng.uniform(15.0, 26.0)
             if rng.random() < 0.25:
-                b.go(tgt, speed, hold=rng.uniform(30.0, 120.0), radius=loiter_radius(speed, rng),
+                b.go(tgt, speed, hold=rng.uniform(30.0, 120.0), radius=loiter_radius(v(speed), rng, bank_scale),
                      direction=rng.choice([-1.0, 1.0]))
             else:
                 b.go(tgt, speed)
@@ -124,7 +143,7 @@ def wing_mission(rng: np.random.Generator, min_seconds: float) -> tuple[str, np.
         while budget_left() or len(b.legs) < 4:
             speed = rng.uniform(16.0, 22.0)
             centre[2] = -rng.uniform(50.0, 200.0)
-            b.go(centre, speed, hold=rng.uniform(60.0, 300.0), radius=loiter_radius(speed, rng),
+            b.go(centre, speed, hold=rng.uniform(60.0, 300.0), radius=loiter_radius(v(speed), rng, bank_scale),
                  direction=rng.choice([-1.0, 1.0]))
     else:  # circuit: touch-and-goes around a rectangular pattern
         runway = start * [1, 1, 0]
@@ -138,5 +157,5 @@ def wing_mission(rng: np.random.Generator, min_seconds: float) -> tuple[str, np.
     speed = rng.uniform(16.0, 20.0)
     centre = b.ahead(400.0)
     centre[2] = -rng.uniform(50.0, 80.0)
-    b.go(centre, speed, hold=np.inf, radius=loiter_radius(speed, rng), direction=rng.choice([-1.0, 1.0]))
+    b.go(centre, speed, hold=np.inf, radius=loiter_radius(v(speed), rng, bank_scale), direction=rng.choice([-1.0, 1.0]))
     return kind, start, b.legs

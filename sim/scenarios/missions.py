@@ -34,26 +34,29 @@ and the autopilot's numpy calls.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..airframes import get_airframe
 from ..airframes.fixedwing import FixedWing
-from ..autopilot.fixedwing import FixedWingAutopilot
+from ..airframes.ranges import DrawnAirframes, draw_airframes
+from ..autopilot.fixedwing import FixedWingAutopilot, WingGains
 from ..autopilot.mission_plan import PHASE_INDEX, MissionPlan, MissionProgress
 from ..autopilot.rotor_missions import estimated_time as rotor_time
-from ..autopilot.rotor_missions import rotor_mission
+from ..autopilot.rotor_missions import rotor_mission, vehicle_envelope
 from ..autopilot.rotorcraft import RotorcraftAutopilot
 from ..autopilot.shaping import wrap
 from ..autopilot.wing_missions import estimated_time as wing_time
-from ..autopilot.wing_missions import wing_mission
+from ..autopilot.wing_missions import speed_map, wing_mission
 from ..integrate import rollout
 from ..trajectory import TrajectoryBatch
 from ..wind import WindField, calm, random_wind
 
 WARMUP_S = 3.0
 STARTS: tuple[str, ...] = ("random", "beginning")
+# "random": every flight draws its own airframe (sim.airframes.ranges); "reference": the paper's constants
+AIRFRAME_MODES: tuple[str, ...] = ("random", "reference")
 # (largest mean wind m/s, gust standard deviation m/s) per airframe. The reference quadcopter's
 # linear drag (k_v/m = 1/s) makes every m/s of wind cost ~6 deg of tilt, so it gets less.
 WIND_LIMITS: dict[str, tuple[float, float]] = {
@@ -183,6 +186,7 @@ class MissionFlight:
     holding: np.ndarray  # (N, T) bool
     wind: np.ndarray  # (N, T, 3) true wind at each sample, NED m/s
     wind_estimate: np.ndarray  # (N, 3) the mean wind the autopilot assumed
+    drawn: DrawnAirframes | None = None  # the randomised vehicles (None: reference airframe)
 
 
 class _Logged:
@@ -209,13 +213,14 @@ class _Logged:
 
 def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
                  dt: float = 0.01, wind: bool = True, start: str = "random", missions_of: str | None = None,
-                 wind_scale: float = 1.0) -> MissionFlight:
+                 wind_scale: float = 1.0, airframes: str = "random") -> MissionFlight:
     """:func:`mission_batch` with the mission bookkeeping kept (see :class:`MissionFlight`).
 
     ``missions_of`` draws the missions and the wind as for that airframe (same kind:
     rotorcraft or fixed-wing), so two airframes given equal ``rng`` states fly the very
-    same plans in the same air: twin flights. ``wind_scale`` multiplies the whole wind
-    (mean and gusts), e.g. by the ratio of two airframes' drag per unit mass.
+    same plans in the same air: twin flights (with randomised airframes the plans and wind
+    follow that class's vehicles drawn from the same random state). ``wind_scale``
+    multiplies the whole wind (mean and gusts). ``airframes``: one of :data:`AIRFRAME_MODES`.
     """
     if n < 1 or seconds <= 0:
         raise ValueError("need n >= 1 vehicles and seconds > 0")
@@ -225,10 +230,18 @@ def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.ran
     if every < 1 or abs(every * rate * dt - 1.0) > 1e-9:
         raise ValueError(f"rate {rate} Hz must divide the integration rate {1.0 / dt:g} Hz")
     n_samples = max(int(round(seconds * rate)), 1)
+    if airframes not in AIRFRAME_MODES:
+        raise ValueError(f"airframes must be one of {', '.join(AIRFRAME_MODES)}, got {airframes!r}")
     frame = get_airframe(airframe)
     plans = missions_of or airframe
     if isinstance(get_airframe(plans), FixedWing) != isinstance(frame, FixedWing):
         raise ValueError(f"a {airframe} cannot fly {plans} missions")
+    drawn = source = None
+    if airframes == "random":
+        air_seed = int(rng.integers(2**63))  # the airframes' own stream: plans and wind draws stay apart
+        drawn = draw_airframes(airframe, n, np.random.default_rng(air_seed))
+        source = drawn if plans == airframe else draw_airframes(plans, n, np.random.default_rng(air_seed))
+        frame = drawn.frame
     if not wind_scale >= 0.0:
         raise ValueError(f"wind_scale must be >= 0, got {wind_scale}")
     warmup = WARMUP_S if start == "random" else 0.0
@@ -236,12 +249,19 @@ def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.ran
     fixed_wing = isinstance(frame, FixedWing)
 
     kinds, starts, legs, times, face = [], [], [], [], []
-    for _ in range(n):
+    for i in range(n):
         if fixed_wing:
-            kind, origin, ls = wing_mission(rng, plan_seconds)
+            if source is None:
+                kind, origin, ls = wing_mission(rng, plan_seconds)
+            else:
+                lim = source.limits
+                kind, origin, ls = wing_mission(rng, plan_seconds, speed_map(lim["cruise_lo"][i], lim["cruise_hi"][i]),
+                                                bank_scale=float(lim["bank_max"][i] / np.radians(35.0)))
             times.append(wing_time(origin, ls))
         else:
-            kind, origin, ls, f = rotor_mission(plans, rng, plan_seconds)
+            env = None if source is None else vehicle_envelope(source.limits["speed_max"][i],
+                                                               source.limits["climb_max"][i])
+            kind, origin, ls, f = rotor_mission(plans, rng, plan_seconds, env)
             times.append(rotor_time(origin, ls))
             face.append(f)
         kinds.append(kind)
@@ -256,12 +276,13 @@ def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.ran
     pr.holding[:] = holding
     pr.hold_until[:] = np.where(holding, left, np.inf)
 
-    max_mean, gust = WIND_LIMITS[plans]
+    max_mean, gust = WIND_LIMITS[plans] if source is None else (source.limits["wind_max"], source.limits["gust_max"])
     field: WindField = (random_wind(n, warmup + seconds + 1.0, rng, max_mean, gust).scaled(wind_scale) if wind
                         else calm(n, warmup + seconds + 1.0))
     ap: FixedWingAutopilot | RotorcraftAutopilot
     if fixed_wing:
-        ap = FixedWingAutopilot(frame, pr, wind_estimate=field.mean)
+        gains = None if drawn is None else replace(WingGains(), bank_max=drawn.limits["bank_max"])
+        ap = FixedWingAutopilot(frame, pr, wind_estimate=field.mean, gains=gains)
         x0 = _wing_start(plan, pr, frac, ap, field.mean, rng)
     else:
         face_arr = np.array(face, bool)
@@ -269,7 +290,8 @@ def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.ran
         x0 = _rotor_start(plan, pr, frac, face_arr, yaw_fixed)
         # standing on the ground: the idle leg, or after touchdown (holding on the landing leg)
         parked = (pr.leg == 0) | (pr.holding & (pr.leg == plan.n_legs - 1))
-        ap = RotorcraftAutopilot(frame, pr, face_arr, x0[:, 8], wind_estimate=field.mean, parked=parked)
+        ap = RotorcraftAutopilot(frame, pr, face_arr, x0[:, 8], wind_estimate=field.mean, parked=parked,
+                                 limits=None if drawn is None else drawn.limits)
     ground = None if fixed_wing else ap.ground
 
     warm_steps = int(round(warmup / dt))
@@ -295,18 +317,21 @@ def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.ran
         airframe=airframe, time=run.time, states=np.ascontiguousarray(run.states),
         derivatives=np.ascontiguousarray(run.derivatives), scenarios=names,
         controls=np.ascontiguousarray(run.controls), params=frame.params.as_dict(),
+        airframe_params=None if drawn is None else drawn.record(),
     )
     return MissionFlight(batch, plan, np.stack(logged.leg, axis=1), np.stack(logged.holding, axis=1),
-                         np.stack(logged.wind, axis=1), field.mean)
+                         np.stack(logged.wind, axis=1), field.mean, drawn)
 
 
 def mission_batch(airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
-                  dt: float = 0.01, wind: bool = True, start: str = "random") -> TrajectoryBatch:
+                  dt: float = 0.01, wind: bool = True, start: str = "random",
+                  airframes: str = "random") -> TrajectoryBatch:
     """N closed-loop mission flights of one airframe, ``seconds`` long, sampled at ``rate`` Hz.
 
     ``rate`` must divide 1/dt (100 Hz at dt = 0.01 records every step). ``wind`` turns on a
     seeded mean wind and gusts per vehicle (:mod:`sim.wind`). ``start`` is "random" (a random
     phase of each mission, after a warm-up) or "beginning" (whole flights from mission time 0).
-    Deterministic for a given ``rng`` state.
+    ``airframes`` "random" (default: each flight its own vehicle, :mod:`sim.airframes.ranges`) or
+    "reference" (the paper's constants). Deterministic for a given ``rng`` state.
     """
-    return fly_missions(airframe, n, seconds, rate, rng, dt=dt, wind=wind, start=start).batch
+    return fly_missions(airframe, n, seconds, rate, rng, dt=dt, wind=wind, start=start, airframes=airframes).batch
