@@ -21,6 +21,9 @@ from .mission_plan import Leg, estimated_leg_times
 GROUND_Z = -0.2  # NED z of a vehicle standing on the ground, m
 KINDS: tuple[str, ...] = ("survey", "patrol", "inspection", "hover", "delivery")
 KIND_WEIGHTS: tuple[float, ...] = (0.25, 0.3, 0.15, 0.1, 0.2)
+# randomised vehicles also fly LOITER with a pilot on the sticks (short velocity bursts, stops, height nudges)
+VEHICLE_KINDS: tuple[str, ...] = KINDS + ("sticks",)
+VEHICLE_KIND_WEIGHTS: tuple[float, ...] = (0.2, 0.25, 0.1, 0.1, 0.15, 0.2)
 
 
 @dataclass(frozen=True)
@@ -77,7 +80,8 @@ def rotor_mission(airframe: str, rng: np.random.Generator, min_seconds: float,
     """(kind, start point (3,), legs, face_heading) of one random mission (``envelope``: the
     vehicle's own, else the class's reference :data:`ENVELOPES`)."""
     env = envelope or ENVELOPES[airframe]
-    kind = str(rng.choice(KINDS, p=KIND_WEIGHTS))
+    kind = (str(rng.choice(KINDS, p=KIND_WEIGHTS)) if envelope is None
+            else str(rng.choice(VEHICLE_KINDS, p=VEHICLE_KIND_WEIGHTS)))
     start = np.array([rng.uniform(-50, 50), rng.uniform(-50, 50), GROUND_Z])
     b = _Builder(start)
     climb = rng.uniform(*env.climb)
@@ -128,6 +132,17 @@ def rotor_mission(airframe: str, rng: np.random.Generator, min_seconds: float,
         while budget_left() or len(b.legs) < 4:
             nudge = np.append(rng.uniform(-3.0, 3.0, 2), rng.uniform(-1.0, 1.0))
             b.go(b.pos + nudge, rng.uniform(0.3, 1.0), hold=rng.uniform(10.0, 60.0))
+    elif kind == "sticks":  # LOITER: the pilot pushes a stick for a few seconds, lets go, pushes again
+        face = bool(rng.random() < 0.4)
+        while budget_left() or len(b.legs) < 6:
+            speed = rng.uniform(0.5, env.speed[1])
+            ang = rng.uniform(-np.pi, np.pi)
+            hop = speed * rng.uniform(1.0, 8.0)
+            dz = rng.uniform(-3.0, 3.0) if rng.random() < 0.3 else 0.0
+            z = float(np.clip(b.pos[2] + dz, -env.altitude[1], -env.altitude[0]))
+            tgt = np.array([b.pos[0] + hop * np.cos(ang), b.pos[1] + hop * np.sin(ang), z])
+            pan = rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 0.8) if rng.random() < 0.2 else 0.0
+            b.go(tgt, speed, hold=rng.uniform(0.0, 4.0) if rng.random() < 0.6 else 0.0, yaw_rate=pan)
     else:  # delivery: out, down to each drop, back up, on to the next; then home
         cruise = rng.uniform(*env.altitude)
         fast = rng.uniform(np.mean(env.speed), env.speed[1])
