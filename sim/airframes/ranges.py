@@ -149,7 +149,7 @@ def _fixed_wing(n: int, rng: np.random.Generator) -> DrawnAirframes:
     c = S / b
     ixx = u(0.01, 0.018) * m * b**2
     iyy = np.where(wing, u(0.004, 0.01), u(0.012, 0.025)) * m * b**2
-    cruise_lo = np.maximum(1.3 * stall, 9.0)
+    cruise_lo = np.maximum(1.3 * stall, R["cruise"][0])
     cruise_hi = np.clip(cruise_lo * u(1.5, 2.1), R["cruise"][0] + 2.0, R["cruise"][1])
     tw = u(*R["thrust_weight"])
     diameter = 0.25 * m ** (1 / 3) * u(0.8, 1.2)
