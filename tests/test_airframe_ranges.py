@@ -35,7 +35,7 @@ def test_multirotor_ranges() -> None:
     _within(L["tilt_max"] / DEG, *R["tilt_max_deg"])
     _within(L["accel_rp_max"] / DEG, *R["accel_rp_deg"])
     ratio = L["accel_y_max"] / L["accel_rp_max"]
-    assert 0.15 <= ratio.min() and ratio.max() <= 0.35  # yaw about a quarter of roll (270 vs 1100)
+    assert 0.13 <= ratio.min() and ratio.max() <= 0.31  # yaw about a quarter of roll (270 vs 1100)
     _within(L["climb_max"], *R["climb_max"])
     assert L["speed_max"].max() > 14.0 and L["speed_max"].max() <= R["speed_max"][1]
     # bigger frames: more inertia, less drag per unit mass, gentler acceleration limits

@@ -89,7 +89,7 @@ def _multirotor(n: int, rng: np.random.Generator) -> DrawnAirframes:
     acc_rp = np.clip(3400.0 * (m / 0.25) ** (-0.434) * u(0.8, 1.25), *R["accel_rp_deg"]) * DEG
     tilt = u(*R["tilt_max_deg"]) * DEG
     k_rate = np.clip(0.8 / tau, 6.0, 20.0)
-    limits = _rotor_limits(m, kv_m, tilt, acc_rp, acc_rp * u(0.18, 0.32), k_rate, u(0.8, 3.0), q, rng,
+    limits = _rotor_limits(m, kv_m, tilt, acc_rp, acc_rp * u(0.14, 0.3), k_rate, u(0.8, 3.0), q, rng,
                            speed_hi=np.where(rng.random(n) < 0.15, u(15.0, 20.0), u(5.0, 15.0)))
     limits["motor_tau"] = tau
     return DrawnAirframes(Quadcopter(params), limits)
