@@ -70,9 +70,10 @@ def _status_reason(track, t0_ms: float, t1_ms: float) -> str:
     status = getattr(track, "status", None)
     if status is None:
         return ""
-    armed = _share(status, "armed", t0_ms, t1_ms, 1.0)
-    if armed == armed and armed < 0.5:
-        return f"{NOT_ARMED}: the vehicle reports disarmed for {1 - armed:.0%} of the window"
+    # shares of the window the vehicle *reported* a state for (time before its first report is unknown)
+    disarmed = _share(status, "armed", t0_ms, t1_ms, 0.0)
+    if disarmed == disarmed and disarmed >= 0.5:
+        return f"{NOT_ARMED}: the vehicle reports disarmed for {disarmed:.0%} of the window"
     landed = _share(status, "landed", t0_ms, t1_ms, 1.0)
     if landed == landed and landed >= 0.5:
         return f"{ON_GROUND}: the vehicle reports itself landed for {landed:.0%} of the window"
