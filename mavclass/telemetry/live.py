@@ -13,6 +13,13 @@ Design (why):
   every Track under a short lock; the copy is theirs, so a slow consumer never
   holds up packet intake (the lock is held only for the copy, the reader holds
   it for at most one batch of packets).
+- Messages are routed as the tlog reader routes them
+  (:mod:`mavclass.telemetry.routing`): position (LOCAL_POSITION_NED, or
+  GLOBAL_POSITION_INT until a LOCAL_POSITION_NED arrives: then the position
+  stream restarts on LOCAL, never mixing the two), attitude, the autopilot's
+  declaration and the status series (armed, landed, GPS fix, estimator
+  health). A heartbeat whose autopilot is MAV_AUTOPILOT_INVALID declares
+  nothing and admits no vehicle.
 - Bad input is counted, never raised: pymavlink's BAD_DATA by reason (CRC,
   prefix, signature, other), parser exceptions, and the Tracks' own sample
   drops (non-finite, absurd, duplicate, reordered).
@@ -45,8 +52,18 @@ from collections import OrderedDict, deque
 from typing import Any
 
 from ..atomic import with_parent
+from .routing import (
+    BAD,
+    DATA_KINDS,
+    HEARTBEAT,
+    KIND,
+    MESSAGE_IDS,
+    PARAM,
+    Router,
+    SystemParameters,
+    declares_vehicle,
+)
 from .signing import SignatureVerifier, reject_reason
-from .tlog import NON_VEHICLE_TYPES
 from .track import LIVE_CAPACITY, Track
 
 DEFAULT_CONNECTION = "udpin:0.0.0.0:14550"
@@ -63,10 +80,12 @@ _BATCH = 512  # packets handled per lock hold
 _MAX_UDP_CLIENTS = 1024
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 
-_POS, _ATT, _HB, _BAD = 0, 1, 2, 3
-_KIND = {"LOCAL_POSITION_NED": _POS, "ATTITUDE": _ATT, "HEARTBEAT": _HB, "BAD_DATA": _BAD}
-_NAMES = {_POS: "LOCAL_POSITION_NED", _ATT: "ATTITUDE", _HB: "HEARTBEAT"}
-MESSAGE_IDS = {"LOCAL_POSITION_NED": 32, "ATTITUDE": 30, "HEARTBEAT": 0}
+_SAMPLE_TYPES = ("LOCAL_POSITION_NED", "ATTITUDE", "GLOBAL_POSITION_INT")
+
+
+def _samples(counts: dict[str, int]) -> int:
+    """Data messages a vehicle has sent (its sample-count level, see the module docstring)."""
+    return sum(counts.get(k, 0) for k in _SAMPLE_TYPES)
 
 
 def _bad_reason(msg: Any) -> str:
@@ -157,6 +176,7 @@ class LiveLink:
         self.probation = PROBATION_PER_VEHICLE * self.max_vehicles
         self._levels: list[OrderedDict[tuple[int, int], None]] = [OrderedDict() for _ in _LEVELS]
         self._level_of: dict[tuple[int, int], int] = {}
+        self._params = SystemParameters()  # tracked parameters (Q_ENABLE) per system id
         self.probation_evicted = 0
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -440,8 +460,9 @@ class LiveLink:
 
     def _handle(self, m: Any, now: float) -> None:
         self.packets += 1
-        kind = _KIND.get(m._type)
-        if kind == _BAD:
+        mtype = m._type
+        kind = KIND.get(mtype)
+        if kind == BAD:
             self._bad[_bad_reason(m)] += 1
             return
         if self._record is not None:  # every good packet, whatever its type
@@ -450,41 +471,44 @@ class LiveLink:
             except (OSError, ValueError):
                 self._bad["record_error"] += 1
         if kind is None:
-            if m._type.startswith("UNKNOWN"):
+            if mtype.startswith("UNKNOWN"):
                 self._bad["unknown_message"] += 1
             return
         h = m._header
         key = (h.srcSystem, h.srcComponent)
+        if kind == PARAM:  # per system: ground stations relay parameters under other component ids
+            noted = self._params.note(m)
+            if noted is not None:
+                for k, t in self._tracks.items():
+                    if k[0] == noted[0]:
+                        t.set_parameter(noted[1], noted[2])
+            return
         tracks = self._tracks
         tr = tracks.get(key)
         if tr is not None:
             tracks.move_to_end(key)
-        elif kind == _HB:
-            if m.type in NON_VEHICLE_TYPES:
+        elif kind == HEARTBEAT:
+            if not declares_vehicle(m):
                 return  # a ground station, camera, gimbal, companion computer...: not a vehicle
             tr = self._probation.pop(key, None) or self._make_track(key, now)
             self._admit(key, tr, now)
-        else:
+        elif kind in DATA_KINDS:
             tr = self._probation.pop(key, None)
             if tr is None:  # first data sample of an unknown id: on probation, outside the table
                 self._on_probation(key, kind, m, now)
                 return
             self._admit(key, tr, now)
+        else:
+            return  # status of an id with no Track: it makes none
         address = getattr(m, "_mavclass_addr", None)
         if address is not None:
             tr.address = address
-        if kind == _POS:
-            tr.position.push(m.time_boot_ms, m.x, m.y, m.z, m.vx, m.vy, m.vz)
-        elif kind == _ATT:
-            tr.attitude.push(m.time_boot_ms, m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed)
-        else:
-            tr.set_heartbeat(m.type, m.autopilot)
-        name = _NAMES[kind]
+        tr.route.handle(tr, m, kind)
         counts = tr.message_counts
-        counts[name] = counts.get(name, 0) + 1
+        counts[mtype] = counts.get(mtype, 0) + 1
         tr.last_seen = now
-        if kind != _HB:
-            n = counts.get("LOCAL_POSITION_NED", 0) + counts.get("ATTITUDE", 0)
+        if kind in DATA_KINDS:
+            n = _samples(counts)
             if n in _LEVEL_UP:
                 self._set_level(key, n)
 
@@ -492,21 +516,21 @@ class LiveLink:
         tr = Track(key=key, capacity=self.capacity, ring=True, source=self.connection)
         tr.position.stage = tr.attitude.stage = LIVE_STAGE
         tr.first_seen = now
+        Router(tr, live=True, stage=LIVE_STAGE)  # kept as tr.route
+        self._params.apply(tr)
         return tr
 
     def _on_probation(self, key: tuple[int, int], kind: int, m: Any, now: float) -> None:
         """Keep the first sample of an unknown id aside (bounded, oldest forgotten), checked at once."""
         tr = self._make_track(key, now)
-        stream = tr.position if kind == _POS else tr.attitude
-        if kind == _POS:
-            stream.push(m.time_boot_ms, m.x, m.y, m.z, m.vx, m.vy, m.vz)
-        else:
-            stream.push(m.time_boot_ms, m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed)
-        stream.flush()
-        if stream.dropped:  # a rejected first sample (NaN, absurd...): counted, nothing kept
-            self._removed_drops.update(stream.dropped)
+        tr.route.handle(tr, m, kind)
+        tr.position.flush()
+        tr.attitude.flush()
+        dropped = tr.dropped
+        if dropped:  # a rejected first sample (NaN, absurd...): counted, nothing kept
+            self._removed_drops.update(dropped)
             return
-        tr.message_counts[_NAMES[kind]] = 1
+        tr.message_counts[m._type] = 1
         tr.last_seen = now
         probation = self._probation
         probation[key] = tr
@@ -535,8 +559,7 @@ class LiveLink:
             self._forget(victim)
             self.evicted += 1
         tracks[key] = tr
-        counts = tr.message_counts
-        self._set_level(key, counts.get("LOCAL_POSITION_NED", 0) + counts.get("ATTITUDE", 0))
+        self._set_level(key, _samples(tr.message_counts))
 
     def _set_level(self, key: tuple[int, int], samples: int) -> None:
         """File a vehicle under its sample-count level (none once established)."""

@@ -124,15 +124,17 @@ class SystemParameters:
 class Router:
     """One vehicle's routing state: feeds its Track from MAVLink messages (kinds from :data:`KIND`).
 
+    The router is kept as ``track.route`` and is handed the Track with each
+    message rather than holding it: no reference cycle, so an evicted live
+    Track (and its buffers) is freed at once, not at the next cyclic collection.
     ``live=False`` (files) buffers GLOBAL_POSITION_INT and decides the position
     source in :meth:`finish`; ``live=True`` converts each GLOBAL sample at once
     and switches to LOCAL_POSITION_NED when it arrives.
     """
 
-    __slots__ = ("track", "live", "boot_ms", "_pos", "_att", "_local", "_origin", "_geo", "_geo_cap", "stage")
+    __slots__ = ("live", "boot_ms", "_pos", "_att", "_local", "_origin", "_geo", "_geo_cap", "stage")
 
     def __init__(self, track: Track, live: bool = False, stage: int | None = None) -> None:
-        self.track = track
         self.live = bool(live)
         self.stage = stage  # staging of a fresh position stream (live links stage fewer samples)
         self.boot_ms = 0.0  # latest time_boot_ms of the vehicle: the stamp of status messages
@@ -145,13 +147,13 @@ class Router:
         track.route = self
 
     # ---- per message -------------------------------------------------------
-    def handle(self, m: Any, kind: int) -> None:
-        """Route one message of a routed kind to the Track."""
+    def handle(self, tr: Track, m: Any, kind: int) -> None:
+        """Route one message of a routed kind to ``tr`` (the Track this router was made for)."""
         if kind == POSITION:
             t = m.time_boot_ms
             self.boot_ms = t
             if not self._local:
-                self._use_local()
+                self._use_local(tr)
             self._pos(t, m.x, m.y, m.z, m.vx, m.vy, m.vz)
         elif kind == ATTITUDE:
             t = m.time_boot_ms
@@ -161,29 +163,27 @@ class Router:
             t = m.time_boot_ms
             self.boot_ms = t
             if not self._local:
-                self._global(t, m)
+                self._global(tr, t, m)
         elif kind == HEARTBEAT:
             if declares_vehicle(m):
-                tr = self.track
                 tr.set_heartbeat(m.type, m.autopilot)
                 add = tr.status.add
                 add("armed", self.boot_ms, 1.0 if m.base_mode & MAV_MODE_FLAG_SAFETY_ARMED else 0.0)
                 add("system_status", self.boot_ms, m.system_status)
         elif kind == GPS_RAW:
-            self.track.status.add("gps_fix", self.boot_ms, m.fix_type)
+            tr.status.add("gps_fix", self.boot_ms, m.fix_type)
         elif kind == EXT_STATE:
             landed = _LANDED.get(m.landed_state)
             if landed is not None:
-                self.track.status.add("landed", self.boot_ms, landed)
+                tr.status.add("landed", self.boot_ms, landed)
         elif kind == EKF_STATUS:
-            self.track.status.add("position_ok", self.boot_ms, ekf_position_ok(m.flags))
+            tr.status.add("position_ok", self.boot_ms, ekf_position_ok(m.flags))
         elif kind == ESTIMATOR:
-            self.track.status.add("position_ok", self.boot_ms, ekf_position_ok(m.flags, uninitialized_bit=False))
+            tr.status.add("position_ok", self.boot_ms, ekf_position_ok(m.flags, uninitialized_bit=False))
 
-    def _use_local(self) -> None:
+    def _use_local(self, tr: Track) -> None:
         """The first LOCAL_POSITION_NED: the position source from now on (live: forget GLOBAL samples)."""
         self._local = True
-        tr = self.track
         if self.live and tr.position_source == GLOBAL_SOURCE:
             old = tr.position
             old.flush()
@@ -196,7 +196,7 @@ class Router:
         self._geo = array("d")
         tr.position_source = LOCAL_SOURCE
 
-    def _global(self, t: float, m: Any) -> None:
+    def _global(self, tr: Track, t: float, m: Any) -> None:
         lat, lon = m.lat * 1e-7, m.lon * 1e-7
         if not valid_fix(lat, lon):
             return
@@ -206,14 +206,13 @@ class Router:
         if self.live:
             n, e, d = geodetic_to_ned(lat, lon, alt, self._origin)[0].tolist()
             self._pos(t, n, e, d, m.vx * 0.01, m.vy * 0.01, m.vz * 0.01)
-            self.track.position_source = GLOBAL_SOURCE
+            tr.position_source = GLOBAL_SOURCE
         elif len(self._geo) < self._geo_cap:
             self._geo.extend((t, lat, lon, alt, m.vx * 0.01, m.vy * 0.01, m.vz * 0.01))
 
     # ---- end of a file -------------------------------------------------------
-    def finish(self) -> None:
+    def finish(self, tr: Track) -> None:
         """Files: with no LOCAL_POSITION_NED, the buffered GLOBAL_POSITION_INT samples become the position stream."""
-        tr = self.track
         tr.position.flush()
         tr.attitude.flush()
         if self._local or not self._geo or self._origin is None:

@@ -88,7 +88,7 @@ def read_tlog(
     conn = open_tlog(path)
     source = str(path)
     tracks: dict[tuple[int, int], Track] = {}
-    routers: dict[tuple[int, int], Router] = {}
+    routers: dict[tuple[int, int], tuple[Router, Track]] = {}
     counts: dict[tuple[int, int, str], int] = {}
     last_wall: dict[tuple[int, int], float] = {}  # wall time (tlog record stamp) of the latest message
     first_wall: dict[tuple[int, int], float] = {}
@@ -98,7 +98,7 @@ def read_tlog(
     n_msgs = n_bad = 0
     ignored: set[tuple[int, int]] = set()  # (sys, comp) beyond the vehicle cap
 
-    def new_router(key: tuple[int, int], m) -> Router | None:
+    def new_router(key: tuple[int, int], m) -> tuple[Router, Track] | None:
         if len(tracks) >= max_vehicles:
             ignored.add(key)
             return None
@@ -106,7 +106,7 @@ def read_tlog(
         tracks[key] = tr
         first_wall[key] = m._timestamp
         params.apply(tr)
-        r = routers[key] = Router(tr)
+        r = routers[key] = (Router(tr), tr)
         return r
 
     try:
@@ -139,7 +139,7 @@ def read_tlog(
                 r = new_router(key, m)
                 if r is None:
                     continue
-            r.handle(m, kind)
+            r[0].handle(r[1], m, kind)
             ck = (key[0], key[1], mtype)
             counts[ck] = counts.get(ck, 0) + 1
             last_wall[key] = m._timestamp
@@ -154,7 +154,7 @@ def read_tlog(
     for (sysid, compid, name), n in counts.items():
         tracks[(sysid, compid)].message_counts[name] = n
     for key, tr in tracks.items():
-        routers[key].finish()
+        routers[key][0].finish(tr)
         tr.route = None
         tr.first_seen, tr.last_seen = first_wall.get(key), last_wall.get(key)
     if stats is not None:
