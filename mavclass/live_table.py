@@ -15,7 +15,10 @@ from rich.table import Table
 from rich.text import Text
 
 from .classnames import short_name
-from .monitor import AMBIGUOUS, MISMATCH_CONFIDENCE, VehicleStatus, is_guess
+from .monitor import AMBIGUOUS, VehicleStatus
+from .verdict import INVALID, UNFAMILIAR
+
+NO_CLASS = (AMBIGUOUS, INVALID, UNFAMILIAR)  # verdicts shown without a confidence
 
 STALE_AFTER = 3.0  # seconds without a message before the age turns red
 
@@ -37,23 +40,19 @@ def _fmt_rate(rates: dict[str, float]) -> str:
 def _label_cell(st: VehicleStatus) -> Text:
     if st.label is None:
         return Text(f"filling {st.window_fill:.0%}", style="dim")
-    if st.label == AMBIGUOUS:
-        return Text(AMBIGUOUS, style="yellow")
+    if st.label in NO_CLASS:
+        return Text(st.label, style="yellow")
     conf = st.confidence
     return Text(f"{st.label} {conf:.2f}" if conf is not None else st.label, style="bold green" if not st.mismatch else "bold red")
 
 
-def _guess(st: VehicleStatus) -> bool:
-    return is_guess(st.flight_label, st.flight_confidence, st.flight_manoeuvring)
-
-
 def _flight_cell(st: VehicleStatus) -> Text:
-    """The best fit over every informative window seen so far (JSON lines also give how many windows)."""
+    """The verdict over every window seen so far (JSON lines also say why and how many windows)."""
     if st.flight_label is None:
         return Text("-", style="dim")
+    if st.flight_label in NO_CLASS:
+        return Text(st.flight_label, style="dim")
     conf = "" if st.flight_confidence is None else f" {st.flight_confidence:.2f}"
-    if _guess(st):
-        return Text(f"{st.flight_label}?{conf}", style="dim")
     return Text(f"{st.flight_label}{conf}")
 
 
@@ -107,9 +106,6 @@ def render_table(rows: Sequence[VehicleStatus], class_names: Sequence[str],
     if window_seconds:
         footer += f" | window {window_seconds:g} s"
     footer += f" | bad packets {total}" + (f" ({detail})" if detail else "")
-    if any(_guess(st) for st in rows):
-        footer += (f"\n?: no horizontal manoeuvre seen yet and below {MISMATCH_CONFIDENCE:g}: a guess (the rotorcraft "
-                   "types differ only in how they manoeuvre)")
     return Group(table, Text(footer, style="dim"))
 
 

@@ -19,38 +19,13 @@ from typing import IO, Any
 import numpy as np
 
 from .atomic import with_parent
-from .evidence import AMBIGUOUS as AMBIGUOUS  # re-exported: labelling, live_table
-from .evidence import Evidence
+from .evidence import AMBIGUOUS as AMBIGUOUS  # re-exported: live_table
+from .validity import gate_windows, ground_reference
+from .verdict import DEFAULT_CONFIG, VehicleEvidence, VerdictConfig, judge_vehicle, judge_windows
+from .verdict import is_mismatch as is_mismatch  # re-exported: the one mismatch rule
 
-MISMATCH_CONFIDENCE = 0.9  # observed class must be at least this sure to contradict the declared type
-
-
-def is_guess(label: str | None, confidence: float | None, manoeuvring: int) -> bool:
-    """A label over many windows that rests on no horizontal manoeuvre and is unsure: between the
-    rotorcraft, whose types differ only in how they manoeuvre, it is a guess (live table and ``label``)."""
-    return (label not in (None, AMBIGUOUS) and manoeuvring == 0
-            and not (confidence if confidence is not None else 0.0) >= MISMATCH_CONFIDENCE)
+MISMATCH_CONFIDENCE = DEFAULT_CONFIG.confident  # a verdict must be this sure to contradict the declared type
 REQUEST_AGAIN = 30.0  # seconds before asking an autopilot again for streams that stay slow
-
-
-def is_mismatch(declared: str | None, label: str | None, confidence: float | None,
-                class_names: Iterable[str], threshold: float = MISMATCH_CONFIDENCE,
-                p_declared: float | None = None) -> bool:
-    """True when a vehicle confidently moves unlike the class it declares.
-
-    Either the observed class (not the declared one) has at least ``threshold``,
-    or the declared class has at most 1 - ``threshold`` (``p_declared``): a
-    rotorcraft that declares itself a fixed-wing is flagged even while its
-    probability is split between quadcopter and helicopter. A declared type we
-    cannot map to a class (generic, unknown, None) never mismatches: there is
-    nothing to contradict. Neither does an ambiguous window.
-    """
-    names = set(class_names)
-    if declared not in names or label not in names or label == declared:
-        return False
-    if confidence is not None and math.isfinite(confidence) and confidence >= threshold:
-        return True
-    return p_declared is not None and math.isfinite(p_declared) and p_declared <= 1.0 - threshold
 
 
 @dataclass
@@ -60,11 +35,12 @@ class VehicleStatus:
     time: float  # UNIX seconds when this status was computed
     system_id: int
     component_id: int
-    declared: str | None = None  # class name from HEARTBEAT, None when generic/unknown
+    declared: str | None = None  # declared class (any multirotor: quadcopter; vtol), None when generic/unknown
     declared_name: str | None = None  # what it declares, class or not ("generic", "hexarotor"...)
     mav_type: int | None = None
-    label: str | None = None  # class name, "ambiguous", or None while the first window fills
-    confidences: dict[str, float] = field(default_factory=dict)
+    label: str | None = None  # the latest window's verdict (mavclass.verdict), None while the first window fills
+    confidences: dict[str, float] = field(default_factory=dict)  # calibrated class probabilities of that window
+    label_confidence: float | None = None  # of the verdict (rotorcraft: both rotorcraft together)
     mismatch: bool = False
     reason: str = ""
     motion: float | None = None
@@ -76,6 +52,7 @@ class VehicleStatus:
     flight_manoeuvring: int = 0  # of them, windows with a horizontal manoeuvre (none: a rotorcraft type is a guess)
     flight_mismatch: bool = False  # the since-seen evidence confidently contradicts the declared type
     flight_probabilities: dict[str, float] = field(default_factory=dict)
+    flight_reason: str = ""  # why the since-seen verdict is not a class (invalid, unfamiliar, vtol phases...)
     window_fill: float = 0.0  # 0..1 share of the window that has data
     rates: dict[str, float] = field(default_factory=dict)  # message name -> Hz
     age: float | None = None  # seconds since the last message from this vehicle
@@ -90,6 +67,8 @@ class VehicleStatus:
 
     @property
     def confidence(self) -> float | None:
+        if self.label_confidence is not None:
+            return self.label_confidence if math.isfinite(self.label_confidence) else None
         if self.label in self.confidences:
             return self.confidences[self.label]
         return max(self.confidences.values()) if self.confidences else None
@@ -115,6 +94,7 @@ class VehicleStatus:
             "flight_windows": self.flight_windows,
             "flight_manoeuvring": self.flight_manoeuvring,
             "flight_mismatch": bool(self.flight_mismatch),
+            "flight_reason": self.flight_reason,
             "window_fill": round(self.window_fill, 3),
             "rates": {k: _finite(v, 2) for k, v in self.rates.items()},
             "age": _finite(self.age, 3),
@@ -128,9 +108,9 @@ class VehicleStatus:
 
 
 # what a classification sets on a status, kept on the fresh status of each poll until the next one
-CLASSIFICATION_FIELDS = ("label", "confidences", "reason", "motion", "spread", "latency", "t_window_end",
-                         "flight_label", "flight_confidence", "flight_probabilities", "flight_windows",
-                         "flight_manoeuvring")
+CLASSIFICATION_FIELDS = ("label", "confidences", "label_confidence", "reason", "motion", "spread", "latency",
+                         "t_window_end", "flight_label", "flight_confidence", "flight_probabilities",
+                         "flight_windows", "flight_manoeuvring", "flight_reason")
 
 
 def _finite(value: float | None, ndigits: int) -> float | None:
@@ -182,16 +162,6 @@ class JsonLineSink:
                 pass
 
 
-def label_from_classification(cls: Any, i: int, class_names: list[str]) -> tuple[str, dict[str, float], str]:
-    """Label, per-class confidences and reason of window ``i`` of a Classification."""
-    probs = np.asarray(cls.probabilities)[i]
-    conf = {name: float(p) for name, p in zip(class_names, probs, strict=False)}
-    label = str(cls.labels[i])
-    reasons = getattr(cls, "reasons", None)
-    reason = str(reasons[i]) if reasons is not None and i < len(reasons) else ""
-    return label, conf, reason
-
-
 # --- the loop ---------------------------------------------------------------------------------
 
 
@@ -216,6 +186,7 @@ class Monitor:
         self.rate = float(classifier.rate)
         self.refresh = refresh
         self.mismatch_threshold = mismatch_threshold
+        self.config = VerdictConfig(confident=mismatch_threshold)
         self.request_streams = request_streams
         self.max_batch = max_batch  # windows per classify call (None: enough for 2x the refresh rate)
         self.poll_interval = poll_interval  # how often the loop polls (sizes the automatic cap)
@@ -227,7 +198,8 @@ class Monitor:
         self._last_eval: dict[tuple[int, int], tuple[float, float]] = {}  # key -> (wall, newest sample t)
         self._requested: dict[tuple[int, int], float] = {}  # key -> wall time of the last stream request
         self._last_try: dict[tuple[int, int], float] = {}  # key -> wall time of a window attempt that failed
-        self._evidence: dict[tuple[int, int], Evidence] = {}  # key -> losses summed over its informative windows
+        self._evidence: dict[tuple[int, int], VehicleEvidence] = {}  # key -> its windows' verdicts and loss sums
+        self._ground: dict[tuple[int, int], float] = {}  # key -> lowest point seen (NED down, m), for the gate
         self._copy_seconds = self.window_seconds + 3.0  # what a window needs, with context and margin
         self.classify_calls = 0
         self.errors: dict[str, int] = {}  # "stage:ExceptionType" -> count (never raised)
@@ -254,6 +226,7 @@ class Monitor:
                 self._last_try.pop(key, None)
                 self._requested.pop(key, None)
                 self._evidence.pop(key, None)
+                self._ground.pop(key, None)
         candidates: list[tuple[float, int, Any, VehicleStatus]] = []
         for n, v in enumerate(vehicles):
             key = _key(v)
@@ -268,7 +241,7 @@ class Monitor:
             if prev is not None and prev.label is not None:  # keep the last label until a new one
                 for name in CLASSIFICATION_FIELDS:
                     setattr(st, name, getattr(prev, name))
-                self._set_mismatch(st, st.confidence)  # the declared type may have changed
+                self._set_mismatch(st)  # the declared type may have changed
             self.status[key] = st
             self._maybe_request_streams(v, key, now, st.rates)
             newest = _newest_sample_time(v)
@@ -317,23 +290,35 @@ class Monitor:
             self._count_error("classify", exc)
             return []
         self.classify_calls += 1
+        gate: list[str] = []
+        for v, window, st in due:
+            try:
+                gate += gate_windows(window, _track_of(v), ground_down=self._lowest(st.key, _track_of(v)))
+            except Exception as exc:  # noqa: BLE001 - a gate that cannot judge lets the window through
+                self._count_error("gate", exc)
+                gate.append("")
+        gamma = float(self.classifier.gamma)
+        calibration = getattr(self.classifier, "calibration", None)
+        verdicts = judge_windows(cls.losses, cls.informative, gate, self.class_names, gamma, calibration, self.config)
         done = time.time()
         fresh = []
         for i, (v, window, st) in enumerate(due):
-            label, conf, reason = label_from_classification(cls, i, self.class_names)
-            st.label, st.confidences, st.reason = label, conf, reason
+            st.label, st.reason = verdicts.labels[i], verdicts.reasons[i]
+            st.confidences = {c: float(p) for c, p in zip(self.class_names, verdicts.probabilities[i], strict=True)}
+            st.label_confidence = float(verdicts.confidences[i])
             st.motion = float(window.motion[0])
             st.spread = float(window.spread[0])
-            evidence = self._evidence.setdefault(st.key, Evidence(len(self.class_names)))
-            if bool(cls.informative[i]):
-                evidence.add(cls.losses[i], float(window.t_start[0] + window.seconds), float(window.seconds),
-                             bool(window.manoeuvring[0]))
-            st.flight_label, st.flight_confidence, st.flight_probabilities = evidence.vote(
-                self.class_names, float(self.classifier.gamma))
+            evidence = self._evidence.setdefault(st.key, VehicleEvidence(len(self.class_names)))
+            t_end = float(window.t_start[0] + window.seconds)
+            evidence.add_window(st.label, st.label_confidence, cls.losses[i], st.reason, t_end,
+                                float(window.seconds), bool(window.manoeuvring[0]), self.config)
+            vv = judge_vehicle(evidence, self.class_names, gamma, calibration, st.declared, self.config)
+            st.flight_label, st.flight_probabilities, st.flight_reason = vv.label, vv.probabilities, vv.reason
+            st.flight_confidence = vv.confidence if math.isfinite(vv.confidence) else None
             st.flight_windows = evidence.windows
             st.flight_manoeuvring = evidence.manoeuvring
-            st.t_window_end = float(window.t_start[0] + window.seconds)
-            self._set_mismatch(st, conf.get(label))
+            st.t_window_end = t_end
+            self._set_mismatch(st)
             received = _last_received_wall(v)
             st.latency = (done - received) if received is not None else None
             st.time = done
@@ -344,13 +329,20 @@ class Monitor:
             fresh.append(st)
         return fresh
 
-    def _set_mismatch(self, st: VehicleStatus, confidence: float | None) -> None:
-        """Both flags: the latest window's label, and the evidence since first seen, against the declared type."""
-        st.mismatch = is_mismatch(st.declared, st.label, confidence, self.class_names, self.mismatch_threshold,
-                                  st.confidences.get(st.declared) if st.declared else None)
+    def _lowest(self, key: tuple[int, int], track: Any) -> float | None:
+        """The lowest point (NED down) seen of a vehicle so far: the live ring forgets, this does not."""
+        low = ground_reference(track)
+        prev = self._ground.get(key)
+        if low is None:
+            return prev
+        self._ground[key] = low if prev is None else max(prev, low)
+        return self._ground[key]
+
+    def _set_mismatch(self, st: VehicleStatus) -> None:
+        """Both flags: the latest window's verdict, and the evidence since first seen, against the declared class."""
+        st.mismatch = is_mismatch(st.declared, st.label, st.confidence, self.class_names, self.config)
         st.flight_mismatch = is_mismatch(st.declared, st.flight_label, st.flight_confidence, self.class_names,
-                                         self.mismatch_threshold,
-                                         st.flight_probabilities.get(st.declared) if st.declared else None)
+                                         self.config)
 
     def _window(self, vehicle: Any) -> Any | None:
         """The vehicle's latest full window, or None (not enough data, or unusable data)."""
@@ -375,9 +367,12 @@ class Monitor:
         sysid, compid = _key(vehicle)
         track = _track_of(vehicle)
         declared = _attr(track, "declared", None)
+        declared_class = getattr(track, "declared_class", None)
+        if not isinstance(declared_class, str):
+            declared_class = declared if declared in self.class_names else None
         return VehicleStatus(
             time=now, system_id=sysid, component_id=compid,
-            declared=declared if declared in self.class_names else None,
+            declared=declared_class,
             declared_name=declared,
             mav_type=_attr(track, "mav_type", None),
             age=_age(vehicle, now),
