@@ -101,6 +101,10 @@ class StatusSeries:
                 total += b - a
         return total / (t1_ms - t0_ms)
 
+    def changes(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(times ms, values) of every stored change of one field, oldest first (empty if never reported)."""
+        return (np.asarray(self._t.get(name, []), dtype=float), np.asarray(self._v.get(name, []), dtype=float))
+
     def copy(self) -> StatusSeries:
         out = StatusSeries(self.ring, self.max_changes)
         out._t = {k: list(v) for k, v in self._t.items()}
