@@ -16,7 +16,13 @@ each fitted on simulated flights the model never saw (``mavclass calibrate``):
   1 / (flights + 1);
 - ``residual_limit`` per class: the largest best-class loss seen on held-out
   informative windows of that class (its 99.9th percentile); a window whose
-  best class fits worse than that class ever did is ``unfamiliar``.
+  best class fits worse than that class ever did is ``unfamiliar``;
+- ``split_classes`` with ``split_temperature`` and ``split_exponent``: the
+  split inside a group of sibling classes (quadcopter against helicopter) is
+  far less certain than the coarse one (fixed-wing against rotorcraft), and one
+  temperature for both made resolved rotorcraft labels overconfident; the
+  group's share comes from the coarse softmax, the split within it from its own
+  temperature and exponent, fitted on the group's windows and flights alone.
 
 Pure numpy/scipy: the verdict layer uses it without torch.
 """
@@ -40,6 +46,9 @@ class Calibration:
     flight_exponent: float = 1.0
     floor: float = 0.0
     residual_limit: dict[str, float] = field(default_factory=dict)
+    split_classes: list[str] = field(default_factory=list)
+    split_temperature: float = 1.0
+    split_exponent: float = 1.0
     fitted_on: dict = field(default_factory=dict)  # seeds, flights, windows, rates: how it was made
 
     @property
@@ -57,13 +66,18 @@ class Calibration:
         cal = cls(float(doc.get("window_temperature", 1.0)), float(doc.get("flight_exponent", 1.0)),
                   float(doc.get("floor", 0.0)),
                   {str(k): float(v) for k, v in dict(doc.get("residual_limit", {})).items()},
-                  dict(doc.get("fitted_on", {})))
+                  [str(c) for c in doc.get("split_classes", [])], float(doc.get("split_temperature", 1.0)),
+                  float(doc.get("split_exponent", 1.0)), dict(doc.get("fitted_on", {})))
         if not (math.isfinite(cal.window_temperature) and cal.window_temperature > 0):
             raise ValueError(f"window_temperature must be positive, got {cal.window_temperature}")
         if not (0.0 <= cal.flight_exponent <= 1.0):
             raise ValueError(f"flight_exponent must lie in [0, 1], got {cal.flight_exponent}")
         if not (0.0 <= cal.floor < 0.5):
             raise ValueError(f"floor must lie in [0, 0.5), got {cal.floor}")
+        if not (math.isfinite(cal.split_temperature) and cal.split_temperature > 0):
+            raise ValueError(f"split_temperature must be positive, got {cal.split_temperature}")
+        if not (0.0 <= cal.split_exponent <= 1.0):
+            raise ValueError(f"split_exponent must lie in [0, 1], got {cal.split_exponent}")
         if any(not (math.isfinite(v) and v > 0) for v in cal.residual_limit.values()):
             raise ValueError("residual limits must be positive and finite")
         return cal
@@ -82,15 +96,34 @@ def softmax_losses(losses: np.ndarray, scale: np.ndarray | float, floor: float =
     return (1.0 - floor) * p + floor / losses.shape[-1]
 
 
-def window_probabilities(losses: np.ndarray, gamma: float, cal: Calibration) -> np.ndarray:
-    """Calibrated per-window probabilities (W, C)."""
-    return softmax_losses(losses, gamma / cal.window_temperature, cal.floor)
+def _split_index(cal: Calibration, class_names) -> list[int]:
+    if class_names is None or len(cal.split_classes) < 2:
+        return []
+    idx = [list(class_names).index(c) for c in cal.split_classes if c in class_names]
+    return idx if len(idx) >= 2 else []
 
 
-def flight_probabilities(mean_losses: np.ndarray, covered: float, gamma: float, cal: Calibration) -> np.ndarray:
+def _probabilities(losses: np.ndarray, coarse_scale, split_scale, cal: Calibration, class_names) -> np.ndarray:
+    p = softmax_losses(losses, coarse_scale)
+    idx = _split_index(cal, class_names)
+    if idx:
+        group = p[..., idx].sum(-1, keepdims=True)
+        p[..., idx] = group * softmax_losses(np.asarray(losses, dtype=float)[..., idx], split_scale)
+    n = p.shape[-1]
+    return (1.0 - cal.floor) * p + cal.floor / n
+
+
+def window_probabilities(losses: np.ndarray, gamma: float, cal: Calibration, class_names=None) -> np.ndarray:
+    """Calibrated per-window probabilities (W, C); ``class_names`` places the split group."""
+    return _probabilities(losses, gamma / cal.window_temperature, gamma / cal.split_temperature, cal, class_names)
+
+
+def flight_probabilities(mean_losses: np.ndarray, covered: float, gamma: float, cal: Calibration,
+                         class_names=None) -> np.ndarray:
     """Calibrated probabilities of a whole flight from its evidence windows' mean losses and coverage."""
-    n = max(float(covered), 1.0) ** cal.flight_exponent
-    return softmax_losses(np.asarray(mean_losses, dtype=float)[None], gamma / cal.window_temperature * n, cal.floor)[0]
+    n = max(float(covered), 1.0)
+    return _probabilities(np.asarray(mean_losses, dtype=float)[None], gamma / cal.window_temperature * n**cal.flight_exponent,
+                          gamma / cal.split_temperature * n**cal.split_exponent, cal, class_names)[0]
 
 
 def _nll(losses: np.ndarray, truth: np.ndarray, scale: np.ndarray) -> float:

@@ -110,7 +110,7 @@ def judge_windows(losses: np.ndarray, informative: np.ndarray, gate: Sequence[st
     losses = np.asarray(losses, dtype=float).reshape(-1, len(class_names))
     n, n_cls = losses.shape
     informative = np.asarray(informative, dtype=bool).reshape(n)
-    probs = window_probabilities(losses, gamma, cal) if n else np.zeros((0, n_cls))
+    probs = window_probabilities(losses, gamma, cal, class_names) if n else np.zeros((0, n_cls))
     labels, reasons = [], []
     conf = np.full(n, math.nan)
     for w in range(n):
@@ -217,7 +217,7 @@ def judge_vehicle(ev: VehicleEvidence, class_names: Sequence[str], gamma: float,
     k_fw = sum(phases.get(c, 0) for c in fw)
     if min(k_rot, k_fw) >= config.vtol_min_windows and min(k_rot, k_fw) >= config.vtol_min_share * ev.windows:
         return out(VTOL, reason=f"confident fixed-wing ({k_fw}) and rotorcraft ({k_rot}) phases")
-    p = flight_probabilities(ev.sums / ev.windows, ev.covered, gamma, cal)
+    p = flight_probabilities(ev.sums / ev.windows, ev.covered, gamma, cal, class_names)
     probs = {c: float(v) for c, v in zip(class_names, p, strict=True)}
     label, confidence = decide(probs, config)
     return out(label, confidence, probs, "", is_mismatch(declared_class, label, confidence, class_names, config))

@@ -45,9 +45,16 @@ def _whole_flights(out: dict, clf, per_class: int, seed: int, seconds: float, te
     """Label whole missions flights as ``mavclass label`` does; print and record the flight accuracy."""
     import numpy as np
 
-    from ..model.evaluation import confident_flights, flight_accuracy, flight_labels
+    from ..model.evaluation import (
+        confident_flights,
+        flight_accuracy,
+        flight_calibration,
+        flight_labels,
+    )
     from ..model.sources import EVAL_SEED_OFFSET, simulate
-    from ..monitor import MISMATCH_CONFIDENCE
+    from ..verdict import DEFAULT_CONFIG
+
+    MISMATCH_CONFIDENCE = DEFAULT_CONFIG.confident
 
     data_seed = seed + EVAL_SEED_OFFSET + 3  # apart from the window set's flights
     try:
@@ -71,6 +78,11 @@ def _whole_flights(out: dict, clf, per_class: int, seed: int, seconds: float, te
     click.echo(f"flights labelled with confidence >= {MISMATCH_CONFIDENCE:g} (where a MISMATCH flag can be raised):")
     click.echo(sure.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     out["flights"]["confident"] = sure.to_dict(orient="records")
+    rel = flight_calibration(flights)
+    out["flights"]["reliability"] = rel
+    out["flights"]["expected_calibration_error"] = rel["expected_calibration_error"]
+    click.echo(f"whole-flight calibration: ECE {rel['expected_calibration_error']:.4f}; verdicts at >= 0.9: "
+               f"{_pct(rel['share_at_0_9'])} of flights, {_pct(rel['accuracy_at_0_9'])} of them right")
 
 
 @click.command("evaluate")
@@ -185,6 +197,15 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
                    f"{HORIZONTAL_STILL:g} m/s throughout: take-offs, climbs, landings) and of the rest:")
         click.echo(_accuracy_cells(by_horizontal, "horizontal", names))
     click.echo("\n" + _headline(summary))
+    if "accuracy_coarse" in summary:
+        rel = summary["reliability"]
+        click.echo(f"verdicts: coarse (fixed-wing vs rotorcraft) {_pct(summary['accuracy_coarse'])}; rotorcraft windows "
+                   f"resolved {_pct(summary['resolved_share'])}, right where resolved {_pct(summary['accuracy_resolved'])}; "
+                   f"confident errors {_pct(summary['confident_error_rate'])}; unfamiliar {_pct(summary['unfamiliar_share'])}; "
+                   f"ECE {summary['expected_calibration_error']:.4f} (labels at >= 0.9: {_pct(rel['share_at_0_9'])} of "
+                   f"windows, {_pct(rel['accuracy_at_0_9'])} right)")
+        click.echo("verdict confusion (rows true, informative windows):")
+        click.echo(summary["verdict_confusion"].to_string())
     out: dict = {
         "model": str(clf.path), "model_training_seed": train_seed, "seed": seed, "data_seed": seed + EVAL_SEED_OFFSET,
         "family": family, "wind": air, "per_class": per_class, "derivatives": derivatives, "window_seconds": window,
@@ -192,7 +213,10 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
         "loss": loss, "gamma": clf.gamma, "min_loss_gap": clf.bundle.min_loss_gap,
         **{k: summary[k] for k in ("windows", "informative_windows", "static_windows", "accuracy_informative",
                                     "ambiguous_share", "accuracy_labelled", "accuracy_paper_style",
-                                    "static_labelled_ambiguous")},
+                                    "static_labelled_ambiguous", "accuracy_coarse", "resolved_share",
+                                    "accuracy_resolved", "confident_error_rate", "unfamiliar_share",
+                                    "expected_calibration_error", "reliability", "verdict_confusion") if k in summary},
+        "calibration": clf.calibration.to_dict(),
         "report": summary["report_paper_style"], "report_informative": summary["report_informative"],
         "confusion": summary["confusion"],
         "by_scenario": by_scenario.to_dict(orient="records"),
@@ -220,11 +244,17 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
         click.echo(table.to_string(index=False))
         out["noise"] = table.to_dict(orient="records")
     if plots:
-        from ..model.plots import plot_confusion, plot_sweep
+        from ..model.plots import plot_confusion, plot_reliability, plot_sweep
 
         pdir = Path(plots)
         pdir.mkdir(parents=True, exist_ok=True)
         plot_confusion(summary["confusion"], pdir / "confusion.png", f"{family}, {derivatives}, {window:g} s")
+        if "reliability" in summary:
+            tables = {"windows": summary["reliability"]}
+            if "flights" in out:
+                tables["whole flights"] = out["flights"]["reliability"]
+            plot_reliability(tables, pdir / "reliability.png", f"{clf.path.name if clf.path else 'model'}: {family}, "
+                             f"seed {seed}")
         sweeps = {}
         longest = max(WINDOW_SWEEP)
         flights_secs = longest if derivatives == "analytic" else longest + 2.0

@@ -20,6 +20,7 @@ from ..calibration import (
 )
 from ..evidence import covered_windows
 from ..validity import gate_windows
+from ..verdict import DEFAULT_CONFIG
 from .sources import TelemetrySettings, simulate, telemetry_windows
 
 CALIBRATION_SEED_OFFSET = 3_333_333
@@ -40,7 +41,8 @@ def calibration_windows(class_names: list[str], per_class: int, seed: int, fligh
 
 
 def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seconds: float = 60.0,
-                    family: str = "missions") -> Calibration:
+                    family: str = "missions", split_classes: tuple[str, ...] = DEFAULT_CONFIG.rotorcraft,
+                    ) -> Calibration:
     """The calibration of ``classifier`` (a loaded :class:`~mavclass.model.classifier.Classifier`)."""
     names = classifier.class_names
     lw, data_seed = calibration_windows(names, per_class, seed, flight_seconds, classifier.window_seconds,
@@ -64,11 +66,21 @@ def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seco
             means.append(losses[sel].mean(0))
             covered.append(covered_windows(t_start[sel], classifier.window_seconds))
             flight_truth.append(int(truth[sel][0]))
-    exponent = fit_flight_exponent(np.asarray(means), np.asarray(covered), np.asarray(flight_truth),
-                                   classifier.gamma, temperature)
+    means_a, covered_a, flight_truth_a = np.asarray(means), np.asarray(covered), np.asarray(flight_truth)
+    exponent = fit_flight_exponent(means_a, covered_a, flight_truth_a, classifier.gamma, temperature)
+    split = [names.index(c) for c in split_classes if c in names]
+    split_t, split_a = temperature, exponent
+    if len(split) >= 2:  # the split inside the group: its own windows and flights only
+        win = np.isin(truth, split)
+        remap = {c: k for k, c in enumerate(split)}
+        split_t = fit_temperature(losses[win][:, split], np.array([remap[t] for t in truth[win]]), classifier.gamma)
+        fl = np.isin(flight_truth_a, split)
+        split_a = fit_flight_exponent(means_a[fl][:, split], covered_a[fl],
+                                      np.array([remap[t] for t in flight_truth_a[fl]]), classifier.gamma, split_t)
     return Calibration(
         window_temperature=temperature, flight_exponent=exponent, floor=1.0 / (len(means) + 1),
-        residual_limit=limits,
+        residual_limit=limits, split_classes=[names[i] for i in split] if len(split) >= 2 else [],
+        split_temperature=split_t, split_exponent=split_a,
         fitted_on={"family": family, "per_class": per_class, "seed": seed, "data_seed": data_seed,
                    "flight_seconds": flight_seconds, "windows": int(use.sum()), "flights": len(means),
                    "telemetry_rates": [4.0, 50.0], "loss": [0.0, 0.3],

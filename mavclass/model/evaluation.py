@@ -13,7 +13,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from ..calibration import Calibration, reliability
 from ..motion import HORIZONTAL_STILL, max_horizontal_speed
+from ..verdict import DEFAULT_CONFIG, ROTORCRAFT, VerdictConfig, judge_windows
 from .classifier import AMBIGUOUS, Classification, Classifier
 from .noise import PAPER_LEVELS, add_paper_noise, component_std
 from .sources import LabelledWindows
@@ -39,15 +41,64 @@ def classification_report(truth: list[str], pred: list[str], class_names: list[s
 
 def confusion_matrix(truth: list[str], pred: list[str], class_names: list[str]) -> pd.DataFrame:
     """Counts, rows = true class, columns = predicted (plus 'ambiguous' when present)."""
-    cols = list(class_names) + ([AMBIGUOUS] if AMBIGUOUS in pred else [])
+    extra = [v for v in (ROTORCRAFT, AMBIGUOUS, "invalid", "unfamiliar") if v in pred]
+    cols = list(class_names) + extra
     m = pd.DataFrame(0, index=list(class_names), columns=cols)
     for t, p in zip(truth, pred, strict=True):
         m.loc[t, p] += 1
     return m
 
 
-def summarise(result: Classification, lw: LabelledWindows) -> dict:
-    """The headline numbers and per-class reports for one classified set."""
+def coarse(name: str, config: VerdictConfig = DEFAULT_CONFIG) -> str:
+    """A class or verdict at the coarse level: ``rotorcraft`` for either rotorcraft class."""
+    return ROTORCRAFT if name in config.rotorcraft else name
+
+
+def verdict_scores(result: Classification, lw: LabelledWindows, gamma: float, calibration: Calibration | None,
+                   config: VerdictConfig = DEFAULT_CONFIG) -> dict:
+    """Scores of the verdicts users get (issue 12 keys), over the informative windows.
+
+    ``accuracy_coarse``: the verdict is on the right side of fixed-wing vs rotorcraft;
+    ``resolved_share``: true rotorcraft windows given a class rather than ``rotorcraft``;
+    ``accuracy_resolved``: of those, right; ``confident_error_rate``: a wrong class (or ``rotorcraft``
+    for a fixed-wing) at >= ``config.confident``; ``expected_calibration_error`` of the best class's
+    calibrated probability; unfamiliar windows count as wrong everywhere.
+    """
+    names = lw.class_names
+    inf = np.asarray(result.informative, dtype=bool)
+    verdicts = judge_windows(result.losses, inf, [""] * len(inf), names, gamma, calibration, config)
+    truth = np.asarray([names[i] for i in lw.labels], dtype=object)
+    labels = np.asarray(verdicts.labels, dtype=object)
+    conf = np.asarray(verdicts.confidences, dtype=float)
+    t, v, c = truth[inf], labels[inf], conf[inf]
+    coarse_right = np.array([coarse(a, config) == coarse(b, config) for a, b in zip(v, t, strict=True)], dtype=bool)
+    rotor = np.array([x in config.rotorcraft for x in t], dtype=bool)
+    rotor_side = rotor & np.array([coarse(x, config) == ROTORCRAFT for x in v], dtype=bool)
+    resolved = rotor_side & np.array([x in names for x in v], dtype=bool)
+    sure = np.isfinite(c) & (c >= config.confident)
+    wrong = np.array([coarse(a, config) != coarse(b, config) or (a in names and a != b) for a, b in zip(v, t, strict=True)])
+    best_p = verdicts.probabilities[inf].max(1) if inf.any() else np.zeros(0)
+    best = np.asarray(names, dtype=object)[verdicts.probabilities[inf].argmax(1)] if inf.any() else np.zeros(0, object)
+    calib = reliability(best_p, best == t)
+
+    def mean(mask: np.ndarray) -> float:
+        return float(mask.mean()) if mask.size else float("nan")
+
+    return {
+        "accuracy_coarse": mean(coarse_right),
+        "resolved_share": float(resolved.sum() / rotor_side.sum()) if rotor_side.any() else float("nan"),
+        "accuracy_resolved": float((v[resolved] == t[resolved]).mean()) if resolved.any() else float("nan"),
+        "confident_error_rate": mean(sure & wrong),
+        "unfamiliar_share": mean(v == "unfamiliar"),
+        "expected_calibration_error": calib["expected_calibration_error"],
+        "reliability": calib,
+        "verdict_confusion": confusion_matrix(list(t), list(v), names) if len(t) else pd.DataFrame(),
+    }
+
+
+def summarise(result: Classification, lw: LabelledWindows, gamma: float | None = None,
+              calibration: Calibration | None = None) -> dict:
+    """The headline numbers and per-class reports for one classified set (with verdict scores given gamma)."""
     names = lw.class_names
     truth = [names[i] for i in lw.labels]
     labels = np.asarray(result.labels, dtype=object)
@@ -56,7 +107,9 @@ def summarise(result: Classification, lw: LabelledWindows) -> dict:
     inf = np.asarray(result.informative, dtype=bool)
     n_inf = int(inf.sum())
     amb = labels == AMBIGUOUS
+    extra = verdict_scores(result, lw, gamma, calibration) if gamma is not None and n_inf else {}
     return {
+        **extra,
         "windows": int(len(truth)),
         "informative_windows": n_inf,
         "static_windows": int(len(truth) - n_inf),
@@ -141,13 +194,13 @@ def accuracy_by_horizontal_motion(result: Classification, lw: LabelledWindows) -
 
 def flight_labels(classifier: Classifier, batches: list, rng: np.random.Generator, telemetry_rate: float = 25.0,
                   loss: float = 0.0) -> pd.DataFrame:
-    """One row per simulated flight: the label ``mavclass label`` gives it under each vote rule.
+    """One row per simulated flight: the verdict ``mavclass label`` gives it.
 
-    Each flight becomes telemetry, windows every half window (as ``label`` cuts
-    logs), and :func:`mavclass.labelling.summarise_track` makes its label, so
-    this scores the very aggregation users get on their logs.
+    Each flight becomes telemetry, windows every half window (as ``label``
+    cuts logs), and :func:`mavclass.labelling.summarise_track` makes its
+    verdict, so this scores the very aggregation users get on their logs.
     """
-    from ..labelling import DEFAULT_HOP, VOTES, summarise_track
+    from ..labelling import DEFAULT_HOP, summarise_track
     from ..telemetry.fastpath import windows_from_batch
     from .sources import window_groups
 
@@ -162,49 +215,59 @@ def flight_labels(classifier: Classifier, batches: list, rng: np.random.Generato
         flight = window_groups(wb, len(batch), 0)
         for f in np.unique(flight):
             idx = np.flatnonzero(flight == f)
-            row = {"class": names[c], "flight": int(f), "windows": int(len(idx))}
             windows, results = wb.subset(idx), result.subset(idx)
-            for vote in VOTES:
-                summary, _, _ = summarise_track("", (int(f), 1), None, windows, results, names,
-                                                vote=vote, gamma=classifier.gamma)
-                row[f"label_{vote}"] = summary["label"]
-                row[f"confidence_{vote}"] = summary["confidence"]
-            row["informative"], row["manoeuvring"] = summary["informative"], summary["manoeuvring"]
-            rows.append(row)
+            summary, _, _ = summarise_track("", (int(f), 1), None, windows, results, names,
+                                            gamma=classifier.gamma, calibration=classifier.calibration)
+            rows.append({"class": names[c], "flight": int(f), "windows": int(len(idx)),
+                         "label_verdict": summary["label"], "confidence_verdict": summary["confidence"],
+                         "informative": summary["informative"], "manoeuvring": summary["manoeuvring"]})
     return pd.DataFrame(rows)
 
 
-def flight_accuracy(flights: pd.DataFrame) -> pd.DataFrame:
-    """Share of flights labelled right per true class (and in all), for each vote rule."""
+def flight_accuracy(flights: pd.DataFrame, config: VerdictConfig = DEFAULT_CONFIG) -> pd.DataFrame:
+    """Share of flights labelled right per true class (and in all), for each label column: exactly, and at
+    the coarse level (``rotorcraft`` right for either rotorcraft class)."""
     votes = [c[len("label_"):] for c in flights.columns if c.startswith("label_")]
     right = pd.DataFrame({v: flights[f"label_{v}"] == flights["class"] for v in votes})
+    for v in votes:
+        right[f"{v}_coarse"] = [coarse(str(a), config) == coarse(str(b), config)
+                                for a, b in zip(flights[f"label_{v}"], flights["class"], strict=True)]
+    cols = [c for c in right.columns]
     right["class"] = flights["class"]
-    table = right.groupby("class", sort=False)[votes].mean()
-    table.loc["all"] = right[votes].mean()
+    table = right.groupby("class", sort=False)[cols].mean()
+    table.loc["all"] = right[cols].mean()
     table["flights"] = [*flights.groupby("class", sort=False).size(), len(flights)]
     return table
 
 
 def confident_flights(flights: pd.DataFrame, threshold: float) -> pd.DataFrame:
-    """Per vote rule: share of flights labelled with confidence >= ``threshold`` and the accuracy of those.
+    """Per label column: share of flights whose verdict has confidence >= ``threshold``, and the accuracy of those.
 
-    The MISMATCH flag trusts a label only from this confidence on, so this says how often
+    The MISMATCH flag trusts a verdict only from this confidence on, so this says how often
     it can speak up over a whole log, and how often it would then be right.
     """
     rows = []
     for vote in [c[len("label_"):] for c in flights.columns if c.startswith("label_")]:
         sure = flights[f"confidence_{vote}"].to_numpy(float) >= threshold
-        right = (flights[f"label_{vote}"] == flights["class"]).to_numpy()
+        right = np.array([coarse(str(a)) == coarse(str(b)) and (a not in DEFAULT_CONFIG.rotorcraft or a == b)
+                          for a, b in zip(flights[f"label_{vote}"], flights["class"], strict=True)], dtype=bool)
         rows.append({"vote": vote, "threshold": threshold, "share_confident": float(sure.mean()) if len(sure) else np.nan,
                      "accuracy_confident": float(right[sure].mean()) if sure.any() else np.nan,
                      "confident_flights": int(sure.sum())})
     return pd.DataFrame(rows)
 
 
+def flight_calibration(flights: pd.DataFrame) -> dict:
+    """Reliability of whole-flight verdicts: confidence against right (``rotorcraft`` right at the coarse level)."""
+    right = np.array([coarse(str(a)) == coarse(str(b)) and (a not in DEFAULT_CONFIG.rotorcraft or a == b)
+                      for a, b in zip(flights["label_verdict"], flights["class"], strict=True)], dtype=bool)
+    return reliability(flights["confidence_verdict"].to_numpy(float), right)
+
+
 def evaluate(classifier: Classifier, lw: LabelledWindows) -> tuple[dict, Classification]:
-    """Classify ``lw`` and summarise it."""
+    """Classify ``lw`` and summarise it (with the verdict scores under the model's calibration)."""
     result = classifier.classify(lw.windows)
-    return summarise(result, lw), result
+    return summarise(result, lw, classifier.gamma, classifier.calibration), result
 
 
 def noise_table(classifier: Classifier, lw: LabelledWindows, seed: int,

@@ -71,3 +71,31 @@ def plot_sweep(table: pd.DataFrame, x: str, path: str | Path, xlabel: str, title
     save_figure_atomic(fig, path, dpi=100)
     plt.close(fig)
     return path
+
+
+def plot_reliability(tables: dict[str, dict], path: str | Path, title: str = "reliability") -> Path:
+    """Reliability diagram: accuracy against mean confidence per confidence bin, one line per table
+    (``mavclass.calibration.reliability`` output, e.g. windows and whole flights), the diagonal for reference."""
+    fig, ax = plt.subplots(figsize=(5.2, 5))
+    ax.plot([0, 1], [0, 1], color="0.6", lw=1, ls="--", label="perfectly calibrated")
+    for i, (name, rel) in enumerate(tables.items()):
+        bins = rel.get("bins", [])
+        if not bins:
+            continue
+        conf = [b["confidence"] for b in bins]
+        acc = [b["accuracy"] for b in bins]
+        size = [20 + 200 * b["count"] / max(rel.get("count", 1), 1) for b in bins]
+        ece = rel.get("expected_calibration_error")
+        ax.plot(conf, acc, color=f"C{i}", lw=1.5, label=f"{name} (ECE {ece:.3f}, n {rel.get('count', 0)})")
+        ax.scatter(conf, acc, s=size, color=f"C{i}", alpha=0.6)
+    ax.set_xlim(0, 1.02)
+    ax.set_ylim(0, 1.02)
+    ax.set_xlabel("confidence (best class, calibrated)")
+    ax.set_ylabel("share right")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    try:
+        return save_figure_atomic(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
