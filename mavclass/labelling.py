@@ -323,6 +323,12 @@ def _short_track_note(track: Any, seconds: float) -> str:
     """Why a vehicle has no window: too little telemetry, or samples the Track rejected."""
     note = f"too short: no complete {seconds:g} s window"
     try:
+        from .validity import DEFAULT_LIMITS, SPARSE
+
+        rates = [r for r in track.rates().values() if r > 0]
+        if rates and min(rates) < DEFAULT_LIMITS.min_rate:
+            note = (f"{SPARSE}: {min(rates):.1f} Hz (< {DEFAULT_LIMITS.min_rate:g} Hz), no complete "
+                    f"{seconds:g} s window")
         note += f" ({track.duration():.1f} s of position+attitude)"
         dropped = {k: v for k, v in track.dropped.items() if v}
         if dropped:

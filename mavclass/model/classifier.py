@@ -229,6 +229,23 @@ class Classifier:
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(counts[:, None] > 0, total / np.maximum(counts, 1)[:, None], np.nan)
 
+    def predict_proba(self, windows: WindowBatch) -> np.ndarray:
+        """Calibrated class probabilities (W, C), columns in ``class_names`` order (scikit-learn style)."""
+        from ..calibration import window_probabilities
+
+        losses = self.window_losses(windows.states, windows.derivatives, rate=windows.rate)
+        return window_probabilities(losses, self.gamma, self.calibration, self.class_names)
+
+    def predict(self, windows: WindowBatch) -> list[str]:
+        """One verdict per window (a class, rotorcraft, ambiguous, invalid, unfamiliar): the windows'
+        own data pass the validity gate (no track: no status or raw-rate checks)."""
+        from ..validity import gate_windows
+        from ..verdict import judge_windows
+
+        cls = self.classify(windows)
+        return judge_windows(cls.losses, cls.informative, gate_windows(windows), self.class_names, self.gamma,
+                             self.calibration).labels
+
     def classify(self, windows: WindowBatch, max_points: int | None = None) -> Classification:
         """Label every window of ``windows`` (batched: all classes in one forward pass)."""
         names = self.class_names

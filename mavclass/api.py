@@ -1,0 +1,69 @@
+"""The Python API: read a log, load a model, label a log's vehicles, in three lines.
+
+    import mavclass
+    for v in mavclass.label_log("flight.tlog"):
+        print(v.system_id, v.declared, v.label, v.confidence, v.reason)
+
+Everything goes through the same readers, window builder, classifier and
+verdict layer as ``mavclass label`` (one path: :func:`mavclass.labelling.label_file`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass(frozen=True)
+class VehicleLabel:
+    """One vehicle of one log: what it declares, the verdict, and why."""
+
+    file: str
+    system_id: int | None
+    component_id: int | None
+    declared: str | None  # declared class (any multirotor: quadcopter), None when not a class
+    declared_name: str | None  # what it declares ("hexarotor", "submarine"...)
+    label: str | None  # a class, rotorcraft, ambiguous, invalid, unfamiliar, vtol (None: not an aircraft / unreadable)
+    confidence: float | None
+    probabilities: dict[str, float] = field(default_factory=dict)  # calibrated, over the evidence windows
+    mismatch: bool = False
+    reason: str | None = None  # why the label is not a class, or why the file failed
+    windows: int = 0
+    evidence: int = 0
+
+
+def load_model(path: str | os.PathLike | None = None, threads: int | None = None) -> Any:
+    """The classifier of a model file (default: the shipped model); see ``Classifier.predict``."""
+    from .model.classifier import Classifier
+
+    return Classifier.load(path, threads)
+
+
+def read_log(path: str | os.PathLike) -> dict:
+    """``{(system id, component id): Track}`` of a .tlog, DataFlash .bin or PX4 .ulg file."""
+    from .telemetry.logfile import read_log as _read
+
+    return _read(path)
+
+
+def label_log(path: str | os.PathLike, model: str | os.PathLike | None = None) -> list[VehicleLabel]:
+    """The verdict of every vehicle of one log (never raises for a bad log: its row carries the reason)."""
+    from .labelling import label_file
+
+    result = label_file(path, model=None if model is None else str(model))
+    out = []
+    for row in result.rows:
+        conf = row.get("confidence")
+        names = [k[2:] for k in row if k.startswith("p_")]
+        probs = {c: float(row[f"p_{c}"]) for c in names
+                 if isinstance(row[f"p_{c}"], float) and math.isfinite(row[f"p_{c}"])}
+        out.append(VehicleLabel(
+            file=str(row["file"]), system_id=row.get("system_id"), component_id=row.get("component_id"),
+            declared=row.get("declared"), declared_name=row.get("declared_name"), label=row.get("label"),
+            confidence=float(conf) if isinstance(conf, float) and math.isfinite(conf) else None,
+            probabilities=probs, mismatch=bool(row.get("mismatch")),
+            reason=row.get("error") or row.get("reason") or row.get("note"),
+            windows=int(row.get("windows") or 0), evidence=int(row.get("evidence") or 0)))
+    return out
