@@ -65,13 +65,13 @@ class Classification:
 
 
 def default_model_candidates() -> list[Path]:
-    """Where ``Classifier.load()`` looks, in order: $MAVCLASS_MODEL, the repository's models/, ./models/."""
+    """Where ``Classifier.load()`` looks, in order: $MAVCLASS_MODEL, the model shipped in the package
+    (``mavclass/models/``, installed with it), ./models/."""
     out = []
     env = os.environ.get("MAVCLASS_MODEL")
     if env:
         out.append(Path(env))
-    repo = Path(__file__).resolve().parents[2]
-    out.append(repo / "models" / DEFAULT_MODEL_NAME)
+    out.append(Path(__file__).resolve().parents[1] / "models" / DEFAULT_MODEL_NAME)
     out.append(Path.cwd() / "models" / DEFAULT_MODEL_NAME)
     return out
 
@@ -150,7 +150,7 @@ class Classifier:
 
     @classmethod
     def load(cls, path: str | os.PathLike | None = None, threads: int | None = None) -> Classifier:
-        """Load a model file (default: models/default.pt); raises ModelFileError naming the file."""
+        """Load a model file (default: the shipped mavclass/models/default.pt); raises ModelFileError naming the file."""
         resolved = resolve_model_path(path)
         return cls(load_model(resolved), resolved, threads)
 
