@@ -276,6 +276,7 @@ def _geodetic_position(tr: Track, pos: _Rows, gps: _Rows, warnings: list[str]) -
     p = p[valid_fix(p[:, 1], p[:, 2])]
     if p.shape[0]:
         t, lla, source = p[:, 0], p[:, 1:4], "POS"
+        origin = (lla[0, 0], lla[0, 1], lla[0, 2])  # the first valid fix, kept or not
         if g.shape[0] >= 2:
             inside = (t >= g[0, 0]) & (t <= g[-1, 0])
             t, lla = t[inside], lla[inside]
@@ -285,11 +286,12 @@ def _geodetic_position(tr: Track, pos: _Rows, gps: _Rows, warnings: list[str]) -
             vel = None
     elif g.shape[0]:
         t, lla, vel, source = g[:, 0], g[:, 2:5], g_vel, "GPS"
+        origin = (lla[0, 0], lla[0, 1], lla[0, 2])
     else:
         return
     if t.shape[0] == 0:
         return
-    ned = geodetic_to_ned(lla[:, 0], lla[:, 1], lla[:, 2], (lla[0, 0], lla[0, 1], lla[0, 2]))
+    ned = geodetic_to_ned(lla[:, 0], lla[:, 1], lla[:, 2], origin)
     if vel is None:
         if t.shape[0] < 2:
             return
