@@ -94,7 +94,8 @@ def bench_live(vehicles: int, duration: float, rate: float, refresh: float, fami
 
     from sim.mavlink.fleet import class_names
 
-    from ..monitor import Monitor, free_udp_port
+    from ..monitor import Monitor
+    from ..session import free_udp_port
     from ..telemetry.live import LiveLink
     from ..telemetry.track import LIVE_CAPACITY
 

@@ -66,7 +66,7 @@ def demo(duration: float, port: int, vehicles: str, spoof: str, speed: float, se
     from sim.mavlink.fleet import mav_type_name
     from sim.mavlink.streamer import start_streaming
 
-    from ..monitor import ListenConfig, ListenError, free_udp_port, run_listen, stop_on_signals
+    from ..session import ListenConfig, ListenError, free_udp_port, run_listen, stop_on_signals
     from .listen_cmd import load_classifier
 
     classifier = load_classifier(model)

@@ -1,4 +1,4 @@
-"""``mavclass listen [CONNECTION]``: thin wrapper over :func:`mavclass.monitor.run_listen`."""
+"""``mavclass listen [CONNECTION]``: thin wrapper over :func:`mavclass.session.run_listen`."""
 
 from __future__ import annotations
 
@@ -66,7 +66,7 @@ def listen(connection: str, replay: str | None, speed: float, json_stdout: bool,
     """
     import threading
 
-    from ..monitor import ListenConfig, ListenError, run_listen, stop_on_signals
+    from ..session import ListenConfig, ListenError, run_listen, stop_on_signals
 
     ctx = click.get_current_context()
     if replay is None and ctx.get_parameter_source("speed") == click.core.ParameterSource.COMMANDLINE:

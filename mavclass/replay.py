@@ -1,0 +1,53 @@
+"""Replay: a .tlog sent back over loopback UDP, paced by its own record stamps (``listen --replay``)."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+
+def replay_tlog(path: str, host: str, port: int, speed: float = 1.0,
+                stop: threading.Event | None = None) -> dict[str, float]:
+    """Send the packets of a .tlog to ``host:port`` (UDP) at ``speed`` times the recorded pace.
+
+    Replay goes through the same live link as real telemetry (its reader, its
+    bounded table, its counters); only the bytes' origin differs. Record
+    stamps that jump backwards or far forwards are not waited for.
+    """
+    import socket
+
+    from pymavlink import mavutil
+
+    stop = stop or threading.Event()
+    conn = mavutil.mavlogfile(path, robust_parsing=True)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sent = 0
+    start = time.monotonic()
+    t_first: float | None = None
+    try:
+        while not stop.is_set():
+            try:
+                m = conn.recv_msg()
+            except Exception:  # noqa: BLE001 - a damaged record ends the replay, not the listener
+                break
+            if m is None:
+                break
+            if m.get_type() == "BAD_DATA":
+                continue
+            ts = float(getattr(m, "_timestamp", 0.0) or 0.0)
+            if t_first is None:
+                t_first = ts
+            if speed > 0:
+                due = start + (ts - t_first) / speed
+                delay = due - time.monotonic()
+                if delay > 5.0:  # a gap in the recording: skip ahead instead of waiting it out
+                    start -= delay
+                    delay = 0.0
+                if delay > 0.002 and stop.wait(delay):
+                    break
+            sock.sendto(m.get_msgbuf(), (host, port))
+            sent += 1
+    finally:
+        sock.close()
+        conn.close()
+    return {"packets": sent, "wall_seconds": time.monotonic() - start}
