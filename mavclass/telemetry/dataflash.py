@@ -80,7 +80,7 @@ class _Rows:
         self._data = array("d")
 
     def append(self, row: tuple) -> None:
-        self._data.extend(row)
+        self._data.extend(array("d", row))  # all or nothing: a bad value never leaves half a row
 
     def __len__(self) -> int:
         return len(self._data) // self.cols
@@ -361,6 +361,7 @@ def read_dataflash(
     events: list[tuple[float, str, float]] = []  # (t, status field, value) from ARM / EV
     q_enable: float | None = None
     last_t = 0.0  # latest time seen: the stamp of records without one
+    bad_records = 0
     kinds: list[str] = []
     texts: list[str] = []
     frame_class: int | None = None
@@ -375,66 +376,69 @@ def read_dataflash(
                 if m is None:
                     break
                 n += 1
-                name = m.get_type()
-                if name == "ATT":
-                    t = _time_ms(m)
-                    if t is not None:
+                try:  # a record with a field of the wrong type is skipped, not the rest of the log
+                    name = m.get_type()
+                    if name == "ATT":
+                        t = _time_ms(m)
+                        if t is not None:
+                            last_t = t
+                            if len(att) < capacity:
+                                att.append((t, m.Roll, m.Pitch, m.Yaw))
+                    elif name in ekf:
+                        t = _time_ms(m)
+                        if t is not None and len(ekf[name]) < raw_cap:
+                            ekf[name].append((t, getattr(m, "C", 0), m.PN, m.PE, m.PD, m.VN, m.VE, m.VD))
+                    elif name in gyro:
+                        t = _time_ms(m)
+                        if t is not None and len(gyro[name]) < raw_cap:
+                            gyro[name].append((t, getattr(m, "I", 0), m.GyrX, m.GyrY, m.GyrZ))
+                    elif name == "RATE":
+                        t = _time_ms(m)
+                        if t is not None and len(rate) < raw_cap:
+                            rate.append((t, m.R, m.P, m.Y))
+                    elif name == "GPS":
+                        t = _gps_time_ms(m)
+                        if t is not None and getattr(m, "I", 0) == 0 and len(gps) < raw_cap:
+                            last_t = t
+                            gps.append((t, _num(m, "Status"), _num(m, "Lat"), _num(m, "Lng"), _num(m, "Alt"),
+                                        _num(m, "Spd"), _num(m, "GCrs"), _num(m, "VZ")))
+                    elif name == "POS":
+                        t = _time_ms(m)
+                        if t is not None and len(pos) < raw_cap:
+                            last_t = t
+                            pos.append((t, m.Lat, m.Lng, m.Alt))
+                    elif name in health:
+                        t = _time_ms(m)
+                        if t is not None and len(health[name]) < raw_cap:
+                            last_t = t
+                            ratio = max(_num(m, "SV"), _num(m, "SP"), _num(m, "SH"))  # NaN if all missing
+                            health[name].append((t, getattr(m, "C", 0), _num(m, "SS"), ratio))
+                    elif name in ("EV", "ARM"):
+                        t = _time_ms(m)
+                        t = last_t if t is None else t
                         last_t = t
-                        if len(att) < capacity:
-                            att.append((t, m.Roll, m.Pitch, m.Yaw))
-                elif name in ekf:
-                    t = _time_ms(m)
-                    if t is not None and len(ekf[name]) < raw_cap:
-                        ekf[name].append((t, getattr(m, "C", 0), m.PN, m.PE, m.PD, m.VN, m.VE, m.VD))
-                elif name in gyro:
-                    t = _time_ms(m)
-                    if t is not None and len(gyro[name]) < raw_cap:
-                        gyro[name].append((t, getattr(m, "I", 0), m.GyrX, m.GyrY, m.GyrZ))
-                elif name == "RATE":
-                    t = _time_ms(m)
-                    if t is not None and len(rate) < raw_cap:
-                        rate.append((t, m.R, m.P, m.Y))
-                elif name == "GPS":
-                    t = _gps_time_ms(m)
-                    if t is not None and getattr(m, "I", 0) == 0 and len(gps) < raw_cap:
-                        last_t = t
-                        gps.append((t, _num(m, "Status"), _num(m, "Lat"), _num(m, "Lng"), _num(m, "Alt"),
-                                    _num(m, "Spd"), _num(m, "GCrs"), _num(m, "VZ")))
-                elif name == "POS":
-                    t = _time_ms(m)
-                    if t is not None and len(pos) < raw_cap:
-                        last_t = t
-                        pos.append((t, m.Lat, m.Lng, m.Alt))
-                elif name in health:
-                    t = _time_ms(m)
-                    if t is not None and len(health[name]) < raw_cap:
-                        last_t = t
-                        ratio = max(_num(m, "SV"), _num(m, "SP"), _num(m, "SH"))  # NaN if all missing
-                        health[name].append((t, getattr(m, "C", 0), _num(m, "SS"), ratio))
-                elif name in ("EV", "ARM"):
-                    t = _time_ms(m)
-                    t = last_t if t is None else t
-                    last_t = t
-                    if name == "EV":
-                        ev = EVENTS.get(int(m.Id))
-                    else:
-                        ev = ("armed", 1.0 if int(m.ArmState) else 0.0)
-                    if ev is not None and len(events) < raw_cap:
-                        events.append((t, ev[0], ev[1]))
-                elif name == "MSG":
-                    text = str(getattr(m, "Message", ""))
-                    texts.append(text)
-                    kind = firmware_kind(text)
-                    if kind:
-                        kinds.append(kind)
-                elif name == "PARM":
-                    pname = str(getattr(m, "Name", ""))
-                    if pname == "FRAME_CLASS":
-                        frame_class = int(m.Value)
-                    elif pname == "Q_ENABLE":
-                        q_enable = float(m.Value)
-                    elif pname == "SYSID_THISMAV" and 1 <= int(m.Value) <= 255:
-                        sysid = int(m.Value)
+                        if name == "EV":
+                            ev = EVENTS.get(int(m.Id))
+                        else:
+                            ev = ("armed", 1.0 if int(m.ArmState) else 0.0)
+                        if ev is not None and len(events) < raw_cap:
+                            events.append((t, ev[0], ev[1]))
+                    elif name == "MSG":
+                        text = str(getattr(m, "Message", ""))
+                        texts.append(text)
+                        kind = firmware_kind(text)
+                        if kind:
+                            kinds.append(kind)
+                    elif name == "PARM":
+                        pname = str(getattr(m, "Name", ""))
+                        if pname == "FRAME_CLASS":
+                            frame_class = int(m.Value)
+                        elif pname == "Q_ENABLE":
+                            q_enable = float(m.Value)
+                        elif pname == "SYSID_THISMAV" and 1 <= int(m.Value) <= 255:
+                            sysid = int(m.Value)
+                except (TypeError, ValueError, OverflowError, AttributeError):
+                    bad_records += 1
     except Exception as exc:  # damaged log: keep what was read before the damage
         if n == 0:
             raise TelemetryFileError(f"{source}: not a readable DataFlash log ({type(exc).__name__}: {exc})") from exc
@@ -442,6 +446,8 @@ def read_dataflash(
     finally:
         _close_reader(log)
 
+    if bad_records:
+        warnings.append(f"{bad_records} records with values of the wrong type skipped")
     if len(att) >= capacity or max(len(r) for r in (*ekf.values(), *gyro.values(), rate)) >= raw_cap:
         warnings.append(f"log longer than the cap of {capacity} samples per stream: later records ignored")
     tr = Track(key=(sysid, 1), capacity=capacity, source=source)
