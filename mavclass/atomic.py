@@ -14,6 +14,13 @@ Use it for whole-file outputs: model files, reports (CSV, JSON), ``.npz``
 datasets, plots (``fig.savefig(f, format="png")`` on the yielded file).
 Streams read while they grow (JSON lines, ``.tlog`` recordings) are
 appended and flushed line by line instead.
+
+Only regular files (or new paths) are ever replaced. ``-`` is standard output;
+a device, FIFO or socket, or a descriptor reached through ``/proc`` (such as
+``/dev/stdout``) is opened and written in place (:func:`writes_through`): a
+rename over ``/dev/full`` would, as root, swap the device for a plain file. A
+symlink is followed and its target replaced: the link stays a link. A failed
+write raises ``OSError`` naming the path.
 """
 
 from __future__ import annotations
@@ -21,8 +28,9 @@ from __future__ import annotations
 import contextlib
 import os
 import stat
+import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
@@ -52,6 +60,89 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
+STDOUT = "-"  # the output name meaning standard output
+_LINK_HOPS = 40  # as the kernel's limit on symlink chains
+
+
+def is_stdout(path: str | os.PathLike) -> bool:
+    """``-`` names standard output, as in most command-line tools."""
+    return os.fspath(path) == STDOUT
+
+
+def _through_proc(path: str) -> bool:
+    """Whether the symlink chain from ``path`` passes through ``/proc`` (``/dev/stdout`` -> ``/proc/self/fd/1``):
+    that file is an open descriptor of someone's, to be written where it points, never renamed over."""
+    p = os.path.abspath(path)
+    for _ in range(_LINK_HOPS):
+        if p.startswith(("/proc/", "/dev/fd/")):
+            return True
+        if not os.path.islink(p):
+            return False
+        p = os.path.normpath(os.path.join(os.path.dirname(p), os.readlink(p)))
+    return True  # a loop: open() will say so
+
+
+def writes_through(path: str | os.PathLike) -> bool:
+    """True when ``path`` is opened and written in place rather than replaced: ``-``, anything that exists and
+    is not a regular file (device, FIFO, socket, folder: open says why), or a descriptor under ``/proc``."""
+    if is_stdout(path):
+        return True
+    try:
+        st = os.stat(path)
+    except OSError:  # new (or a dangling link): replaced, i.e. made
+        return False
+    return not stat.S_ISREG(st.st_mode) or _through_proc(os.fspath(path))
+
+
+def replace_target(path: str | os.PathLike) -> Path:
+    """The file an atomic write replaces: a symlink's final target (so the link stays a link), else ``path``."""
+    return Path(os.path.realpath(path)) if os.path.islink(path) else Path(path)
+
+
+def _stdout_stream(path: str | os.PathLike, binary: bool) -> IO[Any] | None:
+    """Our own standard output when ``path`` is ``-`` or the same file (``/dev/stdout``): writing through the
+    stream keeps its order with everything else printed, where reopening the path would not."""
+    out = sys.stdout
+    if not is_stdout(path):
+        try:
+            if not os.path.samestat(os.stat(path), os.fstat(out.fileno())):
+                return None
+        except (OSError, ValueError, AttributeError):  # no real descriptor (tests capture stdout)
+            return None
+    return out.buffer if binary and hasattr(out, "buffer") else out
+
+
+def _named(exc: OSError, path: str | os.PathLike) -> OSError:
+    """``exc`` with the path in it (a failed flush names no file), same class, same errno."""
+    if exc.filename is not None or exc.errno is None:
+        return exc
+    return OSError(exc.errno, exc.strerror or str(exc), os.fspath(path))
+
+
+@contextlib.contextmanager
+def _write_through(path: str | os.PathLike, binary: bool, encoding: str | None, newline: str | None,
+                   **kwargs: Any) -> Iterator[IO[Any]]:
+    """Write into ``path`` as it is (appending: a FIFO or a device has no content to keep or lose)."""
+    stream = _stdout_stream(path, binary)
+    if stream is not None:
+        yield stream
+        stream.flush()
+        return
+    text = {} if binary else {"encoding": encoding, "newline": newline}
+    f = open(path, "ab" if binary else "a", **text, **kwargs)  # noqa: SIM115 - closed below
+    done = False
+    try:
+        yield f
+        f.flush()
+        done = True
+    finally:
+        try:
+            f.close()
+        except OSError:
+            if done:
+                raise  # else the first error (of the flush above) is the one to report
+
+
 @contextlib.contextmanager
 def atomic_write(path: str | os.PathLike, mode: str = "w", *, encoding: str | None = "utf-8",
                  newline: str | None = None, fsync: bool = True, **kwargs: Any) -> Iterator[IO[Any]]:
@@ -59,11 +150,26 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", *, encoding: str | No
 
     ``mode`` is ``"w"`` / ``"wt"`` (text, default ``utf-8``) or ``"wb"``; ``"x"``
     modes refuse to replace an existing file (FileExistsError, checked at the
-    start and again at the end). Missing parent folders are created.
+    start and again at the end). Missing parent folders are created. ``-``, devices and FIFOs are written
+    through, symlinks followed (see the module notes); a failure raises ``OSError`` naming ``path``.
     """
     if mode not in _MODES:
         raise ValueError(f"atomic_write mode must be one of {sorted(_MODES)}, got {mode!r}")
-    path = Path(path)
+    try:
+        if writes_through(path):
+            with _write_through(path, "b" in mode, encoding, newline, **kwargs) as f:
+                yield f
+        else:
+            with _replace(replace_target(path), mode, encoding, newline, fsync, **kwargs) as f:
+                yield f
+    except OSError as exc:
+        raise _named(exc, path) from None
+
+
+@contextlib.contextmanager
+def _replace(path: Path, mode: str, encoding: str | None, newline: str | None, fsync: bool,
+             **kwargs: Any) -> Iterator[IO[Any]]:
+    """The atomic replacement of a regular (or new) file: temporary file, fsync, ``os.replace``."""
     exclusive = mode.startswith("x")
     if exclusive and path.exists():
         raise FileExistsError(f"{path} exists")
@@ -125,3 +231,15 @@ def save_figure_atomic(fig: Any, path: str | os.PathLike, **savefig_kwargs: Any)
     with atomic_write(path, "wb", encoding=None) as f:
         fig.savefig(f, format=fmt, **savefig_kwargs)
     return Path(path)
+
+
+def write_via_file(path: str | os.PathLike, save: Callable[[Path], Path], suffix: str = "") -> int:
+    """Run ``save(file) -> file written``, a writer that replaces the file it is given (as the simulator's do),
+    so that ``path`` gets the rules above: a write-through target gets the bytes copied in, a symlink's target
+    is what ``save`` replaces. Returns the number of bytes written."""
+    if not writes_through(path):
+        return os.stat(save(replace_target(path))).st_size
+    with tempfile.TemporaryDirectory(prefix="mavclass-out-") as tmp:
+        data = Path(save(Path(tmp) / f"output{suffix}")).read_bytes()
+    write_bytes_atomic(path, data, fsync=False)
+    return len(data)

@@ -9,7 +9,22 @@ from pathlib import Path
 import click
 
 from ..atomic import write_text_atomic
-from .options import OutputPath
+from .options import OutputPath, output_errors, wrote
+
+CSV_DIGITS = 4  # significant digits of CSV numbers (a confidence of 0.9999999999999998 reads 1)
+
+
+def _sig(value: float) -> str:
+    """``value`` to CSV_DIGITS significant digits, but never cut above the unit: a time of 12345.6 s reads
+    12346, not 1.235e+04 (tiny values keep their exponent: 5.503e-14)."""
+    if abs(value) >= 10 ** CSV_DIGITS:
+        return f"{value:.0f}"
+    return f"{value:.{CSV_DIGITS}g}"
+
+
+def csv_text(df) -> str:  # df: pandas.DataFrame
+    """The CSV of ``df`` with its floats rounded (:func:`_sig`); JSON keeps its own rounding."""
+    return df.to_csv(index=False, float_format=_sig)
 
 
 @click.command()
@@ -76,16 +91,18 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
     if fmt == "json":
         click.echo(json.dumps(report_records(report), indent=2, allow_nan=False))
     elif fmt == "csv":
-        click.echo(report.rows.to_csv(index=False), nl=False)
+        click.echo(csv_text(report.rows), nl=False)
     else:
         click.echo(format_table(report))
-    try:  # the report is on stdout already: a failed extra file loses nothing else
-        if timeline:
-            write_text_atomic(timeline, report.timeline.to_csv(index=False), newline="")
-        if plot:
+    # the report is on stdout already: a failed extra file loses nothing else
+    if timeline:
+        with output_errors(timeline):
+            write_text_atomic(timeline, csv_text(report.timeline), newline="")
+        wrote(timeline, lines=len(report.timeline) + 1)
+    if plot:
+        with output_errors(plot):
             plot_report(report, plot)
-    except OSError as exc:
-        raise click.ClickException(f"cannot write {exc.filename or timeline or plot}: {exc.strerror or exc}") from None
+        wrote(plot)
     if truth_rows is not None:
         _score(report, truth_rows, score_json, err=fmt != "table")
     if report.failed:
@@ -103,7 +120,6 @@ def _score(report, truth_rows: dict, score_json: str | None, err: bool) -> None:
     click.echo(("\n" if not err else "") + format_score(score), err=err)
     if score_json:
         doc = json.dumps(score, indent=2, allow_nan=False, default=_clean)
-        try:
+        with output_errors(score_json):
             write_text_atomic(score_json, doc + "\n")
-        except OSError as exc:
-            raise click.ClickException(f"cannot write {score_json}: {exc.strerror or exc}") from None
+        wrote(score_json)

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import click
+
+from ..atomic import is_stdout, replace_target, writes_through
 
 
 def check_signing_key(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
@@ -63,15 +67,47 @@ def writable_folder_error(folder: Path) -> str | None:
 class OutputPath(click.Path):
     """An output file (or, with ``folder``, an output folder), checked when the command line is read: the
     folder it goes in, or if missing the nearest existing one above, must take a file. A wrong place is
-    then a usage error before the work, not a traceback after it; the writers make missing folders."""
+    then a usage error before the work, not a traceback after it; the writers make missing folders.
 
-    def __init__(self, folder: bool = False, **kwargs) -> None:
-        super().__init__(file_okay=not folder, dir_okay=folder, **kwargs)
+    ``-`` (standard output, unless ``dash=False``: streams that share stdout with other output), a device or
+    a FIFO are accepted as they are: they are written through, never replaced (:mod:`mavclass.atomic`). A
+    symlink is judged by the folder of its target, which is what gets replaced."""
+
+    def __init__(self, folder: bool = False, dash: bool = True, **kwargs) -> None:
+        super().__init__(file_okay=not folder, dir_okay=folder, allow_dash=dash and not folder, **kwargs)
         self.folder = folder
+        self.dash = dash
 
     def convert(self, value, param, ctx):
+        if not self.dash and not self.folder and is_stdout(value):
+            self.fail("cannot write this to stdout (-): give a file, a FIFO or a device such as /dev/stdout",
+                      param, ctx)
         path = super().convert(value, param, ctx)
-        error = writable_folder_error(Path(path) if self.folder else Path(path).parent)
+        if self.folder:
+            error = writable_folder_error(Path(path))
+        elif writes_through(path):
+            error = None  # '-', a device, a FIFO: written in place, nothing made beside it
+        else:
+            error = writable_folder_error(replace_target(path).parent)
         if error:
             self.fail(error, param, ctx)
         return path
+
+
+def wrote(path: str | Path, lines: int | None = None, detail: str = "") -> None:
+    """Say on stderr which file a command wrote (stdout stays clean for CSV / JSON): ``wrote PATH`` or
+    ``wrote N lines to PATH``, ``-`` shown as stdout."""
+    where = "stdout" if is_stdout(path) else str(path)
+    text = f"wrote {lines} lines to {where}" if lines is not None else f"wrote {where}"
+    click.echo(text + (f" ({detail})" if detail else ""), err=True)
+
+
+@contextlib.contextmanager
+def output_errors(path: str | Path | None = None) -> Iterator[None]:
+    """A failed write (full disk, /dev/full, a closed pipe) becomes one line on stderr and exit 1, not a
+    traceback; the message names the file from the error, else ``path``."""
+    try:
+        yield
+    except OSError as exc:
+        name = exc.filename or path or "output"
+        raise click.ClickException(f"cannot write {name}: {exc.strerror or exc}") from None
