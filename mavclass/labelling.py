@@ -278,6 +278,8 @@ def label_file(path: str | os.PathLike, model: str | None = None, window: float 
             continue
         try:
             windows = build_windows(track, seconds, classifier.rate, hop=hop if hop else seconds * DEFAULT_HOP)
+            if not len(windows):
+                windows = _short_log_window(track, seconds, classifier.rate, build_windows)
             if len(windows):
                 cls = _classify_chunked(classifier, windows)
             else:
@@ -298,6 +300,24 @@ def label_file(path: str | os.PathLike, model: str | None = None, window: float 
         if fpath is not None:
             result.paths.append(fpath)
     return result
+
+
+SHORT_WINDOW_SHARE = 0.5
+"""A log whose telemetry never spans one window, but at least this share of one, is judged on one
+window as long as its longest span: the missions accuracy hardly moves with the window length
+(models/README.md: v2 82.7% at 1 s, 85.7% at 8 s, 84.3% at 10 s)."""
+
+
+def _short_log_window(track: Any, seconds: float, rate: float, build_windows: Callable) -> Any:
+    """One window over the longest common span of a short log, or the empty batch."""
+    from .telemetry.windows import common_spans
+
+    spans = [(hi - lo) / 1000.0 for _, lo, hi in common_spans(track)]
+    longest = max(spans, default=0.0)
+    if longest < SHORT_WINDOW_SHARE * seconds:
+        return build_windows(track, seconds, rate)
+    length = np.floor(longest * rate) / rate
+    return build_windows(track, length, rate)
 
 
 def _declared_class(track: Any, class_names: Sequence[str]) -> str | None:
