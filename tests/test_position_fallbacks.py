@@ -259,3 +259,33 @@ def test_real_logs_every_track_with_position_and_attitude_overlaps(real_tracks: 
     for tr in real_tracks:
         if tr.position_source in ("GLOBAL_POSITION_INT", "GPS", "POS") and len(tr.attitude) > 10 and len(tr.position) > 10:
             assert tr.duration() > 0.0
+
+
+def test_hostile_global_positions_never_crash_and_stay_in_range(tmp_path: Path) -> None:
+    """Random GLOBAL_POSITION_INT fields (any lat/lon/alt/velocity, any time) in a tlog and on a live link:
+    no exception, every stored sample finite and inside the Track's limits."""
+    from mavclass.telemetry.track import POSITION_LIMIT_M, VELOCITY_LIMIT_MS
+
+    rng = np.random.default_rng(5)
+    mav = mavlink2.MAVLink(None, srcSystem=3, srcComponent=1)
+    i32 = np.iinfo(np.int32)
+    packets = []
+    for k in range(3000):
+        ms = int(rng.integers(0, 2**32)) if k % 7 == 0 else 1000 + 20 * k
+        lat, lon = (int(x) for x in rng.integers(i32.min, i32.max, 2)) if k % 3 else (470_000_000 + k, 80_000_000)
+        alt = int(rng.integers(i32.min, i32.max))
+        vel = (int(x) for x in rng.integers(-32768, 32767, 3))
+        packets.append((k, mav.global_position_int_encode(ms, lat, lon, alt, 0, *vel, 0).pack(mav)))
+    path = tmp_path / "hostile.tlog"
+    write_tlog(path, packets)
+    link = LiveLink("udpin:127.0.0.1:0", start=False, heartbeat=False)
+    try:
+        for _, pkt in packets:
+            link.feed(pkt)
+        live = link.track((3, 1))
+    finally:
+        link.stop()
+    for tr in (read_tlog(path)[(3, 1)], live):
+        v = tr.position.values
+        assert len(v) <= tr.position.capacity and np.isfinite(v).all()
+        assert (np.abs(v[:, :3]) <= POSITION_LIMIT_M).all() and (np.abs(v[:, 3:]) <= VELOCITY_LIMIT_MS).all()

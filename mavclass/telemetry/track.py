@@ -476,9 +476,15 @@ def attitude_stream(capacity: int = FILE_CAPACITY, ring: bool = False) -> Stream
 class Track:
     """One vehicle, keyed (system id, component id): its two telemetry streams and what it declares.
 
-    ``mav_type`` / ``autopilot`` come from the latest HEARTBEAT (or a log's
-    firmware text, see ``declared``); they are reported beside the observed
-    class, never used to classify.
+    ``mav_type`` / ``autopilot`` come from the latest HEARTBEAT of the
+    vehicle's autopilot (or a log's firmware text, see ``declared``);
+    ``declared`` keeps the specific name ("hexarotor", "quadplane"),
+    ``declared_class`` its class ("quadcopter", "fixed-wing", "helicopter",
+    "vtol"); they are reported beside the observed class, never used to
+    classify. ``status`` holds what the vehicle reports about itself (armed,
+    landed, GPS fix, estimator health: :mod:`mavclass.telemetry.status`),
+    ``position_source`` the message the position stream came from, and
+    ``parameters`` the few parameters that refine the declaration (Q_ENABLE).
     """
 
     key: tuple[int, int] = (0, 0)
