@@ -138,3 +138,31 @@ def test_vehicle_cap_and_non_vehicle_components(tmp_path: Path) -> None:
     tracks = read_tlog(path, stats=stats, max_vehicles=1000)
     assert len(tracks) == 1000 and stats["ignored_vehicles"] == 100
     assert (1, 100) not in tracks
+
+
+def test_ulog_files_go_to_the_ulog_reader_or_a_clean_error(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A file starting b"ULog" is read by mavclass.telemetry.ulog.read_ulog when that module exists, else it
+    is a clean "not supported" error (read_log lives in logfile.py; tlog.read_log is the same function)."""
+    import sys
+    import types
+
+    from mavclass.telemetry import logfile
+    from mavclass.telemetry.track import Track
+
+    assert read_log is logfile.read_log
+    path = tmp_path / "flight.ulg"
+    path.write_bytes(b"ULog\x01\x12\x35\x01" + bytes(200))
+    calls = []
+
+    def fake_read_ulog(p, capacity, stats):
+        calls.append((str(p), capacity))
+        return {(1, 1): Track.from_arrays(np.arange(3.0), np.zeros((3, 6)), np.arange(3.0), np.zeros((3, 6)))}
+
+    fake = types.ModuleType("mavclass.telemetry.ulog")
+    fake.read_ulog = fake_read_ulog
+    monkeypatch.setitem(sys.modules, "mavclass.telemetry.ulog", fake)
+    monkeypatch.setattr(logfile, "ulog_supported", lambda: True)
+    assert list(read_log(path, capacity=1234)) == [(1, 1)] and calls == [(str(path), 1234)]
+    monkeypatch.setattr(logfile, "ulog_supported", lambda: False)
+    with pytest.raises(TelemetryFileError, match="PX4 ULog \\(not supported\\)"):
+        read_log(path)
