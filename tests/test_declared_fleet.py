@@ -117,3 +117,11 @@ def test_live_invalid_autopilot_heartbeat_admits_nothing_and_declares_nothing() 
         assert (7, 0) not in link.keys() and (7, 0) not in link._probation
     finally:
         link.stop()
+
+
+def test_every_arducopter_frame_class_has_a_class() -> None:
+    from mavclass.telemetry.dataflash import FRAME_CLASS
+
+    heli = {6, 11, 13}  # HELI, HELI_DUAL, HELI_QUAD
+    for frame, name in FRAME_CLASS.items():
+        assert declared_class(name) == ("helicopter" if frame in heli else "quadcopter"), (frame, name)

@@ -64,7 +64,8 @@ NAV_CONST_POS_MODE = 128
 GYRO_MESSAGES = ("IMU", "IMU2")
 # ArduCopter FRAME_CLASS -> declared name
 FRAME_CLASS = {1: "quadcopter", 2: "hexarotor", 3: "octorotor", 4: "octorotor", 5: "hexarotor", 6: "helicopter",
-               7: "tricopter", 11: "helicopter", 12: "dodecarotor", 13: "helicopter", 14: "decarotor"}
+               7: "tricopter", 8: "singlecopter", 9: "coaxial", 10: "bicopter", 11: "helicopter", 12: "dodecarotor",
+               13: "helicopter", 14: "decarotor"}
 _TYPES = ["ATT", *EKF_MESSAGES, *GYRO_MESSAGES, "RATE", "MSG", "PARM", "GPS", "POS", "EV", "ARM", *HEALTH_MESSAGES]
 
 
