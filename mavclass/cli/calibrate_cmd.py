@@ -7,12 +7,12 @@ import time
 
 import click
 
-from .options import OutputPath
+from .options import OutputPath, output_errors, wrote
 
 
 @click.command()
 @click.argument("model", type=click.Path(dir_okay=False, exists=True, path_type=str))
-@click.option("-o", "--output", type=OutputPath(), default=None,
+@click.option("-o", "--output", type=OutputPath(dash=False), default=None,
               help="Write the calibrated model here (default: replace MODEL).")
 @click.option("--family", type=click.Choice(["missions", "paper"]), default="missions", show_default=True,
               help="Simulated flights to calibrate on (through the telemetry path, windows every half window).")
@@ -45,9 +45,7 @@ def calibrate(model: str, output: str | None, family: str, per_class: int, secon
         raise click.ClickException(str(exc)) from None
     clf.bundle.calibration = cal
     out = output or model
-    try:
+    with output_errors(out):
         save_model(clf.bundle, out)
-    except OSError as exc:
-        raise click.ClickException(f"cannot write {out}: {exc.strerror or exc}") from None
     click.echo(json.dumps(cal.to_dict(), indent=1))
-    click.echo(f"wrote {out} ({time.perf_counter() - t0:.0f} s)", err=True)
+    wrote(out, detail=f"{time.perf_counter() - t0:.0f} s")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from .options import OutputPath, check_wind, wind_option
+from .options import OutputPath, check_wind, output_errors, wind_option, wrote
 
 
 @click.command("dataset")
@@ -24,9 +24,9 @@ from .options import OutputPath, check_wind, wind_option
               help="Comma-separated subset of quadcopter,fixed-wing,helicopter (default: all).")
 @click.option("--dt", type=click.FloatRange(min=0, min_open=True), default=0.01, show_default=True,
               help="Integration step (s).")
-@click.option("--out", "out", type=OutputPath(path_type=Path), required=True,
+@click.option("--out", "out", type=OutputPath(dash=False, path_type=Path), required=True,
               help="Output .npz file.")
-@click.option("--plot", "plot", type=OutputPath(path_type=Path), default=None,
+@click.option("--plot", "plot", type=OutputPath(dash=False, path_type=Path), default=None,
               help="Also draw sample trajectories per class into this PNG.")
 @click.option("--workers", type=click.IntRange(min=1), default=None,
               help="Worker processes (default: one per core, at most one per class).")
@@ -64,10 +64,11 @@ def dataset(family: str, per_class: int, seconds: float, rate: float, seed: int,
     t_gen = time.perf_counter() - t0
     if not quiet:
         click.echo(f"simulated in {t_gen:.1f} s; writing {out} ...", err=True)
-    try:
-        path = save_dataset(ds, out)
-    except OSError as exc:
-        raise click.ClickException(f"cannot write {out}: {exc}") from None
+    from ..atomic import write_via_file, writes_through
+
+    path = out if writes_through(out) or out.suffix == ".npz" else out.with_name(out.name + ".npz")  # as save_dataset
+    with output_errors(out):  # a device or FIFO gets the bytes; a symlink's target is replaced
+        size = write_via_file(out, lambda p: save_dataset(ds, p), ".npz")
     t_total = time.perf_counter() - t0
 
     click.echo(f"family {family} ({ds.wind} air), seed {seed}: {len(ds)} trajectories x {ds.time.size} samples "
@@ -75,12 +76,10 @@ def dataset(family: str, per_class: int, seconds: float, rate: float, seed: int,
     for name, count in ds.counts().items():
         n_scen = len({s for s, lab in zip(ds.scenarios, ds.labels, strict=True) if ds.class_names[lab] == name})
         click.echo(f"  {name:<11} {count:6d} trajectories, {n_scen} scenarios")
-    size = path.stat().st_size
-    click.echo(f"wrote {path} ({size / 1e6:.1f} MB) in {t_total:.1f} s (simulation {t_gen:.1f} s)")
+    wrote(path, detail=f"{size / 1e6:.1f} MB in {t_total:.1f} s, simulation {t_gen:.1f} s")
     if plot is not None:
         from sim.plot import plot_dataset
 
-        try:
-            click.echo(f"plot: {plot_dataset(ds, plot)}")
-        except OSError as exc:
-            raise click.ClickException(f"cannot write {plot}: {exc}") from None
+        with output_errors(plot):
+            write_via_file(plot, lambda p: plot_dataset(ds, p), ".png")
+        wrote(plot)

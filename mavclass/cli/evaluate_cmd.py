@@ -5,12 +5,12 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import click
 
 from ..atomic import write_text_atomic
-from .options import OutputPath, check_wind, wind_option
+from .options import OutputPath, check_wind, output_errors, wind_option, wrote
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -101,7 +101,7 @@ def _whole_flights(out: dict, clf, per_class: int, seed: int, seconds: float, te
               help="Packet loss fraction (estimated path).")
 @click.option("--derivatives", type=click.Choice(["analytic", "estimated"]), default=None,
               help="analytic = paper protocol (default for --family paper); estimated = telemetry path (default for missions).")
-@click.option("--json", "json_path", type=OutputPath(), default=None, help="Write the results as JSON.")
+@click.option("--json", "json_path", type=OutputPath(dash=False), default=None, help="Write the results as JSON.")
 @click.option("--plots", type=OutputPath(folder=True), default=None,
               help="Write confusion matrix and accuracy-vs-window/rate/loss PNGs here.")
 @click.option("--gamma", default=None, type=click.FloatRange(min=0, min_open=True), help="Override the model's gamma.")
@@ -248,12 +248,12 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
 
         pdir = Path(plots)
         pdir.mkdir(parents=True, exist_ok=True)
-        plot_confusion(summary["confusion"], pdir / "confusion.png", f"{family}, {derivatives}, {window:g} s")
+        _drawn(plot_confusion, summary["confusion"], pdir / "confusion.png", f"{family}, {derivatives}, {window:g} s")
         if "reliability" in summary:
             tables = {"windows": summary["reliability"]}
             if "flights" in out:
                 tables["whole flights"] = out["flights"]["reliability"]
-            plot_reliability(tables, pdir / "reliability.png", f"{clf.path.name if clf.path else 'model'}: {family}, "
+            _drawn(plot_reliability, tables, pdir / "reliability.png", f"{clf.path.name if clf.path else 'model'}: {family}, "
                              f"seed {seed}")
         sweeps = {}
         longest = max(WINDOW_SWEEP)
@@ -271,19 +271,19 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
 
         sweeps["window"] = sweep("window_seconds", WINDOW_SWEEP, lambda w: evaluation_windows(
             family, per_class, seed, derivatives, w, names, flight_seconds=flights_secs, batches=flights, **kw))
-        plot_sweep(sweeps["window"], "window_seconds", pdir / "accuracy_vs_window.png", "window (s)",
+        _drawn(plot_sweep, sweeps["window"], "window_seconds", pdir / "accuracy_vs_window.png", "window (s)",
                    f"accuracy vs window length ({derivatives})")
         try:
             est = simulate(family, per_class, window + 2.0, 100.0, seed + EVAL_SEED_OFFSET, names, air)
             sweeps["rate"] = sweep("telemetry_rate", RATE_SWEEP, lambda r: evaluation_windows(
                 family, per_class, seed, "estimated", window, names, grid_rate=clf.rate, telemetry_rate=r,
                 loss=loss, batches=est))
-            plot_sweep(sweeps["rate"], "telemetry_rate", pdir / "accuracy_vs_rate.png", "telemetry rate (Hz)",
+            _drawn(plot_sweep, sweeps["rate"], "telemetry_rate", pdir / "accuracy_vs_rate.png", "telemetry rate (Hz)",
                        "accuracy vs telemetry rate (estimated derivatives)")
             sweeps["loss"] = sweep("packet_loss", LOSS_SWEEP, lambda p: evaluation_windows(
                 family, per_class, seed, "estimated", window, names, grid_rate=clf.rate, telemetry_rate=tel_rate,
                 loss=p, batches=est))
-            plot_sweep(sweeps["loss"], "packet_loss", pdir / "accuracy_vs_loss.png", "packet loss (fraction)",
+            _drawn(plot_sweep, sweeps["loss"], "packet_loss", pdir / "accuracy_vs_loss.png", "packet loss (fraction)",
                        "accuracy vs packet loss (estimated derivatives)")
         except (ImportError, RuntimeError, ValueError) as exc:
             click.echo(f"telemetry sweeps skipped: {exc}")
@@ -294,9 +294,16 @@ def evaluate(model_path, family, per_class, seed, noise, rate, window, loss, der
         click.echo(f"\nplots in {pdir}")
     out["seconds"] = round(time.perf_counter() - t0, 1)
     if json_path:
-        try:
+        with output_errors(json_path):  # the figures are printed above: nothing else is lost
             write_text_atomic(json_path, json.dumps(to_jsonable(out), indent=2))
-        except OSError as exc:  # the figures are printed above: nothing else is lost
-            raise click.ClickException(f"cannot write {json_path}: {exc.strerror or exc}") from None
-        click.echo(f"wrote {json_path}")
+        wrote(json_path)
+
+
+def _drawn(draw: Any, *args: Any) -> None:
+    """``draw(*args)``, a figure whose path is the last Path among ``args``: a failed write is one line and
+    exit 1, and the file written is named on stderr."""
+    path = [a for a in args if isinstance(a, Path)][-1]
+    with output_errors(path):
+        draw(*args)
+    wrote(path)
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from .options import OutputPath
+from .options import OutputPath, wrote
 
 
 def load_classifier(model: str | None, threads: int | None = 1):  # -> Classifier (torch imported only here)
@@ -44,8 +44,8 @@ def _positive(ctx: click.Context, param: click.Parameter, value: float | None) -
 @click.option("--speed", type=float, default=1.0, show_default=True, callback=_positive,
               help="Pace of a --replay (times real time).")
 @click.option("--json", "json_stdout", is_flag=True, help="One JSON object per line per vehicle update on stdout (no table).")
-@click.option("--out", type=OutputPath(), default=None, help="Append the JSON lines to this file (flushed per line).")
-@click.option("--record", type=OutputPath(), default=None, help="Keep the raw telemetry in this .tlog.")
+@click.option("--out", type=OutputPath(dash=False), default=None, help="Append the JSON lines to this file (flushed per line).")
+@click.option("--record", type=OutputPath(dash=False), default=None, help="Keep the raw telemetry in this .tlog.")
 @click.option("--model", type=click.Path(dir_okay=False), default=None, help="Model file (default: the shipped model).")
 @click.option("--window", type=float, default=None, callback=_positive, help="Window seconds (default: the model's).")
 @click.option("--refresh", type=float, default=0.5, show_default=True, callback=_positive,
@@ -80,8 +80,23 @@ def listen(connection: str, replay: str | None, speed: float, json_stdout: bool,
     stop = threading.Event()
     try:
         with stop_on_signals(stop):
-            run_listen(cfg, classifier, stop=stop)
+            monitor = run_listen(cfg, classifier, stop=stop)
     except ListenError as exc:  # e.g. port in use, serial device missing, bad key
         raise click.ClickException(str(exc)) from None
+    except OSError as exc:  # a late write failure (closing --out on a full disk): one line, not tracebacks
+        name = exc.filename or " / ".join(p for p in (out, record) if p) or "output"
+        raise click.ClickException(f"cannot write {name}: {exc.strerror or exc}") from None
     except KeyboardInterrupt:
-        pass
+        monitor = None
+    _say_written(monitor, out, record)
+
+
+def _say_written(monitor, out: str | None, record: str | None) -> None:
+    """Name each file written on stderr; a recording that lost packets to write errors (a full disk) is a
+    one-line error and exit 1, not a silent gap."""
+    lost = (monitor.bad_packets() if monitor is not None else {}).get("record_error", 0)
+    if record and lost:
+        raise click.ClickException(f"cannot write {record}: {lost} packet(s) not recorded (write errors)")
+    for path in (out, record):
+        if path:
+            wrote(path)

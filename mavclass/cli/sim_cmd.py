@@ -8,7 +8,7 @@ from collections.abc import Callable
 
 import click
 
-from .options import OutputPath, check_signing_key, check_wind, wind_option
+from .options import OutputPath, check_signing_key, check_wind, wind_option, wrote
 
 DECLARE_CHOICES = ("true", "generic", "spoof")
 
@@ -57,7 +57,7 @@ def _positive(ctx: click.Context, param: click.Parameter, value: float) -> float
               help="HEARTBEAT type: the true one, MAV_TYPE_GENERIC, or a wrong class (spoof).")
 @click.option("--autopilot", type=click.Choice(("ardupilotmega", "generic")), default="ardupilotmega",
               show_default=True, help="HEARTBEAT.autopilot: MAV_AUTOPILOT_ARDUPILOTMEGA or _GENERIC.")
-@click.option("--record", type=OutputPath(writable=True), default=None,
+@click.option("--record", type=OutputPath(writable=True, dash=False), default=None,
               help="Also write everything sent to this .tlog.")
 @click.option("--seed", default=0, show_default=True, help="Random seed (trajectories, timing, ids).")
 @click.option("--signing-key", default=None, metavar="KEY", callback=check_signing_key,
@@ -153,3 +153,5 @@ def sim(vehicles: str, to: str, family: str, duration: float, position_rate: flo
     click.echo(f"sent {stats.packets} packets ({stats.bytes} bytes) from {len(fleet)} vehicles, "
                f"{stats.sim_seconds:.1f} s of flight in {stats.wall_seconds:.1f} s"
                + (f"; recorded {record}" if record else ""))
+    if record:
+        wrote(record)

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 import click
 
 from ..model.features import FEATURE_SETS
-from .options import OutputPath, check_wind, wind_for, wind_option
+from .options import OutputPath, check_wind, output_errors, wind_for, wind_option, wrote
 
 
 def _pair(text: str | None, name: str) -> tuple[float, float] | None:
@@ -71,7 +72,7 @@ def _pair(text: str | None, name: str) -> tuple[float, float] | None:
 @click.option("--init", "init", type=click.Path(exists=True, dir_okay=False), default=None,
               help="Start from this model file (fine-tune; keeps its normalisation).")
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of data, split and training.")
-@click.option("--output", "-o", default="models/model.pt", show_default=True, type=OutputPath())
+@click.option("--output", "-o", default="models/model.pt", show_default=True, type=OutputPath(dash=False))
 @click.option("--plots", default=None, type=OutputPath(folder=True), help="Directory for the loss curve PNG (default: next to --output).")
 @click.option("--threads", default=2, show_default=True, type=click.IntRange(1), help="torch threads for training.")
 @wind_option
@@ -177,15 +178,29 @@ def train(families, per_class, seconds, derivatives, rate, window, telemetry_rat
         raise click.ClickException(str(exc)) from None
     run.bundle.training["data_seconds"] = round(prep, 1)
     out = _save_or_rescue(run.bundle, output)
-    plot_dir = Path(plots) if plots else out.parent
-    plot_dir.mkdir(parents=True, exist_ok=True)
-    png = plot_loss_curves(run.history.as_dict(), plot_dir / f"{out.stem}.loss.png")
+    wrote(out, detail=f"{out.stat().st_size / 1e6:.2f} MB" if out.is_file() else "")
+    png = _loss_plot(run.history.as_dict(), out, plots, plot_loss_curves)
     click.echo(f"trained {run.history.steps} steps in {run.history.seconds:.1f} s ({run.history.stopped}); "
-               f"wrote {out} ({out.stat().st_size / 1e6:.2f} MB), loss curves {png}")
+               f"model {out}, loss curves {png or '-'}")
     if run.test is not None:
         t = run.test
         click.echo(f"held-out test split ({t['windows']} windows): informative accuracy {100 * t['accuracy_informative']:.2f}% "
                    f"(ambiguous {100 * t['ambiguous_share']:.2f}%), paper-style accuracy {100 * t['accuracy_paper_style']:.2f}%")
+
+
+def _loss_plot(history: dict, out: Path, plots: str | None, draw: Any) -> Path | None:
+    """The loss-curve PNG, in ``--plots`` or beside the model; none beside a model written to a device or
+    FIFO (that folder, /dev say, is no place for it)."""
+    from ..atomic import writes_through
+
+    if not plots and writes_through(out):
+        return None
+    plot_dir = Path(plots) if plots else out.parent
+    with output_errors(plot_dir):
+        plot_dir.mkdir(parents=True, exist_ok=True)
+        png = draw(history, plot_dir / f"{out.stem}.loss.png")
+    wrote(png)
+    return png
 
 
 def _save_or_rescue(bundle, output: str) -> Path:
