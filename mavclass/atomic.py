@@ -26,6 +26,7 @@ write raises ``OSError`` naming the path.
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import stat
 import sys
@@ -122,17 +123,24 @@ def _named(exc: OSError, path: str | os.PathLike) -> OSError:
 @contextlib.contextmanager
 def _write_through(path: str | os.PathLike, binary: bool, encoding: str | None, newline: str | None,
                    **kwargs: Any) -> Iterator[IO[Any]]:
-    """Write into ``path`` as it is (appending: a FIFO or a device has no content to keep or lose)."""
+    """Write into ``path`` as it is (appending: a FIFO or a device has no content to keep or lose).
+
+    The block writes into memory and the whole is written at the end: a writer that seeks or checks its
+    position (torch's zip writer) works, and a failure is one ``OSError`` from here, not the writer's
+    confused follow-up error. Whole-file outputs (models, reports, plots) are small enough for that."""
+    buffer: IO[Any] = io.BytesIO() if binary else io.StringIO(newline=newline)
+    yield buffer
+    data = buffer.getvalue()
     stream = _stdout_stream(path, binary)
     if stream is not None:
-        yield stream
+        stream.write(data)
         stream.flush()
         return
     text = {} if binary else {"encoding": encoding, "newline": newline}
     f = open(path, "ab" if binary else "a", **text, **kwargs)  # noqa: SIM115 - closed below
     done = False
     try:
-        yield f
+        f.write(data)
         f.flush()
         done = True
     finally:
@@ -140,7 +148,7 @@ def _write_through(path: str | os.PathLike, binary: bool, encoding: str | None, 
             f.close()
         except OSError:
             if done:
-                raise  # else the first error (of the flush above) is the one to report
+                raise  # else the first error (of the write above) is the one to report
 
 
 @contextlib.contextmanager

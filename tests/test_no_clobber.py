@@ -221,3 +221,79 @@ def test_label_to_our_own_character_device(char_device: Path) -> None:
                                    "--plot", str(char_device)])
     assert res.exit_code == 0, res.output
     assert is_char_device(char_device) and sorted(os.listdir(char_device.parent)) == [char_device.name]
+
+
+# every output option: a full device is one line and exit 1, the device stays; a regular file is named
+
+FAST_WRITERS = [  # (argv with {o} for the output, the option tested)
+    (["dataset", "--family", "paper", "--per-class", "1", "--seconds", "2", "--quiet", "--out", "{o}"], "--out"),
+    (["sim", "--duration", "1", "--speed", "0", "--to", "udpout:127.0.0.1:9", "--record", "{o}"], "--record"),
+    (["listen", "--replay", LOG, "--speed", "100", "--json", "--out", "{o}"], "--out"),
+    (["listen", "--replay", LOG, "--speed", "100", "--json", "--record", "{o}"], "--record"),
+]
+
+
+def error_lines(res) -> list[str]:
+    assert "Traceback" not in res.output, res.output
+    return [line for line in res.stderr.splitlines() if line.startswith("Error")]
+
+
+@pytest.mark.parametrize("argv, option", FAST_WRITERS, ids=[f"{a[0]} {o}" for a, o in FAST_WRITERS])
+def test_a_full_device_is_one_error_line_and_exit_1(argv, option, full: Path) -> None:
+    res = CliRunner().invoke(cli, [a.format(o=full) for a in argv])
+    assert res.exit_code == 1, res.output
+    assert len(error_lines(res)) == 1 and str(full) in error_lines(res)[0], res.stderr
+    assert is_char_device(full) and os.listdir(full.parent) == [full.name]
+
+
+@pytest.mark.parametrize("argv, option", FAST_WRITERS, ids=[f"{a[0]} {o}" for a, o in FAST_WRITERS])
+def test_every_command_names_the_file_it_wrote_on_stderr(argv, option, tmp_path: Path) -> None:
+    out = tmp_path / ("o.npz" if argv[0] == "dataset" else "o.jsonl" if option == "--out" else "o.tlog")
+    res = CliRunner().invoke(cli, [a.format(o=out) for a in argv])
+    assert res.exit_code == 0, res.output
+    assert f"wrote {out}" in res.stderr and "wrote" not in res.stdout
+    assert out.stat().st_size > 0
+
+
+@pytest.mark.parametrize("argv", [
+    ["sim", "--record", "-"], ["listen", "--out", "-"], ["train", "-o", "-"], ["dataset", "--out", "-"],
+    ["evaluate", "--json", "-"],
+])
+def test_dash_is_refused_where_stdout_carries_other_output(argv) -> None:
+    res = CliRunner().invoke(cli, argv)
+    assert res.exit_code == 2 and "stdout" in res.output and "Traceback" not in res.output, res.output
+
+
+def test_devices_and_fifos_need_no_probe_file_beside_them(tmp_path: Path) -> None:
+    """A device's folder (/dev) may not take a file: the option check must not ask it to."""
+    import click
+
+    from mavclass.cli.options import OutputPath
+
+    os.mkfifo(tmp_path / "fifo")
+    os.chmod(tmp_path, 0o500)  # no new files here (root ignores this, hence the check below)
+    try:
+        for value in ("/dev/null", str(tmp_path / "fifo"), "-"):
+            assert OutputPath().convert(value, None, None) == value
+    finally:
+        os.chmod(tmp_path, 0o700)
+    assert sorted(os.listdir(tmp_path)) == ["fifo"]
+    with pytest.raises(click.BadParameter):
+        OutputPath(dash=False).convert("-", None, None)
+
+
+def test_train_model_to_a_full_device_is_one_line_and_kept(full: Path, tmp_path: Path, monkeypatch) -> None:
+    import tempfile
+
+    import click
+
+    from mavclass.cli.train_cmd import _loss_plot, _save_or_rescue
+    from mavclass.model.modelfile import load_model
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    bundle = load_model(ROOT / "models" / "default.pt")
+    with pytest.raises(click.ClickException) as err:
+        _save_or_rescue(bundle, str(full))
+    assert "\n" not in err.value.message and "No space left" in err.value.message
+    assert is_char_device(full) and list(tmp_path.glob("mavclass-rescued-*.pt"))
+    assert _loss_plot({}, full, None, lambda h, p: pytest.fail("no plot in a device's folder")) is None

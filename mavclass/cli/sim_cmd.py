@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import signal
 import threading
 from collections.abc import Callable
@@ -11,6 +12,9 @@ import click
 from .options import OutputPath, check_signing_key, check_wind, wind_option, wrote
 
 DECLARE_CHOICES = ("true", "generic", "spoof")
+
+
+DISK_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EIO}  # a failed --record, not link
 
 
 def _stop_on_signals(stop: threading.Event) -> Callable[[], None]:
@@ -147,6 +151,8 @@ def sim(vehicles: str, to: str, family: str, duration: float, position_rate: flo
     if stop.is_set():
         click.echo("stopped")
     if not result:
+        if record and errors and getattr(errors[0], "errno", None) in DISK_ERRNOS:  # the link has its own
+            raise click.ClickException(f"cannot write {record}: {errors[0].strerror or errors[0]}")
         reason = f": {type(errors[0]).__name__}: {errors[0]}" if errors else ""
         raise click.ClickException(f"streaming failed{reason}")
     stats = result[0]
