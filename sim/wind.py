@@ -77,6 +77,13 @@ def random_wind(
     scale = sigma[:, None] * np.array([1.0, 1.0, 0.5])  # (N, 3)
     tau = rng.uniform(1.0, 4.0, n)[:, None]  # (N, 1) correlation time, s
 
+    return WindField(mean, gust_process(n, seconds, rng, scale, tau, grid_dt), grid_dt)
+
+
+def gust_process(n: int, seconds: float, rng: np.random.Generator, scale: np.ndarray, tau: np.ndarray,
+                 grid_dt: float = 0.1) -> np.ndarray:
+    """(N, K, 3) samples on the grid t = k * grid_dt of a zero-mean smooth process with per-axis
+    standard deviation ``scale`` (N, 3) and correlation time ``tau`` (N, 1) s (two cascaded lags)."""
     burn = int(np.ceil(12.0 / grid_dt))  # settle the second stage into its stationary state
     k_total = int(np.ceil(max(seconds, 0.0) / grid_dt)) + 2
     a = np.exp(-grid_dt / tau)  # exact discrete first-order lag
@@ -92,4 +99,18 @@ def random_wind(
         x2 = a * x2 + (1.0 - a) * x1
         if k >= burn:
             out[:, k - burn] = x2
-    return WindField(mean, out * (np.sqrt(2.0) * scale[:, None, :]), grid_dt)
+    return out * (np.sqrt(2.0) * scale[:, None, :])
+
+
+def navigation_error(n: int, seconds: float, rng: np.random.Generator, position_sigma: np.ndarray,
+                     velocity_sigma: np.ndarray) -> WindField:
+    """Smooth errors of an autopilot's position (m) and velocity (m/s) estimate (GPS/EKF wander)
+    as one zero-mean field ``f(t) -> (N, 6)`` (position error, then velocity error; vertical half
+    the horizontal). A vehicle holding its estimated position then wanders like a real one in
+    LOITER instead of standing perfectly still."""
+    parts = []
+    for sigma in (position_sigma, velocity_sigma):
+        scale = np.asarray(sigma, float)[:, None] * np.array([1.0, 1.0, 0.5])
+        tau = rng.uniform(1.0, 5.0, n)[:, None]
+        parts.append(gust_process(n, seconds, rng, scale, tau))
+    return WindField(np.zeros((n, 6)), np.concatenate(parts, axis=2), 0.1)

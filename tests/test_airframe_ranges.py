@@ -138,18 +138,19 @@ def test_missions_fly_their_own_vehicles_and_record_them(name: str) -> None:
 
 
 def test_helicopter_autopilot_hovers_at_the_roll_trim_in_calm_air() -> None:
-    """ATC_HOVR_ROL_TRM: holding still in calm air, each drawn helicopter hangs at its own trim roll
-    (either sign), where a quadcopter hangs level."""
+    """ATC_HOVR_ROL_TRM: hovering in calm air, each drawn helicopter hangs at its own trim roll
+    (either sign), where a quadcopter hangs level (median over near-still samples: the navigation
+    estimate's wander keeps them moving a little)."""
     heli = fly_missions("helicopter", 40, 20.0, 25.0, np.random.default_rng(3), wind=False)
     quad = fly_missions("quadcopter", 40, 20.0, 25.0, np.random.default_rng(3), wind=False)
     for f, want in ((heli, heli.drawn.limits["trim_roll"]), (quad, np.zeros(40))):
         s = f.batch.states
-        still = ((np.linalg.norm(s[..., 3:6], axis=-1) < 0.05) & (np.abs(s[..., 9:12]).max(-1) < 0.01)
-                 & (s[..., 2] < -1.0))  # airborne, at rest
-        rows = np.flatnonzero(still.sum(1) >= 10)
+        still = ((np.linalg.norm(s[..., 3:6], axis=-1) < 0.3) & (np.abs(s[..., 9:12]).max(-1) < 0.05)
+                 & (s[..., 2] < -1.0))  # airborne, nearly at rest
+        rows = np.flatnonzero(still.sum(1) >= 25)
         assert len(rows) >= 5
         roll = np.array([np.median(s[i, still[i], 6]) for i in rows])
-        np.testing.assert_allclose(roll, want[rows], atol=0.3 * DEG)
+        np.testing.assert_allclose(roll, want[rows], atol=0.6 * DEG)
 
 
 def test_paper_family_keeps_the_paper_constants() -> None:

@@ -182,7 +182,8 @@ def test_short_flights_cover_mission_phases(airframe: str) -> None:
         still = np.mean(speed < 0.3)
         assert 0.0 < still < 0.3, still
         # the names match what the vehicles are doing when the recording starts
-        assert (h_speed0[np.isin(phase, ["takeoff", "hold", "landed"])] < 1.0).all()
+        # (< 1.5: a drawn fast quad may still be settling into a hold at the warm-up's end)
+        assert (h_speed0[np.isin(phase, ["takeoff", "hold", "landed"])] < 1.5).all()
         assert (-s0[phase == "landed", 2] < 1.0).all()  # within reach_hold of the ground point
         assert np.median(h_speed0[phase == "cruise"]) > 1.0
     else:
@@ -241,7 +242,10 @@ def test_five_minute_missions_stay_physical(airframe: str) -> None:
     the 40-60 s flights above use the default 0.01 s."""
     f = fly_missions(airframe, 2, 300.0, 10.0, np.random.default_rng(11), dt=0.02)
     assert_physical(f)
-    assert (f.leg[:, -1] - f.leg[:, 0] >= 2).all()  # the mission goes on for the whole recording
+    # the mission goes on for the whole recording (or, started in its final hold, stays landed)
+    last = f.plan.n_legs - 1
+    assert ((f.leg[:, -1] - f.leg[:, 0] >= 2) | (f.leg[:, 0] >= last)).all()
+    assert (f.leg[:, -1] - f.leg[:, 0] >= 2).any()
 
 
 def test_wind_field_is_seeded_smooth_and_sized() -> None:

@@ -32,6 +32,7 @@ the landing speed, as on real skids.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -147,12 +148,16 @@ class RotorcraftAutopilot:
     (:func:`sim.airframes.ranges.draw_airframes`): tilt, acceleration and speed limits,
     loop gains, actuator lags (motor time constant, rotor flapping lag) and the
     helicopter's tail-rotor handling (roll trim, collective-to-yaw feed-forward).
+    ``nav_error``: t -> (N, 6) errors of the autopilot's position (m) and velocity (m/s)
+    estimate (:func:`sim.wind.navigation_error`); guidance and the velocity loop fly
+    on the estimate, so a vehicle holding position wanders as a real one does.
     """
 
     def __init__(self, frame: RotorcraftBody, progress: MissionProgress, face_heading: np.ndarray,
                  yaw_fixed: np.ndarray, wind_estimate: np.ndarray | None = None,
                  gains: RotorGains | None = None, parked: np.ndarray | None = None,
-                 limits: dict[str, np.ndarray] | None = None) -> None:
+                 limits: dict[str, np.ndarray] | None = None,
+                 nav_error: Callable[[float], np.ndarray] | None = None) -> None:
         if not isinstance(frame, (Quadcopter, Helicopter)):
             raise TypeError("RotorcraftAutopilot flies a Quadcopter or a Helicopter")
         self.frame = frame
@@ -181,6 +186,7 @@ class RotorcraftAutopilot:
                 self._col2yaw, self._col2yaw_lag = limits["col2yaw"], limits["col2yaw_lag"]
             else:
                 self._lag[:] = limits["motor_tau"][:, None]
+        self.nav_error = nav_error
         self._u_act: np.ndarray | None = None  # lagged actuator state
         self._tm_lag: np.ndarray | None = None  # collective as the yaw feed-forward sees it
         self._tail_last = np.zeros(n)
@@ -296,6 +302,9 @@ class RotorcraftAutopilot:
         G, F = self.gains, self.frame
         t = t + self.t_offset
         x = np.asarray(state)
+        if self.nav_error is not None:  # position and velocity as the estimator has them
+            x = x.copy()
+            x[:, 0:6] += self.nav_error(t)
         v_cmd, yaw_cmd, yaw_ff = self.guidance(t, x)
         vel = x[:, 3:6]
         roll, pitch, yaw = x[:, 6], x[:, 7], x[:, 8]

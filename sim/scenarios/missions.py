@@ -51,10 +51,13 @@ from ..autopilot.wing_missions import estimated_time as wing_time
 from ..autopilot.wing_missions import speed_map, wing_mission
 from ..integrate import rollout
 from ..trajectory import TrajectoryBatch
-from ..wind import WindField, calm, random_wind
+from ..wind import WindField, calm, navigation_error, random_wind
 
 WARMUP_S = 3.0
 STARTS: tuple[str, ...] = ("random", "beginning")
+# standard deviations of a randomised rotorcraft's position (m) and velocity (m/s) estimate errors
+NAV_POSITION_SIGMA = (0.1, 0.5)
+NAV_VELOCITY_SIGMA = (0.03, 0.12)
 # "random": every flight draws its own airframe (sim.airframes.ranges); "reference": the paper's constants
 AIRFRAME_MODES: tuple[str, ...] = ("random", "reference")
 # (largest mean wind m/s, gust standard deviation m/s) per airframe. The reference quadcopter's
@@ -290,8 +293,13 @@ def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.ran
         x0 = _rotor_start(plan, pr, frac, face_arr, yaw_fixed)
         # standing on the ground: the idle leg, or after touchdown (holding on the landing leg)
         parked = (pr.leg == 0) | (pr.holding & (pr.leg == plan.n_legs - 1))
+        nav = None
+        if drawn is not None:  # GPS/EKF wander of the position and velocity estimate (mission clock)
+            nav_rng = np.random.default_rng([air_seed, 1])
+            nav = navigation_error(n, warmup + seconds + 1.0, nav_rng, nav_rng.uniform(*NAV_POSITION_SIGMA, n),
+                                   nav_rng.uniform(*NAV_VELOCITY_SIGMA, n))
         ap = RotorcraftAutopilot(frame, pr, face_arr, x0[:, 8], wind_estimate=field.mean, parked=parked,
-                                 limits=None if drawn is None else drawn.limits)
+                                 limits=None if drawn is None else drawn.limits, nav_error=nav)
     ground = None if fixed_wing else ap.ground
 
     warm_steps = int(round(warmup / dt))
