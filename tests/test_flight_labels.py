@@ -58,7 +58,20 @@ def test_classification_subset_keeps_windows_aligned():
     assert list(part.informative) == list(again.informative)
 
 
-def test_evaluate_scores_whole_flights_under_both_votes(tmp_path):
+def test_flight_accuracy_coarse_columns_count_rotorcraft_right_for_either_rotorcraft():
+    flights = pd.DataFrame({
+        "class": ["quadcopter", "helicopter", "helicopter", "fixed-wing"],
+        "label_verdict": ["rotorcraft", "rotorcraft", "quadcopter", "rotorcraft"],
+    })
+    table = flight_accuracy(flights)
+    assert table.loc["all", "verdict"] == 0.0  # no flight got its exact class
+    assert table.loc["quadcopter", "verdict_coarse"] == 1.0
+    assert table.loc["helicopter", "verdict_coarse"] == 1.0  # a wrong rotorcraft class is right at the coarse level
+    assert table.loc["fixed-wing", "verdict_coarse"] == 0.0  # rotorcraft for a fixed-wing is wrong at any level
+    assert table.loc["all", "verdict_coarse"] == pytest.approx(3 / 4)
+
+
+def test_evaluate_scores_whole_flights_through_the_verdict_layer(tmp_path):
     out = tmp_path / "e.json"
     res = CliRunner().invoke(cli, ["evaluate", "--family", "missions", "--per-class", "2", "--seed", "6",
                                    "--flight-seconds", "16", "--json", str(out)])
@@ -68,13 +81,16 @@ def test_evaluate_scores_whole_flights_under_both_votes(tmp_path):
     acc = flights["accuracy"]
     assert set(acc) == {"quadcopter", "fixed-wing", "helicopter", "all"}
     assert acc["all"]["flights"] == 6
-    for row in acc.values():
-        assert 0.0 <= row["loss"] <= 1.0 and 0.0 <= row["majority"] <= 1.0
-    assert acc["fixed-wing"]["loss"] == 1.0  # rotorcraft against fixed-wing is never in doubt
+    for row in acc.values():  # one rule (the verdict layer): exact, and coarse (rotorcraft right for either)
+        assert 0.0 <= row["verdict"] <= row["verdict_coarse"] <= 1.0
+        assert "loss" not in row and "majority" not in row
+    assert acc["fixed-wing"]["verdict"] == 1.0  # rotorcraft against fixed-wing is never in doubt
     split = [flights[k]["all"]["flights"] for k in ("accuracy_with_manoeuvre", "accuracy_without_manoeuvre")
              if k in flights]
     assert sum(split) == 6  # every flight in exactly one of the two
-    assert {r["vote"] for r in flights["confident"]} == {"loss", "majority"}
+    assert {r["vote"] for r in flights["confident"]} == {"verdict"}
+    assert 0.0 <= flights["expected_calibration_error"] <= 1.0
+    assert sum(b["count"] for b in flights["reliability"]["bins"]) == flights["reliability"]["count"]
 
 
 @pytest.mark.parametrize("argv", [

@@ -15,6 +15,7 @@ import pytest
 from mavclass import labelling
 from mavclass.labelling import (
     AMBIGUOUS,
+    ROTORCRAFT,
     find_logs,
     label_file,
     summarise_track,
@@ -57,6 +58,7 @@ class FakeClassifier:
     window_seconds = 1.0
     rate = 10.0
     gamma = 10.0
+    calibration = None  # identity calibration
 
     def classify(self, windows: WindowBatch) -> FakeClassification:
         idx = np.clip(np.round(windows.states[:, :, 0].mean(axis=1)).astype(int), 0, 2)
@@ -102,38 +104,50 @@ def fake_model(monkeypatch):
 # --- aggregation (unit) -------------------------------------------------------------------------
 
 
-def test_majority_over_informative_windows_and_shares():
+def test_one_rule_over_evidence_windows_and_a_share_for_every_verdict():
+    """The vehicle's verdict is the loss evidence of its class / rotorcraft windows; every window
+    verdict (class, rotorcraft, ambiguous...) gets its share."""
     labels = ["quadcopter", "quadcopter", "helicopter", AMBIGUOUS, "helicopter", "helicopter"]
-    probs = [[0.9, 0.05, 0.05], [0.8, 0.1, 0.1], [0.2, 0.1, 0.7], [1 / 3] * 3, [0.1, 0.1, 0.8], [0.1, 0.1, 0.8]]
+    probs = [[0.92, 0.04, 0.04], [0.8, 0.1, 0.1], [0.2, 0.1, 0.7], [1 / 3] * 3, [0.1, 0.1, 0.8], [0.1, 0.1, 0.8]]
     informative = [True, True, True, False, True, False]  # last helicopter window not informative
-    row, timeline, _ = summarise_track("a.tlog", (3, 1), "quadcopter", fake_windows(6), fake_cls(labels, probs, informative),
-                                       CLASSES, vote="majority")
-    # informative votes: quad 2, heli 2 -> tie broken by mean p over informative windows
-    # (quad (0.9+0.8+0.2+0.1)/4 = 0.5 > heli (0.05+0.1+0.7+0.8)/4)
-    assert row["label"] == "quadcopter"
-    assert row["confidence"] == pytest.approx(0.5)
-    assert row["windows"] == 6 and row["informative"] == 4
-    assert row["share_helicopter"] == pytest.approx(3 / 6)
-    assert row["share_ambiguous"] == pytest.approx(1 / 6)
-    assert sum(row[f"share_{c}"] for c in [*CLASSES, AMBIGUOUS]) == pytest.approx(1.0)
-    assert row["mismatch"] is False
-    assert len(timeline) == 6 and timeline[3]["label"] == AMBIGUOUS and timeline[0]["p_quadcopter"] == 0.9
+    row, timeline, _ = summarise_track("a.tlog", (3, 1), "quadcopter", fake_windows(6),
+                                       fake_cls(labels, probs, informative), CLASSES)
+    # window verdicts: a confident quadcopter, three unresolved rotorcraft, two static (ambiguous)
+    assert [t["label"] for t in timeline] == ["quadcopter", ROTORCRAFT, ROTORCRAFT, AMBIGUOUS, ROTORCRAFT, AMBIGUOUS]
+    assert timeline[0]["confidence"] == pytest.approx(0.92)
+    assert timeline[1]["confidence"] == pytest.approx(0.9)  # rotorcraft: both rotorcraft classes together
+    assert row["windows"] == 6 and row["informative"] == 4 and row["evidence"] == 4
+    assert row["share_quadcopter"] == pytest.approx(1 / 6)
+    assert row["share_rotorcraft"] == pytest.approx(3 / 6)
+    assert row["share_helicopter"] == 0.0  # the classifier's own labels are not the verdicts
+    assert row["share_ambiguous"] == pytest.approx(2 / 6)
+    assert sum(row[f"share_{v}"] for v in labelling.share_names(CLASSES)) == pytest.approx(1.0)
+    # the vehicle: softmax(-gamma * n * mean loss) over the 4 evidence windows (1-s windows at 0, 1, 2, 4 s: n = 4)
+    geo = np.exp(4 * np.log(np.array([probs[i] for i in (0, 1, 2, 4)])).mean(0))
+    p = geo / geo.sum()
+    assert [row[f"p_{c}"] for c in CLASSES] == pytest.approx(list(p))
+    # quadcopter is the better rotorcraft, but below 0.9: the verdict is rotorcraft, its confidence both together
+    assert p[2] < p[0] < 0.9
+    assert row["label"] == ROTORCRAFT and row["confidence"] == pytest.approx(p[0] + p[2])
+    assert row["mismatch"] is False  # declared quadcopter: rotorcraft does not contradict it
+    assert len(timeline) == 6 and timeline[3]["label"] == AMBIGUOUS and timeline[0]["p_quadcopter"] == pytest.approx(0.92)
 
 
 def test_loss_vote_weighs_windows_by_how_well_they_separate_the_classes():
-    """Three near-tied quadcopter windows lose to one clear helicopter window; the majority says quadcopter."""
+    """Three near-tied quadcopter windows lose to one clear helicopter window; window by window
+    the three are only rotorcraft (no majority of window labels decides)."""
     probs = [[0.55, 0.01, 0.44]] * 3 + [[0.05, 0.01, 0.94], [1 / 3] * 3]
     labels = ["quadcopter"] * 3 + ["helicopter", AMBIGUOUS]
     cls = fake_cls(labels, probs, [True, True, True, True, False])  # the static window takes no part
-    row, _, _ = summarise_track("a.tlog", (1, 1), "quadcopter", fake_windows(5), cls, CLASSES)
+    row, timeline, _ = summarise_track("a.tlog", (1, 1), "quadcopter", fake_windows(5), cls, CLASSES)
     # softmax(-gamma * n * mean loss): the four informative 1-s windows tile 4 s, so n = 4
     geo4 = np.exp(4 * np.log(np.array(probs[:4])).mean(0))
+    assert geo4[2] / geo4.sum() >= 0.9
     assert row["label"] == "helicopter" and row["confidence"] == pytest.approx(geo4[2] / geo4.sum())
-    assert row["mismatch"] is (row["confidence"] >= 0.9)  # declared quadcopter
-    assert summarise_track("a.tlog", (1, 1), "quadcopter", fake_windows(5), cls, CLASSES, vote="majority")[0]["label"] \
-        == "quadcopter"
-    with pytest.raises(ValueError, match="vote"):
-        summarise_track("a.tlog", (1, 1), None, fake_windows(5), cls, CLASSES, vote="mean")
+    assert row["mismatch"] is True  # declared quadcopter, confident helicopter
+    assert [t["label"] for t in timeline] == [ROTORCRAFT] * 3 + ["helicopter", AMBIGUOUS]
+    with pytest.raises(TypeError, match="vote"):  # one rule: --vote majority is gone
+        summarise_track("a.tlog", (1, 1), None, fake_windows(5), cls, CLASSES, vote="majority")
 
 
 def test_mismatch_needs_a_known_declared_class_and_confidence():
@@ -144,12 +158,15 @@ def test_mismatch_needs_a_known_declared_class_and_confidence():
     assert summarise_track("f", (1, 1), "generic", fake_windows(3), cls, CLASSES)[0]["mismatch"] is False
     assert summarise_track("f", (1, 1), None, fake_windows(3), cls, CLASSES)[0]["mismatch"] is False
     unsure = fake_cls(["fixed-wing"] * 3, [[0.3, 0.6, 0.1]] * 3, [True] * 3)
-    assert summarise_track("f", (1, 1), "quadcopter", fake_windows(3), unsure, CLASSES)[0]["mismatch"] is False
+    row = summarise_track("f", (1, 1), "quadcopter", fake_windows(3), unsure, CLASSES)[0]
+    assert row["label"] == "fixed-wing" and row["confidence"] < 0.9 and row["mismatch"] is False
     # a rotorcraft declaring fixed-wing: unsure which rotorcraft, certain it is no fixed-wing
     split = fake_cls(["quadcopter"] * 3, [[0.55, 0.01, 0.44]] * 3, [True] * 3)
-    for vote in ("loss", "majority"):
-        row = summarise_track("f", (1, 1), "fixed-wing", fake_windows(3), split, CLASSES, vote=vote)[0]
-        assert row["confidence"] < 0.9 and row["mismatch"] is True, vote
+    row = summarise_track("f", (1, 1), "fixed-wing", fake_windows(3), split, CLASSES)[0]
+    assert row["label"] == ROTORCRAFT and row["confidence"] >= 0.9 and row["mismatch"] is True
+    assert row["p_quadcopter"] < 0.9
+    for declared in ("quadcopter", "helicopter"):  # rotorcraft contradicts neither rotorcraft class
+        assert summarise_track("f", (1, 1), declared, fake_windows(3), split, CLASSES)[0]["mismatch"] is False
 
 
 def test_only_static_windows_give_ambiguous_and_no_confidence():
@@ -248,22 +265,42 @@ def test_label_json_gives_the_right_class_for_every_sample_log_and_flags_the_spo
     assert not wrong, "\n".join(wrong)
 
 
+def _wrong_rotorcraft_rows(rows) -> list[str]:
+    """Rotorcraft vehicles whose verdict is neither their class nor ``rotorcraft``."""
+    wrong = []
+    for r in rows:
+        kind, spoofed = _truth(r["file"], r["system_id"])
+        if kind in ("quadcopter", "helicopter") and (r["label"] not in (kind, ROTORCRAFT) or r["mismatch"] is not spoofed):
+            wrong.append(f"{Path(r['file']).name} sys {r['system_id']}: truth {kind}, got {r['label']} "
+                         f"conf {r['confidence']} mismatch {r['mismatch']} shares {r['shares']}")
+    return wrong
+
+
 @needs_logs
 def test_label_tells_quadcopter_from_helicopter_on_every_sample_log_that_manoeuvres(json_rows):
-    """Where a log has windows with a horizontal manoeuvre (what separates the two), the rotorcraft type is right."""
+    """Where a log has windows with a horizontal manoeuvre (what separates the two), the verdict is the
+    right rotorcraft or the unresolved ``rotorcraft``, and the better-fitting rotorcraft class is the right one."""
     manoeuvring = [r for r in json_rows if r["manoeuvring"] >= 1]
-    wrong = _wrong_rows(manoeuvring, {"quadcopter", "helicopter"})
+    wrong = _wrong_rotorcraft_rows(manoeuvring)
+    for r in manoeuvring:
+        kind = _truth(r["file"], r["system_id"])[0]
+        if kind in ("quadcopter", "helicopter"):
+            other = "helicopter" if kind == "quadcopter" else "quadcopter"
+            if not r[f"p_{kind}"] > r[f"p_{other}"]:
+                wrong.append(f"{Path(r['file']).name} sys {r['system_id']}: p_{kind} {r[f'p_{kind}']} "
+                             f"<= p_{other} {r[f'p_{other}']}")
     assert not wrong, "\n".join(wrong)
     assert sum(_truth(r["file"], r["system_id"])[0] != "fixed-wing" for r in manoeuvring) >= 6
 
 
 @needs_logs
-@pytest.mark.xfail(strict=False, reason="known limit (issue 4): helicopter.tlog is a hover mission with no "
-                   "horizontal manoeuvre, where an autopilot-flown quadcopter and helicopter differ only through "
-                   "the unknown wind; see README (limits) and models/README.md")
-def test_label_tells_quadcopter_from_helicopter_on_every_sample_log(json_rows):
-    wrong = _wrong_rows(json_rows, {"quadcopter", "helicopter"})
+def test_label_gives_every_rotorcraft_sample_log_its_class_or_rotorcraft(json_rows):
+    """Never the wrong rotorcraft class; the hover mission (no horizontal manoeuvre, issue 4), where
+    quadcopter and helicopter differ only through the unknown wind, comes out rotorcraft or helicopter."""
+    wrong = _wrong_rotorcraft_rows(json_rows)
     assert not wrong, "\n".join(wrong)
+    hover = [r for r in json_rows if Path(r["file"]).name == "helicopter.tlog"]
+    assert len(hover) == 1 and hover[0]["label"] in (ROTORCRAFT, "helicopter"), hover
 
 
 @needs_logs
@@ -276,22 +313,26 @@ def test_label_table_and_csv_agree_with_json(json_rows):
     res = _run([str(LOGS)])
     assert res.exit_code == 0
     table = res.stdout.splitlines()
-    assert table[0].split()[:5] == ["file", "sys", "comp", "declared", "label"]
-    data_width = table[0].index("mismatch") + len("mismatch")  # then only free text: note, error
+    assert table[0].split()[:5] == ["file", "sys", "declared", "label", "conf"]
+    data_width = table[0].index("flag") + len("flag")  # then only free text: why
     assert data_width <= 120, "the table's data columns fit a 120-column terminal"
     for line, r in zip(table[1:], json_rows, strict=True):
         cells = line.split()
-        assert cells[0] == Path(r["file"]).name and int(cells[1]) == r["system_id"] and cells[4] == r["label"]
+        assert cells[0] == Path(r["file"]).name and int(cells[1]) == r["system_id"] and cells[3] == r["label"]
 
 
 @needs_logs
-def test_a_rotorcraft_label_without_any_manoeuvring_window_is_marked_a_guess(json_rows):
-    marked = {(Path(r["file"]).name, r["system_id"]) for r in json_rows
-              if "no horizontal manoeuvre" in (r["note"] or "")}
-    assert ("helicopter.tlog", 1) in marked  # the hover mission
+def test_a_rotorcraft_class_verdict_is_always_confident_and_no_row_is_a_guess(json_rows):
+    """The old 'a guess' note is replaced by the rotorcraft verdict: quadcopter or helicopter only at
+    >= 0.9; below that, rotorcraft."""
     for r in json_rows:
-        if r["manoeuvring"] or r["confidence"] >= 0.9:
-            assert (Path(r["file"]).name, r["system_id"]) not in marked, r
+        assert "guess" not in (r["note"] or "") and "guess" not in (r["reason"] or ""), r
+        if r["label"] in ("quadcopter", "helicopter"):
+            assert r["confidence"] >= 0.9, r
+        if r["label"] == ROTORCRAFT:
+            assert max(r["p_quadcopter"], r["p_helicopter"]) < 0.9, r
+            assert r["confidence"] == pytest.approx(r["p_quadcopter"] + r["p_helicopter"]), r
+    assert any(r["label"] == ROTORCRAFT for r in json_rows), "the sample logs include unresolved rotorcraft"
 
 
 @needs_logs
@@ -306,7 +347,7 @@ def test_damaged_and_unreadable_files_get_error_rows_and_exit_1(tmp_path):
     assert res.exit_code == 1
     assert "Traceback" not in res.output and "Traceback" not in (res.stderr if _has_mix_stderr() else "")
     rows = {Path(r["file"]).name: r for r in json.loads(res.stdout)}
-    assert rows["quadcopter.tlog"]["error"] is None and rows["quadcopter.tlog"]["label"] in CLASSES
+    assert rows["quadcopter.tlog"]["error"] is None and rows["quadcopter.tlog"]["label"] in (*CLASSES, ROTORCRAFT)
     for name in ("empty.tlog", "picture.tlog", "random.bin", "missing.tlog"):
         assert rows[name]["error"], rows[name]
     assert "empty" in rows["empty.tlog"]["error"] and "no such file" in rows["missing.tlog"]["error"]
@@ -355,7 +396,8 @@ def test_timeline_and_plot(tmp_path):
     df = pd.read_csv(tl)
     assert set(df["system_id"]) == {1, 2, 3}
     assert {"t_start", "t_end", "label", "informative", *[f"p_{c}" for c in CLASSES]} <= set(df.columns)
-    assert np.allclose(df[[f"p_{c}" for c in CLASSES]].sum(axis=1), 1.0)
+    # CSV numbers carry 4 significant digits: each p is within 5e-5 of its value
+    assert np.allclose(df[[f"p_{c}" for c in CLASSES]].sum(axis=1), 1.0, rtol=0, atol=2e-4)
     # each vehicle's "manoeuvring" count is its informative windows with a horizontal manoeuvre
     from mavclass.motion import MANOEUVRE_SPREAD
 
