@@ -140,15 +140,35 @@ def fit_temperature(losses: np.ndarray, truth: np.ndarray, gamma: float) -> floa
     return float(math.exp(res.x))
 
 
-def fit_flight_exponent(mean_losses: np.ndarray, covered: np.ndarray, truth: np.ndarray, gamma: float,
-                        temperature: float) -> float:
-    """a in [0, 1] minimising the log-loss of flights' softmax(-gamma / T * n^a * mean L)."""
-    from scipy.optimize import minimize_scalar
+CONFIDENT = 0.9  # the level at which a verdict may raise MISMATCH (mavclass.verdict)
+MIN_CONFIDENT_ACCURACY = 0.97  # held-out flights labelled at >= CONFIDENT must be right this often
 
+
+def fit_flight_exponent(mean_losses: np.ndarray, covered: np.ndarray, truth: np.ndarray, gamma: float,
+                        temperature: float, confident: float = CONFIDENT,
+                        min_accuracy: float = MIN_CONFIDENT_ACCURACY) -> float:
+    """a in [0, 1] with the best log-loss of flights' softmax(-gamma / T * n^a * mean L) among those whose
+    held-out flights labelled at >= ``confident`` are right at least ``min_accuracy`` of the time.
+
+    Log-likelihood alone is dominated by the many near-even flights and let a few confidently wrong
+    ones through; the constraint is the conformal half of the fit, with the share right estimated by
+    Laplace's rule (k confident flights all right vouch for (k + 1) / (k + 2)); a = 0, one window's
+    worth, is the fallback when no exponent meets it.
+    """
     n = np.maximum(np.asarray(covered, dtype=float), 1.0)
-    res = minimize_scalar(lambda a: _nll(mean_losses, truth, gamma / temperature * n**a),
-                          bounds=(0.0, 1.0), method="bounded")
-    return float(res.x)
+    truth = np.asarray(truth)
+    best_a, best_nll = 0.0, math.inf
+    for a in np.linspace(0.0, 1.0, 51):
+        scale = gamma / temperature * n**a
+        p = softmax_losses(mean_losses, scale)
+        sure = p.max(1) >= confident
+        right, k = int((p.argmax(1)[sure] == truth[sure]).sum()), int(sure.sum())
+        if k and (right + 1) / (k + 2) < min_accuracy:  # Laplace's rule: a few lucky flights vouch for little
+            continue
+        nll = _nll(mean_losses, truth, scale)
+        if nll < best_nll:
+            best_a, best_nll = float(a), nll
+    return best_a
 
 
 def residual_limits(losses: np.ndarray, truth: np.ndarray, class_names: Sequence[str],
