@@ -520,30 +520,119 @@ def _clean(v: Any) -> Any:
 # Narrow headers for the terminal table (CSV and JSON keep every column with its full name).
 TABLE_HEADERS = {"system_id": "sys", "component_id": "comp", "confidence": "conf", "windows": "win",
                  "evidence": "evid", "manoeuvring": "manoeuv", "mismatch": "flag"}
-REASON_WIDTH = 60  # characters of a row's reason / note / error shown in the terminal
+REASON_WIDTH = 20  # characters of the reason column kept while other columns are dropped to fit
+FILE_WIDTHS = (16, 10)  # a long file name is shortened to these (in two steps) before columns go
+ELLIPSIS = "…"
 
 
-def format_table(report: LabelReport) -> str:
-    """A compact fixed-width table for terminals: the verdict, both rotorcraft probabilities, the flag, why."""
-    df = report.rows.copy()
-    if df.empty:
-        return "(no logs)"
-    df["file"] = df["file"].map(lambda f: Path(f).name)
-    df["confidence"] = df["confidence"].map(lambda v: "" if pd.isna(v) else f"{v:.2f}")
-    probs = [f"p_{c}" for c in report.class_names]
-    for c in probs:
-        df[c] = df[c].map(lambda v: "" if pd.isna(v) else f"{v:.2f}")
-    df["mismatch"] = df["mismatch"].map(lambda v: "MISMATCH" if v else "")
-    df["declared"] = df["declared_name"].fillna(df["declared"]).fillna("?")
+@dataclass
+class TableColumn:
+    """One column of the terminal table: header, cells as text, right-aligned or not."""
+
+    header: str
+    cells: list[str]
+    right: bool = False
+
+    @property
+    def width(self) -> int:
+        return max([len(self.header), *map(len, self.cells)])
+
+
+def shorten_middle(text: str, width: int) -> str:
+    """``text`` cut in the middle to ``width`` characters (the start and the suffix of a file name stay)."""
+    if len(text) <= width:
+        return text
+    if width <= 1:
+        return ELLIPSIS[:width]
+    tail = (width - 1) // 2
+    return text[:width - 1 - tail] + ELLIPSIS + (text[-tail:] if tail else "")
+
+
+def truncate_end(text: str, width: int) -> str:
+    """``text`` cut at the end to ``width`` characters, with an ellipsis when anything is lost."""
+    return text if len(text) <= width else text[:max(0, width - 1)] + ELLIPSIS[:width]
+
+
+def _cell_2f(v: Any) -> str:
+    return "" if pd.isna(v) else f"{v:.2f}"
+
+
+def _cell_int(v: Any) -> str:
+    return "" if pd.isna(v) else str(int(v))
+
+
+def _table_columns(report: LabelReport) -> list[TableColumn]:
+    """Every column of the terminal table in display order, cells as full text (nothing cut yet)."""
+    df = report.rows
+    num, whole = _cell_2f, _cell_int
+    declared = df["declared_name"].fillna(df["declared"]).fillna("?")
     why = df["error"].fillna(df["reason"]).fillna(df["phases"]).fillna(df["note"]).fillna("")
-    df["why"] = why.map(lambda t: t if len(t) <= REASON_WIDTH else t[:REASON_WIDTH - 1] + "…")
-    keep = ["file", "system_id", "declared", "label", "confidence", *probs, "windows", "evidence", "manoeuvring",
-            "mismatch", "why"]
-    df = df[keep].astype(object).where(df[keep].notna(), "")
-    if not df["why"].astype(str).str.len().any():
-        df = df.drop(columns=["why"])
-    short = {c: f"p {short_name(c[len('p_'):])}" for c in probs}
-    return df.rename(columns={**TABLE_HEADERS, **short}).to_string(index=False)
+    cols = [TableColumn("file", [Path(f).name for f in df["file"]]),
+            TableColumn("sys", [whole(v) for v in df["system_id"]], right=True),
+            TableColumn("declared", [str(v) for v in declared]),
+            TableColumn("label", ["" if pd.isna(v) else str(v) for v in df["label"]]),
+            TableColumn("conf", [num(v) for v in df["confidence"]], right=True)]
+    cols += [TableColumn(f"p {short_name(c)}", [num(v) for v in df[f"p_{c}"]], right=True) for c in report.class_names]
+    cols += [TableColumn(TABLE_HEADERS[k], [whole(v) for v in df[k]], right=True)
+             for k in ("windows", "evidence", "manoeuvring")]
+    cols.append(TableColumn("flag", ["MISMATCH" if v else "" for v in df["mismatch"]]))
+    if any(why):
+        cols.append(TableColumn("why", [str(v) for v in why]))
+    return cols
+
+
+def _table_width(cols: Sequence[TableColumn]) -> int:
+    return sum(c.width for c in cols) + max(0, len(cols) - 1)
+
+
+def _cut(col: TableColumn, width: int, how: Callable[[str, int], str]) -> TableColumn:
+    return TableColumn(col.header, [how(v, width) for v in col.cells], col.right)
+
+
+def _fit_columns(cols: list[TableColumn], width: int) -> list[TableColumn]:
+    """Columns chosen by priority to fit ``width``: the reason (at REASON_WIDTH) and the counts go first,
+    then the file name is shortened in the middle, then the class probabilities go; sys, declared, label,
+    conf and flag always stay. The reason then gets whatever room is left, truncated at its end."""
+    why = next((c for c in cols if c.header == "why"), None)
+    rest = [c for c in cols if c is not why]
+    short_why = [_cut(why, REASON_WIDTH, truncate_end)] if why else []
+    drops = [["manoeuv"], ["evid"], ["win"], [FILE_WIDTHS[0]],
+             *[[c.header] for c in reversed(rest) if c.header.startswith("p ")], [FILE_WIDTHS[1]]]
+    for step in [[], *drops]:
+        for item in step:
+            if isinstance(item, int):
+                rest = [_cut(c, item, shorten_middle) if c.header == "file" else c for c in rest]
+            else:
+                rest = [c for c in rest if c.header != item]
+        if _table_width(rest + short_why) <= width:
+            break
+    room = width - _table_width(rest) - 1
+    if why and room >= min(REASON_WIDTH, why.width):
+        rest.append(_cut(why, room, truncate_end))
+    return rest
+
+
+def _render_columns(cols: Sequence[TableColumn]) -> str:
+    """Header and rows, one space between columns; numbers right-aligned, text left-aligned (last: no pad)."""
+    def line(cells: Sequence[str]) -> str:
+        parts = [v.rjust(c.width) if c.right else v.ljust(c.width) for c, v in zip(cols, cells, strict=True)]
+        return " ".join(parts).rstrip()
+
+    lines = [line([c.header for c in cols])]
+    lines += [line([c.cells[i] for c in cols]) for i in range(len(cols[0].cells))]
+    return "\n".join(lines)
+
+
+def format_table(report: LabelReport, width: int | None = None) -> str:
+    """The terminal table: the verdict, the class probabilities, the flag, why.
+
+    With ``width`` (a terminal's columns) the columns are chosen by priority to fit it (sys, declared,
+    label, conf and flag always readable); without, the full fixed layout, nothing cut, for files and pipes.
+    """
+    if report.rows.empty:
+        return "(no logs)"
+    cols = _table_columns(report)
+    return _render_columns(cols if width is None else _fit_columns(cols, width))
 
 
 def plot_report(report: LabelReport, path: str | os.PathLike) -> None:

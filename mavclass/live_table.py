@@ -5,17 +5,21 @@ Rendering only: no I/O, no classification, so it can be tested on plain data.
 
 from __future__ import annotations
 
+import io
+import os
 from collections.abc import Sequence
 from typing import Any
 
 from rich import box
 from rich.console import Console, Group
 from rich.live import Live
+from rich.measure import Measurement
 from rich.table import Table
 from rich.text import Text
 
 from .classnames import short_name
-from .monitor import AMBIGUOUS, VehicleStatus
+from .evidence import AMBIGUOUS
+from .vehicle_status import VehicleStatus
 from .verdict import INVALID, UNFAMILIAR
 
 NO_CLASS = (AMBIGUOUS, INVALID, UNFAMILIAR)  # verdicts shown without a confidence
@@ -67,38 +71,85 @@ def _confidence_cells(st: VehicleStatus, class_names: Sequence[str]) -> list[Tex
     return cells
 
 
+# Columns dropped, in this order, until the table fits the terminal (sys, declared, observed and flag stay).
+DROP_ORDER = ("Hz", "fill", "comp", "age", "p *", "since seen")
+FULL_WIDTH = 10_000  # "no limit" when measuring the full layout
+
+
+def _flag_cell(st: VehicleStatus) -> Text:
+    if st.mismatch:
+        return Text("MISMATCH", style="bold white on red")
+    if st.flight_mismatch:  # the latest window is unsure, but everything seen so far contradicts it
+        return Text("MISMATCH (seen)", style="bold red")
+    return Text("")
+
+
+def _row_cells(st: VehicleStatus, class_names: Sequence[str]) -> dict[str, Text | str]:
+    """Every cell of one vehicle's row, by column header."""
+    age = "-" if st.age is None else f"{st.age:.1f}s"
+    declared = st.declared or st.declared_name or (f"type {st.mav_type}" if st.mav_type is not None else "?")
+    cells: dict[str, Text | str] = {"sys": str(st.system_id), "comp": str(st.component_id), "declared": declared,
+                                    "observed": _label_cell(st)}
+    for name, cell in zip(class_names, _confidence_cells(st, class_names), strict=True):
+        cells[f"p {short_name(name)}"] = cell
+    cells.update({"since seen": _flight_cell(st), "flag": _flag_cell(st), "Hz": _fmt_rate(st.rates),
+                  "fill": f"{st.window_fill:.0%}",
+                  "age": Text(age, style="red" if st.age is not None and st.age > STALE_AFTER else "")})
+    return cells
+
+
+def _headers(class_names: Sequence[str]) -> list[str]:
+    return ["sys", "comp", "declared", "observed", *[f"p {short_name(n)}" for n in class_names], "since seen",
+            "flag", "Hz", "fill", "age"]
+
+
+RIGHT = {"sys", "comp", "Hz", "fill", "age"}  # the p columns too
+
+
+def _build(headers: Sequence[str], rows: Sequence[dict[str, Text | str]], title: str) -> Table:
+    table = Table(title=title, expand=False, header_style="bold", box=box.SIMPLE_HEAD, collapse_padding=True)
+    for h in headers:
+        table.add_column(h, justify="right" if h in RIGHT or h.startswith("p ") else "left", no_wrap=True,
+                         overflow="ellipsis")
+    for cells in rows:
+        table.add_row(*(cells[h] for h in headers))
+    return table
+
+
+def natural_width(table: Table) -> int:
+    """Columns ``table`` takes when nothing is cut."""
+    console = Console(width=FULL_WIDTH, file=io.StringIO(), color_system=None)
+    return Measurement.get(console, console.options, table).maximum
+
+
+def _fitting_headers(headers: list[str], rows: Sequence[dict[str, Text | str]], title: str, width: int) -> list[str]:
+    """Drop columns in DROP_ORDER until the table fits ``width`` (the last p column goes first)."""
+    for group in DROP_ORDER:
+        if natural_width(_build(headers, rows, title)) <= width:
+            break
+        if group == "p *":
+            for h in [h for h in reversed(headers) if h.startswith("p ")]:
+                headers = [x for x in headers if x != h]
+                if natural_width(_build(headers, rows, title)) <= width:
+                    return headers
+        else:
+            headers = [h for h in headers if h != group]
+    return headers
+
+
 def render_table(rows: Sequence[VehicleStatus], class_names: Sequence[str],
                  bad_packets: dict[str, int] | None = None, title: str = "mavclass listen",
-                 window_seconds: float | None = None) -> Group:
-    """One row per vehicle, plus a footer line with the link's bad-packet counters."""
-    # compact, so that a 120-column terminal shows every cell whole
-    table = Table(title=title, expand=False, header_style="bold", box=box.SIMPLE_HEAD, collapse_padding=True)
-    table.add_column("sys", justify="right", no_wrap=True)
-    table.add_column("comp", justify="right", no_wrap=True)
-    table.add_column("declared", no_wrap=True)
-    table.add_column("observed", no_wrap=True)
-    for name in class_names:
-        table.add_column(f"p {short_name(name)}", justify="right", no_wrap=True)
-    table.add_column("since seen", no_wrap=True)
-    table.add_column("flag", no_wrap=True)
-    table.add_column("Hz", justify="right", no_wrap=True)  # LOCAL_POSITION_NED / ATTITUDE
-    table.add_column("fill", justify="right", no_wrap=True)  # of the window
-    table.add_column("age", justify="right", no_wrap=True)  # since the last message
-    for st in rows:
-        if st.mismatch:
-            flag = Text("MISMATCH", style="bold white on red")
-        elif st.flight_mismatch:  # the latest window is unsure, but everything seen so far contradicts it
-            flag = Text("MISMATCH (seen)", style="bold red")
-        else:
-            flag = Text("")
-        age = "-" if st.age is None else f"{st.age:.1f}s"
-        age_text = Text(age, style="red" if st.age is not None and st.age > STALE_AFTER else "")
-        declared = st.declared or st.declared_name or (f"type {st.mav_type}" if st.mav_type is not None else "?")
-        table.add_row(
-            str(st.system_id), str(st.component_id), declared, _label_cell(st),
-            *_confidence_cells(st, class_names), _flight_cell(st), flag, _fmt_rate(st.rates),
-            f"{st.window_fill:.0%}", age_text,
-        )
+                 window_seconds: float | None = None, width: int | None = None) -> Group:
+    """One row per vehicle, plus a footer line with the link's bad-packet counters.
+
+    With ``width`` (a terminal's columns) the columns are chosen by priority to fit it: sys, declared,
+    observed (verdict and confidence) and flag always stay. Without, every column (the full fixed layout
+    for files and pipes: print it on a console at least :func:`natural_width` wide)."""
+    cells = [_row_cells(st, class_names) for st in rows]
+    headers = _headers(class_names)
+    if width is not None:
+        headers = _fitting_headers(headers, cells, title, width)
+    table = _build(headers, cells, title)
     bad = bad_packets or {}
     total = sum(bad.values())
     detail = ", ".join(f"{k} {v}" for k, v in sorted(bad.items()) if v)
@@ -125,8 +176,19 @@ class LiveDisplay:
                           redirect_stdout=False, redirect_stderr=False)
         self._live.start()
 
+    def _width(self) -> int | None:
+        """The terminal's columns (rich reads ``COLUMNS``); None for a file or pipe, unless ``COLUMNS`` is set:
+        then the full layout, the console widened so that rich's 80-column default cuts nothing."""
+        if self.console.is_terminal or os.environ.get("COLUMNS", "").isdigit():
+            return self.console.width
+        return None
+
     def update(self, monitor: Any) -> None:
-        table = render_table(monitor.rows(), self.class_names, monitor.bad_packets(), self.title, self.window_seconds)
+        width = self._width()
+        table = render_table(monitor.rows(), self.class_names, monitor.bad_packets(), self.title, self.window_seconds,
+                             width=width)
+        if width is None:
+            self.console.width = max(self.console.width, natural_width(table.renderables[0]))
         if self._live is not None:
             self._live.update(table, refresh=True)
         else:

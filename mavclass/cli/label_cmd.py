@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from ..atomic import write_text_atomic
-from .options import OutputPath, output_errors, wrote
+from .options import OutputPath, output_errors, table_width, wrote
 
 CSV_DIGITS = 4  # significant digits of CSV numbers (a confidence of 0.9999999999999998 reads 1)
 
@@ -93,7 +93,7 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
     elif fmt == "csv":
         click.echo(csv_text(report.rows), nl=False)
     else:
-        click.echo(format_table(report))
+        click.echo(format_table(report, table_width(click.get_text_stream("stdout").isatty())))
     # the report is on stdout already: a failed extra file loses nothing else
     if timeline:
         with output_errors(timeline):

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import contextlib
+import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -111,3 +113,12 @@ def output_errors(path: str | Path | None = None) -> Iterator[None]:
     except OSError as exc:
         name = exc.filename or path or "output"
         raise click.ClickException(f"cannot write {name}: {exc.strerror or exc}") from None
+
+
+def table_width(is_terminal: bool) -> int | None:
+    """Columns a table may use: ``COLUMNS`` when set, else the terminal's width; None (the full, fixed
+    layout, nothing cut) when the output goes to a file or a pipe."""
+    columns = os.environ.get("COLUMNS", "")
+    if columns.isdigit() and int(columns) > 0:
+        return int(columns)
+    return shutil.get_terminal_size().columns if is_terminal else None

@@ -1,0 +1,149 @@
+"""Tables that fit: the label and live tables choose their columns by priority to fit the width (80
+columns: sys, declared, label, confidence and flag readable), and a full fixed layout for files and pipes."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+from rich.console import Console
+
+from mavclass.labelling import LabelReport, error_row, format_table, shorten_middle, truncate_end
+from mavclass.live_table import LiveDisplay, natural_width, render_table
+from mavclass.vehicle_status import VehicleStatus
+
+CLASSES = ["quadcopter", "fixed-wing", "helicopter"]
+ROOT = Path(__file__).resolve().parents[1]
+LONG_REASON = "no class's dynamics fit: residuals beyond the calibrated limits in 9 of 10 windows, " * 2
+
+
+def label_row(file: str, sys_id: int, label: str, conf: float, mismatch: bool = False, reason: str | None = None,
+              declared: str = "quadcopter") -> dict:
+    row = error_row(file, "", CLASSES)
+    row.update({"system_id": sys_id, "component_id": 1, "declared": declared, "declared_name": declared,
+                "label": label, "confidence": conf, "windows": 1234, "informative": 1000, "evidence": 999,
+                "manoeuvring": 321, "mismatch": mismatch, "reason": reason, "error": None,
+                "p_quadcopter": 0.1, "p_fixed-wing": conf, "p_helicopter": 0.0})
+    return row
+
+
+@pytest.fixture
+def report() -> LabelReport:
+    rows = [label_row("/data/flights/2026-12-16-a-very-long-survey-flight-name-over-the-estuary.tlog", 1,
+                      "fixed-wing", 0.99, mismatch=True),
+            label_row("short.bin", 254, "unfamiliar", float("nan"), reason=LONG_REASON, declared="helicopter"),
+            label_row("q.tlog", 17, "rotorcraft", 1.0)]
+    return LabelReport(pd.DataFrame(rows), pd.DataFrame(), CLASSES)
+
+
+def data_lines(text: str) -> list[str]:
+    return text.splitlines()[1:]
+
+
+@pytest.mark.parametrize("width", [80, 200])
+def test_label_table_fits_and_keeps_the_key_columns(report: LabelReport, width: int) -> None:
+    text = format_table(report, width)
+    lines = text.splitlines()
+    assert max(map(len, lines)) <= width, text
+    assert lines[0].split()[:5] == ["file", "sys", "declared", "label", "conf"] and "flag" in lines[0]
+    for line, (sys_id, label) in zip(data_lines(text), [(1, "fixed-wing"), (254, "unfamiliar"), (17, "rotorcraft")],
+                                     strict=True):
+        cells = line.split()
+        assert int(cells[1]) == sys_id and cells[3] == label, line
+    assert "MISMATCH" in data_lines(text)[0] and "0.99" in data_lines(text)[0]
+    first = data_lines(text)[0].split()[0]
+    assert ("…" in first) == (width == 80) and first.endswith(".tlog")  # cut in the middle when needed
+    assert "no class's dynamics" in data_lines(text)[1]  # the reason, cut at its end if need be
+
+
+def test_label_table_drops_counts_before_probabilities(report: LabelReport) -> None:
+    header = format_table(report, 100).splitlines()[0].split()
+    assert "manoeuv" not in header and "p" in header  # "p quad" reads as two words
+
+
+def test_label_table_without_a_width_is_the_full_layout(report: LabelReport) -> None:
+    text = format_table(report)
+    assert "2026-12-16-a-very-long-survey-flight-name-over-the-estuary.tlog" in text
+    assert LONG_REASON.strip() in text and "…" not in text
+    assert text.splitlines()[0].split() == ["file", "sys", "declared", "label", "conf", "p", "quad", "p", "fw",
+                                            "p", "heli", "win", "evid", "manoeuv", "flag", "why"]
+
+
+def test_shortening_helpers() -> None:
+    assert shorten_middle("abcdefghij.tlog", 9) == "abcd…tlog" and shorten_middle("a.tlog", 9) == "a.tlog"
+    assert truncate_end("abcdefgh", 5) == "abcd…" and truncate_end("abc", 5) == "abc"
+    assert len(shorten_middle("x" * 50, 10)) == 10
+
+
+def status(sys_id: int, label: str, conf: float, **kw) -> VehicleStatus:
+    return VehicleStatus(time=0, system_id=sys_id, component_id=190, declared=kw.pop("declared", "quadcopter"),
+                         label=label, confidences={"quadcopter": 0.01, "fixed-wing": conf, "helicopter": 0.01},
+                         label_confidence=conf, window_fill=1.0, rates={"position": 25.0, "attitude": 25.0},
+                         age=12.5, flight_label=label, flight_confidence=conf, **kw)
+
+
+LIVE_ROWS = [status(1, "fixed-wing", 0.98, mismatch=True), status(213, "rotorcraft", 1.0, flight_mismatch=True),
+             status(7, "quadcopter", 0.95, declared=None, declared_name="hexarotor"),
+             VehicleStatus(time=0, system_id=42, component_id=1, mav_type=0, window_fill=0.4)]
+LIVE_EXPECT = [("1", "fixed-wing 0.98", "MISMATCH"), ("213", "rotorcraft 1.00", "MISMATCH (seen)"),
+               ("7", "quadcopter 0.95", ""), ("42", "filling 40%", "")]
+
+
+def printed(group, width: int) -> str:
+    console = Console(file=io.StringIO(), width=width, color_system=None)
+    console.print(group)
+    return console.file.getvalue()
+
+
+@pytest.mark.parametrize("width", [80, 200])
+def test_live_table_fits_and_every_row_shows_sys_label_and_flag(width: int) -> None:
+    text = printed(render_table(LIVE_ROWS, CLASSES, {"crc": 1}, width=width), width)
+    assert max(map(len, text.splitlines())) <= width
+    header = next(line for line in text.splitlines() if "sys" in line)
+    assert {"sys", "declared", "observed", "flag"} <= set(header.split())
+    for sys_id, label, flag in LIVE_EXPECT:
+        line = next(line for line in text.splitlines() if line.split()[:1] == [sys_id])
+        assert label in line and flag in line and "…" not in line, line
+    assert ("age" in header) == (width >= 200) and ("Hz" in header) == (width >= 200)
+
+
+def test_live_table_full_layout_on_a_pipe_is_never_cut(monkeypatch) -> None:
+    """Not a terminal: every column, on a console widened past rich's 80-column default."""
+    monkeypatch.delenv("COLUMNS", raising=False)
+    console = Console(file=io.StringIO(), color_system=None, force_terminal=False)
+    assert console.width == 80
+
+    class FakeMonitor:
+        def rows(self):
+            return LIVE_ROWS
+
+        def bad_packets(self):
+            return {}
+
+    display = LiveDisplay(console, CLASSES)
+    display.update(FakeMonitor())
+    text = console.file.getvalue()
+    assert console.width == natural_width(render_table(LIVE_ROWS, CLASSES).renderables[0]) > 80
+    header = next(line for line in text.splitlines() if "sys" in line)
+    assert {"comp", "Hz", "fill", "age", "quad", "heli"} <= set(header.split())
+    for sys_id, label, _ in LIVE_EXPECT:
+        line = next(line for line in text.splitlines() if line.split()[:1] == [sys_id])
+        assert label in line and "…" not in line
+
+
+@pytest.mark.skipif(not (ROOT / "logs" / "three-vehicles-spoof.tlog").exists(), reason="sample logs not shipped")
+def test_label_cli_at_80_columns(monkeypatch) -> None:
+    from mavclass.cli.main import cli
+
+    monkeypatch.setenv("COLUMNS", "80")
+    logs = ROOT / "logs"
+    res = CliRunner().invoke(cli, ["label", str(logs / "three-vehicles-spoof.tlog"), str(logs / "fixed-wing.bin")])
+    assert res.exit_code == 0, res.output
+    lines = res.stdout.splitlines()
+    assert max(map(len, lines)) <= 80 and lines[0].split()[:5] == ["file", "sys", "declared", "label", "conf"]
+    assert "flag" in lines[0] and len(lines) == 5
+    assert sorted(line.split()[1] for line in lines[1:]) == ["1", "1", "2", "3"]
+    assert [line.split()[1] for line in lines[1:] if "MISMATCH" in line] == ["2"]  # the spoofing helicopter
