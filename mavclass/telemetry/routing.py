@@ -47,7 +47,7 @@ import numpy as np
 
 from .declared import NON_VEHICLE_TYPES
 from .geo import geodetic_to_ned, valid_fix
-from .track import Track, position_stream
+from .track import TRACKED_PARAMETERS, Track, position_stream
 
 POSITION, ATTITUDE, GLOBAL, HEARTBEAT, EXT_STATE, GPS_RAW, EKF_STATUS, ESTIMATOR, PARAM, BAD = range(10)
 KIND: dict[str, int] = {
@@ -98,8 +98,6 @@ class SystemParameters:
 
     def note(self, m: Any) -> tuple[int, str, float] | None:
         """Keep a PARAM_VALUE of a tracked name; returns (system id, name, value) or None."""
-        from .track import TRACKED_PARAMETERS
-
         name = parameter_name(m)
         if name not in TRACKED_PARAMETERS:
             return None

@@ -30,16 +30,16 @@ from .routing import (
     HEARTBEAT,
     KIND,
     PARAM,
+    ROUTED_TYPES,
     Router,
     SystemParameters,
     declares_vehicle,
 )
 from .track import FILE_CAPACITY, Track
 
-TLOG_TYPES = tuple(k for k in KIND if k != "BAD_DATA")
+TLOG_TYPES = ROUTED_TYPES
 MAX_FILE_VEHICLES = 1024
 """Vehicles (system, component ids) read from one file; more is hostile, not a flight log."""
-
 
 
 def __getattr__(name: str):
@@ -62,10 +62,6 @@ def open_tlog(path: str | os.PathLike):
         return mavutil.mavlogfile(p, robust_parsing=True)
     except Exception as exc:  # pymavlink raises many kinds on odd input
         raise TelemetryFileError(f"{p}: cannot open as a MAVLink log ({exc})") from exc
-
-
-def _ignore(*_: object) -> None:
-    """Stream stand-in for vehicles beyond the cap."""
 
 
 def read_tlog(
