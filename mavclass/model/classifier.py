@@ -36,6 +36,7 @@ from ..windowbatch import WindowBatch
 from .features import _rotation_body_to_ned, make_inputs_targets, smooth_windows
 from .losses import centre_residuals
 from .modelfile import ModelBundle, ModelFileError, load_model
+from .network import AllClassInference
 
 DEFAULT_MODEL_NAME = "default.pt"
 ROWS_PER_PASS = 1024  # samples per forward pass (times the classes): one worker's activations stay in its L2 (2048: ~4% slower, 32768: 2x)
@@ -112,19 +113,21 @@ def _run_passes(fn: Callable[[int], None], starts: range, workers: int) -> None:
     loaded machine one descheduled thread stalls the other there (batches
     measured 5-10x slower, a single window ~70 ms instead of ~1 ms). torch's
     thread count is process-wide, so the caller's setting is put back after
-    the passes. With one worker (or one pass) everything runs in the calling thread.
+    the passes. With one worker (or one pass) everything runs in the calling
+    thread, single-threaded too (a single window took ~300 ms with two torch
+    threads on a loaded machine, ~18 ms with one).
     """
     workers = min(workers, len(starts))
-    if workers <= 1:
-        for lo in starts:
-            fn(lo)
-        return
-    key = (os.getpid(), workers)
-    pool = _POOLS.get(key)
-    if pool is None:
-        pool = _POOLS[key] = ThreadPoolExecutor(workers, thread_name_prefix="mavclass-pass")
     saved = torch.get_num_threads()
     try:
+        if workers <= 1:
+            for lo in starts:
+                _single_thread_pass(fn, lo)
+            return
+        key = (os.getpid(), workers)
+        pool = _POOLS.get(key)
+        if pool is None:
+            pool = _POOLS[key] = ThreadPoolExecutor(workers, thread_name_prefix="mavclass-pass")
         for _ in pool.map(partial(_single_thread_pass, fn), starts):
             pass
     finally:
@@ -197,33 +200,50 @@ class Classifier:
         rate = rate or self.rate
         out = np.empty((n_win, n_cls))
         win_per_pass = max(1, ROWS_PER_PASS // len(idx))
+        infer = self._inference()
 
         def one_pass(lo: int) -> None:
             sl = slice(lo, lo + win_per_pass)
-            out[sl] = self._pass_losses(states[sl], derivatives[sl], idx, rate)
+            out[sl] = self._pass_losses(states[sl], derivatives[sl], idx, rate, infer)
 
         _run_passes(one_pass, range(0, n_win, win_per_pass), self.threads)
         return out
 
-    def _pass_losses(self, states: np.ndarray, derivatives: np.ndarray, idx: np.ndarray, rate: float) -> np.ndarray:
+    def _inference(self) -> AllClassInference:
+        """The network's folded inference weights (:class:`AllClassInference`), rebuilt if the weights changed."""
+        key = tuple((id(p), p._version) for p in self.network.parameters())
+        cached = getattr(self, "_infer_cache", None)
+        if cached is None or cached[0] != key:
+            weighted = torch.nonzero(self._weights).flatten().tolist()
+            # centring mixes the force residuals and passes the others through: it reads every output
+            outputs = weighted if self.bundle.centring == "none" else None
+            cached = self._infer_cache = (key, AllClassInference(self.network, outputs))
+        return cached[1]
+
+    def _pass_losses(self, states: np.ndarray, derivatives: np.ndarray, idx: np.ndarray, rate: float,
+                     infer: AllClassInference | None = None) -> np.ndarray:
         """Losses (w, C) of a few windows, read at samples ``idx``: all classes in one forward pass."""
+        infer = infer or self._inference()
         st, de = smooth_windows(states, derivatives, rate, self.bundle.smoothing_seconds, idx)
-        x, y = make_inputs_targets(st, de, self.bundle.feature_key)
+        x, y = make_inputs_targets(st, de, self.bundle.feature_key)  # float32, ours to change
         valid = np.isfinite(x).all(-1) & np.isfinite(y).all(-1)  # (w, P)
-        x = np.where(valid[..., None], x, 0.0).astype(np.float32)
-        y = np.where(valid[..., None], y, 0.0).astype(np.float32)
+        if not valid.all():
+            x[~valid] = 0.0
+            y[~valid] = 0.0
+        n_win, n_pts = valid.shape
         centring = self.bundle.centring
         with torch.inference_mode():
-            xb = self._norm.inputs(torch.from_numpy(x))
-            yb = self._norm.targets(torch.from_numpy(y))
-            pred = self.network.forward_all_classes(xb)  # (w, P, C, 12)
-            res = pred - yb.unsqueeze(-2)
+            xb = self._norm.inputs(torch.from_numpy(x).view(n_win * n_pts, -1))
+            yb = self._norm.targets(torch.from_numpy(y))[..., infer.outputs]
+            res = infer(xb).view(n_win, n_pts, -1, len(infer.outputs)).sub_(yb.unsqueeze(-2))  # (w, P, C, K)
             if centring != "none":
                 rot = _rotation_body_to_ned(st[..., 6], st[..., 7], st[..., 8]).astype(np.float32)
-                rot = np.where(valid[..., None, None], rot, 0.0).astype(np.float32)
+                rot[~valid] = 0.0
                 res = centre_residuals(res, torch.from_numpy(rot), self._norm.target_std, torch.from_numpy(valid),
                                        horizontal=centring == "ned-window-h")
-            per_point = (res**2 * self._weights).sum(-1).numpy().astype(np.float64)  # (w, P, C)
+            per_point = (res.square_() @ self._weights[infer.outputs]).numpy().astype(np.float64)  # (w, P, C)
+        if valid.all():
+            return per_point.mean(1)
         counts = valid.sum(1)
         total = (per_point * valid[..., None]).sum(1)
         with np.errstate(invalid="ignore", divide="ignore"):

@@ -17,6 +17,8 @@ saved in the model file.
 
 from __future__ import annotations
 
+import threading
+
 import torch
 from torch import nn
 
@@ -87,3 +89,89 @@ class PIRNN(nn.Module):
         a_state = nn.functional.linear(x, w[:, : self.n_inputs], self.layer1.bias)  # (..., H)
         a = a_state.unsqueeze(-2) + w[:, self.n_inputs :].T  # (..., C, H)
         return self._trunk(a)
+
+
+# Table I's residual mixes ("outside"): h_k = tanh(W_k h_{k-1} + b_k) + sum(coef * h_j), and the output's mix.
+_OUTSIDE_SKIPS = ((), ((1.0, 0),), ((0.7, 1), (0.3, 0)), ((1.0, 2),), ((0.6, 3), (0.4, 0)))
+_OUTPUT_MIX = ((0.5, 4), (0.3, 2), (0.2, 0))
+
+
+class AllClassInference:
+    """Every class's predictions at once, for inference only, from weights folded once.
+
+    Computes what :meth:`PIRNN.forward_all_classes` computes (to float32
+    rounding: ~1e-6 relative), at about two thirds of its cost on a CPU:
+
+    - tanh(z) = 2 sigmoid(2 z) - 1; torch's float32 sigmoid costs half its
+      tanh. Each layer stores g_k with h_k = 2 g_k + beta_k (beta_k a
+      scalar): the factors 2 and the offsets go into the next layer's weights
+      and bias (W h + b = 2W g + (b + beta W 1)), so no pass over the
+      activations is added, and the skip mixes are the same additions on g;
+    - the class-independent part of layer 1 is one matmul per point; each
+      class's one-hot column is added to it;
+    - only the ``outputs`` asked for are computed (a loss whose target weight
+      is 0 needs no prediction);
+    - every activation goes into per-thread buffers reused from call to call
+      (no allocation, no page faults), sized by the largest call seen.
+
+    ``skip="inside"`` networks are passed to ``forward_all_classes``. The
+    weights are read when the object is built: rebuild it after training.
+    """
+
+    def __init__(self, net: PIRNN, outputs: list[int] | None = None):
+        self.n_inputs, self.n_classes, self.hidden = net.n_inputs, net.n_classes, net.hidden
+        self.outputs = list(range(net.n_outputs)) if outputs is None else [int(i) for i in outputs]
+        self.fallback = net if net.skip != "outside" else None
+        self._local = threading.local()
+        if self.fallback is not None:
+            return
+        with torch.no_grad():
+            lin = [net.layer1, net.layer2, net.layer3, net.layer4, net.layer5]
+            w1 = lin[0].weight.double()
+            n = self.n_inputs
+            # Layer 1: sigmoid(2 a1), so h1 = 2 g1 - 1 (scaling by 2 is exact).
+            self.w1 = (2 * w1[:, :n]).T.float().contiguous()  # (F, H)
+            self.b1 = (2 * lin[0].bias.double()).float()
+            self.class_columns = (2 * w1[:, n:]).T.float().contiguous()  # (C, H)
+            beta = [-1.0]
+            self.w, self.b = [], []
+            for k in range(1, 5):
+                wk, bk = lin[k].weight.double(), lin[k].bias.double()
+                # z = W h + b with h = 2 g + beta; the sigmoid reads 2 z.
+                self.w.append((4 * wk).T.float().contiguous())
+                self.b.append((2 * (bk + beta[k - 1] * wk.sum(1))).float())
+                beta.append(-1.0 + sum(c * beta[j] for c, j in _OUTSIDE_SKIPS[k]))
+            # mix = sum(c h_j) = sum(2 c g_j) + sum(c beta_j): computed as g5 + 0.6 (g3 + (2/3) g1).
+            c5, c3, c1 = (2 * c for c, _ in _OUTPUT_MIX)
+            assert c5 == 1.0
+            self._mix = (c3, c1 / c3)
+            offset = sum(c * beta[j] for c, j in _OUTPUT_MIX)
+            wo, bo = net.out.weight.double()[self.outputs], net.out.bias.double()[self.outputs]
+            self.wo = wo.T.float().contiguous()  # (H, K)
+            self.bo = (bo + offset * wo.sum(1)).float()
+
+    def _buffers(self, rows: int) -> list[torch.Tensor]:
+        bufs = getattr(self._local, "bufs", None)
+        if bufs is None or bufs[0].shape[0] < rows:
+            bufs = self._local.bufs = [torch.empty(rows, self.hidden) for _ in range(4)]
+        return [b[:rows] for b in bufs]
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        """Predictions (n, C, K) of the ``outputs`` for normalised float32 inputs x (n, F)."""
+        if self.fallback is not None:
+            return self.fallback.forward_all_classes(x)[..., self.outputs]
+        n, c = x.shape[0], self.n_classes
+        rows = n * c
+        b0, b1, b2, b3 = self._buffers(rows)
+        a = torch.addmm(self.b1, x, self.w1)  # (n, H): the state part of layer 1, once per point
+        torch.add(a.unsqueeze(1), self.class_columns, out=b0.view(n, c, self.hidden))
+        g1 = b0.sigmoid_()
+        w2, w3, w4, w5 = self.w
+        bb2, bb3, bb4, bb5 = self.b
+        g2 = torch.addmm(bb2, g1, w2, out=b1).sigmoid_().add_(g1)
+        g3 = torch.addmm(bb3, g2, w3, out=b2).sigmoid_().add_(g2, alpha=0.7).add_(g1, alpha=0.3)
+        g4 = torch.addmm(bb4, g3, w4, out=b1).sigmoid_().add_(g3)  # g2 is no longer needed
+        g3.add_(g1, alpha=self._mix[1])  # g3 + (2/3) g1: only the output mix reads it now
+        g5 = torch.addmm(bb5, g4, w5, out=b3).sigmoid_().add_(g4, alpha=0.6).add_(g1, alpha=0.4)
+        mix = g5.add_(g3, alpha=self._mix[0])
+        return torch.addmm(self.bo, mix, self.wo).view(n, c, len(self.outputs))
