@@ -58,35 +58,33 @@ class GateLimits:
 DEFAULT_LIMITS = GateLimits()
 
 
-def _share(status, name: str, t0_ms: float, t1_ms: float, value: float) -> float:
+def _reported(track, t0_ms: float, t1_ms: float, name: str, value: float, reason: str) -> str:
+    """``reason`` when the vehicle reported ``name`` = ``value`` for at least half the window, else "".
+
+    Time before the vehicle's first report of ``name`` is unknown, not the value.
+    """
+    status = getattr(track, "status", None)
     try:
-        return float(status.share_between(name, t0_ms, t1_ms, value))
+        share = float(status.share_between(name, t0_ms, t1_ms, value)) if status is not None else float("nan")
     except Exception:  # noqa: BLE001 - a status that cannot answer says nothing
-        return float("nan")
+        return ""
+    return reason.format(share=share) if share == share and share >= 0.5 else ""
 
 
 def _status_reason(track, t0_ms: float, t1_ms: float) -> str:
     """Why the vehicle's own reports say this span is not flight ("" when they do not say so)."""
-    status = getattr(track, "status", None)
-    if status is None:
-        return ""
-    # shares of the window the vehicle *reported* a state for (time before its first report is unknown)
-    disarmed = _share(status, "armed", t0_ms, t1_ms, 0.0)
-    if disarmed == disarmed and disarmed >= 0.5:
-        return f"{NOT_ARMED}: the vehicle reports disarmed for {disarmed:.0%} of the window"
-    landed = _share(status, "landed", t0_ms, t1_ms, 1.0)
-    if landed == landed and landed >= 0.5:
-        return f"{ON_GROUND}: the vehicle reports itself landed for {landed:.0%} of the window"
-    return ""
+    return (_reported(track, t0_ms, t1_ms, "armed", 0.0,
+                      NOT_ARMED + ": the vehicle reports disarmed for {share:.0%} of the window")
+            or _reported(track, t0_ms, t1_ms, "landed", 1.0,
+                         ON_GROUND + ": the vehicle reports itself landed for {share:.0%} of the window"))
 
 
 def _position_status_reason(track, t0_ms: float, t1_ms: float) -> str:
+    reason = _reported(track, t0_ms, t1_ms, "position_ok", 0.0,
+                       NO_POSITION + ": the estimator reports no valid position for {share:.0%} of the window")
     status = getattr(track, "status", None)
-    if status is None:
-        return ""
-    bad = _share(status, "position_ok", t0_ms, t1_ms, 0.0)
-    if bad == bad and bad >= 0.5:
-        return f"{NO_POSITION}: the estimator reports no valid position for {bad:.0%} of the window"
+    if reason or status is None:
+        return reason
     if getattr(track, "position_source", "") in GPS_POSITION_SOURCES:
         try:
             fixes = status.values_between("gps_fix", t0_ms, t1_ms)
