@@ -33,11 +33,13 @@ def test_mismatch_rule():
     assert not is_mismatch(None, "fixed-wing", 0.99, CLASSES)
     assert not is_mismatch("quadcopter", "ambiguous", 0.99, CLASSES)
     assert not is_mismatch("quadcopter", "fixed-wing", float("nan"), CLASSES)
-    # certainly not what it declares, though unsure which rotorcraft: a fixed-wing claim is contradicted
-    assert is_mismatch("fixed-wing", "quadcopter", 0.55, CLASSES, p_declared=0.01)
-    assert not is_mismatch("fixed-wing", "quadcopter", 0.55, CLASSES, p_declared=0.2)
-    assert not is_mismatch("helicopter", "quadcopter", 0.55, CLASSES, p_declared=0.45)  # a coin flip
-    assert not is_mismatch("fixed-wing", "ambiguous", 0.33, CLASSES, p_declared=0.0)
+    # certainly no fixed-wing, though unsure which rotorcraft: a fixed-wing claim is contradicted
+    assert is_mismatch("fixed-wing", "rotorcraft", 0.99, CLASSES)
+    assert not is_mismatch("fixed-wing", "rotorcraft", 0.6, CLASSES)
+    assert not is_mismatch("helicopter", "rotorcraft", 0.99, CLASSES)  # rotorcraft includes it
+    assert not is_mismatch("fixed-wing", "ambiguous", 0.99, CLASSES)
+    assert not is_mismatch("fixed-wing", "invalid", 0.99, CLASSES)
+    assert not is_mismatch("vtol", "fixed-wing", 0.99, CLASSES)  # a VTOL flies both ways
 
 
 def test_json_line_has_the_contract_keys_and_no_nan():
@@ -78,21 +80,29 @@ def test_table_shows_rows_flags_and_bad_packets():
     assert "quadcopter?" not in text and "no horizontal manoeuvre" not in text  # row 4 is sure: 0.97
 
 
-def test_live_table_marks_a_since_seen_rotorcraft_label_without_a_manoeuvre_as_a_guess():
-    def row(sys_id: int, manoeuvring: int) -> VehicleStatus:
-        return VehicleStatus(time=0, system_id=sys_id, component_id=1, declared="helicopter", label="quadcopter",
+def test_live_table_shows_the_rotorcraft_verdict_instead_of_a_guess_mark():
+    """The old '?' mark on an unsure rotorcraft class is gone: the verdict itself is 'rotorcraft',
+    with both rotorcraft classes' probability together; invalid verdicts show no confidence."""
+    def row(sys_id: int, label: str, confidence: float | None, manoeuvring: int) -> VehicleStatus:
+        return VehicleStatus(time=0, system_id=sys_id, component_id=1, declared="helicopter", label=label,
                              confidences={"quadcopter": 0.55, "fixed-wing": 0.0, "helicopter": 0.45},
-                             window_fill=1.0, flight_label="quadcopter", flight_confidence=0.55, flight_windows=6,
-                             flight_manoeuvring=manoeuvring)
+                             label_confidence=confidence, window_fill=1.0, flight_label=label,
+                             flight_confidence=confidence, flight_windows=6, flight_manoeuvring=manoeuvring)
 
     console = Console(file=io.StringIO(), width=220, color_system=None)
-    console.print(render_table([row(7, 0), row(8, 2)], CLASSES, {}))
-    lines = console.file.getvalue().splitlines()
-    assert "quadcopter? 0.55" in next(line for line in lines if line.strip().startswith("7 "))
+    console.print(render_table([row(7, "rotorcraft", 1.0, 0), row(8, "helicopter", 0.93, 2),
+                                row(9, "invalid", float("nan"), 0)], CLASSES, {}))
+    text = console.file.getvalue()
+    lines = text.splitlines()
+    row7 = next(line for line in lines if line.strip().startswith("7 "))
+    assert row7.count("rotorcraft 1.00") == 2 and "?" not in row7  # this window and since seen
     row8 = next(line for line in lines if line.strip().startswith("8 "))
-    assert "quadcopter 0.55" in row8 and "?" not in row8
-    assert any("no horizontal manoeuvre seen yet" in line for line in lines)
-    assert row(7, 0).to_json()["flight_manoeuvring"] == 0 and row(8, 2).to_json()["flight_manoeuvring"] == 2
+    assert row8.count("helicopter 0.93") == 2 and "?" not in row8
+    row9 = next(line for line in lines if line.strip().startswith("9 "))
+    assert "invalid" in row9 and "nan" not in row9
+    assert "guess" not in text and "no horizontal manoeuvre" not in text
+    assert row(7, "rotorcraft", 1.0, 0).to_json()["confidence"] == 1.0
+    assert row(7, "rotorcraft", 1.0, 0).to_json()["flight_manoeuvring"] == 0
 
 
 # --- unit: the monitor loop over real Tracks and the real window builder, fake classifier ---------
@@ -239,7 +249,7 @@ def test_listen_json_labels_every_simulated_vehicle_and_flags_the_spoofer(fleet,
     from click.testing import CliRunner
 
     from mavclass.cli.main import cli
-    from mavclass.monitor import free_udp_port
+    from mavclass.session import free_udp_port
     from sim.mavlink.streamer import start_streaming
 
     port = free_udp_port()
@@ -269,7 +279,10 @@ def test_listen_json_labels_every_simulated_vehicle_and_flags_the_spoofer(fleet,
         if mine[0]["time"] - t0 > window_wall + 3.0:
             problems.append(f"vehicle {sysid}: first label {mine[0]['time'] - t0:.1f} s after start")
         labels = [ln["label"] for ln in mine]
-        if labels[0] != kind or labels[-1] != kind:
+        # a multirotor or helicopter may be the unresolved rotorcraft verdict, never the wrong class
+        accepted = {kind, "rotorcraft"} if kind in ("quadcopter", "helicopter") else {kind}
+        if labels[0] not in accepted or labels[-1] not in accepted or any(lab in CLASSES and lab != kind
+                                                                          for lab in labels):
             problems.append(f"vehicle {sysid} is a {kind}, labelled {labels}")
         if mine[-1]["mismatch"] is not (sysid == spoofer):
             problems.append(f"vehicle {sysid} (spoofer: {sysid == spoofer}) mismatch={mine[-1]['mismatch']} "
@@ -350,7 +363,6 @@ def test_ctrl_c_exits_cleanly_with_every_line_written(tmp_path):
 def test_replay_windows_match_the_label_timeline_window_by_window(tmp_path):
     """The live path and the file path build the same windows: each replayed label agrees with
     the label timeline's window ending at (nearly) the same time, whatever the model's quality."""
-    import pandas as pd
     from click.testing import CliRunner
 
     from mavclass.cli.main import cli
@@ -359,10 +371,12 @@ def test_replay_windows_match_the_label_timeline_window_by_window(tmp_path):
     res = runner.invoke(cli, ["listen", "--replay", str(SPOOF_LOG), "--speed", "10", "--json"])
     assert res.exit_code == 0, res.output
     lines = _lines(res.output)
-    tl_path = tmp_path / "tl.csv"
-    lab = runner.invoke(cli, ["label", str(SPOOF_LOG), "--hop", "0.1", "--timeline", str(tl_path)])
-    assert lab.exit_code == 0, lab.output
-    tl = pd.read_csv(tl_path)
+    # the file path at full precision (the --timeline CSV rounds times to 4 significant digits:
+    # 1118.747 s reads 1119, too coarse to pair windows 0.1 s apart)
+    from mavclass.labelling import label_logs
+
+    tl = label_logs([SPOOF_LOG], hop=0.1).timeline
+    assert len(tl)
     same, diffs = 0, []
     for ln in lines:
         rows = tl[tl["system_id"] == ln["system_id"]]
@@ -431,7 +445,7 @@ def test_an_autopilot_peer_is_asked_for_both_streams_at_the_model_rate():
 
     from pymavlink import mavutil
 
-    from mavclass.monitor import ListenConfig, free_udp_port, run_listen
+    from mavclass.session import ListenConfig, free_udp_port, run_listen
 
     port = free_udp_port()
     cfg = ListenConfig(connection=f"udpin:127.0.0.1:{port}", duration=2.5, table=False)
