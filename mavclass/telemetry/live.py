@@ -151,7 +151,7 @@ class LiveLink:
         except OSError:
             raise
         except Exception as exc:  # pymavlink's file readers fail on damaged logs with any kind of error
-            from .tlog import TelemetryFileError
+            from .errors import TelemetryFileError
 
             raise TelemetryFileError(f"{connection}: cannot open ({type(exc).__name__}: {exc})") from None
         port = getattr(self._conn, "port", None)

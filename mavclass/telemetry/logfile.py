@@ -1,9 +1,9 @@
 """Any log file -> Tracks: what a file holds (from its first bytes) and the reader for it.
 
 Here rather than in one of the readers so that no reader imports another:
-tlog.py, dataflash.py (and ulog.py) each import only ``errors`` and ``track``;
-this module imports them. ``mavclass.telemetry.tlog.read_log`` still works
-(looked up lazily there) for existing callers.
+the readers (tlog_reader.py, dataflash.py, ulog.py) import ``errors`` and
+``track``, never this module; this module imports them.
+``mavclass.telemetry.tlog`` re-exports ``read_log`` for existing callers.
 """
 
 from __future__ import annotations
@@ -84,7 +84,7 @@ def read_log(path: str | os.PathLike, capacity: int = FILE_CAPACITY, stats: dict
     if kind == "empty":
         raise TelemetryFileError(f"{path}: empty file")
     if kind == "tlog":
-        from .tlog import read_tlog
+        from .tlog_reader import read_tlog
 
         tracks = read_tlog(path, capacity=capacity, stats=stats)
     elif kind == "ulog":

@@ -13,16 +13,15 @@ vehicle and one method call that stages the sample in the Track (checked and
 copied into numpy in blocks). Reading stays close to the rate of pymavlink
 iterating alone (``mavclass bench tlog``).
 
-``read_log`` and ``sniff_log`` live in :mod:`mavclass.telemetry.logfile`
-(which imports this module, not the other way round); they are still
-importable from here.
+This module imports no other reader and nothing that dispatches to readers
+(:mod:`mavclass.telemetry.logfile` imports it): no import circle.
+:mod:`mavclass.telemetry.tlog` re-exports it with ``read_log`` for existing callers.
 """
 
 from __future__ import annotations
 
 import os
 
-from .declared import NON_VEHICLE_TYPES  # noqa: F401 - re-exported for callers of this module
 from .errors import TelemetryFileError
 from .routing import (
     BAD,
@@ -40,15 +39,6 @@ from .track import FILE_CAPACITY, Track
 TLOG_TYPES = ROUTED_TYPES
 MAX_FILE_VEHICLES = 1024
 """Vehicles (system, component ids) read from one file; more is hostile, not a flight log."""
-
-
-def __getattr__(name: str):
-    """``read_log`` / ``sniff_log`` from :mod:`.logfile`, imported on first use (no import circle)."""
-    if name in ("read_log", "sniff_log"):
-        from . import logfile
-
-        return getattr(logfile, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def open_tlog(path: str | os.PathLike):
