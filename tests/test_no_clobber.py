@@ -297,3 +297,19 @@ def test_train_model_to_a_full_device_is_one_line_and_kept(full: Path, tmp_path:
     assert "\n" not in err.value.message and "No space left" in err.value.message
     assert is_char_device(full) and list(tmp_path.glob("mavclass-rescued-*.pt"))
     assert _loss_plot({}, full, None, lambda h, p: pytest.fail("no plot in a device's folder")) is None
+
+
+def test_evaluate_plots_to_a_full_device_are_one_line(full: Path, tmp_path: Path, capsys) -> None:
+    import click
+
+    from mavclass.cli.evaluate_cmd import _drawn
+
+    def draw(data, path: Path, title: str) -> None:  # as the plot_* functions: data, path, then labels
+        write_text_atomic(path, f"{data} {title}")
+
+    _drawn(draw, "table", tmp_path / "ok.png", "title")
+    assert (tmp_path / "ok.png").read_text() == "table title"
+    assert capsys.readouterr().err == f"wrote {tmp_path / 'ok.png'}\n"
+    with pytest.raises(click.ClickException) as err:
+        _drawn(draw, "table", full, "title")
+    assert err.value.message == f"cannot write {full}: No space left on device" and is_char_device(full)
