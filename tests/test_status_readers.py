@@ -138,6 +138,8 @@ F_EV_OLD = LogFormat(134, "EV", "B", ("Id",))  # ArduCopter 3.1: no time field
 F_ATT_OLD = LogFormat(135, "ATT", "IccccCC", ("TimeMS", "DesRoll", "Roll", "DesPitch", "Pitch", "DesYaw", "Yaw"))
 F_MSG = LogFormat(136, "MSG", "QZ", ("TimeUS", "Message"))
 F_PARM = LogFormat(137, "PARM", "QNf", ("TimeUS", "Name", "Value"))
+F_STAT = LogFormat(138, "STAT", "QBfBBBBBBB", ("TimeUS", "isFlying", "isFlyProb", "Armed", "Safety", "Crash",
+                                              "Still", "Stage", "Hit", "Pad"))
 
 
 def write_dataflash(path: Path, records: list[tuple[LogFormat, tuple]]) -> None:
@@ -186,6 +188,22 @@ def test_dataflash_arm_events_gps_fix_and_ekf_health(tmp_path: Path) -> None:
     assert series(tr, "landed") == [(3000.0, 0.0), (5000.0, 1.0)]
     assert series(tr, "gps_fix") == [(1000.0, 1.0), (2000.0, 3.0)]
     assert series(tr, "position_ok") == [(1000.0, 0.0), (2500.0, 1.0), (4000.0, 0.0), (4500.0, 1.0)]
+
+
+def test_dataflash_plane_stat_gives_armed_and_landed(tmp_path: Path) -> None:
+    """ArduPlane logs its own flight state in STAT (Armed, isFlying), also when arming is not required."""
+    recs: list = []
+    for k in range(40):
+        us = 1_000_000 + 100_000 * k
+        recs.append(att(us))
+        if k % 2 == 0:
+            flying = 1 if 10 <= k < 30 else 0
+            recs.append((F_STAT, (us, flying, float(flying), 1 if k >= 6 else 0, 1, 0, 0, 3, 0, 0)))
+    path = tmp_path / "plane.bin"
+    write_dataflash(path, recs)
+    tr = read_dataflash(path)[(1, 1)]
+    assert series(tr, "armed") == [(1000.0, 0.0), (1600.0, 1.0)]
+    assert series(tr, "landed") == [(1000.0, 1.0), (2000.0, 0.0), (4000.0, 1.0)]
 
 
 def test_dataflash_events_without_time_take_the_latest_time(tmp_path: Path) -> None:

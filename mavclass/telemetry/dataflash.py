@@ -31,8 +31,9 @@ how it becomes the canonical streams:
   logged (``XKF4`` / ``NKF4`` / ``EKF4``, lowest core) -> position_ok: the
   solution status SS (nav_filter_status: horizontal position rel or abs
   valid, not constant-position mode) and the innovation test ratios SV, SP,
-  SH all <= 1 (above 1 the filter rejects its measurements). Messages
-  without a time of their own (old EV) take the latest time seen.
+  SH all <= 1 (above 1 the filter rejects its measurements); ArduPlane's
+  ``STAT`` Armed and isFlying -> armed / landed. Messages without a time of
+  their own (old EV) take the latest time seen.
 - time: ``TimeUS`` (µs) or ``TimeMS`` (ms) since boot, stored as ms; old
   ``GPS`` records carry GPS week time in TimeMS and the boot time in ``T``.
 - declared kind: ``MSG`` texts ("ArduCopter V3.3", "APM:Copter V3.4",
@@ -66,7 +67,8 @@ GYRO_MESSAGES = ("IMU", "IMU2")
 FRAME_CLASS = {1: "quadcopter", 2: "hexarotor", 3: "octorotor", 4: "octorotor", 5: "hexarotor", 6: "helicopter",
                7: "tricopter", 8: "singlecopter", 9: "coaxial", 10: "bicopter", 11: "helicopter", 12: "dodecarotor",
                13: "helicopter", 14: "decarotor"}
-_TYPES = ["ATT", *EKF_MESSAGES, *GYRO_MESSAGES, "RATE", "MSG", "PARM", "GPS", "POS", "EV", "ARM", *HEALTH_MESSAGES]
+_TYPES = ["ATT", *EKF_MESSAGES, *GYRO_MESSAGES, "RATE", "MSG", "PARM", "GPS", "POS", "EV", "ARM", "STAT",
+          *HEALTH_MESSAGES]
 
 
 class _Rows:
@@ -424,6 +426,14 @@ def read_dataflash(
                             ev = ("armed", 1.0 if int(m.ArmState) else 0.0)
                         if ev is not None and len(events) < raw_cap:
                             events.append((t, ev[0], ev[1]))
+                    elif name == "STAT":  # ArduPlane's own flight state: Armed, isFlying
+                        t = _time_ms(m)
+                        if t is not None and len(events) < raw_cap:
+                            last_t = t
+                            events.append((t, "armed", 1.0 if _num(m, "Armed") > 0 else 0.0))
+                            flying = _num(m, "isFlying")
+                            if flying == flying:
+                                events.append((t, "landed", 0.0 if flying > 0 else 1.0))
                     elif name == "MSG":
                         text = str(getattr(m, "Message", ""))
                         texts.append(text)

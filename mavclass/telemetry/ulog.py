@@ -52,7 +52,7 @@ from pyulog import ULog
 
 from .dataflash import _euler_rates, _interp_rates, _quiet
 from .declared import declared_name
-from .tlog import TelemetryFileError
+from .errors import TelemetryFileError
 from .track import FILE_CAPACITY, MAX_TIME_MS, Track
 
 MAV_AUTOPILOT_PX4 = 12
