@@ -148,3 +148,19 @@ def test_label_score_options_user_errors(tmp_path):
     bad.write_text("name,kind\n")
     res = CliRunner().invoke(cli, ["label", str(LOGS), "--truth", str(bad)])
     assert res.exit_code == 2 and "missing file, class" in res.output
+
+
+@pytest.mark.xfail(strict=True, reason="library bug (mavclass.scoring.score_report): in a report DataFrame whose "
+                   "'reason' / 'error' columns mix strings and None, pandas stores the None as NaN; a log with neither "
+                   "gets reason NaN, and `label --score-json` (json.dumps allow_nan=False; default= is never called for "
+                   "floats) dies with 'ValueError: Out of range float values are not JSON compliant: nan'")
+def test_score_json_is_valid_when_some_rows_have_errors_and_others_no_reason():
+    from mavclass.labelling import _report, error_row
+
+    ok = {**_row("clean.tlog", "fixed-wing", 0.99, "fixed-wing"), "component_id": 1}
+    bad = error_row("/data/broken.tlog", "unreadable: ValueError", CLASSES)
+    report = _report([type("R", (), {"rows": [ok, bad], "timeline": [], "paths": []})()], CLASSES)
+    score = score_report(report.rows, {"clean.tlog": {"class": "fixed-wing", "flight": "yes"},
+                                       "broken.tlog": {"class": "quadcopter", "flight": "yes"}}, CLASSES)
+    assert {r["file"]: r["reason"] for r in score["logs"]} == {"clean.tlog": None, "broken.tlog": "unreadable: ValueError"}
+    json.dumps(score, allow_nan=False)

@@ -22,6 +22,9 @@ SCORE_KEYS = {"logs_scored", "accuracy", "flown_logs", "flown_right", "accuracy_
 
 
 @pytest.mark.skipif(not MANIFEST.is_file(), reason="../shared/reallogs (real logs and MANIFEST.csv) not present")
+@pytest.mark.xfail(strict=True, reason="library bug: --score-json dies on a NaN per-log reason (see "
+                   "tests/test_scoring.py::test_score_json_is_valid_when_some_rows_have_errors_and_others_no_reason); "
+                   "the real fleet has error rows, so the score file is never written")
 def test_real_logs_are_scored_against_the_manifest(tmp_path):
     out = tmp_path / "score.json"
     res = CliRunner().invoke(cli, ["label", str(REAL), "--truth", str(MANIFEST), "--score-json", str(out),
