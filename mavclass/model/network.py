@@ -129,26 +129,17 @@ class AllClassInference:
             lin = [net.layer1, net.layer2, net.layer3, net.layer4, net.layer5]
             w1 = lin[0].weight.double()
             n = self.n_inputs
-            # Layer 1: sigmoid(2 a1), so h1 = 2 g1 - 1 (scaling by 2 is exact).
+            # u = sigmoid(2 z) - 1/2 = tanh(z) / 2: every layer reads 2 z, made by doubling its weights
+            # (exact), and h = 2 u, made by doubling the next layer's weights again (exact too).
             self.w1 = (2 * w1[:, :n]).T.float().contiguous()  # (F, H)
             self.b1 = (2 * lin[0].bias.double()).float()
             self.class_columns = (2 * w1[:, n:]).T.float().contiguous()  # (C, H)
-            beta = [-1.0]
-            self.w, self.b = [], []
-            for k in range(1, 5):
-                wk, bk = lin[k].weight.double(), lin[k].bias.double()
-                # z = W h + b with h = 2 g + beta; the sigmoid reads 2 z.
-                self.w.append((4 * wk).T.float().contiguous())
-                self.b.append((2 * (bk + beta[k - 1] * wk.sum(1))).float())
-                beta.append(-1.0 + sum(c * beta[j] for c, j in _OUTSIDE_SKIPS[k]))
-            # mix = sum(c h_j) = sum(2 c g_j) + sum(c beta_j): computed as g5 + 0.6 (g3 + (2/3) g1).
-            c5, c3, c1 = (2 * c for c, _ in _OUTPUT_MIX)
-            assert c5 == 1.0
-            self._mix = (c3, c1 / c3)
-            offset = sum(c * beta[j] for c, j in _OUTPUT_MIX)
+            self.w = [(4 * layer.weight.double()).T.float().contiguous() for layer in lin[1:]]
+            self.b = [(2 * layer.bias.double()).float() for layer in lin[1:]]
             wo, bo = net.out.weight.double()[self.outputs], net.out.bias.double()[self.outputs]
-            self.wo = wo.T.float().contiguous()  # (H, K)
-            self.bo = (bo + offset * wo.sum(1)).float()
+            # mix = 0.5 h5 + 0.3 h3 + 0.2 h1 = 0.6 (u3 + 2/3 u1 + 5/3 u5)
+            self.wo = (0.6 * wo).T.float().contiguous()  # (H, K)
+            self.bo = bo.float()
 
     def _buffers(self, rows: int) -> list[torch.Tensor]:
         bufs = getattr(self._local, "bufs", None)
@@ -165,13 +156,13 @@ class AllClassInference:
         b0, b1, b2, b3 = self._buffers(rows)
         a = torch.addmm(self.b1, x, self.w1)  # (n, H): the state part of layer 1, once per point
         torch.add(a.unsqueeze(1), self.class_columns, out=b0.view(n, c, self.hidden))
-        g1 = b0.sigmoid_()
+        u1 = b0.sigmoid_().sub_(0.5)
         w2, w3, w4, w5 = self.w
         bb2, bb3, bb4, bb5 = self.b
-        g2 = torch.addmm(bb2, g1, w2, out=b1).sigmoid_().add_(g1)
-        g3 = torch.addmm(bb3, g2, w3, out=b2).sigmoid_().add_(g2, alpha=0.7).add_(g1, alpha=0.3)
-        g4 = torch.addmm(bb4, g3, w4, out=b1).sigmoid_().add_(g3)  # g2 is no longer needed
-        g3.add_(g1, alpha=self._mix[1])  # g3 + (2/3) g1: only the output mix reads it now
-        g5 = torch.addmm(bb5, g4, w5, out=b3).sigmoid_().add_(g4, alpha=0.6).add_(g1, alpha=0.4)
-        mix = g5.add_(g3, alpha=self._mix[0])
+        u2 = torch.addmm(bb2, u1, w2, out=b1).sigmoid_().sub_(0.5).add_(u1)
+        u3 = torch.addmm(bb3, u2, w3, out=b2).sigmoid_().sub_(0.5).add_(u2, alpha=0.7).add_(u1, alpha=0.3)
+        u4 = torch.addmm(bb4, u3, w4, out=b1).sigmoid_().sub_(0.5).add_(u3)  # u2 is no longer needed
+        u3.add_(u1, alpha=2 / 3)  # only the output mix reads u3 now
+        u5 = torch.addmm(bb5, u4, w5, out=b3).sigmoid_().sub_(0.5).add_(u4, alpha=0.6).add_(u1, alpha=0.4)
+        mix = u3.add_(u5, alpha=5 / 3)
         return torch.addmm(self.bo, mix, self.wo).view(n, c, len(self.outputs))
