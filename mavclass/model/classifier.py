@@ -39,7 +39,7 @@ from .modelfile import ModelBundle, ModelFileError, load_model
 from .network import AllClassInference
 
 DEFAULT_MODEL_NAME = "default.pt"
-ROWS_PER_PASS = 1024  # samples per forward pass (times the classes): one worker's activations stay in its L2 (2048: ~4% slower, 32768: 2x)
+ROWS_PER_PASS = 1024  # samples per forward pass (times the classes); 2048 and 4096 measured within noise of it (2026-12)
 
 
 @dataclass
