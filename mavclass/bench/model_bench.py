@@ -148,9 +148,11 @@ def bench_model(model_path, batch, repeats, runs, threads, baseline, seed) -> No
         lat_r, lat_pair = _ratio(old_lat, lat["current"])
         tput_r, tput_pair = _ratio(tput["current"], old_rate)
         with np.errstate(invalid="ignore", divide="ignore"):
-            rel = np.nanmax(np.abs(losses["current"] - losses["previous"]) / np.abs(losses["previous"]))
+            rel = np.abs(losses["current"] - losses["previous"]) / np.abs(losses["previous"])
         click.echo(f"previous implementation, same run, turn about: one window median "
                    f"{statistics.median(old_lat) * 1000:.2f} ms, batched median {statistics.median(old_rate):.0f} "
                    f"windows/s")
         click.echo(f"speed-up: batched {tput_r:.2f}x (median of the turn-about ratios {tput_pair:.2f}x), "
-                   f"one window {lat_r:.2f}x ({lat_pair:.2f}x); losses agree to {rel:.1e} relative (largest)")
+                   f"one window {lat_r:.2f}x ({lat_pair:.2f}x); losses agree to {np.nanmedian(rel):.1e} relative "
+                   f"(median; largest {np.nanmax(rel):.1e}, at a loss of {losses['previous'].flat[np.nanargmax(rel)]:.2g}, "
+                   f"median loss {np.nanmedian(losses['previous']):.2g})")
