@@ -160,7 +160,7 @@ def rotor_mission(airframe: str, rng: np.random.Generator, min_seconds: float,
         b.go(start + [0, 0, -cruise], fast)
 
     home = np.array([start[0], start[1], b.pos[2]])
-    if np.linalg.norm(home - b.pos) > 1.0:
-        b.go(home, rng.uniform(*env.speed))
+    if np.linalg.norm(home - b.pos) > 1.0:  # RTL: drawn vehicles return at their own WPNAV-like speed
+        b.go(home, rng.uniform(*env.speed) if envelope is None else rng.uniform(0.6, 1.0) * env.speed[1])
     b.go(start, rng.uniform(0.6, 1.5), phase="land")
     return kind, start, b.legs, face
