@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from .evidence import AMBIGUOUS as AMBIGUOUS  # re-exported
-from .validity import gate_windows, ground_reference
+from .validity import gate_windows
 from .vehicle_status import CLASSIFICATION_FIELDS, JsonLineSink, VehicleStatus  # re-exported
 from .verdict import DEFAULT_CONFIG, VehicleEvidence, VerdictConfig, judge_vehicle, judge_windows
 from .verdict import is_mismatch as is_mismatch  # re-exported: the one mismatch rule
@@ -66,7 +66,6 @@ class Monitor:
         self._requested: dict[tuple[int, int], float] = {}  # key -> wall time of the last stream request
         self._last_try: dict[tuple[int, int], float] = {}  # key -> wall time of a window attempt that failed
         self._evidence: dict[tuple[int, int], VehicleEvidence] = {}  # key -> its windows' verdicts and loss sums
-        self._ground: dict[tuple[int, int], float] = {}  # key -> lowest point seen (NED down, m), for the gate
         self._copy_seconds = self.window_seconds + 3.0  # what a window needs, with context and margin
         self.classify_calls = 0
         self.errors: dict[str, int] = {}  # "stage:ExceptionType" -> count (never raised)
@@ -93,7 +92,6 @@ class Monitor:
                 self._last_try.pop(key, None)
                 self._requested.pop(key, None)
                 self._evidence.pop(key, None)
-                self._ground.pop(key, None)
         candidates: list[tuple[float, int, Any, VehicleStatus]] = []
         for n, v in enumerate(vehicles):
             key = _key(v)
@@ -158,9 +156,10 @@ class Monitor:
             return []
         self.classify_calls += 1
         gate: list[str] = []
-        for v, window, st in due:
+        for v, window, _ in due:
             try:
-                gate += gate_windows(window, _track_of(v), ground_down=self._lowest(st.key, _track_of(v)))
+                # no data-only ground test live: a listener that joins a hovering vehicle never saw the ground
+                gate += gate_windows(window, _track_of(v), ground_down=math.nan)
             except Exception as exc:  # noqa: BLE001 - a gate that cannot judge lets the window through
                 self._count_error("gate", exc)
                 gate.append("")
@@ -195,15 +194,6 @@ class Monitor:
             self._last_eval[st.key] = (now, _newest_sample_time(v) or 0.0)
             fresh.append(st)
         return fresh
-
-    def _lowest(self, key: tuple[int, int], track: Any) -> float | None:
-        """The lowest point (NED down) seen of a vehicle so far: the live ring forgets, this does not."""
-        low = ground_reference(track)
-        prev = self._ground.get(key)
-        if low is None:
-            return prev
-        self._ground[key] = low if prev is None else max(prev, low)
-        return self._ground[key]
 
     def _set_mismatch(self, st: VehicleStatus) -> None:
         """Both flags: the latest window's verdict, and the evidence since first seen, against the declared class."""

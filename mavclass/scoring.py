@@ -48,6 +48,11 @@ def read_truth(path: str | os.PathLike) -> dict[str, dict[str, str]]:
     return rows
 
 
+def _text(value: Any) -> str | None:
+    """A report cell as text, None for empty cells (pandas stores them as NaN)."""
+    return value if isinstance(value, str) and value else None
+
+
 def _right(label: Any, truth: str, class_names: list[str], config: VerdictConfig) -> bool:
     if label == truth:
         return True
@@ -78,7 +83,7 @@ def score_report(rows: pd.DataFrame, truth: dict[str, dict[str, str]], class_nam
                         "confidence": None if pd.isna(main["confidence"]) else float(main["confidence"]),
                         "right": _right(label, true_class, class_names, config),
                         "no_class_without_flight": (not gives_class) if flight == "no" else None,
-                        "reason": main.get("reason") if isinstance(main.get("reason"), str) else main.get("error")})
+                        "reason": _text(main.get("error")) or _text(main.get("reason"))})
     logs = pd.DataFrame(per_log)
     flown = logs[logs["flight"] == "yes"] if len(logs) else logs
     no_flight = logs[logs["flight"] == "no"] if len(logs) else logs

@@ -167,11 +167,16 @@ def gate_windows(windows, track=None, limits: GateLimits = DEFAULT_LIMITS,
                  ground_down: float | None = None) -> list[str]:
     """One reason per window ("" = valid flight data), from the data and, with ``track``, its
     raw sample times and status. ``ground_down``: the lowest point seen (NED down, m) for the
-    data-only ground test; by default the track's own lowest point when a track is given."""
+    data-only ground test; by default the track's own lowest point when a track is given. The
+    data-only test is skipped for a vehicle that reports its armed or landed state (every
+    MAVLink heartbeat does): a live listener that joins a hovering vehicle has not seen the ground."""
     n = len(windows)
     if n == 0:
         return []
-    if ground_down is None and track is not None:
+    status = getattr(track, "status", None)
+    if status is not None and (status.known("armed") or status.known("landed")):
+        ground_down = None  # the vehicle says whether it is armed or landed: trust that, not the height
+    elif ground_down is None and track is not None:
         ground_down = ground_reference(track)
     out: list[str] = []
     seconds = float(windows.seconds)

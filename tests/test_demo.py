@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import re
 
-import pytest
 from click.testing import CliRunner
 
 from mavclass.cli.main import cli
@@ -12,10 +11,6 @@ from mavclass.cli.main import cli
 ROTORCRAFT_KINDS = ("quadcopter", "helicopter")
 
 
-@pytest.mark.xfail(strict=True, reason="library bug (mavclass.validity data ground test, live): a rotorcraft "
-                   "hovering since the listener started is gated 'on the ground: no climb and no ground speed within "
-                   "0.5 m of the lowest point', because the lowest point seen live is its own hover altitude; the "
-                   "demo vehicles report armed (base_mode 128) in AUTO and are judged invalid in every window")
 def test_demo_shows_every_vehicle_labelled_and_the_spoofer_flagged():
     # 8 s at 3x real time: the 10 s windows fill after ~3.3 s, so every vehicle gets labels
     res = CliRunner().invoke(cli, ["demo", "--duration", "8", "--speed", "3", "--seed", "1"],

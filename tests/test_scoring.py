@@ -150,10 +150,6 @@ def test_label_score_options_user_errors(tmp_path):
     assert res.exit_code == 2 and "missing file, class" in res.output
 
 
-@pytest.mark.xfail(strict=True, reason="library bug (mavclass.scoring.score_report): in a report DataFrame whose "
-                   "'reason' / 'error' columns mix strings and None, pandas stores the None as NaN; a log with neither "
-                   "gets reason NaN, and `label --score-json` (json.dumps allow_nan=False; default= is never called for "
-                   "floats) dies with 'ValueError: Out of range float values are not JSON compliant: nan'")
 def test_score_json_is_valid_when_some_rows_have_errors_and_others_no_reason():
     from mavclass.labelling import _report, error_row
 

@@ -113,13 +113,13 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
 
 def _score(report, truth_rows: dict, score_json: str | None, err: bool) -> None:
     """Print the fleet's scores (on stderr when stdout carries CSV / JSON) and write them as JSON."""
-    from ..labelling import _clean
+    from ..model.evaluation import to_jsonable
     from ..scoring import format_score, score_report
 
     score = score_report(report.rows, truth_rows, report.class_names)
     click.echo(("\n" if not err else "") + format_score(score), err=err)
     if score_json:
-        doc = json.dumps(score, indent=2, allow_nan=False, default=_clean)
+        doc = json.dumps(to_jsonable(score), indent=2, allow_nan=False)
         with output_errors(score_json):
             write_text_atomic(score_json, doc + "\n")
         wrote(score_json)
