@@ -345,6 +345,11 @@ def _short_track_note(track: Any, seconds: float) -> str:
     try:
         from .validity import DEFAULT_LIMITS, SPARSE
 
+        if len(track.attitude) and not len(track.position):
+            from .validity import NO_POSITION
+
+            return (f"{NO_POSITION}: {len(track.attitude)} attitude samples but no position with a fix "
+                    "(no LOCAL_POSITION_NED / EKF position, no GPS fix)")
         rates = [r for r in track.rates().values() if r > 0]
         if rates and min(rates) < DEFAULT_LIMITS.min_rate:
             note = (f"{SPARSE}: {min(rates):.1f} Hz (< {DEFAULT_LIMITS.min_rate:g} Hz), no complete "
