@@ -11,7 +11,8 @@ import pytest
 from click.testing import CliRunner
 from rich.console import Console
 
-from mavclass.labelling import LabelReport, error_row, format_table, shorten_middle, truncate_end
+from mavclass.label_report import shorten_middle, truncate_end
+from mavclass.labelling import LabelReport, error_row, format_table
 from mavclass.live_table import LiveDisplay, natural_width, render_table
 from mavclass.vehicle_status import VehicleStatus
 
