@@ -52,7 +52,7 @@ from typing import Any
 import numpy as np
 
 from .declared import CLASS_MAV_TYPE, NAME_MAV_TYPE, combine_kinds, firmware_kind
-from .errors import TelemetryFileError
+from .errors import TelemetryFileError, require_log_file
 from .geo import course_to_ne, geodetic_to_ned, valid_fix
 from .track import FILE_CAPACITY, Track
 
@@ -220,10 +220,7 @@ def open_dataflash(path: str | os.PathLike):
     from pymavlink import DFReader
 
     p = str(path)
-    if not os.path.isfile(p):
-        raise TelemetryFileError(f"{p}: no such file")
-    if os.path.getsize(p) == 0:
-        raise TelemetryFileError(f"{p}: empty file")
+    require_log_file(p)
     try:
         with open(p, "rb") as f:
             head = f.read(8000)

@@ -52,7 +52,7 @@ from pyulog import ULog
 
 from .dataflash import _euler_rates, _interp_rates, _quiet
 from .declared import declared_name
-from .errors import TelemetryFileError
+from .errors import TelemetryFileError, require_log_file
 from .track import FILE_CAPACITY, MAX_TIME_MS, Track
 
 MAV_AUTOPILOT_PX4 = 12
@@ -189,10 +189,7 @@ class _BoundedULog(ULog):
 
 def _open(path: str, capacity: int) -> _BoundedULog:
     """Parse a .ulg with clean errors: TelemetryFileError with a one-line reason."""
-    if not os.path.isfile(path):
-        raise TelemetryFileError(f"{path}: no such file")
-    if os.path.getsize(path) == 0:
-        raise TelemetryFileError(f"{path}: empty file")
+    require_log_file(path)
     try:
         with open(path, "rb") as f:
             if f.read(7) != ULog.HEADER_BYTES:
