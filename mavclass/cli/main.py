@@ -10,7 +10,7 @@ import click
 COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("mavclass.cli.sim_cmd:sim", "Simulate vehicles and stream their MAVLink telemetry."),
     "listen": ("mavclass.cli.listen_cmd:listen", "Classify live MAVLink vehicles in a table."),
-    "label": ("mavclass.cli.label_cmd:label", "Label the vehicles in .tlog / .bin logs."),
+    "label": ("mavclass.cli.label_cmd:label", "Label the vehicles in .tlog / .bin / .ulg logs (verdicts, fleet scores)."),
     "demo": ("mavclass.cli.demo_cmd:demo", "Simulator plus live classifier on 127.0.0.1."),
     "dataset": ("mavclass.cli.dataset_cmd:dataset", "Write a simulated training dataset (.npz)."),
     "train": ("mavclass.cli.train_cmd:train", "Train a PIRNN model."),
