@@ -63,6 +63,18 @@ def vehicle_messages(path, sysids: set[int]) -> dict[tuple[int, str], list[tuple
     return out
 
 
+def wait_until_stable(path, deadline: float, quiet: float = 1.0) -> None:
+    """Return once `path` has not grown for `quiet` seconds (or at the deadline)."""
+    size, since = -1, time.monotonic()
+    while time.monotonic() < deadline:
+        now = path.stat().st_size if path.exists() else -1
+        if now != size:
+            size, since = now, time.monotonic()
+        elif time.monotonic() - since >= quiet:
+            return
+        time.sleep(0.1)
+
+
 def ours_forwarded(packets: list[bytes], sysids: set[int]) -> list[bytes]:
     """Our vehicles' MAVLink 2 packets among what arrived at MAVProxy's --out (it adds its own heartbeats)."""
     return [p for p in list(packets) if p[:1] == b"\xfd" and len(p) > 5 and p[5] in sysids]
@@ -94,7 +106,8 @@ def test_mavproxy_routes_and_logs_the_stream(tmp_path) -> None:
     rx.start()
     cmd = [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{master}",
            f"--out=udpout:127.0.0.1:{out}", f"--logfile={mp_log}", f"--state-basedir={tmp_path}",
-           "--daemon", "--non-interactive", "--nowait", "--default-modules="]
+           "--daemon", "--non-interactive", "--nowait", "--default-modules=",
+           "--cmd=set flushlogs True"]
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT)
     try:
@@ -112,6 +125,9 @@ def test_mavproxy_routes_and_logs_the_stream(tmp_path) -> None:
         deadline = time.monotonic() + 15
         while time.monotonic() < deadline and len(ours_forwarded(forwarded, sysids)) < n_sent:
             time.sleep(0.1)
+        # MAVProxy logs from a queue in its own thread, after forwarding; with flushlogs set the
+        # file grows as the queue drains: stop it only once the log has stopped growing.
+        wait_until_stable(mp_log, deadline=time.monotonic() + 15)
     finally:
         proc.terminate()
         try:
