@@ -3,8 +3,7 @@ gives the losses of a straightforward float64 computation to float32 rounding.
 
 The reference smooths every sample with an explicit loop, builds the body-frame
 features with its own rotation matrices, and runs a float64 copy of the network
-once per class through the plain ``forward``: nothing of the fast path is shared
-but the residual centring of mavclass.model.losses.
+once per class through the plain ``forward``: nothing of the fast path is shared.
 """
 
 import copy
@@ -16,7 +15,6 @@ import torch
 
 from mavclass.model.classifier import Classifier, sample_indices
 from mavclass.model.features import smoothing_length
-from mavclass.model.losses import centre_residuals
 from mavclass.model.modelfile import Normaliser
 from mavclass.model.network import PIRNN, AllClassInference
 
@@ -43,7 +41,7 @@ def reference_losses(bundle, states, derivs, rate) -> np.ndarray:
     idx = sample_indices(n_samp, bundle.max_points)
     out = np.full((n_win, len(bundle.class_names)), np.nan)
     for i in range(n_win):
-        xs, ys, rots = [], [], []
+        xs, ys = [], []
         for j in idx:
             nb = [min(max(j + o, 0), n_samp - 1) for o in range(-h, h + 1)]
             s = states[i, nb].copy()
@@ -56,7 +54,6 @@ def reference_losses(bundle, states, derivs, rate) -> np.ndarray:
             if np.isfinite(x).all() and np.isfinite(y).all():
                 xs.append(x)
                 ys.append(y)
-                rots.append(r)
         if not xs:
             continue
         xn = norm.inputs(torch.tensor(np.array(xs)))
@@ -64,9 +61,6 @@ def reference_losses(bundle, states, derivs, rate) -> np.ndarray:
         with torch.no_grad():
             for c in range(len(bundle.class_names)):
                 res = net(xn, torch.full((len(xs),), c)) - yn
-                if bundle.centring != "none":
-                    res = centre_residuals(res[None], torch.tensor(np.array(rots))[None], norm.target_std.double(),
-                                           horizontal=bundle.centring == "ned-window-h")[0]
                 out[i, c] = float(((res**2) * w).sum(-1).mean())
     return out
 
@@ -88,7 +82,7 @@ def random_windows(n: int, n_samp: int, seed: int) -> np.ndarray:
     return states, derivs
 
 
-def random_bundle(skip: str, centring: str, seed: int, normaliser: str = "standard"):
+def random_bundle(skip: str, seed: int):
     """The shipped model's settings with a random network (or skip reading), weights and normaliser."""
     bundle = copy.deepcopy(Classifier.load(MODELS / "default.pt").bundle)
     torch.manual_seed(seed)
@@ -99,23 +93,20 @@ def random_bundle(skip: str, centring: str, seed: int, normaliser: str = "standa
     bundle.network = net.eval()
     g = torch.Generator().manual_seed(seed)
     bundle.normaliser = Normaliser(torch.randn(10, generator=g), torch.rand(10, generator=g) + 0.5,
-                                   torch.randn(12, generator=g), torch.rand(12, generator=g) + 0.5, normaliser)
+                                   torch.randn(12, generator=g), torch.rand(12, generator=g) + 0.5)
     bundle.target_weights = torch.tensor([0.0, 0.5, 0, 1, 2, 1, 0, 0, 0.3, 1, 1, 0.5])
-    bundle.centring = centring
     return bundle
 
 
-CASES = [("shipped", None, None, "standard"), ("outside", "outside", "none", "standard"),
-         ("inside", "inside", "none", "standard"), ("centred", "outside", "ned-window", "standard"),
-         ("centred-h-asinh", "outside", "ned-window-h", "robust-asinh")]
+CASES = [("shipped", None), ("outside", "outside"), ("inside", "inside")]
 
 
-@pytest.mark.parametrize("name,skip,centring,normaliser", CASES, ids=[c[0] for c in CASES])
-def test_fast_losses_match_float64_reference(name, skip, centring, normaliser):
+@pytest.mark.parametrize("name,skip", CASES, ids=[c[0] for c in CASES])
+def test_fast_losses_match_float64_reference(name, skip):
     if skip is None:
         clf = Classifier.load(MODELS / "default.pt", threads=2)
     else:
-        clf = Classifier(random_bundle(skip, centring, 7, normaliser), threads=2)
+        clf = Classifier(random_bundle(skip, 7), threads=2)
     states, derivs = random_windows(40, 250, 3)
     fast = clf.window_losses(states, derivs, rate=25.0)  # 40 windows: three passes on two workers
     ref = reference_losses(clf.bundle, states, derivs, 25.0)
@@ -136,7 +127,7 @@ def test_inference_equals_forward_all_classes_and_follows_new_weights():
     infer = AllClassInference(net, [3, 4, 11])
     with torch.inference_mode():
         torch.testing.assert_close(infer(x), net.forward_all_classes(x)[..., [3, 4, 11]], rtol=1e-5, atol=1e-5)
-    clf = Classifier(random_bundle("outside", "none", 1), threads=1)
+    clf = Classifier(random_bundle("outside", 1), threads=1)
     states, derivs = random_windows(6, 250, 5)
     before = clf.window_losses(states, derivs, rate=25.0)
     with torch.no_grad():

@@ -98,7 +98,7 @@ def test_mismatched_contents(tmp_path):
 
     def bad_features(p):
         meta = json.loads(p["metadata"])
-        meta["feature_key"] = "heading-v1"  # 8 inputs, the weights expect 10
+        meta["feature_key"] = "heading-v1"  # tried once, not a feature set this mavclass knows
         p["metadata"] = json.dumps(meta)
 
     def not_ours(p):

@@ -21,8 +21,7 @@ def _previous_classifier_type():
     import torch
 
     from ..model.classifier import Classifier, _run_passes, sample_indices
-    from ..model.features import _rotation_body_to_ned, make_inputs_targets, smooth_windows
-    from ..model.losses import centre_residuals
+    from ..model.features import make_inputs_targets, smooth_windows
 
     class PreviousClassifier(Classifier):
         """``window_losses`` as it was: PIRNN.forward_all_classes (tanh, every output), np.where copies,
@@ -58,16 +57,10 @@ def _previous_classifier_type():
             valid = np.isfinite(x).all(-1) & np.isfinite(y).all(-1)
             x = np.where(valid[..., None], x, 0.0).astype(np.float32)
             y = np.where(valid[..., None], y, 0.0).astype(np.float32)
-            centring = self.bundle.centring
             with torch.inference_mode():
                 xb = self._norm.inputs(torch.from_numpy(x))
                 yb = self._norm.targets(torch.from_numpy(y))
                 res = self.network.forward_all_classes(xb) - yb.unsqueeze(-2)
-                if centring != "none":
-                    rot = _rotation_body_to_ned(st[..., 6], st[..., 7], st[..., 8]).astype(np.float32)
-                    rot = np.where(valid[..., None, None], rot, 0.0).astype(np.float32)
-                    res = centre_residuals(res, torch.from_numpy(rot), self._norm.target_std,
-                                           torch.from_numpy(valid), horizontal=centring == "ned-window-h")
                 per_point = (res**2 * self._weights).sum(-1).numpy().astype(np.float64)
             counts = valid.sum(1)
             total = (per_point * valid[..., None]).sum(1)

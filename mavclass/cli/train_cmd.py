@@ -53,20 +53,8 @@ def _pair(text: str | None, name: str) -> tuple[float, float] | None:
               help="Targets in the loss: dynamic (forces, angular accelerations) or all 12. Default: dynamic.")
 @click.option("--features", "feature_key", type=click.Choice(sorted(FEATURE_SETS)), default=None,
               help="Invariant feature set (default body-v1).")
-@click.option("--normaliser", type=click.Choice(["standard", "robust-asinh"]), default=None,
-              help="Standardisation of inputs/targets (default: the recipe's, standard).")
 @click.option("--smoothing", default=None, type=click.FloatRange(min=0), help="Moving-average seconds (default 0.1).")
-@click.option("--centring", type=click.Choice(["none", "ned-window", "ned-window-h"]), default=None,
-              help="Residual centring in losses (training and classification): ned-window removes each window's "
-                   "mean NED specific-force residual (an unknown constant wind), ned-window-h only its horizontal part. "
-                   "Default: none.")
 @click.option("--noise-augment", default=None, help="SX,SD: also train on a copy with the paper's Gaussian noise.")
-@click.option("--rank-weight", default=None, type=click.FloatRange(min=0),
-              help="Weight of the ranking term: a hinge on each training window's per-class losses that asks the "
-                   "true class to fit better than every other by --rank-margin (the argmin rule is unchanged). "
-                   "Default: 0 (off).")
-@click.option("--rank-margin", default=None, type=click.FloatRange(min=0),
-              help="Margin of the ranking term, in standardised squared error (default 0.05).")
 @click.option("--lr", default=None, type=click.FloatRange(min=0, min_open=True),
               help="Peak learning rate (default: the recipe's; lower it to fine-tune with --init).")
 @click.option("--init", "init", type=click.Path(exists=True, dir_okay=False), default=None,
@@ -78,8 +66,7 @@ def _pair(text: str | None, name: str) -> tuple[float, float] | None:
 @wind_option
 @click.option("--progress/--no-progress", default=True, show_default=True)
 def train(families, per_class, seconds, derivatives, rate, window, telemetry_rates, loss, datasets, logs, manifest,
-          recipe, budget, epochs, targets, feature_key, normaliser, smoothing, centring, noise_augment, rank_weight,
-          rank_margin, lr, init, seed, output, plots, threads, wind, progress) -> None:
+          recipe, budget, epochs, targets, feature_key, smoothing, noise_augment, lr, init, seed, output, plots, threads, wind, progress) -> None:
     """Train a PIRNN model and write it (with its training record) to --output."""
     import numpy as np
 
@@ -115,15 +102,10 @@ def train(families, per_class, seconds, derivatives, rate, window, telemetry_rat
         changes["feature_key"] = feature_key
     if epochs:
         changes["epochs"] = epochs
-    if normaliser:
-        changes["normaliser"] = normaliser
     if smoothing is not None:
         changes["smoothing_seconds"] = smoothing
-    if centring is not None:
-        changes["centring"] = centring
-    for key, value in (("rank_weight", rank_weight), ("rank_margin", rank_margin), ("lr", lr)):
-        if value is not None:
-            changes[key] = value
+    if lr is not None:
+        changes["lr"] = lr
     r = r.with_(**changes)
     init_bundle = None
     if init:

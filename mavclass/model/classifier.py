@@ -3,8 +3,7 @@
 Each window is first smoothed with the model's moving average (if any),
 then for each class i, L_i = mean over the window's samples of the
 weighted mean squared error between predicted and observed standardised
-targets (with ``centring = "ned-window"`` in the model file, the window-mean
-NED specific-force residual is removed first: :mod:`mavclass.model.losses`); p_i = softmax(-gamma * L_i); the label is argmin L_i.
+targets; p_i = softmax(-gamma * L_i); the label is argmin L_i.
 
 A window whose data carry no motion (:func:`mavclass.motion.is_informative`
 false: parked, or hovering perfectly still) is labelled ``ambiguous`` with the
@@ -33,8 +32,7 @@ from ..calibration import Calibration
 from ..evidence import AMBIGUOUS as AMBIGUOUS  # one name for "no class", re-exported
 from ..motion import STATIC_THRESHOLD
 from ..windowbatch import WindowBatch
-from .features import _rotation_body_to_ned, make_inputs_targets, smooth_windows
-from .losses import centre_residuals
+from .features import make_inputs_targets, smooth_windows
 from .modelfile import ModelBundle, ModelFileError, load_model
 from .network import AllClassInference
 
@@ -215,9 +213,7 @@ class Classifier:
         cached = getattr(self, "_infer_cache", None)
         if cached is None or cached[0] != key:
             weighted = torch.nonzero(self._weights).flatten().tolist()
-            # centring mixes the force residuals and passes the others through: it reads every output
-            outputs = weighted if self.bundle.centring == "none" else None
-            cached = self._infer_cache = (key, AllClassInference(self.network, outputs))
+            cached = self._infer_cache = (key, AllClassInference(self.network, weighted))
         return cached[1]
 
     def _pass_losses(self, states: np.ndarray, derivatives: np.ndarray, idx: np.ndarray, rate: float,
@@ -231,16 +227,10 @@ class Classifier:
             x[~valid] = 0.0
             y[~valid] = 0.0
         n_win, n_pts = valid.shape
-        centring = self.bundle.centring
         with torch.inference_mode():
             xb = self._norm.inputs(torch.from_numpy(x).view(n_win * n_pts, -1))
             yb = self._norm.targets(torch.from_numpy(y))[..., infer.outputs]
             res = infer(xb).view(n_win, n_pts, -1, len(infer.outputs)).sub_(yb.unsqueeze(-2))  # (w, P, C, K)
-            if centring != "none":
-                rot = _rotation_body_to_ned(st[..., 6], st[..., 7], st[..., 8]).astype(np.float32)
-                rot[~valid] = 0.0
-                res = centre_residuals(res, torch.from_numpy(rot), self._norm.target_std, torch.from_numpy(valid),
-                                       horizontal=centring == "ned-window-h")
             per_point = (res.square_() @ self._weights[infer.outputs]).numpy().astype(np.float64)  # (w, P, C)
         if valid.all():
             return per_point.mean(1)

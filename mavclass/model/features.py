@@ -1,9 +1,9 @@
 """Invariant network inputs and targets built from canonical 12-states and their derivatives.
 
 Physics does not depend on where a vehicle is or which way it points, so the
-network never sees position or yaw. Two feature sets exist; the model file
-names the one it was trained with (``name`` + ``version``) so a classifier can
-never feed a model the wrong layout.
+network never sees position or yaw. The model file names the feature set it
+was trained with (``name`` + ``version``) so a classifier can never feed a
+model the wrong layout.
 
 ``body``  (default): inputs are the velocity in the body frame (R^T v_ned),
 sin/cos of roll and pitch, and the body rates p, q, r; targets are the
@@ -13,11 +13,9 @@ the unknown thrust of a rotorcraft acts along one axis only, so the other
 force components are predictable from the state: that is where drag and mass
 show, and what separates the classes.
 
-``heading``: the velocity and acceleration rotated by -yaw (heading frame),
-roll, pitch, p, q, r; the targets in the same heading frame. This is the
-simpler reading of the issue and is kept for comparison.
+(A heading-frame set was tried and not shipped: docs/experiments.md.)
 
-Both are exactly invariant to any translation (positions are unused) and to
+The features are exactly invariant to any translation (positions are unused) and to
 any yaw rotation (yaw only enters through R, and a yaw rotation of the world
 rotates v and dv/dt the same way).
 """
@@ -66,7 +64,6 @@ FEATURE_SETS: dict[str, FeatureSet] = {
     "body-v1": FeatureSet(
         "body", 1, ("u", "v", "w", "sin_roll", "cos_roll", "sin_pitch", "cos_pitch", "p", "q", "r")
     ),
-    "heading-v1": FeatureSet("heading", 1, ("vxh", "vyh", "vz", "roll", "pitch", "p", "q", "r")),
 }
 DEFAULT_FEATURES = "body-v1"
 
@@ -102,16 +99,6 @@ def _to_body(vec_ned: np.ndarray, rot: np.ndarray) -> np.ndarray:
     return np.einsum("...ji,...j->...i", rot, vec_ned)
 
 
-def _to_heading(vec_ned: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-    """Rz(-yaw) v: the NED vector seen from a frame that turns with the heading."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    out = np.empty_like(vec_ned)
-    out[..., 0] = c * vec_ned[..., 0] + s * vec_ned[..., 1]
-    out[..., 1] = -s * vec_ned[..., 0] + c * vec_ned[..., 1]
-    out[..., 2] = vec_ned[..., 2]
-    return out
-
-
 def make_inputs_targets(
     states: np.ndarray, derivatives: np.ndarray, feature_key: str = DEFAULT_FEATURES
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -138,12 +125,6 @@ def make_inputs_targets(
         )
         targets[..., 0:3] = _to_body(deriv[..., 0:3], rot)
         targets[..., 3:6] = _to_body(deriv[..., 3:6] - GRAVITY_NED, rot)
-    elif fs.name == "heading":
-        inputs = np.concatenate(
-            [_to_heading(vel, yaw), np.stack([roll, pitch], axis=-1), rates], axis=-1
-        )
-        targets[..., 0:3] = _to_heading(deriv[..., 0:3], yaw)
-        targets[..., 3:6] = _to_heading(deriv[..., 3:6], yaw)
     else:  # pragma: no cover - registry and branches are kept together
         raise ValueError(f"feature set {fs.key} has no implementation")
     return inputs.astype(np.float32), targets.astype(np.float32)

@@ -27,12 +27,11 @@ import torch
 from ..atomic import atomic_write
 from ..calibration import Calibration
 from .features import get_feature_set
-from .losses import CENTRINGS
 from .network import PIRNN
 
 FORMAT = "mavclass-pirnn"
-FORMAT_VERSION = 2  # written when the file uses residual centring; 1 otherwise (older readers can load it)
-READABLE_VERSIONS = (1, 2)
+FORMAT_VERSION = 1
+READABLE_VERSIONS = (1,)  # 2 marked files with residual centring, an experiment no longer carried
 
 
 class ModelFileError(ValueError):
@@ -43,18 +42,12 @@ class ModelFileError(ValueError):
         super().__init__(f"model file {self.path}: {problem}")
 
 
-NORMALISERS = ("standard", "robust-asinh")
+NORMALISERS = ("standard",)  # robust-asinh was tried, not shipped (docs/experiments.md)
 
 
 @dataclass
 class Normaliser:
-    """Per-feature standardisation fitted on the training split.
-
-    ``standard``: (v - mean) / std. ``robust-asinh``: asinh((v - median) / scale)
-    with a robust scale (interquartile range / 1.349): typical flights keep
-    their resolution and the rare wild values (a helicopter spinning at
-    300 rad/s) are compressed instead of setting the scale for everyone.
-    """
+    """Per-feature standardisation (v - mean) / std fitted on the training split."""
 
     input_mean: torch.Tensor
     input_std: torch.Tensor
@@ -62,15 +55,11 @@ class Normaliser:
     target_std: torch.Tensor
     kind: str = "standard"
 
-    def _apply(self, v: torch.Tensor, centre: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
-        z = (v - centre) / scale
-        return torch.asinh(z) if self.kind == "robust-asinh" else z
-
     def inputs(self, x: torch.Tensor) -> torch.Tensor:
-        return self._apply(x, self.input_mean, self.input_std)
+        return (x - self.input_mean) / self.input_std
 
     def targets(self, y: torch.Tensor) -> torch.Tensor:
-        return self._apply(y, self.target_mean, self.target_std)
+        return (y - self.target_mean) / self.target_std
 
 
 @dataclass
@@ -89,7 +78,6 @@ class ModelBundle:
     ambiguity_margin: float = 0.0  # relative loss gap under which an informative window is ambiguous
     smoothing_seconds: float = 0.0  # centred moving average applied to every window before the features
     min_loss_gap: float = 0.0  # absolute gap of the two best losses under which an informative window is ambiguous
-    centring: str = "none"  # "ned-window": window-mean NED specific-force residual removed (losses.py)
     training: dict = field(default_factory=dict)  # recipe, seed, data, time, metrics
     calibration: Calibration = field(default_factory=Calibration)  # fitted on held-out flights (calibration.py)
 
@@ -105,7 +93,6 @@ class ModelBundle:
             "ambiguity_margin": float(self.ambiguity_margin),
             "smoothing_seconds": float(self.smoothing_seconds),
             "min_loss_gap": float(self.min_loss_gap),
-            "centring": self.centring,
             "normaliser": self.normaliser.kind,
             "training": self.training,
             "calibration": self.calibration.to_dict(),
@@ -119,7 +106,7 @@ def save_model(bundle: ModelBundle, path: str | os.PathLike) -> Path:
     n = bundle.normaliser
     payload = {
         "format": FORMAT,
-        "format_version": 1 if bundle.centring == "none" else FORMAT_VERSION,
+        "format_version": FORMAT_VERSION,
         "metadata": json.dumps(bundle.metadata(), sort_keys=True),
         "weights": {k: v.detach().cpu().float().contiguous() for k, v in bundle.network.state_dict().items()},
         "input_mean": n.input_mean.float(),
@@ -198,12 +185,8 @@ def load_model(path: str | os.PathLike) -> ModelBundle:
         raise ModelFileError(path, "normalisation has non-positive standard deviations")
     weights_t = _vector(payload, "target_weights", fs.n_targets, path)
     centring = str(meta.get("centring", "none"))
-    if centring not in CENTRINGS:
-        raise ModelFileError(path, f"unknown residual centring {centring!r} (this mavclass knows {', '.join(CENTRINGS)})")
-    if version == 1 and centring != "none":
-        raise ModelFileError(path, f"format version 1 cannot use residual centring {centring!r}")
-    if centring != "none" and normaliser.kind != "standard":
-        raise ModelFileError(path, f"residual centring {centring!r} needs the standard normaliser, not {normaliser.kind!r}")
+    if centring != "none":
+        raise ModelFileError(path, f"residual centring {centring!r} is an experiment this mavclass no longer carries")
     try:
         return ModelBundle(
             network=network,
@@ -218,7 +201,6 @@ def load_model(path: str | os.PathLike) -> ModelBundle:
             ambiguity_margin=float(meta.get("ambiguity_margin", 0.0)),
             smoothing_seconds=float(meta.get("smoothing_seconds", 0.0)),
             min_loss_gap=float(meta.get("min_loss_gap", 0.0)),
-            centring=centring,
             training=dict(meta.get("training", {})),
             calibration=Calibration.from_dict(meta.get("calibration")),
         )

@@ -13,8 +13,9 @@ from .classifier import Classifier
 from .evaluation import summarise
 from .modelfile import ModelBundle
 from .recipes import Recipe
+from .sequences import Sequences
 from .sources import LabelledWindows, split_by_group
-from .training import History, Sequences, train_network
+from .training import History, train_network
 
 
 @dataclass
@@ -27,12 +28,11 @@ class TrainingRun:
     split_sizes: dict
 
 
-def sequences_of(lw: LabelledWindows, idx: np.ndarray, feature_key: str, smoothing_seconds: float,
-                 with_rotations: bool = False) -> Sequences:
+def sequences_of(lw: LabelledWindows, idx: np.ndarray, feature_key: str, smoothing_seconds: float) -> Sequences:
     """Network inputs and targets of the selected windows (smoothed as the classifier will)."""
     w = lw.windows
     return Sequences.from_states(w.states[idx], w.derivatives[idx], lw.labels[idx], w.rate, feature_key,
-                                 smoothing_seconds, with_rotations)
+                                 smoothing_seconds)
 
 
 def run_training(
@@ -55,17 +55,16 @@ def run_training(
     rng = np.random.default_rng(seed)
     tr, va, te = split_by_group(data, recipe.split, rng)
     smoothing = init.smoothing_seconds if init is not None else recipe.smoothing_seconds
-    rots = (init.centring if init is not None else recipe.centring) != "none"
-    train_seq = sequences_of(data, tr, recipe.feature_key, smoothing, rots)
+    train_seq = sequences_of(data, tr, recipe.feature_key, smoothing)
     if noise_augment is not None:
         from .noise import add_paper_noise
 
         level = rng.uniform(0.0, 1.0, len(tr))
         noisy = add_paper_noise(data.windows.subset(tr), level * noise_augment[0], level * noise_augment[1], rng)
         extra = Sequences.from_states(noisy.states, noisy.derivatives, data.labels[tr], data.windows.rate,
-                                      recipe.feature_key, smoothing, rots)
+                                      recipe.feature_key, smoothing)
         train_seq = Sequences.concat([train_seq, extra])
-    val_seq = sequences_of(data, va, recipe.feature_key, smoothing, rots) if len(va) else None
+    val_seq = sequences_of(data, va, recipe.feature_key, smoothing) if len(va) else None
     started = time.time()
     bundle, hist = train_network(train_seq, val_seq, recipe, data.class_names, data.windows.seconds, seed,
                                  budget=budget, init=init, progress=progress, threads=threads)

@@ -36,16 +36,8 @@ class Recipe:
     skip: str = "outside"
     max_points: int = 64  # samples per window the classifier uses
     smoothing_seconds: float = 0.1  # moving average on windows before the features (train and classify)
-    normaliser: str = "standard"  # or "robust-asinh" (median / IQR scale, asinh-compressed tails)
     split: tuple[float, float, float] = (0.8, 0.1, 0.1)
-    centring: str = "none"  # "ned-window": losses on window-centred NED specific-force residuals (losses.py)
-    centre_chunks: int = 8  # with centring: chunks spread over one window per centring group
     validate_every: float = 1.0  # epochs between validation passes
-    # ranking term (training.rank_loss): weight 0 = off; hinge margin in standardised squared error;
-    # whole windows scored per step (each with centre_chunks chunks of chunk_len spread over it)
-    rank_weight: float = 0.0
-    rank_margin: float = 0.05
-    rank_windows: int = 32
 
     def as_dict(self) -> dict:
         return asdict(self)
