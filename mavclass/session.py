@@ -50,6 +50,8 @@ class ListenConfig:
     request_streams: bool = True
     signing_key: str | None = None  # MAVLink 2 signing: reject unsigned / wrongly signed packets
     max_vehicles: int | None = None  # cap of the link's vehicle table (None: the link's default)
+    forward: tuple[str, ...] = ()  # connections every received packet is passed on to, unchanged
+    say: Callable[[str], None] | None = None  # where the "waiting for telemetry" lines go (default: stderr)
 
 
 def free_udp_port(host: str = "127.0.0.1") -> int:
@@ -84,9 +86,19 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
         options["signing_key"] = cfg.signing_key
     if cfg.max_vehicles:
         options["max_vehicles"] = cfg.max_vehicles
+    say = cfg.say or _say_stderr
+    if cfg.forward:
+        from .forwarding import Forwarder
+
+        try:
+            options["forwarder"] = Forwarder(cfg.forward, warn=say)
+        except Exception as exc:  # noqa: BLE001 - a bad string, or a serial device that will not open
+            raise ListenError(f"cannot forward: {exc}") from None
     try:
         link = LiveLink(connection, **options)
     except Exception as exc:  # noqa: BLE001 - pymavlink raises many kinds for a bad string / port / device
+        if "forwarder" in options:
+            options["forwarder"].close()
         raise ListenError(f"cannot open {cfg.connection!r}: {type(exc).__name__}: {exc}") from None
     out_file = None
     display = None
@@ -121,13 +133,14 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
             if on_status is not None:
                 on_status(st)
 
-        on_tick = None
+        waiting = None if cfg.replay else WaitingLine(link, cfg.connection, say)
+        on_tick = waiting.check if waiting is not None else None
         if cfg.table and not cfg.json_stdout:
             from .live_table import LiveDisplay
 
             display = LiveDisplay(console, monitor.class_names, monitor.window_seconds, cfg.title)
             display.start()
-            on_tick = display.update
+            on_tick = display.update  # the table shows who is heard; the line is said once, before it
 
         until = None
         if replay_thread is not None:
@@ -159,6 +172,37 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
             stdout.flush()
         except (OSError, ValueError):
             pass
+
+
+def _say_stderr(text: str) -> None:
+    import sys
+
+    print(f"mavclass: {text}", file=sys.stderr, flush=True)
+
+
+class WaitingLine:
+    """"waiting for telemetry on CONNECTION ..." on stderr (never stdout: ``--json`` keeps it for JSON),
+    said at once and again every ``every`` s until the first vehicle heartbeat, which is then named."""
+
+    def __init__(self, link: Any, connection: str, say: Callable[[str], None], every: float = 15.0) -> None:
+        self.link, self.connection, self.say, self.every = link, connection, say, every
+        self.heard = False
+        self._start = time.monotonic()
+        self._next = self._start + every
+        say(f"waiting for telemetry on {connection} ...")
+
+    def check(self, monitor: Any = None) -> None:
+        """Called about once a second by the loop; cheap once the first heartbeat is in."""
+        if self.heard:
+            return
+        declared = [k for k, t in self.link.snapshot(last_seconds=0.0).items()
+                    if getattr(t, "mav_type", None) is not None]
+        if declared:
+            self.heard = True
+            self.say(f"heartbeat from system {min(declared)[0]} on {self.connection}")
+        elif time.monotonic() >= self._next:
+            self._next += self.every
+            self.say(f"still waiting for telemetry on {self.connection} ({time.monotonic() - self._start:.0f} s)")
 
 
 class stop_on_signals:

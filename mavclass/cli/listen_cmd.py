@@ -56,18 +56,29 @@ def _positive(ctx: click.Context, param: click.Parameter, value: float | None) -
               help="MAVLink 2 signing key: unsigned and wrongly signed packets are rejected and counted.")
 @click.option("--max-vehicles", type=click.IntRange(1, 65536), default=None,
               help="Cap on tracked vehicles (the stalest is evicted).")
+@click.option("--forward", multiple=True, metavar="CONNECTION",
+              help="Pass every packet received on, unchanged, to this connection (udpout:HOST:PORT, "
+                   "tcp:HOST:PORT, serial device); repeatable. E.g. a ground station on udpout:127.0.0.1:14551.")
 def listen(connection: str, replay: str | None, speed: float, json_stdout: bool, out: str | None,
            record: str | None, model: str | None, window: float | None, refresh: float,
-           duration: float | None, no_request: bool, signing_key: str | None, max_vehicles: int | None) -> None:
+           duration: float | None, no_request: bool, signing_key: str | None, max_vehicles: int | None,
+           forward: tuple[str, ...]) -> None:
     """Classify live MAVLink vehicles (default: udpin:0.0.0.0:14550, where vehicles send to a GCS).
 
-    CONNECTION is any pymavlink connection string (udpin:, udpout:, tcp:, a serial device).
-    Ctrl-C stops cleanly with everything written.
+    CONNECTION: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, a serial device
+    (/dev/ttyUSB0[,BAUD]) or a .tlog file. Ctrl-C stops cleanly with everything written.
     """
     import threading
 
     from ..session import ListenConfig, ListenError, run_listen, stop_on_signals
+    from ..telemetry.connection import ConnectionStringError, check_connection
 
+    try:
+        for text, is_forward in ((connection, False), *((f, True) for f in forward)):
+            check_connection(text, forward=is_forward)
+    except ConnectionStringError as exc:  # one line and exit 2, as click does for a bad option
+        click.echo(f"Error: {exc}", err=True)
+        raise SystemExit(2) from None
     ctx = click.get_current_context()
     if replay is None and ctx.get_parameter_source("speed") == click.core.ParameterSource.COMMANDLINE:
         raise click.BadParameter("only a replay has a speed (give --replay FILE.tlog)", param_hint="--speed")
@@ -76,7 +87,8 @@ def listen(connection: str, replay: str | None, speed: float, json_stdout: bool,
     classifier = load_classifier(model)
     cfg = ListenConfig(connection=connection, window=window, duration=duration, refresh=refresh,
                        json_stdout=json_stdout, out=out, record=record, replay=replay, speed=speed,
-                       request_streams=not no_request, signing_key=signing_key, max_vehicles=max_vehicles)
+                       request_streams=not no_request, signing_key=signing_key, max_vehicles=max_vehicles,
+                       forward=tuple(forward))
     stop = threading.Event()
     try:
         with stop_on_signals(stop):
