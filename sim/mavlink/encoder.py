@@ -95,11 +95,10 @@ class EmittedVehicle:
 _HEARTBEAT, _POSITION, _ATTITUDE = 0, 1, 2
 
 
-def _schedule(vehicles: Sequence[EmittedVehicle]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _schedule(telemetry: Sequence[VehicleTelemetry]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """All messages of all vehicles as (t seconds, vehicle index, kind, sample index), time-ordered."""
     t, veh, kind, idx = [], [], [], []
-    for i, v in enumerate(vehicles):
-        tel = v.telemetry
+    for i, tel in enumerate(telemetry):
         for k, ms in ((_HEARTBEAT, tel.heartbeat_time_ms), (_POSITION, tel.position_time_ms),
                       (_ATTITUDE, tel.attitude_time_ms)):
             t.append(tel.seconds(ms))
@@ -117,33 +116,51 @@ def count_messages(vehicles: Sequence[EmittedVehicle]) -> int:
                + len(v.telemetry.attitude_time_ms) for v in vehicles)
 
 
+class PacketEncoder:
+    """MAVLink 2 packers of a fixed set of vehicles, kept across calls (own packet sequence each).
+
+    A streamed fleet encodes one chunk of telemetry after another; the sequence numbers
+    run on from chunk to chunk as they would on a real link.
+    """
+
+    def __init__(self, vehicles: Sequence[EmittedVehicle]) -> None:
+        sysids = [(v.sysid, v.compid) for v in vehicles]
+        if len(set(sysids)) != len(sysids):
+            raise ValueError(f"each vehicle needs its own (system id, component id); got {sysids}")
+        self.links = [mavlink2.MAVLink(None, srcSystem=v.sysid, srcComponent=v.compid) for v in vehicles]
+        for link in self.links:
+            link.robust_parsing = True
+
+    def encode(self, vehicles: Sequence[EmittedVehicle],
+               telemetry: Sequence[VehicleTelemetry] | None = None) -> Iterator[tuple[float, bytes]]:
+        """Yield (t s, packet) for every message of ``telemetry`` (default: each vehicle's own), in send order."""
+        tels = [v.telemetry for v in vehicles] if telemetry is None else list(telemetry)
+        if len(tels) != len(self.links) or len(vehicles) != len(self.links):
+            raise ValueError("one telemetry per vehicle of the encoder")
+        if not tels:
+            return
+        t, veh, kind, idx = _schedule(tels)
+        for tk, vi, k, j in zip(t.tolist(), veh.tolist(), kind.tolist(), idx.tolist(), strict=True):
+            v, link, tel = vehicles[vi], self.links[vi], tels[vi]
+            if k == _POSITION:
+                p = tel.position[j].tolist()
+                msg = link.local_position_ned_encode(int(tel.position_time_ms[j]), *p)
+            elif k == _ATTITUDE:
+                a = tel.attitude[j].tolist()
+                msg = link.attitude_encode(int(tel.attitude_time_ms[j]), *a)
+            else:
+                msg = link.heartbeat_encode(
+                    v.declared_type, v.autopilot, v.base_mode(), v.custom_mode(), mavlink2.MAV_STATE_ACTIVE, 3,
+                )
+            packet = msg.pack(link)
+            link.seq = (link.seq + 1) % 256  # MAVLink.send() would advance it; we pack without sending
+            yield tk, packet
+
+
 def encode_stream(vehicles: Sequence[EmittedVehicle]) -> Iterator[tuple[float, bytes]]:
     """Yield (trajectory time s, MAVLink 2 packet) for every message of every vehicle, in send order.
 
     Packing is lazy, so a long multi-vehicle stream costs no memory up front.
     """
-    sysids = [(v.sysid, v.compid) for v in vehicles]
-    if len(set(sysids)) != len(sysids):
-        raise ValueError(f"each vehicle needs its own (system id, component id); got {sysids}")
-    if not vehicles:
-        return
-    links = [mavlink2.MAVLink(None, srcSystem=v.sysid, srcComponent=v.compid) for v in vehicles]
-    for link in links:
-        link.robust_parsing = True
-    t, veh, kind, idx = _schedule(vehicles)
-    for tk, vi, k, j in zip(t.tolist(), veh.tolist(), kind.tolist(), idx.tolist(), strict=True):
-        v, link = vehicles[vi], links[vi]
-        tel = v.telemetry
-        if k == _POSITION:
-            p = tel.position[j].tolist()
-            msg = link.local_position_ned_encode(int(tel.position_time_ms[j]), *p)
-        elif k == _ATTITUDE:
-            a = tel.attitude[j].tolist()
-            msg = link.attitude_encode(int(tel.attitude_time_ms[j]), *a)
-        else:
-            msg = link.heartbeat_encode(
-                v.declared_type, v.autopilot, v.base_mode(), v.custom_mode(), mavlink2.MAV_STATE_ACTIVE, 3,
-            )
-        packet = msg.pack(link)
-        link.seq = (link.seq + 1) % 256  # MAVLink.send() would advance it; we pack without sending
-        yield tk, packet
+    encoder = PacketEncoder(vehicles)
+    yield from encoder.encode(vehicles)

@@ -55,11 +55,11 @@ def canonical_euler(attitude: np.ndarray) -> np.ndarray:
     [-pi/2, pi/2], yaw in [-pi, pi]. Rows already in range are left untouched
     (bit for bit); the others are re-expressed through their rotation.
     """
-    from scipy.spatial.transform import Rotation
-
     out = np.array(attitude, dtype=np.float64)
     bad = (np.abs(out[:, 0]) > np.pi) | (np.abs(out[:, 1]) > np.pi / 2)
     if bad.any():
+        from scipy.spatial.transform import Rotation  # ~1 s to import: only for tumbling runs
+
         rot = Rotation.from_euler("ZYX", out[bad][:, [2, 1, 0]])
         out[bad, 2::-1] = rot.as_euler("ZYX")
     return out
@@ -154,4 +154,64 @@ def vehicle_telemetry(
         attitude=att.astype(np.float32),
         heartbeat_time_ms=hb_ms,
         boot_ms=boot_ms,
+    )
+
+
+class MessageClock:
+    """Send times of one message stream drawn a piece at a time, the same whatever the pieces.
+
+    For an endless stream: a random phase, then each message offset uniformly by up to
+    +-jitter/2 of a period (as :func:`message_times_ms`), drawn in message order from this
+    clock's own generator, so cutting the stream into chunks of any size gives the same times.
+    Times are int64 ms on the stream clock (0 = stream start), strictly increasing, >= 0.
+    """
+
+    def __init__(self, rate: float, jitter: float, rng: np.random.Generator) -> None:
+        if not rate > 0:
+            raise ValueError(f"message rate must be positive, got {rate}")
+        if not 0.0 <= jitter < 1.0:
+            raise ValueError(f"jitter must be a fraction of a period in [0, 1), got {jitter}")
+        self.period, self.jitter, self.rng = 1.0 / rate, jitter, rng
+        self._phase = float(rng.uniform(0.0, 1.0))
+        self._next = 0  # index of the next message to draw
+        self._last = -1  # last ms drawn
+        self._pending = np.zeros(0, np.int64)
+
+    def take(self, ms_end: int) -> np.ndarray:
+        """The message times before ``ms_end`` not taken yet."""
+        while not self._pending.size or self._pending[-1] < ms_end:
+            n = max(16, int((ms_end / 1000.0 - self._next * self.period) / self.period) + 2)
+            k = self._next + np.arange(n)
+            t = (self._phase + k) * self.period + self.rng.uniform(-0.5, 0.5, size=n) * self.jitter * self.period
+            ms = np.round(t * 1000.0).astype(np.int64)
+            keep = ms > np.maximum.accumulate(np.concatenate(([self._last], ms[:-1])))
+            ms = ms[keep]
+            self._next += n
+            if ms.size:
+                self._last = int(ms[-1])
+                self._pending = np.concatenate((self._pending, ms))
+        i = int(np.searchsorted(self._pending, ms_end, side="left"))
+        out, self._pending = self._pending[:i], self._pending[i:]
+        return out
+
+
+def chunk_telemetry(
+    time: np.ndarray, states: np.ndarray, clocks: tuple[MessageClock, MessageClock, MessageClock], boot_ms: int,
+) -> VehicleTelemetry:
+    """One chunk of a streamed vehicle's messages: those before ``time[-1]`` not sent yet.
+
+    ``time`` (T,) is stream time in s (its first sample the last one of the previous chunk) and
+    ``states`` (T, 12) the trajectory there; ``clocks`` the position, attitude and heartbeat clocks.
+    ``time_boot_ms`` is stream ms + ``boot_ms``; values as in :func:`vehicle_telemetry`.
+    """
+    end = int(round(float(time[-1]) * 1000.0))
+    pos_ms, att_ms, hb_ms = (c.take(end) for c in clocks)
+    pos = interpolate_states(time, states, pos_ms / 1000.0, slice(0, 6))
+    att = interpolate_states(time, states, att_ms / 1000.0, slice(6, 12))
+    if att.size:
+        att[:, :3] = canonical_euler(att[:, :3])
+    return VehicleTelemetry(
+        position_time_ms=pos_ms + boot_ms, position=pos.astype(np.float32),
+        attitude_time_ms=att_ms + boot_ms, attitude=att.astype(np.float32),
+        heartbeat_time_ms=hb_ms + boot_ms, boot_ms=boot_ms,
     )
