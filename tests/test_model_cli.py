@@ -10,16 +10,22 @@ from mavclass.cli.main import cli
 torch.set_num_threads(1)
 
 
+def _recipe(tmp_path, data: str, training: str = "") -> str:
+    path = tmp_path / "tiny.toml"
+    path.write_text(f"[data]\n{data}\n[training]\n{training}\n")
+    return str(path)
+
+
 def test_train_then_evaluate(tmp_path):
     runner = CliRunner()
     model = tmp_path / "tiny.pt"
-    res = runner.invoke(cli, ["train", "--family", "paper", "--per-class", "12", "--rate", "20", "--window", "3",
-                              "--epochs", "3", "--seed", "5", "-o", str(model), "--no-progress"])
+    recipe = _recipe(tmp_path, "families = ['paper']\nper_class = 12\nsim_rate = 20\nwindow = 3", "epochs = 3")
+    res = runner.invoke(cli, ["train", "--recipe", recipe, "--seed", "5", "-o", str(model), "--no-progress"])
     assert res.exit_code == 0, res.output
     assert "seed 5" in res.output and model.is_file() and (tmp_path / "tiny.loss.png").is_file()
     out = tmp_path / "eval.json"
     res = runner.invoke(cli, ["evaluate", "--model", str(model), "--family", "paper", "--per-class", "4", "--seed", "9",
-                              "--rate", "20", "--noise", "paper", "--json", str(out)])
+                              "--sim-rate", "20", "--noise", "paper", "--json", str(out)])
     assert res.exit_code == 0, res.output
     assert "seed 9" in res.output and "paper-style accuracy" in res.output
     data = json.loads(out.read_text())
@@ -35,8 +41,9 @@ def test_paper_recipe_runs_with_early_stopping_state(tmp_path):
     from mavclass.model.modelfile import load_model
 
     model = tmp_path / "paper.pt"
-    res = CliRunner().invoke(cli, ["train", "--recipe", "paper", "--family", "paper", "--per-class", "10", "--rate", "10",
-                                   "--window", "2", "--epochs", "2", "--seed", "1", "-o", str(model), "--no-progress"])
+    recipe = _recipe(tmp_path, "per_class = 10\nsim_rate = 10\nwindow = 2", "base = 'paper'")
+    res = CliRunner().invoke(cli, ["train", "--recipe", recipe, "--family", "paper", "--epochs", "2", "--seed", "1",
+                                   "-o", str(model), "--no-progress"])
     assert res.exit_code == 0, res.output
     rec = load_model(model).training
     assert rec["recipe"]["name"] == "paper" and rec["recipe"]["batch_samples"] == 256 and rec["seed"] == 1
@@ -51,8 +58,11 @@ def test_user_errors_are_clean(tmp_path):
     bad.write_bytes(b"not a model")
     res = runner.invoke(cli, ["evaluate", "--model", str(bad)])
     assert res.exit_code != 0 and "bad.pt" in res.output and res.exception is None or isinstance(res.exception, SystemExit)
-    res = runner.invoke(cli, ["train", "--loss", "0,1.5", "-o", str(tmp_path / "x.pt")])
-    assert res.exit_code == 2 and "--loss" in res.output
+    res = runner.invoke(cli, ["train", "--recipe", _recipe(tmp_path, "loss = [0, 1.5]"), "-o", str(tmp_path / "x.pt")])
+    assert res.exit_code == 2 and "--recipe" in res.output and "data.loss" in res.output
+    assert "Traceback" not in res.output and not (tmp_path / "x.pt").exists()
+    res = runner.invoke(cli, ["train", "--rate", "20", "-o", str(tmp_path / "x.pt")])  # it meant two things
+    assert res.exit_code == 2 and "grid_rate" in res.output and "sim_rate" in res.output
 
 
 def test_train_from_labelled_logs(tmp_path):
@@ -66,9 +76,9 @@ def test_train_from_labelled_logs(tmp_path):
     manifest.write_text(f"file,label\n{logs / 'quadcopter.tlog'},quadcopter\n{logs / 'fixed-wing.tlog'},fixed-wing\n")
     runner = CliRunner()
     model = tmp_path / "logs.pt"
+    recipe = _recipe(tmp_path, "window = 5\ngrid_rate = 10", "epochs = 2")
     res = runner.invoke(cli, ["train", "--logs", str(logs / "helicopter.bin"), "--logs", str(logs / "quadcopter.bin"),
-                              "--manifest", str(manifest), "--window", "5", "--rate", "10", "--epochs", "2",
-                              "-o", str(model), "--no-progress"])
+                              "--manifest", str(manifest), "--recipe", recipe, "-o", str(model), "--no-progress"])
     assert res.exit_code == 0, res.output
     bundle = load_model(model)
     assert bundle.class_names == ["quadcopter", "fixed-wing", "helicopter"] and bundle.window_seconds == 5.0
@@ -77,7 +87,7 @@ def test_train_from_labelled_logs(tmp_path):
 
 def test_evaluate_plots_write_every_sweep(tmp_path):
     """--plots: confusion matrix and accuracy against window, telemetry rate and loss, as PNG and in the JSON."""
-    from mavclass.cli.evaluate_cmd import LOSS_SWEEP, RATE_SWEEP, WINDOW_SWEEP
+    from mavclass.model.eval_run import LOSS_SWEEP, RATE_SWEEP, WINDOW_SWEEP
 
     out = tmp_path / "e.json"
     res = CliRunner().invoke(cli, ["evaluate", "--family", "missions", "--per-class", "2", "--seed", "5",

@@ -62,16 +62,21 @@ def default_class_names() -> list[str]:
 
 
 def simulate(family: str, per_class: int, seconds: float, rate: float, seed: int,
-             class_names: list[str] | None = None, wind: str | None = None, start: str = "random"):
+             class_names: list[str] | None = None, wind: str | None = None, start: str = "random",
+             sizes: str | None = None):
     """Trajectory batches, one per class, seeded (a list of sim.trajectory.TrajectoryBatch).
 
     ``wind``: "gusty" or "calm" for missions (None: the family's default, see sim.scenarios.WINDS);
-    ``start``: "random" or "beginning" (missions from the ground, as logs run)."""
+    ``start``: "random" or "beginning" (missions from the ground, as logs run); ``sizes``: None (every
+    size) or a band of each class's mass range, "inner" or "outer" (sim.airframes.ranges.SIZE_BANDS;
+    randomised airframes only, so the missions family)."""
+    from sim.airframes.ranges import size_band
     from sim.scenarios import generate_batch
 
     names = class_names or default_class_names()
     rng = np.random.default_rng(seed)
-    return [generate_batch(family, name, per_class, seconds, rate, rng, wind=wind, start=start) for name in names]
+    with size_band(sizes):
+        return [generate_batch(family, name, per_class, seconds, rate, rng, wind=wind, start=start) for name in names]
 
 
 def analytic_windows(batches: list, class_names: list[str], window_seconds: float | None = None,
@@ -202,7 +207,7 @@ EVAL_SEED_OFFSET = 7_777_777  # evaluation flights use seed + this, never a trai
 def evaluation_windows(family: str, per_class: int, seed: int, derivatives: str, window_seconds: float,
                  class_names: list[str], sim_rate: float = 100.0, grid_rate: float = 25.0,
                  telemetry_rate: float = 25.0, loss: float = 0.0, flight_seconds: float | None = None,
-                 batches: list | None = None, wind: str | None = None) -> LabelledWindows:
+                 batches: list | None = None, wind: str | None = None, sizes: str | None = None) -> LabelledWindows:
     """Fresh labelled windows for evaluation (one window per flight on the analytic path).
 
     ``batches`` reuses already simulated flights (sweeps); otherwise they are
@@ -212,10 +217,10 @@ def evaluation_windows(family: str, per_class: int, seed: int, derivatives: str,
     info = {"family": family, "per_class": per_class, "seed": seed, "data_seed": data_seed, "derivatives": derivatives}
     if derivatives == "analytic":
         secs = flight_seconds or window_seconds
-        batches = batches or simulate(family, per_class, secs, sim_rate, data_seed, class_names, wind)
+        batches = batches or simulate(family, per_class, secs, sim_rate, data_seed, class_names, wind, sizes=sizes)
         return analytic_windows(batches, class_names, window_seconds, dict(info, rate=sim_rate))
     secs = flight_seconds or window_seconds + 2.0
-    batches = batches or simulate(family, per_class, secs, 100.0, data_seed, class_names, wind)
+    batches = batches or simulate(family, per_class, secs, 100.0, data_seed, class_names, wind, sizes=sizes)
     settings = TelemetrySettings(window_seconds=window_seconds, grid_rate=grid_rate,
                                  rates=(telemetry_rate, telemetry_rate), loss=(loss, loss), groups=1)
     lw = telemetry_windows(batches, class_names, settings, np.random.default_rng(data_seed + 1), info)

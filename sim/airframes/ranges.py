@@ -14,6 +14,9 @@ are more agile), with a random spread around each scaling law.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,6 +49,27 @@ RANGES: dict[str, dict[str, tuple[float, float]]] = {
 }
 FLYING_WING_SHARE = 0.3
 
+# Optional size bands (fractions 0..1 of each class's log-mass range) for the held-out-sizes check:
+# "inner" leaves out the smallest and largest sixth, "outer" is only those. None (the default) draws
+# the whole range with exactly the random numbers and values it always did.
+SIZE_BANDS: dict[str, tuple[tuple[float, float], ...]] = {
+    "inner": ((1 / 6, 5 / 6),),
+    "outer": ((0.0, 1 / 6), (5 / 6, 1.0)),
+}
+_SIZE_BAND: ContextVar[str | None] = ContextVar("sim_size_band", default=None)
+
+
+@contextmanager
+def size_band(name: str | None) -> Iterator[None]:
+    """Draw masses only from the band ``name`` of :data:`SIZE_BANDS` inside the block (None: all sizes)."""
+    if name is not None and name not in SIZE_BANDS:
+        raise ValueError(f"unknown size band {name!r}; known: {', '.join(SIZE_BANDS)}")
+    token = _SIZE_BAND.set(name)
+    try:
+        yield
+    finally:
+        _SIZE_BAND.reset(token)
+
 
 @dataclass
 class DrawnAirframes:
@@ -65,6 +89,20 @@ def _logu(rng: np.random.Generator, lo: float, hi: float, n: int) -> np.ndarray:
     return np.exp(rng.uniform(np.log(lo), np.log(hi), n))
 
 
+def _mass(rng: np.random.Generator, lo: float, hi: float, n: int) -> np.ndarray:
+    """Masses log-uniform over (lo, hi), or over the current size band's part of it (one draw each)."""
+    band = _SIZE_BAND.get()
+    if band is None:
+        return _logu(rng, lo, hi, n)
+    parts = np.array(SIZE_BANDS[band])
+    widths = parts[:, 1] - parts[:, 0]
+    u = rng.uniform(0.0, widths.sum(), n)  # a point on the bands laid end to end
+    ends = np.cumsum(widths)
+    k = np.minimum(np.searchsorted(ends, u, side="right"), len(parts) - 1)
+    frac = parts[k, 0] + u - (ends[k] - widths[k])
+    return np.exp(np.log(lo) + frac * (np.log(hi) - np.log(lo)))
+
+
 def _size(m: np.ndarray, lo: float, hi: float) -> np.ndarray:
     """Size fraction 0 (smallest of the class) .. 1 (largest), on a log scale of mass."""
     return np.log(m / lo) / np.log(hi / lo)
@@ -72,7 +110,7 @@ def _size(m: np.ndarray, lo: float, hi: float) -> np.ndarray:
 
 def _multirotor(n: int, rng: np.random.Generator) -> DrawnAirframes:
     R = RANGES["quadcopter"]
-    m = _logu(rng, *R["mass"], n)
+    m = _mass(rng, *R["mass"], n)
     q = _size(m, *R["mass"])
     u = lambda lo, hi: rng.uniform(lo, hi, n)  # noqa: E731
     arm = 0.125 * (m / 0.25) ** (1 / 3) * u(0.85, 1.15)
@@ -97,7 +135,7 @@ def _multirotor(n: int, rng: np.random.Generator) -> DrawnAirframes:
 
 def _helicopter(n: int, rng: np.random.Generator) -> DrawnAirframes:
     R = RANGES["helicopter"]
-    m = _logu(rng, *R["mass"], n)
+    m = _mass(rng, *R["mass"], n)
     q = _size(m, *R["mass"])
     u = lambda lo, hi: rng.uniform(lo, hi, n)  # noqa: E731
     radius = 0.36 * (m / 0.8) ** 0.38 * u(0.9, 1.1)
@@ -137,7 +175,7 @@ def _rotor_limits(m: np.ndarray, kv_m: np.ndarray, tilt: np.ndarray, acc_rp: np.
 
 def _fixed_wing(n: int, rng: np.random.Generator) -> DrawnAirframes:
     R = RANGES["fixed-wing"]
-    m = _logu(rng, *R["mass"], n)
+    m = _mass(rng, *R["mass"], n)
     q = _size(m, *R["mass"])
     u = lambda lo, hi: rng.uniform(lo, hi, n)  # noqa: E731
     wing = rng.random(n) < FLYING_WING_SHARE  # flying wing (elevons, no tail) else conventional
