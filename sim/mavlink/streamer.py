@@ -7,12 +7,13 @@ stop it with an event.
 
 from __future__ import annotations
 
+import queue
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 from .encoder import EmittedVehicle, encode_stream
 from .tlog_writer import TlogRecorder
@@ -34,6 +35,167 @@ class StreamStats:
     sim_seconds: float = 0.0  # trajectory time covered
     wall_seconds: float = 0.0
     stopped: bool = False  # True if the stop event ended it early
+    behind: float = 0.0  # s the stream fell behind its pace (simulation slower than --speed asked)
+
+
+class SimClock:
+    """Simulated time as UNIX time: a recording stamped with it carries the flight's own time line
+    (``--speed 0`` or a slow simulation do not squeeze or stretch it)."""
+
+    def __init__(self, unix_start: float | None = None) -> None:
+        self.unix_start = time.time() if unix_start is None else float(unix_start)
+        self.t = 0.0  # stream seconds of the packet being sent
+
+    def __call__(self) -> float:
+        return self.unix_start + self.t
+
+
+MAX_LATE_S = 0.25  # a packet later than this re-bases the pace (the stream runs behind, it does not burst)
+
+
+def send_paced(
+    packets: Iterable[tuple[float, bytes]],
+    sink: PacketSink,
+    speed: float,
+    stop: threading.Event,
+    recorder: TlogRecorder | None = None,
+    on_packet: Callable[[float, bytes], None] | None = None,
+    stats: StreamStats | None = None,
+    clock: SimClock | None = None,
+) -> StreamStats:
+    """Send (t, packet) pairs at ``speed`` times real time (0: at once), updating ``stats`` as it goes.
+
+    Packet t leaves at ``start + (t - t_first) / speed`` on ``time.monotonic``; if the packets come
+    too late for that (a simulation slower than asked), the pace is re-based and ``stats.behind``
+    grows rather than a burst going out. ``recorder`` gets each packet stamped with ``clock`` (the
+    simulated time; default: a clock started now).
+    """
+    stats = stats if stats is not None else StreamStats()
+    clock = clock if clock is not None else SimClock()
+    start = time.monotonic()
+    t_first: float | None = None
+    try:
+        for t, packet in packets:
+            if t_first is None:
+                t_first = t
+            if speed > 0:
+                due = start + (t - t_first) / speed
+                delay = due - time.monotonic()
+                if delay > 0 and stop.wait(delay):
+                    stats.stopped = True
+                    break
+                if delay < -MAX_LATE_S:
+                    start -= delay
+                    stats.behind -= delay
+            if stop.is_set():
+                stats.stopped = True
+                break
+            clock.t = t - t_first
+            sink.write(packet)
+            if recorder is not None:
+                recorder.write(packet, clock())
+            if on_packet is not None:
+                on_packet(t, packet)
+            stats.packets += 1
+            stats.bytes += len(packet)
+            sysid = packet[5]  # MAVLink 2 header: magic, len, incompat, compat, seq, sysid
+            stats.per_sysid[sysid] = stats.per_sysid.get(sysid, 0) + 1
+            stats.sim_seconds = t - t_first
+    finally:
+        stats.wall_seconds = time.monotonic() - start
+    return stats
+
+
+def ahead(chunks: Iterable[Any], stop: threading.Event, lookahead: int = 3) -> Iterator[Any]:
+    """Items of ``chunks`` made in a background thread, up to ``lookahead`` ahead of the consumer.
+
+    The simulation flies the next chunks while the current one is sent; an error in it is raised
+    here, in the consumer, and ``stop`` (or closing this generator) ends the producer.
+    """
+    q: queue.Queue = queue.Queue(maxsize=max(lookahead, 1))
+    end = object()
+    quit_ = threading.Event()
+
+    def produce() -> None:
+        item: Any = end
+        try:
+            for item in chunks:
+                while not (stop.is_set() or quit_.is_set()):
+                    try:
+                        q.put(("item", item), timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set() or quit_.is_set():
+                    return
+            item = end
+        except BaseException as exc:  # handed to the consumer
+            item = exc
+        finally:
+            while not (stop.is_set() or quit_.is_set()):
+                try:
+                    q.put(("end", item), timeout=0.1)
+                    break
+                except queue.Full:
+                    continue
+
+    worker = threading.Thread(target=produce, name="mavclass-sim-fly", daemon=True)
+    worker.start()
+    try:
+        while True:
+            try:
+                kind, item = q.get(timeout=0.1)
+            except queue.Empty:
+                if stop.is_set():
+                    return
+                continue
+            if kind == "end":
+                if isinstance(item, BaseException):
+                    raise item
+                return
+            yield item
+    finally:
+        quit_.set()
+
+
+def stream_fleet(
+    fleet: Any,
+    out: PacketSink | str,
+    speed: float = 1.0,
+    stop: threading.Event | None = None,
+    record: str | Path | None = None,
+    on_packet: Callable[[float, bytes], None] | None = None,
+    stats: StreamStats | None = None,
+    clock: SimClock | None = None,
+    lookahead: int = 3,
+    recorder: TlogRecorder | None = None,
+) -> StreamStats:
+    """Fly a :class:`sim.mavlink.live_fleet.StreamingFleet` chunk by chunk and send it as it is flown.
+
+    The first packet goes out as soon as the first chunk is flown; ``stats`` (if given) is
+    updated while it runs, for a progress display. ``record`` as :func:`stream_vehicles`, or an open
+    ``recorder`` (closed here too).
+    """
+    if speed < 0:
+        raise ValueError("speed must be >= 0")
+    stop = stop or threading.Event()
+    sink = open_output(out) if isinstance(out, str) else out
+    clock = clock if clock is not None else SimClock()
+    if record is not None:
+        recorder = TlogRecorder(record)
+    stats = stats if stats is not None else StreamStats()
+    chunks = ahead(fleet.chunks(), stop, lookahead)
+    try:
+        send_paced((p for c in chunks for p in c.packets), sink, speed, stop, recorder, on_packet, stats, clock)
+    finally:
+        chunks.close()
+        if recorder is not None:
+            recorder.close()
+        if isinstance(out, str) and hasattr(sink, "close"):
+            sink.close()
+    for v in fleet.vehicles:
+        stats.per_sysid.setdefault(v.sysid, 0)
+    return stats
 
 
 def open_output(to: str) -> PacketSink:
@@ -64,8 +226,8 @@ def stream_vehicles(
 
     Packet at trajectory time t leaves at ``start + (t - t_first) / speed`` on
     ``time.monotonic``. ``record`` also writes everything sent to a ``.tlog``
-    stamped with the wall-clock send time. Returns early, with
-    ``stopped=True``, once ``stop`` is set.
+    stamped with the simulated time (from now: at ``speed`` 1 that is the send
+    time). Returns early, with ``stopped=True``, once ``stop`` is set.
     """
     if speed < 0:
         raise ValueError("speed must be >= 0")
@@ -73,39 +235,15 @@ def stream_vehicles(
     sink = open_output(out) if isinstance(out, str) else out
     recorder = TlogRecorder(record) if record is not None else None
     stats = StreamStats()
-    start = time.monotonic()
-    t_first: float | None = None
-    sysids = [v.sysid for v in vehicles]
     try:
-        for t, packet in encode_stream(vehicles):
-            if t_first is None:
-                t_first = t
-            if speed > 0:
-                delay = start + (t - t_first) / speed - time.monotonic()
-                if delay > 0 and stop.wait(delay):
-                    stats.stopped = True
-                    break
-            if stop.is_set():
-                stats.stopped = True
-                break
-            sink.write(packet)
-            if recorder is not None:
-                recorder.write(packet)
-            if on_packet is not None:
-                on_packet(t, packet)
-            stats.packets += 1
-            stats.bytes += len(packet)
-            sysid = packet[5]  # MAVLink 2 header: magic, len, incompat, compat, seq, sysid
-            stats.per_sysid[sysid] = stats.per_sysid.get(sysid, 0) + 1
-            stats.sim_seconds = t - t_first
+        send_paced(encode_stream(vehicles), sink, speed, stop, recorder, on_packet, stats)
     finally:
-        stats.wall_seconds = time.monotonic() - start
         if recorder is not None:
             recorder.close()
         if isinstance(out, str) and hasattr(sink, "close"):
             sink.close()
-    for s in sysids:
-        stats.per_sysid.setdefault(s, 0)
+    for v in vehicles:
+        stats.per_sysid.setdefault(v.sysid, 0)
     return stats
 
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import struct
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from types import TracebackType
 from typing import BinaryIO
@@ -33,14 +33,15 @@ def _record(packet: bytes, unix_time: float) -> bytes:
 class TlogRecorder:
     """Appends timestamped packets to a ``.tlog`` as they are sent (used by the live streamer)."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, clock: Callable[[], float] | None = None) -> None:
         self.path = with_parent(path)
         self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         self.packets = 0
+        self.clock = clock  # stamps of packets written without a time (e.g. the simulated time)
 
     def write(self, packet: bytes, unix_time: float | None = None) -> None:
-        """Record one packet at ``unix_time`` seconds (default: now)."""
-        t = time.time() if unix_time is None else unix_time
+        """Record one packet at ``unix_time`` seconds (default: ``clock()``, else now)."""
+        t = unix_time if unix_time is not None else self.clock() if self.clock is not None else time.time()
         self._file.write(_record(packet, t))
         self.packets += 1
 

@@ -1,0 +1,97 @@
+"""Running a stream from a command: a worker thread, Ctrl-C / SIGTERM as a stop, a progress line.
+
+Why a thread and signal handlers rather than KeyboardInterrupt: an exception
+landing inside ``Thread.join`` can leave the worker looking finished while it
+is still closing its recording; the handlers only set the stop event.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from collections.abc import Callable
+from typing import Any, TextIO, TypeVar
+
+from .streamer import StreamStats
+
+T = TypeVar("T")
+
+
+def _stop_on_signals(stop: threading.Event) -> Callable[[], None]:
+    """SIGINT and SIGTERM set ``stop``; returns a function restoring the previous handlers."""
+    previous = {}
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, lambda signum, frame: stop.set())
+    except ValueError:  # not the main thread (e.g. invoked from a test runner thread)
+        pass
+
+    def restore() -> None:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+    return restore
+
+
+def run_stoppable(work: Callable[[], T], stop: threading.Event, tick: Callable[[], None] | None = None,
+                  every: float = 0.2) -> tuple[T | None, BaseException | None]:
+    """Run ``work`` in a daemon thread until it returns; Ctrl-C and SIGTERM set ``stop``.
+
+    ``tick`` is called from this thread every ``every`` s (a progress display). Returns
+    (result, None) or (None, the exception ``work`` raised).
+    """
+    result: list[Any] = []
+    errors: list[BaseException] = []
+    done = threading.Event()
+
+    def run() -> None:
+        try:
+            result.append(work())
+        except Exception as exc:  # reported by the caller as one line
+            errors.append(exc)
+        finally:
+            done.set()
+
+    worker = threading.Thread(target=run, name="mavclass-sim", daemon=True)
+    restore = _stop_on_signals(stop)
+    worker.start()
+    try:
+        while not done.wait(every):
+            if tick is not None:
+                tick()
+    except KeyboardInterrupt:  # only if the handlers could not be installed
+        stop.set()
+        done.wait(10.0)
+    finally:
+        restore()
+    return (result[0] if result else None), (errors[0] if errors else None)
+
+
+class Progress:
+    """A one-line progress display on stderr (tqdm) while a stream runs, only on a terminal."""
+
+    def __init__(self, stats: StreamStats, duration: float | None, stream: TextIO | None = None) -> None:
+        self.stats = stats
+        stream = stream or sys.stderr
+        self.bar = None
+        if getattr(stream, "isatty", lambda: False)():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=duration, unit="s flown", file=stream, dynamic_ncols=True, leave=False,
+                            bar_format=None if duration else "{desc} {n:.0f} s flown [{elapsed}]")
+        self._shown = 0.0
+
+    def tick(self) -> None:
+        """Show the flight time covered, packets sent and how far the stream runs behind its pace."""
+        if self.bar is None:
+            return
+        s = self.stats
+        self.bar.set_description_str(f"{s.packets} packets" + (f", {s.behind:.1f} s behind" if s.behind > 0.5 else ""),
+                                     refresh=False)
+        self.bar.update(max(s.sim_seconds - self._shown, 0.0))
+        self._shown = max(self._shown, s.sim_seconds)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
