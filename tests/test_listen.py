@@ -482,3 +482,67 @@ def test_monitor_counts_the_manoeuvring_windows_of_each_vehicle_since_first_seen
     assert by[1].flight_windows == 1 and by[1].flight_manoeuvring == 0
     assert by[2].flight_windows == 1 and by[2].flight_manoeuvring == 1
     assert by[2].to_json()["flight_manoeuvring"] == 1
+
+
+def test_json_mode_keeps_stdout_for_json_while_pymavlink_retries_a_tcp_link(fleet, monkeypatch):
+    """pymavlink prints "[Errno 111] Connection refused sleeping" on stdout while a tcp: peer is not up:
+    in --json mode that goes to stderr, with the "waiting for telemetry" line; stdout is JSON only."""
+    import socket
+    import threading
+
+    from click.testing import CliRunner
+
+    import mavclass.telemetry.live as live
+    from mavclass.cli.main import cli
+    from mavclass.session import free_udp_port
+    from sim.mavlink.encoder import encode_stream
+
+    port = free_udp_port()
+    packets = b"".join(p for _, p in encode_stream([f.vehicle for f in fleet[:1]]))
+    done, opening = threading.Event(), threading.Event()
+    real_open = live.open_connection
+
+    def open_connection(*args, **kwargs):
+        opening.set()
+        return real_open(*args, **kwargs)
+
+    monkeypatch.setattr(live, "open_connection", open_connection)
+
+    def late_autopilot() -> None:  # a TCP autopilot that comes up after the listener first tried
+        opening.wait(30)
+        time.sleep(0.4)
+        with socket.create_server(("127.0.0.1", port)) as srv:
+            srv.settimeout(10)
+            conn, _ = srv.accept()
+            with conn:
+                conn.sendall(packets)
+                done.wait(15)
+
+    th = threading.Thread(target=late_autopilot, daemon=True)
+    th.start()
+    try:
+        res = CliRunner().invoke(cli, ["listen", f"tcp:127.0.0.1:{port}", "--json", "--duration", "2.5", "--no-request"])
+    finally:
+        done.set()
+        th.join(5)
+    assert res.exit_code == 0, res.output
+    lines = res.stdout.splitlines()
+    assert lines and all(json.loads(line)["system_id"] == fleet[0].vehicle.sysid for line in lines), res.stdout[:300]
+    assert "Connection refused" in res.stderr and f"waiting for telemetry on tcp:127.0.0.1:{port}" in res.stderr
+
+
+@pytest.mark.parametrize("connection", ["foo:bar", "udpin:host:notaport", "udpin:127.0.0.1:99999",
+                                        "missing-file.tlog", "/dev/ttyNOPE"])
+def test_a_bad_connection_string_is_one_line_listing_the_accepted_forms(connection):
+    from click.testing import CliRunner
+
+    from mavclass.cli.main import cli
+
+    for args, forms in ((["listen", connection], ("udpin:", "udpout:", "tcp:", "tcpin:", "serial", ".tlog")),
+                        (["listen", "--forward", connection], ("udpout:", "tcp:", "serial"))):
+        res = CliRunner().invoke(cli, [*args, "--duration", "1"])
+        assert res.exit_code == 2, (args, res.output)
+        assert res.stdout == "" and len(res.stderr.strip().splitlines()) == 1, res.stderr
+        assert "accepted forms" in res.stderr and "Traceback" not in res.stderr
+        for form in forms:
+            assert form in res.stderr, (form, res.stderr)
