@@ -5,19 +5,18 @@ Kept apart from the labelling work (:mod:`mavclass.labelling`), which makes the 
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from .atomic import save_figure_atomic
 from .classnames import short_name
 from .evidence import AMBIGUOUS
+from .jsonable import to_jsonable
 
 MAX_PLOT_VEHICLES = 12
 
@@ -43,22 +42,26 @@ def report_records(report: LabelReport) -> list[dict[str, Any]]:
     """JSON-ready rows: NaN -> None, shares nested under ``shares`` as well as flat."""
     out = []
     for rec in report.rows.to_dict(orient="records"):
-        clean = {k: _clean(v) for k, v in rec.items()}
+        clean = {k: to_jsonable(v) for k, v in rec.items()}
         clean["shares"] = {k[len("share_"):]: clean[k] for k in rec if k.startswith("share_")}
         out.append(clean)
     return out
 
 
-def _clean(v: Any) -> Any:
-    if v is None or v is pd.NA:
-        return None
-    if isinstance(v, (float, np.floating)):
-        return None if not math.isfinite(float(v)) else float(v)
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, (np.bool_,)):
-        return bool(v)
-    return v
+CSV_DIGITS = 4  # significant digits of CSV numbers (a confidence of 0.9999999999999998 reads 1)
+
+
+def _sig(value: float) -> str:
+    """``value`` to CSV_DIGITS significant digits, but never cut above the unit: a time of 12345.6 s reads
+    12346, not 1.235e+04 (tiny values keep their exponent: 5.503e-14)."""
+    if abs(value) >= 10 ** CSV_DIGITS:
+        return f"{value:.0f}"
+    return f"{value:.{CSV_DIGITS}g}"
+
+
+def csv_text(df: pd.DataFrame) -> str:
+    """The CSV of ``df`` with its floats rounded (:func:`_sig`); JSON keeps its own rounding."""
+    return df.to_csv(index=False, float_format=_sig)
 
 
 # Narrow headers for the terminal table (CSV and JSON keep every column with its full name).

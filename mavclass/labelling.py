@@ -24,7 +24,6 @@ import pandas as pd
 from .calibration import Calibration
 from .evidence import AMBIGUOUS
 from .label_report import LabelReport, format_table, plot_report, report_records  # re-exported
-from .label_report import _clean as _clean  # noqa: F401 - re-exported
 from .validity import gate_windows
 from .verdict import (
     DEFAULT_CONFIG,

@@ -17,8 +17,9 @@ from .options import OutputPath, check_wind, output_errors, wind_option, wrote
               help="Trajectories per class.")
 @click.option("--seconds", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True,
               help="Duration of each trajectory.")
-@click.option("--rate", type=click.FloatRange(min=0, min_open=True), default=100.0, show_default=True,
-              help="Sample rate in Hz (must divide the 1/dt integration rate).")
+@click.option("--sim-rate", "rate", type=click.FloatRange(min=0, min_open=True), default=100.0,
+              show_default=True, help="Simulator sample rate in Hz (must divide the 1/dt integration rate).")
+@click.option("--rate", "rate_alias", type=click.FloatRange(min=0, min_open=True), default=None, hidden=True)
 @click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed; same seed, same file.")
 @click.option("--classes", default=None, metavar="A,B",
               help="Comma-separated subset of quadcopter,fixed-wing,helicopter (default: all).")
@@ -32,10 +33,12 @@ from .options import OutputPath, check_wind, output_errors, wind_option, wrote
               help="Worker processes (default: one per core, at most one per class).")
 @wind_option
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def dataset(family: str, per_class: int, seconds: float, rate: float, seed: int, classes: str | None,
-            dt: float, out: Path, plot: Path | None, workers: int | None, wind: str | None, quiet: bool) -> None:
+def dataset(family: str, per_class: int, seconds: float, rate: float, rate_alias: float | None, seed: int,
+            classes: str | None, dt: float, out: Path, plot: Path | None, workers: int | None, wind: str | None,
+            quiet: bool) -> None:
     """Write a simulated training dataset (.npz): states (trajectories, steps, 12), analytic
     derivatives, time, labels, scenario names, airframe parameters and the seed."""
+    rate = rate_alias or rate  # --rate: the old name of --sim-rate, kept hidden
     from sim.airframes import CLASS_NAMES
     from sim.dataset import default_workers, generate_dataset, save_dataset
     from sim.scenarios.paper import sampling
@@ -50,7 +53,7 @@ def dataset(family: str, per_class: int, seconds: float, rate: float, seed: int,
     try:
         sampling(seconds, rate, dt)
     except ValueError as exc:
-        raise click.BadParameter(str(exc), param_hint="--rate") from None
+        raise click.BadParameter(str(exc), param_hint="--rate" if rate_alias else "--sim-rate") from None
     check_wind([family], wind)
     if plot is not None and plot.suffix.lower() != ".png":
         raise click.BadParameter("the plot file must end in .png", param_hint="--plot")

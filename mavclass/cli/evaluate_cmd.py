@@ -54,10 +54,11 @@ def evaluate(model_path, family, per_class, seed, noise, sim_rate, telemetry_rat
 
     from sim.scenarios import family_wind
 
+    from ..jsonable import to_jsonable
     from ..model import eval_run as er
     from ..model import eval_text as et
     from ..model.classifier import Classifier
-    from ..model.evaluation import noise_table, to_jsonable
+    from ..model.evaluation import noise_table
     from ..model.modelfile import ModelFileError
 
     try:

@@ -11,21 +11,6 @@ import click
 from ..atomic import write_text_atomic
 from .options import OutputPath, output_errors, table_width, wrote
 
-CSV_DIGITS = 4  # significant digits of CSV numbers (a confidence of 0.9999999999999998 reads 1)
-
-
-def _sig(value: float) -> str:
-    """``value`` to CSV_DIGITS significant digits, but never cut above the unit: a time of 12345.6 s reads
-    12346, not 1.235e+04 (tiny values keep their exponent: 5.503e-14)."""
-    if abs(value) >= 10 ** CSV_DIGITS:
-        return f"{value:.0f}"
-    return f"{value:.{CSV_DIGITS}g}"
-
-
-def csv_text(df) -> str:  # df: pandas.DataFrame
-    """The CSV of ``df`` with its floats rounded (:func:`_sig`); JSON keeps its own rounding."""
-    return df.to_csv(index=False, float_format=_sig)
-
 
 @click.command()
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=str))
@@ -55,6 +40,7 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
 
     Exit status 1 when any file could not be read (its row says why).
     """
+    from ..label_report import csv_text
     from ..labelling import format_table, label_logs, plot_report, report_records
 
     if model is not None and not Path(model).is_file():
@@ -113,7 +99,7 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
 
 def _score(report, truth_rows: dict, score_json: str | None, err: bool) -> None:
     """Print the fleet's scores (on stderr when stdout carries CSV / JSON) and write them as JSON."""
-    from ..model.evaluation import to_jsonable
+    from ..jsonable import to_jsonable
     from ..scoring import format_score, score_report
 
     score = score_report(report.rows, truth_rows, report.class_names)

@@ -75,7 +75,7 @@ def evaluation_plots(clf, s, ev, out: dict, pdir: Path) -> dict:
                                                           if "flights" in out else {})}
         name = clf.path.name if clf.path else "model"
         _drawn(plot_reliability, tables, pdir / "reliability.png", f"{name}: {s.family}, seed {s.seed}")
-    tables, skipped = sweeps(clf, s)
+    tables, skipped = sweeps(clf, s, ev)
     axes = {"window": ("window_seconds", "window (s)", f"accuracy vs window length ({s.derivatives})"),
             "rate": ("telemetry_rate", "telemetry rate (Hz)", "accuracy vs telemetry rate (estimated derivatives)"),
             "loss": ("packet_loss", "packet loss (fraction)", "accuracy vs packet loss (estimated derivatives)")}

@@ -168,15 +168,23 @@ def _sweep(clf: Classifier, param: str, values: tuple[float, ...], windows_for) 
     return pd.DataFrame(rows)
 
 
-def sweeps(clf: Classifier, s: EvalSettings) -> tuple[dict[str, pd.DataFrame], str]:
+def sweeps(clf: Classifier, s: EvalSettings, ev: WindowEvaluation | None = None
+           ) -> tuple[dict[str, pd.DataFrame], str]:
     """Accuracy against window length, telemetry rate and packet loss; and why the telemetry sweeps were
-    skipped ("" when they ran)."""
+    skipped ("" when they ran). The flights of ``ev`` are reused where the sweeps would simulate the same
+    ones again (same seed, length and path)."""
     longest = s.flight_seconds(max(WINDOW_SWEEP))
-    flights = s.simulate(clf.class_names, longest)
+    same = ev is not None and longest == s.flight_seconds()
+    flights = ev.flights if same else s.simulate(clf.class_names, longest)
     out = {"window": _sweep(clf, "window_seconds", WINDOW_SWEEP,
                             lambda w: s.windows(clf, flights, window=w, flight_seconds=longest))}
     try:
-        est = s.simulate(clf.class_names, s.window + 2.0, "estimated")
+        if ev is not None and s.derivatives == "estimated":
+            est = ev.flights
+        elif s.derivatives == "estimated" and longest == s.window + 2.0:
+            est = flights
+        else:
+            est = s.simulate(clf.class_names, s.window + 2.0, "estimated")
         out["rate"] = _sweep(clf, "telemetry_rate", RATE_SWEEP,
                              lambda r: s.windows(clf, est, derivatives="estimated", telemetry_rate=r))
         out["loss"] = _sweep(clf, "packet_loss", LOSS_SWEEP,

@@ -285,20 +285,3 @@ def noise_table(classifier: Classifier, lw: LabelledWindows, seed: int,
             row[f"recall_{name}"] = float(rep.loc[name, "recall"])
         rows.append(row)
     return pd.DataFrame(rows)
-
-
-def to_jsonable(value):
-    """pandas / numpy values as plain JSON types (NaN as null)."""
-    if isinstance(value, pd.DataFrame):
-        return {str(k): to_jsonable(v) for k, v in value.to_dict(orient="index").items()}
-    if isinstance(value, dict):
-        return {str(k): to_jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [to_jsonable(v) for v in value]
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return None if not np.isfinite(value) else float(value)
-    if isinstance(value, np.ndarray):
-        return to_jsonable(value.tolist())
-    return value
