@@ -14,6 +14,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "live": ("mavclass.bench.live_bench:bench_live", "Many simulated vehicles into one listener."),
     "label": ("mavclass.bench.label_bench:bench_label", "Batch labelling rate vs pymavlink alone."),
     "fuzz": ("mavclass.bench.fuzz_bench:bench_fuzz", "Hostile packets and corrupted logs."),
+    "stream": ("mavclass.bench.stream_bench:bench_stream", "First-packet latency of mavclass sim."),
     "forward": ("mavclass.bench.forward_bench:bench_forward", "Latency listen --forward adds vs loopback UDP."),
 }
 

@@ -60,8 +60,6 @@ def sim(vehicles: str, to: str, family: str, duration: float | None, start: str,
     Each vehicle is its own MAVLink 2 system (ids 1..N, component 1). The flight is simulated a
     second ahead of sending, so telemetry starts at once and a flight can be endless.
     """
-    from pymavlink import mavutil
-
     from sim.mavlink.fleet import mav_type_name, parse_vehicles
     from sim.mavlink.live_fleet import StreamingFleet
     from sim.mavlink.run import Progress, run_stoppable
@@ -82,7 +80,7 @@ def sim(vehicles: str, to: str, family: str, duration: float | None, start: str,
         sink = open_output(to)
     except Exception as exc:  # pymavlink raises many kinds for bad connection strings
         raise click.BadParameter(f"cannot open {to!r}: {exc}", param_hint="--to") from None
-    raw_file = isinstance(sink, mavutil.mavlogfile)  # a plain path: say so, it may be a mistyped link
+    raw_file = type(sink).__name__ == "mavlogfile"  # a plain path: say so, it may be a mistyped link
     clock = SimClock()
     try:
         recorder = TlogRecorder(record, clock=clock) if record else None

@@ -14,12 +14,12 @@ they are the same whatever the chunk size but not the draws of ``fly_fleet``'s
 whole-flight schedule; the trajectories (the truth) are bit-identical for the
 missions family (paper: see :mod:`sim.chunked`).
 
-Long and endless streams: a flight is set up ``GENERATION_S`` seconds at a
-time (missions planned for about 1.3 times that; a longer set-up costs start-up
-time, its wind record being made up front). When every
-vehicle of a class has finished its mission (rotorcraft landed and parked,
-fixed-wing circling its last point), or the set-up's time is up
-(``GENERATION_OVERRUN`` times its length; paper runs: its length), the class
+Long and endless streams: a flight is set up for ``GENERATION_S`` seconds (the
+missions are planned for at least 60 s, the wind record is ``GENERATION_S``
+long and plays back and forth after that: a longer record costs start-up time,
+it is made up front). When every vehicle of a class has finished its mission
+(rotorcraft landed and parked, fixed-wing circling its last point), or after
+``MISSION_LIMIT_S`` (paper runs: ``GENERATION_S``), the class
 gets new missions (a stream of at most ``GENERATION_S`` is one set-up, as in ``fly_fleet``) from the beginning, moved and turned to start where each
 vehicle is. A rotorcraft parked on the ground before and after carries on
 seamlessly; any other vehicle (a fixed-wing, which has no ground to land on, or
@@ -39,10 +39,10 @@ from ..chunked import ChunkedFlights, start_flights
 from .encoder import AUTOPILOTS, EmittedVehicle, PacketEncoder, declared_mav_type
 from .schedule import HEARTBEAT_RATE_HZ, MessageClock, VehicleTelemetry, chunk_telemetry, wrap_pi
 
-GENERATION_S = 60.0
-GENERATION_OVERRUN = 3.0
+GENERATION_S = 30.0
+MISSION_LIMIT_S = 300.0
 CHUNK_S = 1.0
-FIRST_CHUNK_S = 0.2
+FIRST_CHUNK_S = 0.1
 SIM_RATE = 100.0
 
 
@@ -169,7 +169,7 @@ class StreamingFleet:
     def _maybe_renew(self, g: _Group) -> None:
         """New missions for a class whose vehicles have all finished, or whose set-up time is up."""
         flown = g.flights.sample * self.step_s
-        limit = g.seconds * (1.0 if self.family == "paper" else GENERATION_OVERRUN)
+        limit = GENERATION_S if self.family == "paper" else MISSION_LIMIT_S
         if self.total is not None and (self.sample >= self.total - 1 or self.duration <= GENERATION_S):
             return  # one set-up covers the whole flight, as fly_fleet's does
         if not (g.flights.finished().all() or flown >= limit - 1e-9):

@@ -198,15 +198,40 @@ def stream_fleet(
     return stats
 
 
+class UdpOut:
+    """``udpout:HOST:PORT`` as pymavlink sends it (datagrams to one address, send errors ignored),
+    without importing ``pymavlink.mavutil`` (a tenth of a second before the first packet)."""
+
+    def __init__(self, host: str, port: int) -> None:
+        import socket
+
+        family, _, _, _, addr = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)[0]
+        self.address = addr
+        self.sock = socket.socket(family, socket.SOCK_DGRAM)
+
+    def write(self, buf: bytes) -> None:
+        try:
+            self.sock.sendto(buf, self.address)
+        except OSError:  # nobody listening, network down: a radio link loses packets too
+            pass
+
+    def close(self) -> None:
+        self.sock.close()
+
+
 def open_output(to: str) -> PacketSink:
     """A pymavlink connection for writing (``udpout:127.0.0.1:14550``, ``tcp:...``, a serial device, a raw file)."""
     import os
     import stat
 
-    from pymavlink import mavutil
-
     if to.endswith(".tlog"):
         raise ValueError("a .tlog needs timestamps: send to a link and use record=FILE.tlog (--record)")
+    scheme, _, rest = to.partition(":")
+    host, _, port = rest.rpartition(":")
+    if scheme == "udpout" and host and port.isdigit() and 0 < int(port) < 65536:
+        return UdpOut(host.strip("[]"), int(port))
+    from pymavlink import mavutil
+
     is_device = os.path.exists(to) and stat.S_ISCHR(os.stat(to).st_mode)
     if ":" not in to and not is_device:
         # a plain path: raw MAVLink bytes, as pymavlink writes a log file
