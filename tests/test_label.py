@@ -13,13 +13,9 @@ import pandas as pd
 import pytest
 
 from mavclass import labelling
-from mavclass.labelling import (
-    AMBIGUOUS,
-    ROTORCRAFT,
-    find_logs,
-    label_file,
-    summarise_track,
-)
+from mavclass.evidence import AMBIGUOUS
+from mavclass.labelling import find_logs, label_file, summarise_track
+from mavclass.verdict import ROTORCRAFT
 from mavclass.windowbatch import WindowBatch
 
 CLASSES = ["quadcopter", "fixed-wing", "helicopter"]
