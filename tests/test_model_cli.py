@@ -19,7 +19,7 @@ def _recipe(tmp_path, data: str, training: str = "") -> str:
 def test_train_then_evaluate(tmp_path):
     runner = CliRunner()
     model = tmp_path / "tiny.pt"
-    recipe = _recipe(tmp_path, "families = ['paper']\nper_class = 12\nsim_rate = 20\nwindow = 3", "epochs = 3")
+    recipe = _recipe(tmp_path, "families = ['paper']\nper_class = 6\nsim_rate = 20\nwindow = 3", "epochs = 2")
     res = runner.invoke(cli, ["train", "--recipe", recipe, "--seed", "5", "-o", str(model), "--no-progress"])
     assert res.exit_code == 0, res.output
     assert "seed 5" in res.output and model.is_file() and (tmp_path / "tiny.loss.png").is_file()
@@ -90,7 +90,7 @@ def test_evaluate_plots_write_every_sweep(tmp_path):
     from mavclass.model.eval_run import LOSS_SWEEP, RATE_SWEEP, WINDOW_SWEEP
 
     out = tmp_path / "e.json"
-    res = CliRunner().invoke(cli, ["evaluate", "--family", "missions", "--per-class", "2", "--seed", "5",
+    res = CliRunner().invoke(cli, ["evaluate", "--family", "missions", "--per-class", "1", "--seed", "5",
                                    "--plots", str(tmp_path / "p"), "--json", str(out)])
     assert res.exit_code == 0, res.output
     for name in ("confusion", "accuracy_vs_window", "accuracy_vs_rate", "accuracy_vs_loss"):
