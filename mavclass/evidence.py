@@ -1,22 +1,15 @@
-"""Evidence over many windows: the paper's rule (argmin of the per-class loss) applied to all of them.
+"""Evidence over many windows: per-class loss sums and the informative data they cover.
 
-One window's label is argmin_c L_c with confidences softmax(-gamma L). Over a
-log, or over everything a live vehicle has shown so far, the label is the
-argmin of the per-class losses averaged over the informative windows: a hover,
-where a quadcopter and a helicopter fit alike, moves both averages by the same
-amount, so the windows that separate the classes decide. The confidence treats
-each window's worth of data as one independent piece of evidence, as the
-per-window softmax does for one window: softmax(-gamma * n * mean L), n = the
-informative data covered, in window lengths (overlapping windows count their
-samples once). Measured on fresh 60-s missions flights it is under- rather
-than over-confident (models/README.md). ``mavclass label`` (``--vote loss``)
-and the live "since seen" column use this.
+Over a log, or over everything a live vehicle has shown so far, the losses of
+the informative windows are summed per class and the data they cover is
+counted in window lengths (overlapping windows count their samples once). The
+verdict layer (:mod:`mavclass.verdict`, ``VehicleEvidence``) decides from
+these; nothing here labels.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -41,24 +34,6 @@ def covered_windows(t_start: np.ndarray, seconds: float) -> float:
         else:
             hi = max(hi, e)
     return (covered + hi - lo) / seconds
-
-
-def loss_vote(losses: np.ndarray, use: np.ndarray, class_names: Sequence[str], gamma: float,
-              evidence: float = 1.0) -> tuple[str, float, dict[str, float]]:
-    """(label, confidence, probabilities) from the windows selected by ``use``: argmin of the mean
-    loss, softmax(-gamma * evidence * mean loss), ``evidence`` = the data covered in window lengths."""
-    losses = np.asarray(losses, dtype=float).reshape(-1, len(class_names))
-    use = np.asarray(use, dtype=bool).reshape(len(losses)) & np.isfinite(losses).all(1)
-    if not use.any():
-        return AMBIGUOUS, math.nan, {}
-    return _vote(losses[use].mean(0), class_names, gamma * max(evidence, 1.0))
-
-
-def _vote(mean: np.ndarray, class_names: Sequence[str], gamma: float) -> tuple[str, float, dict[str, float]]:
-    logits = -gamma * (mean - mean.min())
-    p = np.exp(logits) / np.exp(logits).sum()
-    best = int(np.argmin(mean))
-    return class_names[best], float(p[best]), {c: float(v) for c, v in zip(class_names, p, strict=True)}
 
 
 @dataclass
@@ -95,9 +70,3 @@ class Evidence:
             self.covered += new / seconds
             self._last_end = t_end  # a reboot's clock step back counts nothing, then goes on from there
         return True
-
-    def vote(self, class_names: Sequence[str], gamma: float) -> tuple[str | None, float | None, dict[str, float]]:
-        """(label, confidence, probabilities) over every window counted so far; (None, None, {}) before the first."""
-        if not self.windows:
-            return None, None, {}
-        return _vote(self.sums / self.windows, class_names, gamma * max(self.covered, 1.0))
