@@ -12,8 +12,9 @@ ROTORCRAFT_KINDS = ("quadcopter", "helicopter")
 
 
 def test_demo_shows_every_vehicle_labelled_and_the_spoofer_flagged():
-    # 8 s at 3x real time: the 10 s windows fill after ~3.3 s, so every vehicle gets labels
-    res = CliRunner().invoke(cli, ["demo", "--duration", "8", "--speed", "3", "--seed", "1"],
+    # 4 s at 3x real time: 12 s of flight (streamed as fast as the machine flies it, up to 3x), so the
+    # 10 s windows fill and every vehicle gets labels; the demo ends after the last packet
+    res = CliRunner().invoke(cli, ["demo", "--duration", "4", "--speed", "3", "--seed", "1"],
                              env={"COLUMNS": "200"})
     assert res.exit_code == 0, res.output
     out = res.output
@@ -41,15 +42,19 @@ def test_demo_shows_every_vehicle_labelled_and_the_spoofer_flagged():
     assert not problems, "\n".join(problems)
 
 
+# two quadcopters (one batch: a third of the flying of the full demo), 12 s of flight: windows fill
+SIGNED_DEMO = ["demo", "--duration", "4", "--speed", "3", "--seed", "1", "--vehicles", "quadcopter:1",
+               "--spoof", "quadcopter", "--signing-key", "demo passphrase", "--json"]
+
+
 def test_demo_with_a_signing_key_signs_and_verifies_end_to_end():
     """The simulator signs, the listener accepts only signed packets: every vehicle still shows up."""
     import json
 
-    res = CliRunner().invoke(cli, ["demo", "--duration", "6", "--speed", "3", "--seed", "1",
-                                   "--signing-key", "demo passphrase", "--json"])
+    res = CliRunner().invoke(cli, SIGNED_DEMO)
     assert res.exit_code == 0, res.output
     lines = [json.loads(line) for line in res.stdout.splitlines() if line.startswith("{")]
-    assert {r["system_id"] for r in lines} == {1, 2, 3, 4}
+    assert {r["system_id"] for r in lines} == {1, 2}
 
 
 def test_demo_signing_is_really_checked(monkeypatch):
@@ -59,7 +64,27 @@ def test_demo_signing_is_really_checked(monkeypatch):
     from mavclass.telemetry import signing
 
     monkeypatch.setattr(signing, "SigningSink", lambda sink, key, also=(): sink)  # the sim side forgets to sign
-    res = CliRunner().invoke(cli, ["demo", "--duration", "4", "--speed", "3", "--seed", "1",
-                                   "--signing-key", "demo passphrase", "--json"])
+    res = CliRunner().invoke(cli, SIGNED_DEMO)
     assert res.exit_code == 0, res.output
+    assert "sim: sysid 2" in res.output, "the simulator did send"
     assert not [json.loads(line) for line in res.stdout.splitlines() if line.startswith("{")]
+
+
+def test_demo_checks_every_option_before_loading_the_model_or_flying(monkeypatch):
+    import socket
+
+    from mavclass.cli import listen_cmd
+
+    def no_model(*args, **kwargs):
+        raise AssertionError("the model was loaded before the options were checked")
+
+    monkeypatch.setattr(listen_cmd, "load_classifier", no_model)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+        busy.bind(("127.0.0.1", 0))
+        port = busy.getsockname()[1]
+        for argv, hint in ((["--port", str(port)], "--port"), (["--vehicles", "quadcopter:0"], "--vehicles"),
+                           (["--vehicles", "boat:1"], "--vehicles"), (["--spoof", "boat"], "--spoof"),
+                           (["--speed", "0"], "--speed"), (["--duration", "-1"], "--duration")):
+            res = CliRunner().invoke(cli, ["demo", *argv])
+            assert res.exit_code == 2 and hint in res.output, (argv, res.output)
+            assert "Traceback" not in res.output and "sim: sysid" not in res.output, (argv, res.output)
