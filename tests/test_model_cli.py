@@ -117,3 +117,9 @@ def test_scenario_of_reads_fast_path_and_analytic_sources():
     assert scenario_of("sim:helicopter:0:yaw_left") == "yaw_left"
     assert scenario_of("sim:fixed-wing:1:pitch_down#2:1") == "pitch_down"
     assert scenario_of("logs/x.tlog:1:1") == "?"
+
+
+
+def test_held_out_sizes_need_the_missions_family():
+    res = CliRunner().invoke(cli, ["evaluate", "--family", "paper", "--held-out-sizes"])
+    assert res.exit_code == 2 and "--held-out-sizes" in res.output and "Traceback" not in res.output

@@ -41,3 +41,19 @@ def test_simulated_missions_flights_fly_the_banded_airframes():
 def test_unknown_band_is_refused():
     with pytest.raises(ValueError, match="size band"), size_band("huge"):
         pass
+
+
+def test_held_out_sizes_scores_both_bands_beside_each_other():
+    from mavclass.model import eval_run, eval_text
+    from mavclass.model.classifier import Classifier
+
+    clf = Classifier.load(threads=1)
+    s = eval_run.EvalSettings("missions", 1, 3, "estimated", 2.0, "gusty")  # 2-s windows of 4-s flights: quick
+    ho = eval_run.held_out_sizes(clf, s)
+    assert set(ho["bands"]) == {"inner", "outer"} and ho["trained_on"] == "all" and ho["held_out"] is False
+    for band in ho["bands"].values():
+        assert band["informative_windows"] <= 3 and 0.0 <= band["accuracy_coarse"] <= 1.0
+    diff = ho["bands"]["outer"]["accuracy_coarse"] - ho["bands"]["inner"]["accuracy_coarse"]
+    assert ho["difference_points"]["accuracy_coarse"] == 100 * diff
+    text = eval_text.held_out_report(ho)
+    assert "outer - inner (points)" in text and "not held out" in text  # the shipped model saw every size

@@ -95,7 +95,7 @@ def held_out_report(ho: dict) -> str:
     """Inner and outer airframe sizes side by side, with the difference in points."""
     rows = {band: {k: (v if k == "informative_windows" else pct(v)) for k, v in figs.items()}
             for band, figs in ho["bands"].items()}
-    rows["outer - inner (points)"] = {k: f"{v:+.2f}" for k, v in ho["difference_points"].items()}
+    rows["outer - inner (points)"] = {k: f"{v:+.2f}" if v == v else "n/a" for k, v in ho["difference_points"].items()}
     table = pd.DataFrame(rows).T[list(HELD_OUT_KEYS)].fillna("")
     note = ("the model was trained on the inner sizes only: the outer ones are held out" if ho["held_out"] else
             f"the model was trained on {ho['trained_on']} sizes, so the outer ones are not held out (train with "
