@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from .evidence import AMBIGUOUS as AMBIGUOUS  # re-exported
+from .live_evidence import EvidenceGrid
 from .validity import gate_windows
 from .vehicle_status import CLASSIFICATION_FIELDS, JsonLineSink, VehicleStatus  # re-exported
 from .verdict import DEFAULT_CONFIG, VehicleEvidence, VerdictConfig, judge_vehicle, judge_windows
@@ -66,6 +67,7 @@ class Monitor:
         self._requested: dict[tuple[int, int], float] = {}  # key -> wall time of the last stream request
         self._last_try: dict[tuple[int, int], float] = {}  # key -> wall time of a window attempt that failed
         self._evidence: dict[tuple[int, int], VehicleEvidence] = {}  # key -> its windows' verdicts and loss sums
+        self._grid = EvidenceGrid(self.window_seconds, self.rate)  # the evidence windows: label's grid
         self._copy_seconds = self.window_seconds + 3.0  # what a window needs, with context and margin
         self.classify_calls = 0
         self.errors: dict[str, int] = {}  # "stage:ExceptionType" -> count (never raised)
@@ -92,6 +94,7 @@ class Monitor:
                 self._last_try.pop(key, None)
                 self._requested.pop(key, None)
                 self._evidence.pop(key, None)
+                self._grid.forget(key)
         candidates: list[tuple[float, int, Any, VehicleStatus]] = []
         for n, v in enumerate(vehicles):
             key = _key(v)
@@ -112,7 +115,8 @@ class Monitor:
             newest = _newest_sample_time(v)
             last = self._last_eval.get(key)
             if last is not None and ((not force and now - last[0] < self.refresh)
-                                     or newest is None or newest <= last[1]):
+                                     or newest is None or newest <= last[1]) \
+                    and not (force and self._grid.pending(key)):  # the last pass closes the evidence
                 continue
             tried = self._last_try.get(key)
             if not force and tried is not None and now - tried < self.refresh:
@@ -122,13 +126,13 @@ class Monitor:
         # latency stays bounded however many vehicles became due together
         candidates.sort(key=lambda c: (c[0], c[1]))
         cap = self.max_batch or max(4, math.ceil(1.5 * len(vehicles) * self.poll_interval / self.refresh))
-        due: list[tuple[Any, Any, VehicleStatus]] = []
+        due: list[tuple[Any, Any, VehicleStatus, Any]] = []
         for _, _, v, st in candidates:
             if len(due) >= cap and not force:
                 break
             if fetch is not None:
                 try:
-                    v = fetch(st.key, self._copy_seconds)
+                    v = fetch(st.key, self._copy_seconds, since_ms=self._grid.history_start(st.key))
                 except Exception as exc:  # noqa: BLE001
                     self._count_error("fetch", exc)
                     v = None
@@ -140,7 +144,7 @@ class Monitor:
                 self._count_error("status", exc)
             window = self._window(v)
             if window is not None:
-                due.append((v, window, st))
+                due.append((v, window, st, self._evidence_windows(st.key, v, force)))
                 self._last_try.pop(st.key, None)
             else:
                 self._last_try[st.key] = now
@@ -148,27 +152,30 @@ class Monitor:
             return []
         from .windowbatch import WindowBatch
 
+        # one call: every due vehicle's latest window (its live label), then their new evidence windows
+        parts = [w for _, w, _, _ in due] + [e for _, _, _, e in due if e is not None]
         try:
-            batch = WindowBatch.concat([w for _, w, _ in due])
+            batch = WindowBatch.concat(parts)
             cls = self.classifier.classify(batch)
         except Exception as exc:  # noqa: BLE001 - counted; the vehicles are retried next poll
             self._count_error("classify", exc)
             return []
         self.classify_calls += 1
         gate: list[str] = []
-        for v, window, _ in due:
+        for part, v in zip(parts, [v for v, _, _, _ in due] + [v for v, _, _, e in due if e is not None], strict=True):
             try:
                 # no data-only ground test live: a listener that joins a hovering vehicle never saw the ground
-                gate += gate_windows(window, _track_of(v), ground_down=math.nan)
+                gate += gate_windows(part, _track_of(v), ground_down=math.nan)
             except Exception as exc:  # noqa: BLE001 - a gate that cannot judge lets the window through
                 self._count_error("gate", exc)
-                gate.append("")
+                gate += [""] * len(part)
         gamma = float(self.classifier.gamma)
         calibration = getattr(self.classifier, "calibration", None)
         verdicts = judge_windows(cls.losses, cls.informative, gate, self.class_names, gamma, calibration, self.config)
         done = time.time()
         fresh = []
-        for i, (v, window, st) in enumerate(due):
+        j = len(due)  # the first evidence window in the batch
+        for i, (v, window, st, ev_windows) in enumerate(due):
             st.label, st.reason = verdicts.labels[i], verdicts.reasons[i]
             st.confidences = {c: float(p) for c, p in zip(self.class_names, verdicts.probabilities[i], strict=True)}
             st.label_confidence = float(verdicts.confidences[i])
@@ -176,8 +183,11 @@ class Monitor:
             st.spread = float(window.spread[0])
             evidence = self._evidence.setdefault(st.key, VehicleEvidence(len(self.class_names)))
             t_end = float(window.t_start[0] + window.seconds)
-            evidence.add_window(st.label, st.label_confidence, cls.losses[i], st.reason, t_end,
-                                float(window.seconds), bool(window.manoeuvring[0]), self.config)
+            for k in range(len(ev_windows) if ev_windows is not None else 0):
+                evidence.add_window(verdicts.labels[j], float(verdicts.confidences[j]), cls.losses[j],
+                                    verdicts.reasons[j], float(ev_windows.t_start[k] + ev_windows.seconds),
+                                    float(ev_windows.seconds), bool(ev_windows.manoeuvring[k]), self.config)
+                j += 1
             vv = judge_vehicle(evidence, self.class_names, gamma, calibration, st.declared, self.config)
             st.flight_label, st.flight_probabilities, st.flight_reason = vv.label, vv.probabilities, vv.reason
             st.flight_confidence = vv.confidence if math.isfinite(vv.confidence) else None
@@ -200,6 +210,18 @@ class Monitor:
         st.mismatch = is_mismatch(st.declared, st.label, st.confidence, self.class_names, self.config)
         st.flight_mismatch = is_mismatch(st.declared, st.flight_label, st.flight_confidence, self.class_names,
                                          self.config)
+
+    def _evidence_windows(self, key: tuple[int, int], vehicle: Any, final: bool) -> Any | None:
+        """The vehicle's new evidence windows on the label grid (:mod:`mavclass.live_evidence`), or None."""
+        try:
+            w = self._grid.due(key, _track_of(vehicle), final=final)
+        except Exception as exc:  # noqa: BLE001 - hostile data must never stop the listener
+            self._count_error("evidence", exc)
+            return None
+        if w is None or not len(w):
+            return None
+        ok = np.isfinite(w.states).all(axis=(1, 2)) & np.isfinite(w.derivatives).all(axis=(1, 2))
+        return w if ok.all() else (w.subset(ok) if ok.any() else None)
 
     def _window(self, vehicle: Any) -> Any | None:
         """The vehicle's latest full window, or None (not enough data, or unusable data)."""

@@ -156,7 +156,7 @@ class FakeLink:
     def snapshot(self, last_seconds=None):
         return {k: t.copy(last_seconds) for k, t in self.tracks.items()}
 
-    def track(self, key, last_seconds=None):
+    def track(self, key, last_seconds=None, since_ms=None):
         t = self.tracks.get(key)
         return None if t is None else t.copy(last_seconds)
 
@@ -178,15 +178,21 @@ def test_monitor_batches_vehicles_flags_spoof_and_waits_for_a_full_window():
     assert 4 not in by and mon.status[(4, 1)].label is None and 0.4 < mon.status[(4, 1)].window_fill < 0.6
     assert by[1].latency is not None and by[1].latency > 0  # wall time from last receipt to label
     assert sorted(r[0] for r in link.requests) == [1, 2, 3, 4]  # autopilots asked for the streams, once
-    # the evidence since first seen: one informative window each so far, the same best fit
-    assert by[2].flight_label == "fixed-wing" and by[2].flight_windows == 1
-    assert by[2].flight_confidence == pytest.approx(1 / (1 + 2 * math.exp(-10 * 0.94)))
-    assert by[2].flight_mismatch and not by[1].flight_mismatch and not by[3].flight_mismatch
-    doc = by[1].to_json()
-    assert doc["flight_label"] == "quadcopter" and doc["flight_windows"] == 1 and doc["flight_mismatch"] is False
+    # the evidence since first seen is label's grid: a window counts once the data after it are in
+    assert by[2].flight_label is None and by[2].flight_windows == 0
     # no new data: nothing re-evaluated, the label is kept
     assert mon.poll(now=1002.0) == [] and mon.status[(2, 1)].mismatch
-    assert mon.status[(2, 1)].flight_label == "fixed-wing" and mon.status[(2, 1)].flight_windows == 1
+    # the last pass closes the spans: every grid window counts, as in label (2 s windows every 1 s)
+    from mavclass.telemetry.windows import build_windows
+
+    n_grid = len(build_windows(link.tracks[(2, 1)], 2.0, 25.0, hop=1.0))
+    by = {st.system_id: st for st in mon.poll(now=1002.5, force=True)}
+    assert sorted(by) == [1, 2, 3]
+    assert by[2].flight_label == "fixed-wing" and by[2].flight_windows == n_grid >= 1
+    assert by[2].flight_confidence > 0.9
+    assert by[2].flight_mismatch and not by[1].flight_mismatch and not by[3].flight_mismatch
+    doc = by[1].to_json()
+    assert doc["flight_label"] == "quadcopter" and doc["flight_windows"] == n_grid and doc["flight_mismatch"] is False
     # a vehicle evicted by the link is forgotten
     del link.tracks[(3, 1)]
     mon.poll(now=1003.0)
@@ -216,7 +222,7 @@ def test_monitor_caps_the_batch_and_serves_the_longest_waiting_first():
     assert clf.calls == [3, 3]
     for tr in link.tracks.values():
         tr.position.extend(np.array([tr.position.last_time + 40.0]), np.zeros((1, 6)))
-    # every classification of a vehicle adds one informative window to its evidence since first seen
+    # however often a vehicle is classified, its evidence is label's grid windows, each counted once
     times_classified = {i: int(i in first) + int(i in second) for i in range(1, 11)}
     for k in range(6):
         for st in mon.poll(now=1001.0 + k):
@@ -224,8 +230,13 @@ def test_monitor_caps_the_batch_and_serves_the_longest_waiting_first():
         for tr in link.tracks.values():
             tr.position.extend(np.array([tr.position.last_time + 40.0]), np.zeros((1, 6)))
     assert max(times_classified.values()) >= 2
-    for i, n in times_classified.items():
-        assert mon.status[(i, 1)].flight_windows == n and mon.status[(i, 1)].flight_label == "quadcopter"
+    mon.poll(now=1010.0, force=True)
+    from mavclass.telemetry.windows import build_windows
+
+    for i in times_classified:
+        grid = build_windows(link.tracks[(i, 1)], 2.0, 25.0, hop=1.0)
+        assert mon.status[(i, 1)].flight_windows == len(grid) >= 2
+        assert mon.status[(i, 1)].flight_label == "quadcopter"
 
 
 # --- loopback: the simulator streaming to `mavclass listen --json` --------------------------------
@@ -478,10 +489,14 @@ def test_monitor_counts_the_manoeuvring_windows_of_each_vehicle_since_first_seen
                                 capacity=4096)
     turning.last_seen = 1000.0
     mon = Monitor(FakeLink([steady, turning]), FakeClassifier(), refresh=0.5)
-    by = {st.system_id: st for st in mon.poll(now=1000.0)}
-    assert by[1].flight_windows == 1 and by[1].flight_manoeuvring == 0
-    assert by[2].flight_windows == 1 and by[2].flight_manoeuvring == 1
-    assert by[2].to_json()["flight_manoeuvring"] == 1
+    by = {st.system_id: st for st in mon.poll(now=1000.0, force=True)}
+    from mavclass.telemetry.windows import build_windows
+
+    grid = build_windows(turning, 2.0, 25.0, hop=1.0)
+    assert by[1].flight_windows == len(build_windows(steady, 2.0, 25.0, hop=1.0)) >= 1
+    assert by[1].flight_manoeuvring == 0
+    assert by[2].flight_windows == len(grid) and by[2].flight_manoeuvring == int(grid.manoeuvring.sum()) >= 1
+    assert by[2].to_json()["flight_manoeuvring"] == by[2].flight_manoeuvring
 
 
 def test_json_mode_keeps_stdout_for_json_while_pymavlink_retries_a_tcp_link(fleet, monkeypatch):

@@ -59,6 +59,7 @@ DEFAULT_CONNECTION = "udpin:0.0.0.0:14550"
 MAX_VEHICLES = 256
 STALE_AFTER_S = 30.0
 SNAPSHOT_SECONDS = 60.0
+SNAPSHOT_MAX_S = 600.0  # the most a ``since_ms`` copy reaches back
 _BATCH = 512  # packets handled per lock hold
 _MAX_UDP_CLIENTS = 1024
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
@@ -179,11 +180,22 @@ class LiveLink(LinkReader, VehicleTable):
         with self._lock:
             return {k: t.copy(last_seconds) for k, t in self._tracks.items()}
 
-    def track(self, key: tuple[int, int], last_seconds: float | None = None) -> Track | None:
-        """A copy of one vehicle's Track, or None."""
+    def track(self, key: tuple[int, int], last_seconds: float | None = None,
+              since_ms: float | None = None) -> Track | None:
+        """A copy of one vehicle's Track, or None: the last ``last_seconds`` (None: all), and with
+        ``since_ms`` at least everything from that vehicle-clock time on (decided under the lock, so
+        packets arriving meanwhile cannot push it out of the copy)."""
         with self._lock:
             t = self._tracks.get(key)
-            return None if t is None else t.copy(last_seconds)
+            if t is None:
+                return None
+            if since_ms is not None and last_seconds is not None:
+                for stream in (t.position, t.attitude):
+                    stream.flush()  # staged samples first: the copy is cut from the newest sample
+                ends = [float(s.time_ms[-1]) for s in (t.position, t.attitude) if len(s)]
+                if ends:
+                    last_seconds = max(last_seconds, min((max(ends) - since_ms) / 1000.0, SNAPSHOT_MAX_S))
+            return t.copy(last_seconds)
 
     def keys(self) -> list[tuple[int, int]]:
         """(system id, component id) of the vehicles in the table."""

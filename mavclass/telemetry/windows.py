@@ -136,26 +136,39 @@ def build_windows(
         raise ValueError("window seconds and rate must be positive")
     size = int(round(seconds * rate))
     step = size if hop is None else max(1, int(round(hop * rate)))
-    states, derivs, starts = [], [], []
-    ctx = int(np.ceil(_CONTEXT_S * rate))
+    batches = []
     per_block = max(1, (_BLOCK_S * rate - size) // step)  # windows resampled together
     for seg, lo, hi in common_spans(track, max_gap):
-        n = int(np.floor((hi - lo) / 1000.0 * rate + 1e-9)) + 1
+        n = span_points(lo, hi, rate)
         first = list(range(0, n - size + 1, step))
         for k in range(0, len(first), int(per_block)):
-            group = first[k:k + int(per_block)]
-            i0, i1 = max(group[0] - ctx, 0), min(group[-1] + size + ctx, n)
-            grid = lo + np.arange(i0, i1) * (1000.0 / rate)
-            x, dx = _finish(resample_grid(track, seg, grid), rate, savgol_seconds)
-            for a in group:
-                states.append(x[a - i0:a - i0 + size])
-                derivs.append(dx[a - i0:a - i0 + size])
-                starts.append(grid[a - i0] / 1000.0)
-    if not states:
+            batches.append(span_windows(track, seg, lo, n, first[k:k + int(per_block)], size, rate, savgol_seconds))
+    if not batches:
         return WindowBatch(np.zeros((0, size, 12)), np.zeros((0, size, 12)), rate, np.zeros(0), np.zeros(0), [])
-    label = _label(track)
-    return WindowBatch(_yaw_from_pi(np.stack(states)), np.stack(derivs), rate, np.asarray(starts), None,
-                       [label] * len(states))
+    return batches[0] if len(batches) == 1 else WindowBatch.concat(batches)
+
+
+def span_points(lo_ms: float, hi_ms: float, rate: float) -> int:
+    """Grid points of a common span from ``lo_ms`` to ``hi_ms`` at ``rate`` Hz."""
+    return int(np.floor((hi_ms - lo_ms) / 1000.0 * rate + 1e-9)) + 1
+
+
+def span_windows(track: Track, segment: int, lo_ms: float, n: int, first: list[int], size: int, rate: float,
+                 savgol_seconds: float | None = None) -> WindowBatch:
+    """The windows of ``size`` grid points starting at grid indices ``first`` (sorted) of the common span
+    that starts at ``lo_ms`` and has ``n`` points: the one cut of :func:`build_windows`, also used by the
+    live monitor for its evidence windows (the same windows as ``label``, whatever the refresh pace).
+
+    Resampled with ``_CONTEXT_S`` of context on each side (or the span's edge), as in build_windows.
+    """
+    ctx = int(np.ceil(_CONTEXT_S * rate))
+    i0, i1 = max(first[0] - ctx, 0), min(first[-1] + size + ctx, n)
+    grid = lo_ms + np.arange(i0, i1) * (1000.0 / rate)
+    x, dx = _finish(resample_grid(track, segment, grid), rate, savgol_seconds)
+    states = np.stack([x[a - i0:a - i0 + size] for a in first])
+    derivs = np.stack([dx[a - i0:a - i0 + size] for a in first])
+    starts = np.array([grid[a - i0] / 1000.0 for a in first])
+    return WindowBatch(_yaw_from_pi(states), derivs, rate, starts, None, [_label(track)] * len(first))
 
 
 def _yaw_from_pi(states: np.ndarray) -> np.ndarray:
