@@ -294,7 +294,7 @@ def test_sim_cli_stops_cleanly_on_signal(tmp_path, sig: int) -> None:
     rec = tmp_path / "stopped.tlog"
     port = udp_receiver()  # nobody reads it: packets only need somewhere to go
     proc = subprocess.Popen(
-        [sys.executable, "-c", "from mavclass.cli.main import cli; cli()", "sim", "--family", "paper", "--duration", "60",
+        [sys.executable, "-c", "from mavclass.cli.main import cli; cli()", "sim", "--family", "paper",  # no --duration: endless
          "--vehicles", "quadcopter:1,helicopter:1", "--position-rate", "50", "--attitude-rate", "50", "--to", f"udpout:127.0.0.1:{port[1]}", "--record", str(rec)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -312,7 +312,7 @@ def test_sim_cli_stops_cleanly_on_signal(tmp_path, sig: int) -> None:
     assert proc.returncode == 0, err
     assert "Traceback" not in err
     lines = out.splitlines()
-    assert lines[-2] == "stopped" and lines[-1].startswith("sent ")
+    assert "until Ctrl-C" in lines[-3] and lines[-2] == "stopped" and lines[-1].startswith("sent ")
     n_sent = int(lines[-1].split()[1])
     conn = mavutil.mavlink_connection(str(rec))
     n = 0

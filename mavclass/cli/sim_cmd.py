@@ -101,7 +101,8 @@ def sim(vehicles: str, to: str, family: str, duration: float | None, start: str,
         click.echo(f"sysid {v.sysid:3d}  {v.kind:<11s}  declares {mav_type_name(v.declared_type)}  ({scenario})")
     pace = "as fast as possible" if speed == 0 else f"{speed:g}x real time"
     target = f"the file {to} (raw MAVLink bytes: no link scheme such as udpout: given)" if raw_file else to
-    click.echo(f"sending {length} of telemetry to {target}, {pace}" + (f", recording {record}" if record else "")
+    what = "telemetry until Ctrl-C" if duration is None else f"{duration:g} s of telemetry"
+    click.echo(f"sending {what} to {target}, {pace}" + (f", recording {record}" if record else "")
                + (", signed (MAVLink 2)" if signing_key is not None else ""))
     stop, stats = threading.Event(), StreamStats()
     progress = Progress(stats, duration)

@@ -62,12 +62,14 @@ def send_paced(
     on_packet: Callable[[float, bytes], None] | None = None,
     stats: StreamStats | None = None,
     clock: SimClock | None = None,
+    rebase: bool = False,
 ) -> StreamStats:
     """Send (t, packet) pairs at ``speed`` times real time (0: at once), updating ``stats`` as it goes.
 
-    Packet t leaves at ``start + (t - t_first) / speed`` on ``time.monotonic``; if the packets come
-    too late for that (a simulation slower than asked), the pace is re-based and ``stats.behind``
-    grows rather than a burst going out. ``recorder`` gets each packet stamped with ``clock`` (the
+    Packet t leaves at ``start + (t - t_first) / speed`` on ``time.monotonic``. With ``rebase``, a
+    packet that comes more than ``MAX_LATE_S`` too late (a simulation slower than asked) re-bases
+    the pace and ``stats.behind`` grows, rather than a burst going out to catch up; without it a
+    late sender catches up (precomputed packets: the lateness is the sender's own). ``recorder`` gets each packet stamped with ``clock`` (the
     simulated time; default: a clock started now).
     """
     stats = stats if stats is not None else StreamStats()
@@ -84,7 +86,7 @@ def send_paced(
                 if delay > 0 and stop.wait(delay):
                     stats.stopped = True
                     break
-                if delay < -MAX_LATE_S:
+                if rebase and delay < -MAX_LATE_S:
                     start -= delay
                     stats.behind -= delay
             if stop.is_set():
@@ -186,7 +188,8 @@ def stream_fleet(
     stats = stats if stats is not None else StreamStats()
     chunks = ahead(fleet.chunks(), stop, lookahead)
     try:
-        send_paced((p for c in chunks for p in c.packets), sink, speed, stop, recorder, on_packet, stats, clock)
+        send_paced((p for c in chunks for p in c.packets), sink, speed, stop, recorder, on_packet, stats, clock,
+                   rebase=True)
     finally:
         chunks.close()
         if recorder is not None:
