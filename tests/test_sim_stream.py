@@ -39,7 +39,7 @@ def test_a_streamed_fleet_flies_exactly_what_fly_fleet_flies_whatever_the_chunks
     # other chunk sizes: the same packets, byte for byte (message clocks are drawn message by message)
     other = StreamingFleet(FLEET, duration=2.0, seed=3, chunk_s=0.37, first_chunk_s=0.05)
     assert [p for c in other.chunks() for p in c.packets] == [p for c in chunks for p in c.packets]
-    assert len(chunks) == 3 and sum(len(c.packets) for c in chunks) > 3 * 2 * 1.9 * 25 * 0.95
+    assert len(chunks) == 5 and sum(len(c.packets) for c in chunks) > 3 * 2 * 1.9 * 25 * 0.95
 
 
 @pytest.mark.parametrize("family, kind, start", [("missions", "quadcopter", "random"), ("paper", "quadcopter", "random")])

@@ -20,12 +20,6 @@ def _duration(ctx: click.Context, param: click.Parameter, value: float | None) -
     return None if value is None or math.isinf(value) else value
 
 
-def _positive(ctx: click.Context, param: click.Parameter, value: float) -> float:
-    if not value > 0:
-        raise click.BadParameter("must be > 0")
-    return value
-
-
 @click.command("sim")
 @click.option("--vehicles", default="quadcopter:1,fixed-wing:1,helicopter:1", show_default=True,
               help="CLASS:COUNT,... (classes: quadcopter, fixed-wing, helicopter).")
@@ -37,8 +31,10 @@ def _positive(ctx: click.Context, param: click.Parameter, value: float) -> float
 @click.option("--start", type=click.Choice(("beginning", "random")), default="beginning", show_default=True,
               help="beginning: missions start on the ground (a rotorcraft idles, then takes off); random: join "
                    "each mission at a random point (after a 3-s warm-up, so the first packet comes later).")
-@click.option("--position-rate", default=25.0, show_default=True, callback=_positive, help="LOCAL_POSITION_NED rate (Hz).")
-@click.option("--attitude-rate", default=25.0, show_default=True, callback=_positive, help="ATTITUDE rate (Hz).")
+@click.option("--position-rate", default=25.0, show_default=True, type=click.FloatRange(min=0, min_open=True),
+              help="LOCAL_POSITION_NED rate (Hz).")
+@click.option("--attitude-rate", default=25.0, show_default=True, type=click.FloatRange(min=0, min_open=True),
+              help="ATTITUDE rate (Hz).")
 @click.option("--speed", default=1.0, show_default=True,
               help="1 = real time, 10 = ten times faster (if the machine keeps up), 0 = as fast as possible.")
 @click.option("--declare", type=click.Choice(DECLARE_CHOICES), default="true", show_default=True,
@@ -119,7 +115,8 @@ def sim(vehicles: str, to: str, family: str, duration: float | None, start: str,
         if record and error is not None and getattr(error, "errno", None) in DISK_ERRNOS:  # the link has its own
             raise click.ClickException(f"cannot write {record}: {error.strerror or error}")
         raise click.ClickException("streaming failed" + (f": {type(error).__name__}: {error}" if error else ""))
-    behind = f"; the simulation ran {stats.behind:.1f} s behind the pace asked" if stats.behind > 0.5 else ""
+    behind = (f"; {stats.behind:.1f} s behind the pace asked (the simulation could not keep up)"
+              if stats.behind > 1.0 else "")
     click.echo(f"sent {stats.packets} packets ({stats.bytes} bytes) from {len(fleet.vehicles)} vehicles, "
                f"{stats.sim_seconds:.1f} s of flight in {stats.wall_seconds:.1f} s"
                + (f"; recorded {record}" if record else "") + behind)

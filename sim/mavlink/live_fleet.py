@@ -4,7 +4,7 @@ Why: a ground station should see telemetry within a second of ``mavclass sim``
 starting, for a flight of any length. :class:`StreamingFleet` sets up each
 class's batch as :func:`sim.mavlink.fleet.fly_fleet` does (same seed, same
 random draws, same trajectories, see :mod:`sim.chunked`) and then integrates
-one chunk (``CHUNK_S`` of flight, the first one shorter) at a time; the
+one chunk (``CHUNK_S`` of flight; from ``FIRST_CHUNK_S``, doubling) at a time; the
 streamer sends a chunk while the next one is being flown. Memory is bounded:
 a chunk's arrays, plus one mission set-up per class.
 
@@ -143,12 +143,10 @@ class StreamingFleet:
 
     def chunks(self) -> Iterator[StreamChunk]:
         """Fly and pack chunk after chunk until ``duration`` (for ever if None)."""
-        first = True
+        size = self.first_chunk
         while self.total is None or self.sample < self.total - 1:
-            m = self.first_chunk if first else self.chunk
-            if self.total is not None:
-                m = min(m, self.total - 1 - self.sample)
-            first = False
+            m = size if self.total is None else min(size, self.total - 1 - self.sample)
+            size = min(2 * size, self.chunk)  # chunks grow to CHUNK_S: the next one is flown while one is sent
             tels: list[VehicleTelemetry] = [v.telemetry for v in self.vehicles]
             truth: list = [None] * len(self.vehicles)
             for g in self._groups:

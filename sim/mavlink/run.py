@@ -78,9 +78,9 @@ class Progress:
         if getattr(stream, "isatty", lambda: False)():
             from tqdm import tqdm
 
-            self.bar = tqdm(total=duration, unit="s flown", file=stream, dynamic_ncols=True, leave=False,
-                            bar_format=None if duration else "{desc} {n:.0f} s flown [{elapsed}]")
-        self._shown = 0.0
+            fmt = ("{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:g} s flown [{elapsed}<{remaining}]" if duration
+                   else "{desc}: {n:.1f} s flown [{elapsed}]")
+            self.bar = tqdm(total=duration, file=stream, dynamic_ncols=True, leave=False, bar_format=fmt)
 
     def tick(self) -> None:
         """Show the flight time covered, packets sent and how far the stream runs behind its pace."""
@@ -89,8 +89,8 @@ class Progress:
         s = self.stats
         self.bar.set_description_str(f"{s.packets} packets" + (f", {s.behind:.1f} s behind" if s.behind > 0.5 else ""),
                                      refresh=False)
-        self.bar.update(max(s.sim_seconds - self._shown, 0.0))
-        self._shown = max(self._shown, s.sim_seconds)
+        self.bar.n = round(s.sim_seconds, 1)
+        self.bar.refresh()
 
     def close(self) -> None:
         if self.bar is not None:
