@@ -271,6 +271,10 @@ def label_file(path: str | os.PathLike, model: str | None = None, window: float 
             if not len(windows):
                 row["label"] = INVALID
                 row["reason"] = _short_track_note(track, seconds)
+            if getattr(track, "truncated", False):  # the file ends mid-record (telemetry.errors.mark_truncated)
+                row["note"] = "truncated" if not row.get("note") else f"truncated; {row['note']}"
+                if row["label"] == INVALID and row.get("reason"):
+                    row["reason"] = f"truncated (the log ends mid-record); {row['reason']}"
         except Exception as exc:  # noqa: BLE001
             row = error_row(file, f"vehicle {key[0]}/{key[1]}: {_describe(exc)}", class_names)
             row.update({"system_id": int(key[0]), "component_id": int(key[1]),

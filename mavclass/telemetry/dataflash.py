@@ -52,7 +52,7 @@ from typing import Any
 import numpy as np
 
 from .declared import CLASS_MAV_TYPE, NAME_MAV_TYPE, combine_kinds, firmware_kind
-from .errors import TelemetryFileError, require_log_file
+from .errors import TelemetryFileError, dataflash_ends_mid_record, mark_truncated, require_log_file
 from .geo import course_to_ne, geodetic_to_ned, valid_fix
 from .track import FILE_CAPACITY, Track
 
@@ -452,6 +452,7 @@ def read_dataflash(
             raise TelemetryFileError(f"{source}: not a readable DataFlash log ({type(exc).__name__}: {exc})") from exc
         warnings.append(f"stopped at a damaged record ({type(exc).__name__}: {exc})")
     finally:
+        cut = dataflash_ends_mid_record(log)
         _close_reader(log)
 
     if bad_records:
@@ -514,4 +515,5 @@ def read_dataflash(
         stats["messages"] = n
         stats["firmware"] = texts
         stats["warnings"] = warnings
+    mark_truncated({tr.key: tr}, cut, stats)
     return {tr.key: tr}

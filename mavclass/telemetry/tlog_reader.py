@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import os
 
-from .errors import TelemetryFileError
+from .errors import TelemetryFileError, mark_truncated, tlog_ends_mid_record
 from .routing import (
     BAD,
     DATA_KINDS,
@@ -95,11 +95,15 @@ def read_tlog(
         r = routers[key] = (Router(tr), tr)
         return r
 
+    last = None
+    cut = False
     try:
         while True:
             m = recv()
             if m is None:
+                cut = tlog_ends_mid_record(conn, last, source)
                 break
+            last = m
             n_msgs += 1
             mtype = m._type
             kind = kind_of(mtype)
@@ -136,6 +140,7 @@ def read_tlog(
             stats["error"] = f"{type(exc).__name__}: {exc}"
     finally:
         conn.close()
+    mark_truncated(tracks, cut, stats)
 
     for (sysid, compid, name), n in counts.items():
         tracks[(sysid, compid)].message_counts[name] = n
