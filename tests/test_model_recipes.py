@@ -38,6 +38,9 @@ def test_shipped_recipe_files_match_the_shipped_models_training_records(name):
     ("[training]\nlr = 'high'\n", "training.lr"),
     ("[training]\nrank_weight = 1.0\n", "rank_weight"),  # a removed experiment is an unknown key
     ("seed = [\n", "not valid TOML"),
+    ("budget = nan\n", "finite"),
+    ("a = " + "[" * 5000 + "\n", "not valid TOML"),  # nesting without end is refused, not a crash
+    ("#" * 1_000_001, "larger than 1 MB"),
 ])
 def test_bad_recipes_name_the_key(tmp_path, text, problem):
     path = tmp_path / "r.toml"

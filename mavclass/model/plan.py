@@ -15,6 +15,7 @@ path draws from) and ``grid_rate`` (the window grid the classifier resamples to)
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,7 @@ from .recipes import RECIPES, Recipe, get_recipe
 
 FAMILIES = ("paper", "missions")
 DERIVATIVES = ("analytic", "estimated")
+MAX_RECIPE_BYTES = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -87,7 +89,7 @@ def _pair(value: Any, key: str, upper: float | None = None) -> tuple[float, floa
     if len(items) != 2 or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in items):
         raise ValueError(f"{key}: expected a number or [lo, hi], got {value!r}")
     lo, hi = float(items[0]), float(items[1])
-    if lo < 0 or hi < lo or (upper is not None and hi >= upper):
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo < 0 or hi < lo or (upper is not None and hi >= upper):
         bound = f" < {upper:g}" if upper is not None else ""
         raise ValueError(f"{key}: expected 0 <= lo <= hi{bound}, got {value!r}")
     return lo, hi
@@ -99,6 +101,8 @@ def _typed(key: str, value: Any, kind: type, positive: bool = False) -> Any:
     if isinstance(value, bool) and kind is not bool or not ok:
         raise ValueError(f"{key}: expected {kind.__name__}, got {value!r}")
     value = kind(value)
+    if kind is float and not math.isfinite(value):
+        raise ValueError(f"{key}: must be a finite number, got {value!r}")
     if positive and value <= 0:
         raise ValueError(f"{key}: must be > 0, got {value!r}")
     return value
@@ -193,15 +197,16 @@ def load_plan(source: str | Path) -> TrainingPlan:
         return TrainingPlan(recipe=get_recipe(str(source)).with_(targets="dynamic"))
     path = Path(source)
     try:
-        raw = path.read_bytes()
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_RECIPE_BYTES + 1)  # bounded: /dev/zero is not a recipe
     except OSError as exc:
         raise ValueError(f"cannot read recipe {path}: {exc.strerror or exc}") from None
-    if len(raw) > 1_000_000:
+    if len(raw) > MAX_RECIPE_BYTES:
         raise ValueError(f"recipe {path}: larger than 1 MB, not a recipe")
     try:
         text = raw.decode("utf-8")
         doc = json.loads(text) if path.suffix.lower() == ".json" else tomllib.loads(text)
-    except (UnicodeDecodeError, json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+    except (UnicodeDecodeError, json.JSONDecodeError, tomllib.TOMLDecodeError, RecursionError) as exc:
         raise ValueError(f"recipe {path}: not valid {'JSON' if path.suffix.lower() == '.json' else 'TOML'} "
                          f"({str(exc).splitlines()[0]})") from None
     if not isinstance(doc, dict):
