@@ -76,6 +76,7 @@ class VehicleStatus:
             "horizontal_spread": _finite(self.spread, 3),
             "flight_label": self.flight_label,
             "flight_confidence": _finite(self.flight_confidence, 4),
+            "flight_probabilities": {k: _finite(v, 4) for k, v in self.flight_probabilities.items()},
             "flight_windows": self.flight_windows,
             "flight_manoeuvring": self.flight_manoeuvring,
             "flight_mismatch": bool(self.flight_mismatch),
