@@ -1,6 +1,10 @@
 """The live classification loop: LiveLink snapshot -> latest window per vehicle -> one batched
 classify call -> a :class:`VehicleStatus` per vehicle, for the table and for JSON lines.
 
+The latest window gives the live label; the vehicle's "since seen" verdict is built from
+label's window grid (:mod:`mavclass.live_evidence`), classified in the same call, so it does
+not depend on the refresh pace or a replay's speed.
+
 Kept apart from the CLI so tests, the demo and the benchmark drive the same loop.
 Everything here is bounded by the link's vehicle table: statuses of vehicles the
 link has evicted are dropped too.
@@ -40,7 +44,8 @@ class Monitor:
     window builder and the classifier are the shared ones. A vehicle is
     re-classified when it has new samples and its last evaluation is at least
     ``refresh`` wall seconds old; the longest-waiting go first, at most
-    ``max_batch`` per poll.
+    ``max_batch`` per poll. ``poll(force=True)`` (the last pass) also closes each
+    vehicle's evidence: the windows at the end of its data count, as in ``label``.
     """
 
     def __init__(self, link: Any, classifier: Any, window_seconds: float | None = None,
