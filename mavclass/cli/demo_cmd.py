@@ -78,22 +78,24 @@ def demo(duration: float, port: int, vehicles: str, spoof: str, speed: float, se
         except ValueError as exc:
             raise click.BadParameter(str(exc), param_hint=hint) from None
     port = _check_port(port)
-    classifier = load_classifier(model)
     out = open_output(f"udpout:127.0.0.1:{port}")
     if signing_key is not None:
         from ..telemetry.signing import SigningSink
 
         out = SigningSink(out, signing_key)
-    stop, errors = threading.Event(), []
+    # the simulator sets up (its warm-up) while the model loads, and sends once the listener is up
+    stop, ready, errors = threading.Event(), threading.Event(), []
     thread = threading.Thread(target=fly_demo, args=(spec, spoof_kind, duration * speed, speed, seed, out, stop, errors,
                                                      lambda line: click.echo(line, err=True)),
-                              name="mavclass-demo-sim", daemon=True)
+                              kwargs={"ready": ready}, name="mavclass-demo-sim", daemon=True)
     thread.start()
     signed = ", signed" if signing_key is not None else ""
     cfg = ListenConfig(connection=f"udpin:127.0.0.1:{port}", duration=None, json_stdout=json_stdout,
                        title=f"mavclass demo (udp 127.0.0.1:{port}, {duration:g} s{signed})", request_streams=False,
                        signing_key=signing_key)
     try:
+        classifier = load_classifier(model)
+        ready.set()  # the link opens within milliseconds: the first packets are not lost
         with stop_on_signals(stop):
             run_listen(cfg, classifier, stop=stop)
     except ListenError as exc:

@@ -45,9 +45,13 @@ def build_demo_fleet(vehicles: str, spoof: str | None, duration: float, seed: in
 
 
 def fly_demo(spec: list[tuple[str, int]], spoof_kind: str | None, seconds: float, speed: float, seed: int,
-             out: Any, stop: threading.Event, errors: list, say: Callable[[str], None], linger: float = 1.0) -> None:
+             out: Any, stop: threading.Event, errors: list, say: Callable[[str], None], linger: float = 1.0,
+             ready: threading.Event | None = None) -> None:
     """Fly and send the demo's fleet as a stream (missions joined at a random point), then set ``stop``
-    ``linger`` s after the last packet so a listener classifies it. Errors go into ``errors``."""
+    ``linger`` s after the last packet so a listener classifies it. Errors go into ``errors``.
+
+    The set-up (the missions' warm-up) runs at once; sending waits for ``ready`` (the listener is
+    up), so a caller can load its model meanwhile."""
     from .live_fleet import StreamingFleet
     from .streamer import stream_fleet
 
@@ -58,6 +62,9 @@ def fly_demo(spec: list[tuple[str, int]], spoof_kind: str | None, seconds: float
             v.declared_type = declared_mav_type(spoof_kind, "spoof", np.random.default_rng(seed))
         for v in fleet.vehicles:
             say(f"sim: sysid {v.sysid}  {v.kind:<11s} declares {mav_type_name(v.declared_type)}")
+        while ready is not None and not ready.wait(0.1):
+            if stop.is_set():
+                return
         stream_fleet(fleet, out, speed, stop)
         stop.wait(linger)
     except Exception as exc:  # reported by the caller as one line
