@@ -4,8 +4,11 @@ A plan file has top-level run settings (``seed``, ``budget``, ``threads``,
 ``init``), a ``[data]`` table (what to train on: :class:`DataPlan`) and a
 ``[training]`` table (``base``, a recipe of :mod:`mavclass.model.recipes`,
 plus any :class:`~mavclass.model.recipes.Recipe` field to change). Every key
-is checked: a misspelt key is an error naming it, never silently ignored. The
-shipped models' plans are ``models/recipes/*.toml``.
+is checked: a misspelt key is an error naming it, never silently ignored (a
+top-level ``description`` is free text). Paths in a plan (``logs``,
+``datasets``, ``manifest``, ``init``) are taken as given, relative to the
+working folder like those on the command line. The shipped models' plans are
+``models/recipes/*.toml``.
 
 Rates have one name per meaning: ``sim_rate`` (the simulator's sample rate,
 analytic path), ``telemetry_rates`` (the MAVLink message rates the telemetry
