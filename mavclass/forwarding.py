@@ -27,6 +27,7 @@ from .telemetry.connection import check_connection, stdout_to_stderr
 TCP_RETRY_S = 5.0  # seconds between attempts to (re)connect a TCP sink
 TCP_CONNECT_TIMEOUT_S = 0.2  # bounded: the attempt runs in the reader thread
 MAX_REPLIES = 64  # datagrams read back from one sink per call
+FORWARD_SWITCH_INTERVAL_S = 0.001  # the interpreter's thread switch interval while forwarding (``bench forward``)
 
 
 def _warn_stderr(text: str) -> None:

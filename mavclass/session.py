@@ -88,7 +88,11 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
         options["max_vehicles"] = cfg.max_vehicles
     say = cfg.say or _say_stderr
     if cfg.forward:
-        from .forwarding import Forwarder
+        from .forwarding import FORWARD_SWITCH_INTERVAL_S, Forwarder
+
+        # the reader thread forwards as soon as it holds the GIL: a shorter switch interval bounds how
+        # long the classifying loop can keep it (Python's default 5 ms would be the forwarding latency)
+        sys.setswitchinterval(min(sys.getswitchinterval(), FORWARD_SWITCH_INTERVAL_S))
 
         try:
             options["forwarder"] = Forwarder(cfg.forward, warn=say)
