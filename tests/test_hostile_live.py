@@ -232,7 +232,7 @@ def test_listen_json_labels_honest_vehicles_under_a_flood() -> None:
     for sysid, kind in truth.items():
         seen = [(ln["label"], ln["reason"][:60]) for ln in lines if ln["system_id"] == sysid]
         right = (kind,) if kind == "fixed-wing" else (kind, "rotorcraft")  # rotorcraft: right at the coarse level
-        assert labels[sysid] and labels[sysid][-1] in right, (sysid, kind, labels[sysid], seen[-4:])
+        assert labels[sysid] and labels[sysid][-1] in right, (sysid, kind, labels[sysid], seen[-4:], len(lines), sorted({ln["system_id"] for ln in lines}), lines[-1]["bad_packets"] if lines else None)
     bad = lines[-1]["bad_packets"]
     assert bad.get("bad_crc", 0) > 100 and bad.get("truncated", 0) > 100
 
