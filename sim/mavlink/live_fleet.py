@@ -78,8 +78,8 @@ def _moved(x: np.ndarray, yaw: float, shift: np.ndarray) -> np.ndarray:
 class _Group:
     """The vehicles of one class, flown as one batch."""
 
-    def __init__(self, kind: str, members: list[int], flights: ChunkedFlights, seconds: float) -> None:
-        self.kind, self.members, self.flights, self.seconds = kind, members, flights, seconds
+    def __init__(self, kind: str, members: list[int], flights: ChunkedFlights) -> None:
+        self.kind, self.members, self.flights = kind, members, flights
         self.first_sample = 0  # stream sample of the set-up's first sample
         self.yaw = np.zeros(len(members))
         self.shift = np.zeros((len(members), 2))
@@ -126,7 +126,7 @@ class StreamingFleet:
             flights = start_flights(family, kind, n, max(first_seconds, 0.03), SIM_RATE, self._traj_rng,
                                     start=start, wind=wind)
             members = list(range(len(self.vehicles), len(self.vehicles) + n))
-            self._groups.append(_Group(kind, members, flights, first_seconds))
+            self._groups.append(_Group(kind, members, flights))
             for i in range(n):
                 boot = int(self._tel_rng.integers(20_000, 1_200_000))
                 self.vehicles.append(EmittedVehicle(sysid, kind, declared_mav_type(kind, declare, id_rng),
@@ -187,5 +187,5 @@ class StreamingFleet:
                 uptime = int(self._tel_rng.integers(5_000, 30_000))
                 self._boot[vi] = uptime - int(round(self.sample * self.step_s * 1000.0))
             self.scenarios[vi] = new.scenarios[j]
-        g.flights, g.first_sample, g.seconds = new, self.sample, GENERATION_S
+        g.flights, g.first_sample = new, self.sample
         self.renewals += len(g.members)
