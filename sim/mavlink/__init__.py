@@ -5,6 +5,8 @@
 - :mod:`sim.mavlink.fleet`: simulate N vehicles of given classes with system ids 1..N (:func:`fly_fleet`);
 - :mod:`sim.mavlink.live_fleet`: a fleet flown and packed chunk by chunk, for streams of any length;
 - :mod:`sim.mavlink.streamer`: paced sending to any pymavlink connection, in a thread if wanted;
+- :mod:`sim.mavlink.run`: a stream run from a command (worker thread, signals, progress line);
+- :mod:`sim.mavlink.demo_fleet`: the demo's vehicles (one spoofer), flown in full or streamed;
 - :mod:`sim.mavlink.tlog_writer`: ``.tlog`` files; :mod:`sim.mavlink.dataflash_writer`: ArduPilot ``.bin``
   logs in several firmware layouts (``VARIANTS``).
 """

@@ -1,7 +1,10 @@
 """A fleet of simulated MAVLink vehicles: trajectories flown, telemetry scheduled, identities given.
 
-Shared by ``mavclass sim``, the sample-log script and tests, so that "two
-quadcopters and a helicopter for 60 s" means the same thing everywhere.
+Shared by the sample-log script, benchmarks and tests, so that "two
+quadcopters and a helicopter for 60 s" means the same thing everywhere. It flies
+the whole flight before returning; ``mavclass sim`` streams the same vehicles
+(same seed, same trajectories) a chunk at a time instead
+(:class:`sim.mavlink.live_fleet.StreamingFleet`).
 """
 
 from __future__ import annotations
