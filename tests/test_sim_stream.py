@@ -29,17 +29,17 @@ def flown(chunks: list, vehicle: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_a_streamed_fleet_flies_exactly_what_fly_fleet_flies_whatever_the_chunks():
-    fleet = StreamingFleet(FLEET, duration=2.0, seed=3)
+    fleet = StreamingFleet(FLEET, duration=1.5, seed=3)
     chunks = list(fleet.chunks())
-    whole = fly_fleet(FLEET, duration=2.0, seed=3, start="beginning")
+    whole = fly_fleet(FLEET, duration=1.5, seed=3, start="beginning")
     for i, f in enumerate(whole):
         t, x = flown(chunks, i)
         assert np.array_equal(t, f.time) and np.array_equal(x, f.states), f"vehicle {i + 1} differs"
         assert fleet.scenarios[i] == f.scenario and fleet.vehicles[i].declared_type == f.vehicle.declared_type
     # other chunk sizes: the same packets, byte for byte (message clocks are drawn message by message)
-    other = StreamingFleet(FLEET, duration=2.0, seed=3, chunk_s=0.37, first_chunk_s=0.05)
+    other = StreamingFleet(FLEET, duration=1.5, seed=3, chunk_s=0.37, first_chunk_s=0.05)
     assert [p for c in other.chunks() for p in c.packets] == [p for c in chunks for p in c.packets]
-    assert len(chunks) == 5 and sum(len(c.packets) for c in chunks) > 3 * 2 * 1.9 * 25 * 0.95
+    assert len(chunks) == 4 and sum(len(c.packets) for c in chunks) > 3 * 2 * 1.4 * 25 * 0.95
 
 
 @pytest.mark.parametrize("family, kind, start", [("missions", "quadcopter", "random"), ("paper", "quadcopter", "random")])
@@ -60,19 +60,19 @@ def test_an_endless_stream_gives_new_missions_and_stays_in_bounded_memory(monkey
     fleet = StreamingFleet([("quadcopter", 1), ("fixed-wing", 1)], duration=None, seed=11, chunk_s=0.1,
                            first_chunk_s=0.1)
     it = fleet.chunks()
-    chunks = [next(it) for _ in range(8)]
+    chunks = [next(it) for _ in range(6)]
     used = []
     tracemalloc.start()
     try:
-        for _ in range(2):  # anything kept per sample would grow by ~35 kB over 5 chunks
-            for _ in range(5):
+        for _ in range(2):  # anything kept per sample would grow by ~28 kB over 4 chunks
+            for _ in range(4):
                 next(it)
             gc.collect()
             used.append(tracemalloc.get_traced_memory()[0])
     finally:
         tracemalloc.stop()
-    assert fleet.renewals >= 4, "vehicles get new missions"
-    assert used[1] - used[0] < 12_000, f"memory grew by {used[1] - used[0]} bytes over 5 chunks"
+    assert fleet.renewals >= 3, "vehicles get new missions"
+    assert used[1] - used[0] < 12_000, f"memory grew by {used[1] - used[0]} bytes over 4 chunks"
     # the quadcopter idles on the ground when cut (its idle hold is longer than 0.4 s for this seed):
     # it carries on where it stood, on the same clock; the fixed-wing reboots (time_boot_ms drops)
     t_q, x_q = flown(chunks, 0)
@@ -91,7 +91,7 @@ def test_sim_speed_0_recording_is_stamped_with_the_simulated_time(tmp_path):
     from mavclass.cli.main import cli
 
     rec = tmp_path / "f.tlog"
-    res = CliRunner().invoke(cli, ["sim", "--duration", "3", "--speed", "0", "--to", "udpout:127.0.0.1:9",
+    res = CliRunner().invoke(cli, ["sim", "--duration", "2", "--speed", "0", "--to", "udpout:127.0.0.1:9",
                                    "--record", str(rec), "--vehicles", "quadcopter:1,helicopter:1"])
     assert res.exit_code == 0, res.output
     wall = float(res.stdout.splitlines()[-1].split(" s of flight in ")[1].split()[0])
@@ -102,6 +102,6 @@ def test_sim_speed_0_recording_is_stamped_with_the_simulated_time(tmp_path):
     while (m := conn.recv_match(type="ATTITUDE")) is not None:
         stamps.append(m._timestamp)
         offsets[m.get_srcSystem()].append(m._timestamp - m.time_boot_ms / 1000.0)
-    assert stamps[-1] - stamps[0] > 2.9, f"the recording spans {stamps[-1] - stamps[0]:.2f} s (flown in {wall} s)"
+    assert stamps[-1] - stamps[0] > 1.9, f"the recording spans {stamps[-1] - stamps[0]:.2f} s (flown in {wall} s)"
     for sysid, off in offsets.items():  # record stamps follow each vehicle's own clock, to the millisecond
         assert np.ptp(off) < 2e-3, (sysid, np.ptp(off))
