@@ -87,20 +87,21 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
     if cfg.max_vehicles:
         options["max_vehicles"] = cfg.max_vehicles
     say = cfg.say or _say_stderr
+    switch = sys.getswitchinterval()  # restored at the end (a session in a longer-lived process)
     if cfg.forward:
         from .forwarding import FORWARD_SWITCH_INTERVAL_S, Forwarder
-
-        # the reader thread forwards as soon as it holds the GIL: a shorter switch interval bounds how
-        # long the classifying loop can keep it (Python's default 5 ms would be the forwarding latency)
-        sys.setswitchinterval(min(sys.getswitchinterval(), FORWARD_SWITCH_INTERVAL_S))
 
         try:
             options["forwarder"] = Forwarder(cfg.forward, warn=say)
         except Exception as exc:  # noqa: BLE001 - a bad string, or a serial device that will not open
             raise ListenError(f"cannot forward: {exc}") from None
+        # the reader thread forwards as soon as it holds the GIL: a shorter switch interval bounds how
+        # long the classifying loop can keep it (Python's default 5 ms would be the forwarding latency)
+        sys.setswitchinterval(min(switch, FORWARD_SWITCH_INTERVAL_S))
     try:
         link = LiveLink(connection, **options)
     except Exception as exc:  # noqa: BLE001 - pymavlink raises many kinds for a bad string / port / device
+        sys.setswitchinterval(switch)
         if "forwarder" in options:
             options["forwarder"].close()
         raise ListenError(f"cannot open {cfg.connection!r}: {type(exc).__name__}: {exc}") from None
@@ -166,6 +167,7 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
             raise ListenError("writing JSON lines failed: " + "; ".join(sink.errors))
         return monitor
     finally:
+        sys.setswitchinterval(switch)
         replay_stop.set()
         if display is not None:
             display.stop()
