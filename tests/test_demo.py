@@ -42,32 +42,37 @@ def test_demo_shows_every_vehicle_labelled_and_the_spoofer_flagged():
     assert not problems, "\n".join(problems)
 
 
-# two quadcopters (one batch: a third of the flying of the full demo), 12 s of flight: windows fill
-SIGNED_DEMO = ["demo", "--duration", "4", "--speed", "3", "--seed", "1", "--vehicles", "quadcopter:1",
-               "--spoof", "quadcopter", "--signing-key", "demo passphrase", "--json"]
+# two quadcopters (one batch: a third of the flying of the full demo), 3 s of flight: vehicles are
+# listed as soon as their packets are accepted, rejected packets are counted in the footer
+SIGNED_DEMO = ["demo", "--duration", "1", "--speed", "3", "--seed", "1", "--vehicles", "quadcopter:1",
+               "--spoof", "quadcopter", "--signing-key", "demo passphrase"]
+
+
+def _final_table(out: str) -> tuple[set[int], str]:
+    final = out[out.rindex("mavclass demo (udp"):]
+    rows = {int(m.group(1)) for m in re.finditer(r"(?m)^\s+(\d+)\s+1\s{2,}\S", final)}
+    return rows, final.strip().splitlines()[-1]
 
 
 def test_demo_with_a_signing_key_signs_and_verifies_end_to_end():
     """The simulator signs, the listener accepts only signed packets: every vehicle still shows up."""
-    import json
-
-    res = CliRunner().invoke(cli, SIGNED_DEMO)
+    res = CliRunner().invoke(cli, SIGNED_DEMO, env={"COLUMNS": "200"})
     assert res.exit_code == 0, res.output
-    lines = [json.loads(line) for line in res.stdout.splitlines() if line.startswith("{")]
-    assert {r["system_id"] for r in lines} == {1, 2}
+    rows, footer = _final_table(res.output)
+    assert rows == {1, 2} and footer.startswith("2 vehicle(s)") and "bad packets 0" in footer, res.output
 
 
 def test_demo_signing_is_really_checked(monkeypatch):
     """An unsigned simulator against the signing listener: nothing is accepted (so the test above can fail)."""
-    import json
-
     from mavclass.telemetry import signing
 
     monkeypatch.setattr(signing, "SigningSink", lambda sink, key, also=(): sink)  # the sim side forgets to sign
-    res = CliRunner().invoke(cli, SIGNED_DEMO)
+    res = CliRunner().invoke(cli, SIGNED_DEMO, env={"COLUMNS": "200"})
     assert res.exit_code == 0, res.output
     assert "sim: sysid 2" in res.output, "the simulator did send"
-    assert not [json.loads(line) for line in res.stdout.splitlines() if line.startswith("{")]
+    rows, footer = _final_table(res.output)
+    unsigned = re.search(r"unsigned (\d+)", footer)
+    assert not rows and footer.startswith("0 vehicle(s)") and unsigned and int(unsigned.group(1)) > 50, res.output
 
 
 def test_demo_checks_every_option_before_loading_the_model_or_flying(monkeypatch):
