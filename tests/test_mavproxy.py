@@ -117,7 +117,9 @@ def test_mavproxy_routes_and_logs_the_stream(tmp_path) -> None:
                 pytest.fail(f"MAVProxy exited early: {proc.stdout.read().decode(errors='replace')[-2000:]}")
             assert time.monotonic() < deadline, "MAVProxy never bound its master port"
             time.sleep(0.1)
-        stats = stream_vehicles(vehicles, f"udpout:127.0.0.1:{master}", speed=5.0, record=ours)
+        # 2x real time (~150 packets/s): MAVProxy is one Python process reading its master socket;
+        # at 5x on a loaded machine its socket buffer overflowed and packets were lost before it
+        stats = stream_vehicles(vehicles, f"udpout:127.0.0.1:{master}", speed=2.0, record=ours)
         sent = vehicle_messages(ours, sysids)
         n_sent = sum(len(v) for v in sent.values())
         assert n_sent == stats.packets
