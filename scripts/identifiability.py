@@ -130,14 +130,16 @@ TWIN_ATTITUDE = 0.01  # rad
 SPEED_BINS = (0.0, 0.1, 0.3, 1.0, np.inf)  # largest horizontal ground speed in the window, m/s
 
 
-def twin_flights(per_class: int, seconds: float, seed: int, gusty: bool, airframes: str = "random") -> dict:
+def twin_flights(per_class: int, seconds: float, seed: int, gusty: bool, airframes: str = "random",
+                 dt: float = 0.01) -> dict:
     """Both rotorcraft on the same missions from the ground. Reference airframes: in gusts the
     helicopter's wind is scaled by the drag-per-mass ratio, so a vehicle hovering in the air feels
     the same drag force. Randomised airframes: the same air for both (drag per mass is drawn)."""
     q, h = (get_airframe(n).params for n in ROTORCRAFT)
     ratio = (q.k_drag_linear / q.m) / (h.k_drag_linear / h.m) if airframes == "reference" else 1.0
     return {name: fly_missions(name, per_class, seconds, 25.0, np.random.default_rng(seed), wind=gusty,
-                               start="beginning", missions_of="quadcopter", wind_scale=scale, airframes=airframes)
+                               start="beginning", missions_of="quadcopter", wind_scale=scale, airframes=airframes,
+                               dt=dt)
             for name, scale in zip(ROTORCRAFT, (1.0, ratio), strict=True)}
 
 

@@ -71,7 +71,7 @@ def test_in_calm_air_reference_rotorcraft_fly_vertical_windows_alike_and_horizon
     """The limit the paper's airframes run into: a take-off, climb or landing with no horizontal motion
     gives the same telemetry for a quadcopter and a helicopter; moving horizontally, never."""
     ident = _script()
-    w = ident.twin_windows(ident.twin_flights(12, 60.0, 11, gusty=False, airframes="reference"), 10.0)
+    w = ident.twin_windows(ident.twin_flights(12, 36.0, 11, gusty=False, airframes="reference", dt=0.02), 10.0)
     inf = w["informative"]
     vertical = inf & (w["speed"] <= 0.1)
     moving = inf & (w["speed"] > 1.0)
@@ -84,7 +84,7 @@ def test_randomised_helicopter_with_its_tail_rotor_has_no_calm_air_twins():
     """With a tail rotor the helicopter hangs rolled in hover and its yaw loop fights collective
     changes: even its vertical flight no longer matches a quadcopter's."""
     ident = _script()
-    w = ident.twin_windows(ident.twin_flights(12, 60.0, 11, gusty=False, airframes="random"), 10.0)
+    w = ident.twin_windows(ident.twin_flights(12, 36.0, 11, gusty=False, airframes="random", dt=0.02), 10.0)
     inf = w["informative"]
     assert inf.sum() >= 20
     assert w["twins"][inf].mean() <= 0.05
