@@ -27,7 +27,7 @@ from .windowbatch import WindowBatch
 EVIDENCE_HOP = 0.5  # of a window: must equal labelling.DEFAULT_HOP (a test checks)
 MAX_GAP_S = 1.0  # as build_windows' default
 SPANS_KEPT = 4  # remembered spans per vehicle
-MAX_PER_POLL = 32  # evidence windows built per vehicle per poll (the rest wait for the next one)
+MAX_PER_POLL = 4  # evidence windows built per vehicle per call (the rest wait for its next one)
 
 
 @dataclass
@@ -47,9 +47,11 @@ class EvidenceGrid:
         self.step = max(1, int(round(seconds * hop * rate)))
         self.ctx = int(-(-_CONTEXT_S * rate // 1))  # ceil, as span_windows
         self._spans: dict[tuple[int, int], list[_Span]] = {}
+        self._closed: set[tuple[int, int]] = set()  # vehicles whose spans the final pass has closed
 
     def forget(self, key: tuple[int, int]) -> None:
         self._spans.pop(key, None)
+        self._closed.discard(key)
 
     def history_start(self, key: tuple[int, int]) -> float:
         """Vehicle-clock ms from which the next :meth:`due` needs the vehicle's data in its copy
@@ -62,16 +64,18 @@ class EvidenceGrid:
         return sp.lo + (sp.next * self.step - self.ctx) * 1000.0 / self.rate - 1000.0
 
     def pending(self, key: tuple[int, int]) -> bool:
-        """True when a remembered span may still hold uncounted windows (for the last, forced pass)."""
-        return bool(self._spans.get(key))
+        """True until the last, forced pass has closed this vehicle's spans."""
+        return key not in self._closed
 
-    def due(self, key: tuple[int, int], track, final: bool = False) -> WindowBatch | None:
+    def due(self, key: tuple[int, int], track, final: bool = False, limit: int = MAX_PER_POLL) -> WindowBatch | None:
         """The grid windows of ``track`` (a copy of the vehicle's latest data) ready to count, or None.
 
         A span is closed when a later span follows it in the copy, or at the ``final`` pass; only then
         do its last windows (edge derivatives, as in ``label``) count.
         """
         spans = common_spans(track, MAX_GAP_S)
+        if final:
+            self._closed.add(key)
         if not spans:
             return None
         known = self._spans.setdefault(key, [])
@@ -87,7 +91,7 @@ class EvidenceGrid:
             closed = final or i < len(spans) - 1
             n = span_points(sp.lo, hi, self.rate)
             first = []
-            while len(first) < MAX_PER_POLL:
+            while len(first) < limit:
                 a = sp.next * self.step
                 if a + self.size > n or (not closed and a + self.size + self.ctx > n):
                     break

@@ -131,6 +131,7 @@ class Monitor:
         # latency stays bounded however many vehicles became due together
         candidates.sort(key=lambda c: (c[0], c[1]))
         cap = self.max_batch or max(4, math.ceil(1.5 * len(vehicles) * self.poll_interval / self.refresh))
+        spare = cap  # evidence windows this poll may add to the batch
         due: list[tuple[Any, Any, VehicleStatus, Any]] = []
         for _, _, v, st in candidates:
             if len(due) >= cap and not force:
@@ -149,7 +150,11 @@ class Monitor:
                 self._count_error("status", exc)
             window = self._window(v)
             if window is not None:
-                due.append((v, window, st, self._evidence_windows(st.key, v, force)))
+                # evidence windows share the batch within the same cap (a fleet that took off together
+                # completes its grid windows together); those left over wait for the vehicle's next turn
+                ev = self._evidence_windows(st.key, v, force, spare) if force or spare > 0 else None
+                spare -= len(ev) if ev is not None else 0
+                due.append((v, window, st, ev))
                 self._last_try.pop(st.key, None)
             else:
                 self._last_try[st.key] = now
@@ -216,15 +221,25 @@ class Monitor:
         st.flight_mismatch = is_mismatch(st.declared, st.flight_label, st.flight_confidence, self.class_names,
                                          self.config)
 
-    def _evidence_windows(self, key: tuple[int, int], vehicle: Any, final: bool) -> Any | None:
+    def _evidence_windows(self, key: tuple[int, int], vehicle: Any, final: bool, spare: int) -> Any | None:
         """The vehicle's new evidence windows on the label grid (:mod:`mavclass.live_evidence`), or None."""
+        parts = []
         try:
-            w = self._grid.due(key, _track_of(vehicle), final=final)
+            while True:  # the last pass takes every window left; a normal one a few per vehicle
+                w = self._grid.due(key, _track_of(vehicle), final=final, limit=32 if final else max(1, min(spare, 4)))
+                if w is None or not len(w):
+                    break
+                parts.append(w)
+                if not final:
+                    break
         except Exception as exc:  # noqa: BLE001 - hostile data must never stop the listener
             self._count_error("evidence", exc)
             return None
-        if w is None or not len(w):
+        if not parts:
             return None
+        from .windowbatch import WindowBatch
+
+        w = parts[0] if len(parts) == 1 else WindowBatch.concat(parts)
         ok = np.isfinite(w.states).all(axis=(1, 2)) & np.isfinite(w.derivatives).all(axis=(1, 2))
         return w if ok.all() else (w.subset(ok) if ok.any() else None)
 
