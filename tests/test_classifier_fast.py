@@ -6,15 +6,17 @@ complex exponentials), then pick the used samples, then run the network once
 per class outside inference mode (the plain, not the in-place, trunk).
 """
 
+import dataclasses
+import functools
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from mavclass.model.classifier import AMBIGUOUS, Classifier, sample_indices
+from mavclass.model.classifier import AMBIGUOUS, ROWS_PER_PASS, Classifier, sample_indices
 from mavclass.model.features import make_inputs_targets, smoothing_length
-from mavclass.model.sources import evaluation_windows
+from mavclass.model.sources import analytic_windows, simulate
 from mavclass.motion import STATIC_THRESHOLD
 from mavclass.windowbatch import WindowBatch
 
@@ -61,10 +63,28 @@ def reference_losses(clf: Classifier, wb: WindowBatch) -> np.ndarray:
     return out
 
 
+SIM_RATE = 100.0  # the paper model's rate; the 25 Hz model reads every 4th sample of the same flights
+
+
+@functools.cache
+def _flights() -> tuple[list, list]:
+    """Paper and missions flights simulated once for both model files (the simulation is most of the cost)."""
+    names = ["quadcopter", "fixed-wing", "helicopter"]
+    return (simulate("paper", 4, 10.0, SIM_RATE, 4243, names), simulate("missions", 2, 10.0, SIM_RATE, 4244, names))
+
+
+def _at_rate(batches: list, rate: float) -> list:
+    """The flights as sampled at ``rate`` (a divisor of the simulation rate)."""
+    step = int(round(SIM_RATE / rate))
+    assert step * rate == SIM_RATE
+    return [dataclasses.replace(b, time=b.time[::step], states=b.states[:, ::step], derivatives=b.derivatives[:, ::step],
+                                controls=None if b.controls is None else b.controls[:, ::step]) for b in batches]
+
+
 def windows_for(clf: Classifier) -> WindowBatch:
     """Paper and missions flights (over one pass of windows), plus a parked, a wrapped-roll and a broken window."""
-    parts = [evaluation_windows(fam, n, 4243, "analytic", clf.window_seconds, clf.class_names,
-                                sim_rate=clf.rate).windows for fam, n in (("paper", 8), ("missions", 4))]
+    assert clf.class_names == ["quadcopter", "fixed-wing", "helicopter"]
+    parts = [analytic_windows(_at_rate(b, clf.rate), clf.class_names, clf.window_seconds).windows for b in _flights()]
     wb = WindowBatch.concat(parts)
     st, de = wb.states.copy(), wb.derivatives.copy()
     st[0, :, 3:] = 0.0  # parked: no motion, labelled ambiguous
@@ -84,6 +104,7 @@ def test_fast_path_matches_reference(name):
     torch.set_num_threads(2)
     try:
         small = WindowBatch.concat([wb] * 3)  # > one pass of windows: several passes on two workers
+        assert len(small) > 2 * max(1, ROWS_PER_PASS // clf.bundle.max_points)
         res = clf.classify(small)
         single = clf.classify(wb.subset(np.arange(5, 6)))
         assert torch.get_num_threads() == 2  # the workers' single-thread setting does not leak out
