@@ -19,20 +19,14 @@ it was set up for) the gusts play backwards and forwards rather than freeze. The
 per chunk rather than per flight: vehicles that never spin fast are
 bit-identical, spinning ones agree to the integrator's accuracy.
 
-How the set-up is reached: the scenario modules do set-up and integration in
-one function, so :func:`start_flights` runs it with the recorded integration
-call replaced by a one-sample rollout whose arguments (airframe, start state,
-autopilot, wind, ground hook) it keeps. The replacement lives only for that
-call, on the calling thread; any other rollout (the warm-up) runs unchanged.
-A ``setup``/``fly`` split of ``sim.scenarios.missions.fly_missions`` would
-make this unnecessary.
+How the set-up is reached: :func:`sim.scenarios.missions.setup_missions` and the paper
+family's :func:`sim.scenarios.paper.sample_initial` make the draws without the recorded
+integration.
 """
 
 from __future__ import annotations
 
-import threading
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -40,8 +34,6 @@ import numpy as np
 from . import integrate
 from .airframes.base import Airframe
 from .wind import WindField
-
-_CAPTURE_LOCK = threading.Lock()
 
 
 class _Memo:
@@ -149,69 +141,47 @@ def _on_clock(func: Any, offset: int, dt: float) -> Any:
     return func
 
 
-@contextmanager
-def _capturing(n_samples: int) -> Iterator[list[ChunkedFlights]]:
-    """Replace the scenarios' recorded rollout (the call asking for ``n_samples``) by a one-sample one
-    and keep what it was given as :class:`ChunkedFlights`; other calls (the warm-up) run as they are."""
-    import sim.scenarios.missions as missions
-    import sim.scenarios.paper as paper
-
-    me = threading.get_ident()
-    caught: list[ChunkedFlights] = []
-    real_rollout, real_resolved = missions.rollout, paper.rollout_resolved
-
-    def wanted(n: int) -> bool:
-        return threading.get_ident() == me and n == n_samples and not caught
-
-    def rollout(airframe, x0, controller, dt=0.01, n_samples=1000, sample_every=1, wind=None, out=None,
-                ground=None):
-        if not wanted(n_samples) or not callable(controller):
-            return real_rollout(airframe, x0, controller, dt=dt, n_samples=n_samples, sample_every=sample_every,
-                                wind=wind, out=out, ground=ground)
-        # the first sample goes through the scenario's own controller (its bookkeeping wants one entry);
-        # later ones through the autopilot it wraps (the bookkeeping only observes, and grows per sample)
-        memo_c = _Memo(controller, dt)
-        memo_g = _Memo(ground, dt, copy=True) if ground is not None else None
-        first = real_rollout(airframe, x0, _on_clock(memo_c, 0, dt), dt=dt, n_samples=1, sample_every=sample_every,
-                             wind=wind, ground=_on_clock(memo_g, 0, dt))
-        autopilot = getattr(controller, "ap", controller)
-        memo_c.func = autopilot
-        if hasattr(autopilot, "nav_error"):  # the estimator's wander is a record too
-            autopilot.nav_error = _looped(autopilot.nav_error)
-        caught.append(ChunkedFlights(airframe, first.states[:, 0], memo_c, dt, sample_every, _looped(wind), memo_g,
-                                     autopilot=autopilot))
-        return first
-
-    def rollout_resolved(airframe, x0, control, dt=0.01, n_samples=1000, sample_every=1, **kw):
-        if not wanted(n_samples) or kw.get("out") is not None:
-            return real_resolved(airframe, x0, control, dt=dt, n_samples=n_samples, sample_every=sample_every, **kw)
-        control = np.broadcast_to(np.asarray(control, float), (np.atleast_2d(x0).shape[0], airframe.n_controls))
-        first = real_resolved(airframe, x0, control, dt=dt, n_samples=1, sample_every=sample_every)
-        caught.append(ChunkedFlights(airframe, first.states[:, 0], np.array(control), dt, sample_every,
-                                     resolved=True))
-        return first
-
-    with _CAPTURE_LOCK:
-        missions.rollout, paper.rollout_resolved = rollout, rollout_resolved
-        try:
-            yield caught
-        finally:
-            missions.rollout, paper.rollout_resolved = real_rollout, real_resolved
-
-
 def start_flights(family: str, airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
-                  start: str = "random", wind: str | None = None) -> ChunkedFlights:
+                  start: str = "random", wind: str | None = None, dt: float = 0.01) -> ChunkedFlights:
     """What ``generate_batch(family, airframe, n, seconds, rate, rng, start=, wind=)`` would fly, set up
     (same draws from ``rng``) but not yet integrated past its first sample."""
-    from .scenarios import generate_batch
+    from .scenarios import FAMILIES, family_wind
 
-    n_samples = max(int(round(seconds * rate)), 1)
-    if n_samples < 3:
-        raise ValueError("a chunked flight needs seconds * rate >= 3 (the warm-up asks for 2 samples)")
-    with _capturing(n_samples) as caught:
-        batch = generate_batch(family, airframe, n, seconds, rate, rng, start=start, wind=wind)
-    if len(caught) != 1:
-        raise RuntimeError(f"the {family} family's set-up could not be separated from its integration")
-    flights = caught[0]
-    flights.scenarios = list(batch.scenarios)
-    return flights
+    if family not in FAMILIES:
+        raise ValueError(f"unknown scenario family {family!r}; known: {', '.join(FAMILIES)}")
+    if start != "random" and family != "missions":
+        raise ValueError(f"start={start!r} needs the missions family (scenario family {family!r} has no mission start)")
+    air = family_wind(family, wind)
+    if family == "paper":
+        return _start_paper(airframe, n, seconds, rate, rng, dt)
+    return _start_missions(airframe, n, seconds, rate, rng, dt, start, air == "gusty")
+
+
+def _start_paper(airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
+                 dt: float) -> ChunkedFlights:
+    """The paper family's open-loop runs: constant controls, refined per chunk when spinning fast."""
+    from .airframes import get_airframe
+    from .scenarios.paper import sample_initial, sampling
+
+    frame = get_airframe(airframe)
+    _, every = sampling(seconds, rate, dt)
+    x0, control, names = sample_initial(frame, n, rng)
+    control = np.array(np.broadcast_to(np.asarray(control, float), (len(x0), frame.n_controls)))
+    first = integrate.rollout_resolved(frame, x0, control, dt=dt, n_samples=1, sample_every=every)
+    return ChunkedFlights(frame, first.states[:, 0], control, dt, every, resolved=True, scenarios=names)
+
+
+def _start_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
+                    dt: float, start: str, wind: bool) -> ChunkedFlights:
+    """Closed-loop missions: the autopilot, wind and ground hook on the whole flight's step clock."""
+    from .scenarios.missions import setup_missions
+
+    su = setup_missions(airframe, n, seconds, rate, rng, dt=dt, wind=wind, start=start)
+    memo_c = _Memo(su.autopilot, dt)
+    memo_g = _Memo(su.ground, dt, copy=True) if su.ground is not None else None
+    first = integrate.rollout(su.frame, su.x_start, _on_clock(memo_c, 0, dt), dt=dt, n_samples=1,
+                              sample_every=su.every, wind=su.wind, ground=_on_clock(memo_g, 0, dt))
+    if hasattr(su.autopilot, "nav_error"):  # the estimator's wander is a record too
+        su.autopilot.nav_error = _looped(su.autopilot.nav_error)
+    return ChunkedFlights(su.frame, first.states[:, 0], memo_c, dt, su.every, _looped(su.wind), memo_g,
+                          autopilot=su.autopilot, scenarios=su.names)

@@ -34,11 +34,13 @@ and the autopilot's numpy calls.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..airframes import get_airframe
+from ..airframes.base import Airframe
 from ..airframes.fixedwing import FixedWing
 from ..airframes.ranges import DrawnAirframes, draw_airframes
 from ..autopilot.fixedwing import FixedWingAutopilot, WingGains
@@ -214,17 +216,37 @@ class _Logged:
         return u
 
 
-def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
-                 dt: float = 0.01, wind: bool = True, start: str = "random", missions_of: str | None = None,
-                 wind_scale: float = 1.0, airframes: str = "random") -> MissionFlight:
-    """:func:`mission_batch` with the mission bookkeeping kept (see :class:`MissionFlight`).
+@dataclass
+class MissionSetup:
+    """Everything a mission flight needs before its recorded integration (:func:`setup_missions`):
+    the streaming simulator integrates it chunk by chunk, :func:`fly_missions` in one go."""
 
-    ``missions_of`` draws the missions and the wind as for that airframe (same kind:
-    rotorcraft or fixed-wing), so two airframes given equal ``rng`` states fly the very
-    same plans in the same air: twin flights (with randomised airframes the plans and wind
-    follow that class's vehicles drawn from the same random state). ``wind_scale``
-    multiplies the whole wind (mean and gusts). ``airframes``: one of :data:`AIRFRAME_MODES`.
-    """
+    airframe: str
+    frame: Airframe
+    x_start: np.ndarray  # (N, 12) state at the first recorded sample
+    autopilot: FixedWingAutopilot | RotorcraftAutopilot
+    recorded: WindField  # the air on the recording's clock (calm when the flight has no wind)
+    wind_on: bool  # whether the dynamics feel ``recorded`` (False: still air)
+    ground: Callable | None  # rotorcraft ground-contact hook
+    names: list[str]  # scenario name per vehicle
+    plan: MissionPlan
+    field: WindField  # the whole wind record (warm-up included)
+    drawn: DrawnAirframes | None
+    dt: float
+    every: int  # integration steps per recorded sample
+    n_samples: int
+
+    @property
+    def wind(self) -> WindField | None:
+        """The wind the recorded rollout is given (None: still air)."""
+        return self.recorded if self.wind_on else None
+
+
+def setup_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
+                   dt: float = 0.01, wind: bool = True, start: str = "random", missions_of: str | None = None,
+                   wind_scale: float = 1.0, airframes: str = "random") -> MissionSetup:
+    """The draws and the warm-up of :func:`fly_missions` (same arguments, same ``rng`` use), stopped
+    before the recorded integration."""
     if n < 1 or seconds <= 0:
         raise ValueError("need n >= 1 vehicles and seconds > 0")
     if start not in STARTS:
@@ -318,17 +340,34 @@ def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.ran
 
     ap.t_offset = warmup
     recorded = field.shifted(warmup)
-    logged = _Logged(ap, recorded, every, dt)
-    run = rollout(frame, x_start, logged, dt=dt, n_samples=n_samples, sample_every=every,
-                  wind=recorded if wind else None, ground=ground)
+    return MissionSetup(airframe, frame, x_start, ap, recorded, wind, ground, names, plan, field, drawn, dt,
+                        every, n_samples)
+
+
+def fly_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
+                 dt: float = 0.01, wind: bool = True, start: str = "random", missions_of: str | None = None,
+                 wind_scale: float = 1.0, airframes: str = "random") -> MissionFlight:
+    """:func:`mission_batch` with the mission bookkeeping kept (see :class:`MissionFlight`).
+
+    ``missions_of`` draws the missions and the wind as for that airframe (same kind:
+    rotorcraft or fixed-wing), so two airframes given equal ``rng`` states fly the very
+    same plans in the same air: twin flights (with randomised airframes the plans and wind
+    follow that class's vehicles drawn from the same random state). ``wind_scale``
+    multiplies the whole wind (mean and gusts). ``airframes``: one of :data:`AIRFRAME_MODES`.
+    """
+    su = setup_missions(airframe, n, seconds, rate, rng, dt=dt, wind=wind, start=start, missions_of=missions_of,
+                        wind_scale=wind_scale, airframes=airframes)
+    logged = _Logged(su.autopilot, su.recorded, su.every, dt)
+    run = rollout(su.frame, su.x_start, logged, dt=dt, n_samples=su.n_samples, sample_every=su.every,
+                  wind=su.wind, ground=su.ground)
     batch = TrajectoryBatch(
         airframe=airframe, time=run.time, states=np.ascontiguousarray(run.states),
-        derivatives=np.ascontiguousarray(run.derivatives), scenarios=names,
-        controls=np.ascontiguousarray(run.controls), params=frame.params.as_dict(),
-        airframe_params=None if drawn is None else drawn.record(),
+        derivatives=np.ascontiguousarray(run.derivatives), scenarios=su.names,
+        controls=np.ascontiguousarray(run.controls), params=su.frame.params.as_dict(),
+        airframe_params=None if su.drawn is None else su.drawn.record(),
     )
-    return MissionFlight(batch, plan, np.stack(logged.leg, axis=1), np.stack(logged.holding, axis=1),
-                         np.stack(logged.wind, axis=1), field.mean, drawn)
+    return MissionFlight(batch, su.plan, np.stack(logged.leg, axis=1), np.stack(logged.holding, axis=1),
+                         np.stack(logged.wind, axis=1), su.field.mean, su.drawn)
 
 
 def mission_batch(airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
