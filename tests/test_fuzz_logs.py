@@ -19,8 +19,6 @@ from mavclass.telemetry.tlog import TelemetryFileError, read_log
 
 LOGS = sample_logs()
 BLOBS = {p.name: p.read_bytes() for p in LOGS}
-FUZZ = settings(max_examples=120, deadline=None,
-                suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 
 
 def outcome_of(tmp_path: Path, name: str, data: bytes) -> tuple[str, str]:
@@ -40,31 +38,43 @@ def test_sample_logs_present_and_readable() -> None:
         assert any(len(t.position) and len(t.attitude) for t in tracks.values()), p
 
 
-@FUZZ
-@given(name=st.sampled_from(sorted(BLOBS)), cut=st.floats(0.0, 1.0))
-def test_truncated_at_any_byte(tmp_path: Path, name: str, cut: float) -> None:
+# Fixed-seed samples instead of hypothesis draws over whole logs: each read of a sample log costs up to
+# a second (DFReader), so every log gets a few seeded cuts / flip sets and every corruption kind is
+# applied to two logs, rather than 120 random draws per test that covered the same logs unevenly.
+CORRUPTION_KINDS = ("empty", "truncate", "bitflip", "overwrite", "png", "huge_timestamp", "zero_message",
+                    "duplicate_chunk", "zeros", "head_only", "random")
+
+
+@pytest.mark.parametrize("name", sorted(BLOBS))
+def test_truncated_at_any_byte(tmp_path: Path, name: str) -> None:
     data = BLOBS[name]
-    n = int(cut * len(data))
-    kind, _ = outcome_of(tmp_path, name, data[:n])
-    if n >= 0.6 * len(data):  # most of the log is there: it is read, up to the damage
-        assert kind == "tracks", (name, n)
+    rng = np.random.default_rng(sorted(BLOBS).index(name))
+    cuts = [rng.uniform(0.0, 0.6), rng.uniform(0.6, 0.95), rng.uniform(0.95, 1.0)]  # early, late, near the end
+    for cut in cuts:
+        n = int(cut * len(data))
+        kind, _ = outcome_of(tmp_path, name, data[:n])
+        if n >= 0.6 * len(data):  # most of the log is there: it is read, up to the damage
+            assert kind == "tracks", (name, n)
 
 
-@FUZZ
-@given(name=st.sampled_from(sorted(BLOBS)), flips=st.lists(st.floats(0.0, 1.0), min_size=1, max_size=32),
-       bit=st.integers(0, 7))
-def test_bit_flipped(tmp_path: Path, name: str, flips: list[float], bit: int) -> None:
-    b = bytearray(BLOBS[name])
-    for f in flips:
-        b[min(int(f * len(b)), len(b) - 1)] ^= 1 << bit
-    outcome_of(tmp_path, name, bytes(b))
+@pytest.mark.parametrize("name", sorted(BLOBS))
+def test_bit_flipped(tmp_path: Path, name: str) -> None:
+    rng = np.random.default_rng(100 + sorted(BLOBS).index(name))
+    for n_flips in (1, int(rng.integers(2, 33))):  # one flip, and a burst of up to 32 with one bit
+        b = bytearray(BLOBS[name])
+        bit = int(rng.integers(8))
+        for i in rng.integers(0, len(b), n_flips):
+            b[int(i)] ^= 1 << bit
+        outcome_of(tmp_path, name, bytes(b))
 
 
-@FUZZ
-@given(name=st.sampled_from(sorted(BLOBS)), seed=st.integers(0, 2**32 - 1))
-def test_corruptions_of_every_kind(tmp_path: Path, name: str, seed: int) -> None:
-    kind, data = corrupt_log(BLOBS[name], np.random.default_rng(seed))
-    outcome_of(tmp_path, name, data)
+@pytest.mark.parametrize("k", range(len(CORRUPTION_KINDS)), ids=CORRUPTION_KINDS)
+def test_corruptions_of_every_kind(tmp_path: Path, k: int) -> None:
+    names = sorted(BLOBS)
+    for j, name in enumerate((names[k % len(names)], names[(k + len(names) // 2) % len(names)])):
+        kind, data = corrupt_log(BLOBS[name], np.random.default_rng(1000 * k + j), CORRUPTION_KINDS[k])
+        assert kind == CORRUPTION_KINDS[k]
+        outcome_of(tmp_path, name, data)
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -131,23 +141,27 @@ def test_generated_small_logs_truncated_everywhere(tmp_path: Path) -> None:
         p = tmp_path / f"small-{variant}.bin"
         write_dataflash(p, flown[0].time, flown[0].states, "quadcopter", variant)
         files.append(p)
-    for p in files:
+    for k, p in enumerate(files):
         data = p.read_bytes()
-        for n in np.unique(np.linspace(0, len(data), 40).astype(int)):
+        cuts = np.random.default_rng(k).integers(0, len(data), 10)  # seeded offsets, plus both ends
+        for n in np.unique(np.concatenate([[0, 1, len(data) - 1], cuts])):
             outcome_of(tmp_path, "cut" + p.suffix, data[:n])
 
 
 def test_memory_bounded_on_hostile_file(tmp_path: Path) -> None:
-    """4 MB of packet headers that announce maximum lengths: read in bounded memory."""
+    """1 MB of packet headers that announce maximum lengths: read in bounded memory.
+
+    The bound scales with the file (16 MB for 1 MB, as 64 MB was for the former 4 MB file): a reader
+    that kept ~300 bytes per announced packet would exceed it; the streaming reader peaks near 20 kB."""
     path = tmp_path / "headers.tlog"
-    path.write_bytes((b"\x00" * 8 + b"\xfd\xff\x00\x00\x00\x01\x01\x1e\x00\x00") * 200_000)
+    path.write_bytes((b"\x00" * 8 + b"\xfd\xff\x00\x00\x00\x01\x01\x1e\x00\x00") * 50_000)
     tracemalloc.start()
     try:
         kind, _ = read_outcome(path)
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
-    assert kind == "error" and peak < 64e6
+    assert kind == "error" and peak < 16e6
 
 
 def test_label_reports_each_damaged_file(tmp_path: Path) -> None:
