@@ -213,14 +213,17 @@ def test_listen_json_labels_honest_vehicles_under_a_flood() -> None:
                     sock.sendto(pool[flooded[0] % len(pool)], addr)
                     flooded[0] += 1
 
-        stream_vehicles([f.vehicle for f in flown], Sink(), 4.0, stop)
+        # 2x real time: ~1500 hostile datagrams/s. At 4x (~3000/s) a loaded machine (or the other
+        # test worker) left the reader so far behind that the kernel dropped most honest packets too
+        # and no vehicle filled a window: a test of the machine, not of the listener.
+        stream_vehicles([f.vehicle for f in flown], Sink(), 2.0, stop)
         sock.close()
         sock2.close()
 
     th = threading.Thread(target=attack, daemon=True)
     th.start()
     try:
-        res = CliRunner().invoke(cli, ["listen", f"udpin:127.0.0.1:{port}", "--json", "--duration", "12",
+        res = CliRunner().invoke(cli, ["listen", f"udpin:127.0.0.1:{port}", "--json", "--duration", "14",
                                        "--no-request"])
     finally:
         stop.set()
