@@ -24,15 +24,21 @@ torch.set_num_threads(1)
 
 
 def test_calm_missions_fly_in_still_air_and_gusty_is_the_default():
-    calm = generate_batch("missions", "helicopter", 3, 2.0, 50.0, np.random.default_rng(4), wind="calm")
-    still = fly_missions("helicopter", 3, 2.0, 50.0, np.random.default_rng(4), wind=False)
+    # dt = 0.02 s and 1 s recorded (plus the 3 s warm-up): this is about which air is flown, not about
+    # integration accuracy, and the step count is the cost
+    def fly(wind):
+        return fly_missions("helicopter", 3, 1.0, 50.0, np.random.default_rng(4), dt=0.02, wind=wind)
+
+    calm = generate_batch("missions", "helicopter", 3, 1.0, 50.0, np.random.default_rng(4), dt=0.02, wind="calm")
+    still = fly(False)
     np.testing.assert_array_equal(calm.states, still.batch.states)
     assert not np.any(still.wind)  # the recorded wind is zero at every sample
 
-    default = generate_batch("missions", "helicopter", 3, 2.0, 50.0, np.random.default_rng(4))
-    gusty = fly_missions("helicopter", 3, 2.0, 50.0, np.random.default_rng(4), wind=True)
+    default = generate_batch("missions", "helicopter", 3, 1.0, 50.0, np.random.default_rng(4), dt=0.02)
+    gusty = fly(True)
     np.testing.assert_array_equal(default.states, gusty.batch.states)
     assert np.abs(gusty.wind).max() > 0.1
+    assert np.isfinite(default.states).all() and np.isfinite(calm.states).all()
     assert not np.array_equal(default.states, calm.states)
 
 
@@ -51,11 +57,12 @@ def test_dataset_records_its_wind(tmp_path):
     runner = CliRunner()
     for wind in ("calm", "gusty"):
         out = tmp_path / f"{wind}.npz"
-        res = runner.invoke(cli, ["dataset", "--family", "missions", "--per-class", "2", "--seconds", "1",
+        res = runner.invoke(cli, ["dataset", "--family", "missions", "--per-class", "1", "--seconds", "1",
+                                  "--dt", "0.02", "--sim-rate", "50",  # coarse steps: the wind is the point
                                   "--wind", wind, "--out", str(out), "--quiet", "--workers", "1"])
         assert res.exit_code == 0, res.output
         assert f"({wind} air)" in res.output and load_dataset(out).wind == wind
-    res = runner.invoke(cli, ["dataset", "--per-class", "2", "--seconds", "1", "--out", str(tmp_path / "p.npz"),
+    res = runner.invoke(cli, ["dataset", "--per-class", "1", "--seconds", "1", "--out", str(tmp_path / "p.npz"),
                               "--quiet", "--workers", "1"])
     assert res.exit_code == 0 and load_dataset(tmp_path / "p.npz").wind == "calm"
 
@@ -75,7 +82,8 @@ def test_gusty_paper_flights_are_a_clean_usage_error(argv, tmp_path, monkeypatch
 
 def test_evaluate_reports_wind_and_manoeuvre_breakdown(tmp_path):
     out = tmp_path / "e.json"
-    res = CliRunner().invoke(cli, ["evaluate", "--family", "missions", "--per-class", "3", "--seed", "5",
+    res = CliRunner().invoke(cli, ["evaluate", "--family", "missions", "--per-class", "2", "--seed", "5",
+                                   "--window", "4",  # short flights: the report's structure is the point
                                    "--wind", "calm", "--json", str(out)])
     assert res.exit_code == 0, res.output
     assert "(calm air)" in res.output and "horizontal manoeuvre" in res.output
