@@ -115,16 +115,18 @@ def test_landing_ends_parked(airframe: str) -> None:
     x0[:, 8] = rng.uniform(-np.pi, np.pi, n)
     frame = get_airframe(airframe)
     ap = RotorcraftAutopilot(frame, pr, np.zeros(n, bool), x0[:, 8], wind_estimate=field.mean)
-    ro = rollout(frame, x0, ap, dt=0.01, n_samples=2500, wind=field, ground=ap.ground)
+    # 8 s: every vehicle touches down within ~5.1 s (measured), then stays parked for the rest
+    ro = rollout(frame, x0, ap, dt=0.01, n_samples=800, wind=field, ground=ap.ground)
     s, d = ro.states, ro.derivatives
     parked = (d == 0.0).all(axis=2)
     assert ap.parked.all() and parked[:, -1].all() and pr.holding.all()
     k = np.argmax(parked, axis=1)  # touchdown sample
+    assert k.max() <= s.shape[1] - 200  # parked for the last 2 s at least
     rows = np.arange(n)
     end = s[:, -1]
     assert (end[:, 2] == GROUND_Z).all() and not end[:, 3:8].any() and not end[:, 9:12].any()
     np.testing.assert_array_equal(end, s[rows, k])  # parked from touchdown on, nothing moves
-    assert (parked[:, None, :] >= (np.arange(2500) >= k[:, None])[:, None, :]).all()
+    assert (parked[:, None, :] >= (np.arange(s.shape[1]) >= k[:, None])[:, None, :]).all()
     np.testing.assert_allclose(end[:, 0:2], starts[:, 0:2], atol=0.6)  # on the landing spot
     before = s[rows, k - 1]
     assert np.abs(before[:, 2] - GROUND_Z).max() < 0.05  # a small step at touchdown
@@ -144,8 +146,9 @@ def test_random_starts_on_the_ground_start_parked(airframe: str) -> None:
 
 @pytest.mark.parametrize("start", ["random", "beginning"])
 def test_same_seed_same_flights(start: str) -> None:
-    a = fly_missions("quadcopter", 8, 3.0, 50.0, np.random.default_rng(3), start=start)
-    b = fly_missions("quadcopter", 8, 3.0, 50.0, np.random.default_rng(3), start=start)
+    # dt = 0.02 s: repeatability does not depend on the step, the step count is the cost
+    a = fly_missions("quadcopter", 8, 3.0, 50.0, np.random.default_rng(3), dt=0.02, start=start)
+    b = fly_missions("quadcopter", 8, 3.0, 50.0, np.random.default_rng(3), dt=0.02, start=start)
     np.testing.assert_array_equal(a.batch.states, b.batch.states)
     np.testing.assert_array_equal(a.batch.derivatives, b.batch.derivatives)
     np.testing.assert_array_equal(a.batch.controls, b.batch.controls)
