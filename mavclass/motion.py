@@ -13,6 +13,8 @@ import warnings
 
 import numpy as np
 
+from .state import RATES, VELOCITY
+
 # Reference scales: well above float32 / millisecond quantisation noise of
 # MAVLink telemetry, well below any real manoeuvre.
 SPEED_SCALE = 0.05  # m/s
@@ -26,10 +28,10 @@ def motion_score(states: np.ndarray, derivatives: np.ndarray) -> np.ndarray:
     """Score for windows shaped (..., T, 12): the max over time of the scaled motion magnitudes."""
     states = np.asarray(states, dtype=np.float64)
     derivatives = np.asarray(derivatives, dtype=np.float64)
-    speed = np.linalg.norm(states[..., 3:6], axis=-1) / SPEED_SCALE
-    rate = np.linalg.norm(states[..., 9:12], axis=-1) / RATE_SCALE
-    accel = np.linalg.norm(derivatives[..., 3:6], axis=-1) / ACCEL_SCALE
-    ang_accel = np.linalg.norm(derivatives[..., 9:12], axis=-1) / ANG_ACCEL_SCALE
+    speed = np.linalg.norm(states[..., VELOCITY], axis=-1) / SPEED_SCALE
+    rate = np.linalg.norm(states[..., RATES], axis=-1) / RATE_SCALE
+    accel = np.linalg.norm(derivatives[..., VELOCITY], axis=-1) / ACCEL_SCALE
+    ang_accel = np.linalg.norm(derivatives[..., RATES], axis=-1) / ANG_ACCEL_SCALE
     per_step = np.maximum.reduce([speed, rate, accel, ang_accel])
     return np.nanmax(per_step, axis=-1)
 

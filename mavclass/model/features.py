@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..state import POSITION, RATES, VELOCITY
+
 GRAVITY_NED = np.array([0.0, 0.0, 9.81])
 
 TARGET_NAMES: tuple[str, ...] = (
@@ -109,8 +111,8 @@ def make_inputs_targets(
     if states.shape[-1] != 12 or deriv.shape != states.shape:
         raise ValueError(f"states and derivatives must be (..., 12) alike, got {states.shape}, {deriv.shape}")
     roll, pitch, yaw = states[..., 6], states[..., 7], states[..., 8]
-    vel = states[..., 3:6]
-    rates = states[..., 9:12]
+    vel = states[..., VELOCITY]
+    rates = states[..., RATES]
     targets = np.empty(states.shape, dtype=np.float64)
     targets[..., 6:12] = deriv[..., 6:12]
     if fs.name == "body":
@@ -123,8 +125,8 @@ def make_inputs_targets(
             ],
             axis=-1,
         )
-        targets[..., 0:3] = _to_body(deriv[..., 0:3], rot)
-        targets[..., 3:6] = _to_body(deriv[..., 3:6] - GRAVITY_NED, rot)
+        targets[..., POSITION] = _to_body(deriv[..., POSITION], rot)
+        targets[..., VELOCITY] = _to_body(deriv[..., VELOCITY] - GRAVITY_NED, rot)
     else:  # pragma: no cover - registry and branches are kept together
         raise ValueError(f"feature set {fs.key} has no implementation")
     return inputs.astype(np.float32), targets.astype(np.float32)

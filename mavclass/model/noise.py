@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..state import ATTITUDE
 from ..windowbatch import WindowBatch
 
 PAPER_LEVELS: tuple[tuple[float, float], ...] = ((0.03, 0.05), (0.05, 0.10), (0.10, 0.15), (0.15, 0.20))
@@ -23,8 +24,8 @@ def component_std(windows: WindowBatch) -> tuple[np.ndarray, np.ndarray]:
     s = windows.states.reshape(-1, 12)
     d = windows.derivatives.reshape(-1, 12)
     s_std = np.nanstd(s, axis=0)
-    wrapped = np.angle(np.exp(1j * s[:, 6:9]))
-    s_std[6:9] = np.nanstd(wrapped, axis=0)
+    wrapped = np.angle(np.exp(1j * s[:, ATTITUDE]))
+    s_std[ATTITUDE] = np.nanstd(wrapped, axis=0)
     return s_std, np.nanstd(d, axis=0)
 
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..state import POSITION, VELOCITY
 from ..windowbatch import WindowBatch
 
 
@@ -246,10 +247,10 @@ def moved_flights(batches: list, shift: np.ndarray, yaw: np.ndarray | float) -> 
             return r
 
         st, de = b.states.copy(), b.derivatives.copy()
-        st[..., 0:3] = rot(b.states[..., 0:3]) + np.asarray(shift, dtype=float)
-        st[..., 3:6] = rot(b.states[..., 3:6])
+        st[..., POSITION] = rot(b.states[..., POSITION]) + np.asarray(shift, dtype=float)
+        st[..., VELOCITY] = rot(b.states[..., VELOCITY])
         st[..., 8] = b.states[..., 8] + ang[:, None]
-        de[..., 0:3] = rot(b.derivatives[..., 0:3])
-        de[..., 3:6] = rot(b.derivatives[..., 3:6])
+        de[..., POSITION] = rot(b.derivatives[..., POSITION])
+        de[..., VELOCITY] = rot(b.derivatives[..., VELOCITY])
         out.append(TrajectoryBatch(b.airframe, b.time, st, de, list(b.scenarios), None, dict(b.params)))
     return out
