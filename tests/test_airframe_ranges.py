@@ -125,9 +125,10 @@ def test_draws_are_seeded(name: str) -> None:
 
 @pytest.mark.parametrize("name", ["quadcopter", "helicopter", "fixed-wing"])
 def test_missions_fly_their_own_vehicles_and_record_them(name: str) -> None:
-    f1 = fly_missions(name, 6, 2.0, 25.0, np.random.default_rng(9))
-    f2 = fly_missions(name, 6, 2.0, 25.0, np.random.default_rng(9))
-    ref = fly_missions(name, 6, 2.0, 25.0, np.random.default_rng(9), airframes="reference")
+    # dt = 0.02 s: this is about which vehicles fly and what is recorded, not integration accuracy
+    f1 = fly_missions(name, 6, 2.0, 25.0, np.random.default_rng(9), dt=0.02)
+    f2 = fly_missions(name, 6, 2.0, 25.0, np.random.default_rng(9), dt=0.02)
+    ref = fly_missions(name, 6, 2.0, 25.0, np.random.default_rng(9), dt=0.02, airframes="reference")
     np.testing.assert_array_equal(f1.batch.states, f2.batch.states)
     ap = f1.batch.airframe_params
     assert ap is not None and len(np.unique(ap["m"])) == 6
@@ -141,8 +142,10 @@ def test_helicopter_autopilot_hovers_at_the_roll_trim_in_calm_air() -> None:
     """ATC_HOVR_ROL_TRM: hovering in calm air, each drawn helicopter hangs at its own trim roll
     (either sign), where a quadcopter hangs level (median over near-still samples: the navigation
     estimate's wander keeps them moving a little)."""
-    heli = fly_missions("helicopter", 40, 20.0, 25.0, np.random.default_rng(3), wind=False)
-    quad = fly_missions("quadcopter", 40, 20.0, 25.0, np.random.default_rng(3), wind=False)
+    # dt = 0.02 s: a hover is an equilibrium of the dynamics (RK4 keeps it at any step); the same
+    # vehicles qualify and the worst roll errors move by < 0.03 deg against dt = 0.01 s (measured)
+    heli = fly_missions("helicopter", 40, 20.0, 25.0, np.random.default_rng(3), wind=False, dt=0.02)
+    quad = fly_missions("quadcopter", 40, 20.0, 25.0, np.random.default_rng(3), wind=False, dt=0.02)
     for f, want in ((heli, heli.drawn.limits["trim_roll"]), (quad, np.zeros(40))):
         s = f.batch.states
         still = ((np.linalg.norm(s[..., 3:6], axis=-1) < 0.3) & (np.abs(s[..., 9:12]).max(-1) < 0.05)
