@@ -10,6 +10,10 @@ Savitzky-Golay 0.2 s cubic; figures measured when this was written in the commen
 - angular accelerations (d/dt p, q, r): < 90 % (measured 39-72 %, 47-78 % with loss): gusts and the
   autopilots' inner loops put much of it above the 12.5 Hz Nyquist limit of 25 Hz telemetry, a
   limit of the data, not of the filter (every longer window measured worse).
+
+Four 11-s flights per class (one window each) since 2026-12, against three 31-s flights (three windows
+each) before: the step count is the cost. Measured then on both: accelerations 0.2-0.8 %, Euler rates
+0.1-1.3 %, angular accelerations 3-14 % (lower than the figures above, on both set-ups alike).
 """
 
 from __future__ import annotations
@@ -40,14 +44,14 @@ def _rel(est: np.ndarray, ref: np.ndarray) -> float:
 def missions(request):
     from sim.scenarios import generate_batch
 
-    return generate_batch("missions", request.param, 3, 31.0, 100.0, np.random.default_rng(11))
+    return generate_batch("missions", request.param, 4, 11.0, 100.0, np.random.default_rng(11))
 
 
 @pytest.mark.parametrize("loss", [0.0, 0.3])
 def test_mission_derivatives_from_25hz_telemetry(missions, loss: float) -> None:
     wb = windows_from_batch(missions, loss=loss, rng=np.random.default_rng(3), seconds=10.0, rate=25.0,
                             boot_ms=BOOT_MS)
-    assert len(wb) == 9
+    assert len(wb) == 4  # one 10-s window per flight
     d = _truth(missions, wb)
     acc = _rel(wb.derivatives[..., 3:6], d[..., 3:6])
     euler = _rel(wb.derivatives[..., 6:9], d[..., 6:9])
