@@ -262,6 +262,15 @@ def test_truncated_synthetic_log_reads_what_came_before(tmp_path: Path, capsys) 
     read = [g for g in got if g >= 0]
     assert read == sorted(read) and read[-1] > 0.9 * whole  # longer prefixes never give less
     assert capsys.readouterr().out == ""  # pyulog's corruption prints do not reach stdout
+    # a file cut inside a message is called truncated, the whole file is not (a cut exactly between two
+    # messages looks like a whole file: nothing in a ULog says how long it is)
+    (tr,) = read_ulog(full).values()
+    assert tr.truncated is False
+    for n in (len(data) - 1, len(data) - 5, int(len(data) * 0.6)):
+        cut.write_bytes(data[:n])
+        stats: dict = {}
+        (tr,) = read_ulog(cut, stats=stats).values()
+        assert tr.truncated and stats["truncated"], n
 
 
 def test_damaged_and_hostile_logs_never_give_a_traceback(tmp_path: Path, capsys) -> None:

@@ -51,7 +51,7 @@ from pyulog import ULog
 
 from .dataflash import _euler_rates, _interp_rates
 from .declared import declared_name
-from .errors import TelemetryFileError
+from .errors import TelemetryFileError, mark_truncated
 from .track import FILE_CAPACITY, MAX_TIME_MS, Track
 from .ulog_bounded import MAX_FIELDS, MAX_INFO, MAX_ITEMS, TOPICS, _open
 
@@ -274,4 +274,6 @@ def read_ulog(
         stats["messages"] = log.n_data
         stats["warnings"] = warnings
         stats["rates_source"] = att[2] if att is not None else None
-    return {tr.key: tr}
+    tracks = {tr.key: tr}
+    mark_truncated(tracks, log.cut, stats)
+    return tracks

@@ -144,6 +144,26 @@ class _BoundedULog(ULog):
         self._load_file(handle, list(TOPICS))
 
 
+class _CutWatch:
+    """The file handle pyulog reads through, noting whether the file ends inside a message.
+
+    pyulog stops quietly at a short read ("file is most likely cut"); the only clean end is an
+    empty read where a message header would start."""
+
+    def __init__(self, handle: Any) -> None:
+        self._handle = handle
+        self.cut = False
+
+    def read(self, size: int = -1) -> bytes:
+        data = self._handle.read(size)
+        if size is not None and size > 0 and len(data) < size:
+            self.cut = not (size == 3 and not data)  # 3: a message header (uint16 size, uint8 type)
+        return data
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._handle, name)
+
+
 def _open(path: str, capacity: int) -> _BoundedULog:
     """Parse a .ulg with clean errors: TelemetryFileError with a one-line reason."""
     require_log_file(path)
@@ -152,8 +172,11 @@ def _open(path: str, capacity: int) -> _BoundedULog:
             if f.read(7) != ULog.HEADER_BYTES:
                 raise TelemetryFileError(f"{path}: not a ULog file (no 'ULog' header)")
             f.seek(0)
+            watch = _CutWatch(f)
             with _quiet():
-                return _BoundedULog(f, capacity)
+                log = _BoundedULog(watch, capacity)
+            log.cut = watch.cut
+            return log
     except TelemetryFileError:
         raise
     except (Exception, RecursionError) as exc:  # pyulog raises many kinds on damaged files
