@@ -264,19 +264,6 @@ class LiveLink(LinkReader, VehicleTable):
             self._sendq.append((cmd.pack(self._encoder), address))
 
     # ---- reader thread -------------------------------------------------------
-    def feed(self, data: bytes, now: float | None = None) -> int:
-        """Handle one datagram as if it had arrived on the link; returns the messages it held.
-
-        The same parse and handling as the reader thread (tests, fuzzing,
-        benchmarks); use it on a link made with ``start=False``.
-        """
-        msgs = self._parse_datagram(bytes(data))
-        t = time.time() if now is None else now
-        with self._lock:
-            for m in msgs:
-                self._handle_safely(m, t)
-        return len(msgs)
-
     def _run(self) -> None:
         conn = self._conn
         read_batch = self._datagrams() or self._stream_reader()
