@@ -31,9 +31,7 @@ window builder splits at): the stream starts a new segment (``segment``
 counts reboots per stream; the window builder pairs the two streams'
 segments by index) and nothing is ever differenced across it.
 
-Appends are cheap: single samples are staged in a small list of tuples and
-checked and copied into the numpy buffers in blocks (vectorised); the
-buffers grow by doubling up to the cap, or act as a ring for live links.
+Storage and its costs: :mod:`mavclass.telemetry.stream`.
 """
 
 from __future__ import annotations
