@@ -30,6 +30,22 @@ def _reference(af, x0: np.ndarray, u: np.ndarray, n: int = T5, tol: float = 1e-9
     return sol.y.T
 
 
+def _reference_together(af, x0: np.ndarray, u: np.ndarray, n: int = T5, tol: float = 1e-9) -> np.ndarray:
+    """(k, n, 12): like :func:`_reference`, the k runs integrated as one system (one Python call of the
+    derivative per solver stage for all of them). The solver's error norm is an RMS over all 12k
+    components, so ``tol / sqrt(k)`` keeps each run's own error within what ``tol`` allowed alone."""
+    k = len(x0)
+
+    def f(t, y):
+        return af.derivative(y.reshape(k, 12), u).ravel()
+
+    tol = tol / np.sqrt(k)
+    sol = solve_ivp(f, (0.0, (n - 1) * 0.01), x0.ravel(), t_eval=np.arange(n) * 0.01, method="DOP853",
+                    rtol=tol, atol=tol)
+    assert sol.success
+    return sol.y.T.reshape(n, k, 12).transpose(1, 0, 2)
+
+
 def _pick(name: str, wanted: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, list[str]]:
     af = get_airframe(name)
     x0, u, names = sample_initial(af, 200, np.random.default_rng(7))
@@ -49,8 +65,9 @@ def test_rk4_matches_solve_ivp_on_paper_scenarios(name: str) -> None:
     af = get_airframe(name)
     x0, u, _ = _pick(name, CASES[name])
     ro = rollout(af, x0, u, dt=0.01, n_samples=T5)
+    refs = _reference_together(af, x0, u)
     for i in range(len(x0)):
-        ref = _reference(af, x0[i], u[i])
+        ref = refs[i]
         np.testing.assert_allclose(ro.states[i], ref, rtol=0, atol=2e-3)
         # and the sampled derivatives are the analytic f(x_k, u) at our samples
         np.testing.assert_allclose(ro.derivatives[i], af.derivative(ro.states[i], np.repeat(u[i:i + 1], T5, 0)),
@@ -74,8 +91,9 @@ def test_resolved_spinning_helicopter_tracks_reference() -> None:
     ro = rollout_resolved(af, x0, u, dt=0.01, n_samples=T5)
     coarse = rollout(af, x0, u, dt=0.01, n_samples=T5)
     coarse_att_err = []
+    refs = _reference_together(af, x0, u)
     for i in range(2):
-        ref = _reference(af, x0[i], u[i])
+        ref = refs[i]
         assert np.abs(ref[:, 11]).max() > 150.0  # it really spins
         ours = ro.states[i]
         assert np.abs(ours[:, 9:12] - ref[:, 9:12]).max() < 2e-3
