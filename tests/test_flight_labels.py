@@ -48,7 +48,7 @@ def test_classification_subset_keeps_windows_aligned():
     from mavclass.model.sources import evaluation_windows
 
     clf = Classifier.load(None)
-    lw = evaluation_windows("missions", 2, 4, "estimated", 10.0, clf.class_names)
+    lw = evaluation_windows("missions", 2, 4, "estimated", 4.0, clf.class_names)  # short windows: cheaper flights
     whole = clf.classify(lw.windows)
     idx = np.array([4, 1])
     part = whole.subset(idx)
@@ -73,10 +73,12 @@ def test_flight_accuracy_coarse_columns_count_rotorcraft_right_for_either_rotorc
 
 def test_evaluate_scores_whole_flights_through_the_verdict_layer(tmp_path):
     out = tmp_path / "e.json"
+    # 4-s windows for the per-window report and 11-s flights (one 10-s window of the model is the
+    # least): the steps simulated are the cost, the flights' scoring is the point
     res = CliRunner().invoke(cli, ["evaluate", "--family", "missions", "--per-class", "2", "--seed", "6",
-                                   "--flight-seconds", "16", "--json", str(out)])
+                                   "--window", "4", "--flight-seconds", "11", "--json", str(out)])
     assert res.exit_code == 0, res.output
-    assert "whole flights (16 s from the mission start" in res.output
+    assert "whole flights (11 s from the mission start" in res.output
     flights = json.loads(out.read_text())["flights"]
     acc = flights["accuracy"]
     assert set(acc) == {"quadcopter", "fixed-wing", "helicopter", "all"}
