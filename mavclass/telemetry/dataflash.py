@@ -44,16 +44,16 @@ how it becomes the canonical streams:
 
 from __future__ import annotations
 
-import contextlib
 import os
 from array import array
-from typing import Any
 
 import numpy as np
 
+from .dataflash_open import _close_reader, _construct, open_dataflash  # noqa: F401 - re-exported
 from .declared import CLASS_MAV_TYPE, NAME_MAV_TYPE, combine_kinds, firmware_kind
-from .errors import TelemetryFileError, dataflash_ends_mid_record, mark_truncated, require_log_file
+from .errors import TelemetryFileError, dataflash_ends_mid_record, mark_truncated
 from .geo import course_to_ne, geodetic_to_ned, valid_fix
+from .quiet import _quiet
 from .track import FILE_CAPACITY, Track
 
 EKF_MESSAGES = ("XKF1", "NKF1", "EKF1")
@@ -112,128 +112,6 @@ def _num(m, name: str) -> float:
     """A numeric field, NaN when the record lacks it."""
     v = getattr(m, name, None)
     return float("nan") if v is None else float(v)
-
-
-class _Quiet:
-    """Silence DFReader's per-byte "bad header" messages on damaged logs.
-
-    The Python reader prints them to ``sys.stderr`` (and some, such as "bad
-    msg at offset", to ``sys.stdout``, where they would corrupt a command's
-    JSON or CSV output) and pymavlink's C indexer (``dfindexer``) writes them
-    to file descriptor 2, so all three are redirected while any log is being
-    read, process-wide. Reentrant and thread-safe: readers in several threads
-    (e.g. Dask worker threads) share one redirection, set up by the first to
-    enter and undone by the last to leave, so nothing is restored to a
-    redirected stream by mistake.
-    """
-
-    def __init__(self) -> None:
-        import threading
-
-        self._lock = threading.Lock()
-        self._depth = 0
-        self._saved: tuple = ()
-        self._fd: int | None = None
-
-    def __enter__(self) -> _Quiet:
-        import io
-        import sys
-
-        with self._lock:
-            self._depth += 1
-            if self._depth > 1:
-                return self
-            self._saved = (sys.stderr, sys.stdout)
-            for stream in self._saved:
-                try:
-                    stream.flush()
-                except (AttributeError, OSError, ValueError):
-                    pass
-            try:
-                self._fd = os.dup(2)
-                devnull = os.open(os.devnull, os.O_WRONLY)
-                os.dup2(devnull, 2)
-                os.close(devnull)
-            except OSError:  # no file descriptor 2 (embedded, some test runners)
-                self._fd = None
-            sys.stderr = io.StringIO()
-            sys.stdout = io.StringIO()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        import sys
-
-        with self._lock:
-            self._depth -= 1
-            if self._depth > 0:
-                return
-            sys.stderr, sys.stdout = self._saved
-            self._saved = ()
-            if self._fd is not None:
-                try:
-                    os.dup2(self._fd, 2)
-                finally:
-                    os.close(self._fd)
-                self._fd = None
-
-
-_QUIET = _Quiet()
-
-
-def _quiet() -> _Quiet:
-    """The process-wide redirection of DFReader's output (a reentrant context manager)."""
-    return _QUIET
-
-
-def _close_reader(reader: object) -> None:
-    """Close a DFReader's mmap and file, each on its own, even if half-built or the mmap is still exported.
-
-    ``DFReader.close`` closes the mmap first and stops if that raises (a
-    buffer still exported from a traceback), leaving the file open.
-    """
-    for name in ("data_map", "filehandle"):
-        handle = vars(reader).get(name)
-        if handle is not None:
-            with contextlib.suppress(Exception):
-                handle.close()
-
-
-def _construct(cls: type, path: str) -> Any:
-    """``cls(path)``, closing what its constructor opened if it raises on a damaged log.
-
-    DFReader opens the file first and parses it in ``__init__``; an exception
-    there leaves no object to close, so the handle would leak until garbage
-    collection (a ResourceWarning). Building the instance first keeps a
-    reference to close.
-    """
-    reader = cls.__new__(cls)
-    try:
-        reader.__init__(path)
-    except BaseException:
-        _close_reader(reader)
-        raise
-    return reader
-
-
-def open_dataflash(path: str | os.PathLike):
-    """DFReader over a binary DataFlash log (or a text .log), with clean errors."""
-    from pymavlink import DFReader
-
-    p = str(path)
-    require_log_file(p)
-    try:
-        with open(p, "rb") as f:
-            head = f.read(8000)
-        if not head.startswith(b"\xa3\x95"):
-            if b"FMT," in head:
-                return _construct(DFReader.DFReader_text, p)
-            raise TelemetryFileError(f"{p}: not a DataFlash log (no 0xA3 0x95 record header at the start)")
-        with _quiet():
-            return _construct(DFReader.DFReader_binary, p)
-    except TelemetryFileError:
-        raise
-    except Exception as exc:  # DFReader raises many kinds on damaged files
-        raise TelemetryFileError(f"{p}: not a readable DataFlash log ({type(exc).__name__}: {exc})") from exc
 
 
 def _interp_rates(t_att: np.ndarray, t_src: np.ndarray, rates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
