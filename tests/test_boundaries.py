@@ -4,6 +4,7 @@ the tool's listen and label paths import no simulator code."""
 from __future__ import annotations
 
 import ast
+import functools
 import subprocess
 import sys
 from pathlib import Path
@@ -37,7 +38,9 @@ def _targets(mod: str, path: Path, node: ast.AST, mods: dict[str, Path]) -> list
     return [a.name for a in node.names]
 
 
+@functools.cache
 def import_graph() -> dict[str, set[str]]:
+    """Module -> modules it imports (parsed once per session; the tests only read it)."""
     mods = _modules()
     graph: dict[str, set[str]] = {m: set() for m in mods}
     for mod, path in mods.items():
