@@ -17,7 +17,9 @@ import pytest
 from mavclass.telemetry.dataflash import read_dataflash
 from mavclass.telemetry.tlog import TelemetryFileError, read_log
 
-SAMPLE = Path(__file__).resolve().parent.parent / "logs" / "quadcopter.bin"
+# the smallest sample log (27 kB, a sixth of quadcopter.bin): each variant is read whole, and the
+# handle question does not depend on how long the log is
+SAMPLE = Path(__file__).resolve().parent.parent / "logs" / "fixed-wing-ekf1-timems.bin"
 
 
 def _flipped(data: bytes, seed: int, stop: int, step: int) -> bytes:
