@@ -23,6 +23,9 @@ from mavclass.telemetry.track import (
 )
 
 FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# the stream-level properties build streams of up to 400 samples per example: fewer draws, each
+# still a whole stream with every kind of injection (the per-packet tests above keep 150)
+STREAM_FUZZ = settings(FUZZ, max_examples=60)
 floats = st.floats(allow_nan=True, allow_infinity=True, width=32)
 
 
@@ -152,7 +155,7 @@ def test_altered_signed_packets_never_accepted(pkt: bytes, flips: list[int]) -> 
         lk.stop()
 
 
-@FUZZ
+@STREAM_FUZZ
 @given(rows=st.lists(st.tuples(st.one_of(st.floats(allow_nan=True, allow_infinity=True),
                                          st.integers(-10, 2**33).map(float)),
                                st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=6, max_size=6)),
@@ -172,7 +175,7 @@ def test_stream_accounting(rows: list, cap: int, ring: bool, block: int) -> None
     assert s.received == s.accepted + sum(s.dropped.values())  # a ring's forgotten samples stay accepted
 
 
-@FUZZ
+@STREAM_FUZZ
 @given(n=st.integers(50, 400), injections=st.lists(st.tuples(st.integers(0, 399), st.integers(1, 8),
                                                              st.integers(-600_000, 600_000)), max_size=6),
        block=st.integers(1, 64))
@@ -202,7 +205,7 @@ def test_injected_runs_never_split_an_honest_stream(n: int, injections: list, bl
     assert (kept >= 0).all()
 
 
-@FUZZ
+@STREAM_FUZZ
 @given(n=st.integers(50, 400), forged=st.lists(st.tuples(st.integers(0, 390), st.integers(130, 990)), max_size=5,
                                                 unique_by=lambda f: f[0] // 10),
        block=st.integers(1, 64))
