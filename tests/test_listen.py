@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import math
+import threading
 import time
 from pathlib import Path
 
@@ -259,20 +260,36 @@ def _lines(text: str) -> list[dict]:
 def test_listen_json_labels_every_simulated_vehicle_and_flags_the_spoofer(fleet, tmp_path):
     from click.testing import CliRunner
 
+    from mavclass.bench.live_bench import udp_queue
     from mavclass.cli.main import cli
     from mavclass.session import free_udp_port
     from sim.mavlink.streamer import start_streaming
 
     port = free_udp_port()
     out = tmp_path / "out.jsonl"
-    thread, stop, _ = start_streaming([f.vehicle for f in fleet], f"udpout:127.0.0.1:{port}", SPEED)
-    t0 = time.time()
+    streaming: dict = {}
+
+    def stream_once_bound() -> None:
+        # the stream starts when the listener's port is bound: on a loaded machine the listener's
+        # start-up (torch, the model) took most of its 9 s, and the flight was over before it listened
+        deadline = time.monotonic() + 60
+        while udp_queue(port) is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        streaming["t0"] = time.time()
+        streaming["run"] = start_streaming([f.vehicle for f in fleet], f"udpout:127.0.0.1:{port}", SPEED)
+
+    starter = threading.Thread(target=stream_once_bound, daemon=True)
+    starter.start()
     try:
         res = CliRunner().invoke(cli, ["listen", f"udpin:127.0.0.1:{port}", "--json", "--duration", "9",
                                        "--out", str(out)])
     finally:
-        stop.set()
-        thread.join(5)
+        starter.join(65)
+        if "run" in streaming:
+            thread, stop, _ = streaming["run"]
+            stop.set()
+            thread.join(5)
+    t0 = streaming["t0"]
     assert res.exit_code == 0, res.output
     lines = _lines(res.output)
     assert lines and out.read_text().splitlines() == [ln for ln in res.output.splitlines() if ln.startswith("{")]
