@@ -68,6 +68,13 @@ def test_bit_flipped(tmp_path: Path, name: str) -> None:
         outcome_of(tmp_path, name, bytes(b))
 
 
+def test_corruption_kinds_listed_here_are_all_of_them() -> None:
+    """The kinds corrupt_log draws from are exactly CORRUPTION_KINDS (a new kind gets covered below)."""
+    rng = np.random.default_rng(0)
+    drawn = {corrupt_log(b"\xfe" * 64, rng)[0] for _ in range(600)}
+    assert drawn == set(CORRUPTION_KINDS)
+
+
 @pytest.mark.parametrize("k", range(len(CORRUPTION_KINDS)), ids=CORRUPTION_KINDS)
 def test_corruptions_of_every_kind(tmp_path: Path, k: int) -> None:
     names = sorted(BLOBS)
