@@ -30,3 +30,11 @@ def _stream_requests(link, vehicle: socket.socket, port: int, sysid: int = 7) ->
 def stream_requests():
     """:func:`_stream_requests` as a fixture, for the live-link tests."""
     return _stream_requests
+
+
+@pytest.fixture(autouse=True)
+def _no_inherited_terminal_size(monkeypatch):
+    """pytest-xdist runs its workers with COLUMNS=80 in the environment, which the label and live tables
+    obey; every test starts without it (as in a pipe), and tests about widths set it themselves."""
+    monkeypatch.delenv("COLUMNS", raising=False)
+    monkeypatch.delenv("LINES", raising=False)
