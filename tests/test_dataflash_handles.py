@@ -55,6 +55,7 @@ def _read_quietly(path: Path, reader) -> str:
 @pytest.mark.parametrize("reader", [read_dataflash, read_log], ids=["read_dataflash", "read_log"])
 def test_damaged_logs_leave_no_open_handle(tmp_path, reader) -> None:
     outcomes = {}
+    gc.collect()  # handles other tests left open warn now, not inside the check below
     with warnings.catch_warnings(record=True) as caught:
         # "always", not "error": an error raised in a finalizer is unraisable and would not be recorded
         warnings.simplefilter("always")
@@ -64,7 +65,8 @@ def test_damaged_logs_leave_no_open_handle(tmp_path, reader) -> None:
             outcomes[name] = _read_quietly(path, reader)
             gc.collect()  # a leaked handle warns when its reader is collected
         gc.collect()
-    leaks = [str(w.message) for w in caught if issubclass(w.category, ResourceWarning)]
+    leaks = [str(w.message) for w in caught if issubclass(w.category, ResourceWarning)
+             and str(tmp_path) in str(w.message)]  # this test's files (a worker runs other tests too)
     assert not leaks, leaks
     # the variants do exercise both paths: some logs refused by DFReader's constructor, some read
     assert "refused" in outcomes.values() and "read" in outcomes.values()

@@ -99,9 +99,12 @@ def test_sim_speed_0_recording_is_stamped_with_the_simulated_time(tmp_path):
     conn = mavutil.mavlink_connection(str(rec))
     offsets: dict[int, list[float]] = {1: [], 2: []}
     stamps = []
-    while (m := conn.recv_match(type="ATTITUDE")) is not None:
-        stamps.append(m._timestamp)
-        offsets[m.get_srcSystem()].append(m._timestamp - m.time_boot_ms / 1000.0)
+    try:
+        while (m := conn.recv_match(type="ATTITUDE")) is not None:
+            stamps.append(m._timestamp)
+            offsets[m.get_srcSystem()].append(m._timestamp - m.time_boot_ms / 1000.0)
+    finally:
+        conn.close()  # an unclosed handle warns later, inside whichever test collects it
     assert stamps[-1] - stamps[0] > 1.9, f"the recording spans {stamps[-1] - stamps[0]:.2f} s (flown in {wall} s)"
     for sysid, off in offsets.items():  # record stamps follow each vehicle's own clock, to the millisecond
         assert np.ptp(off) < 2e-3, (sysid, np.ptp(off))
