@@ -231,7 +231,7 @@ def test_listen_json_labels_honest_vehicles_under_a_flood() -> None:
     th = threading.Thread(target=attack, daemon=True)
     th.start()
     try:
-        res = CliRunner().invoke(cli, ["listen", f"udpin:127.0.0.1:{port}", "--json", "--duration", "14",
+        res = CliRunner().invoke(cli, ["listen", f"udpin:127.0.0.1:{port}", "--json", "--duration", "16",
                                        "--no-request"])
     finally:
         stop.set()

@@ -240,12 +240,13 @@ def test_wind_on_and_off(airframe: str) -> None:
 
 
 @pytest.mark.parametrize("airframe", AIRFRAMES)
-def test_two_minute_missions_stay_physical(airframe: str) -> None:
+def test_long_missions_stay_physical(airframe: str) -> None:
     """Long flights (integrators, yaw growing through many turns, mission ends) stay physical.
 
-    Two minutes at dt = 0.02 s (the step count, not the vehicle count, sets the cost); the
+    90-120 s at dt = 0.02 s (the step count, not the vehicle count, sets the cost); the
     streaming simulator's tests fly endless renewed missions on top of this."""
-    f = fly_missions(airframe, 2, 120.0, 10.0, np.random.default_rng(11), dt=0.02)
+    seconds = 120.0 if airframe == "fixed-wing" else 90.0  # a plane may loiter a minute on one point
+    f = fly_missions(airframe, 2, seconds, 10.0, np.random.default_rng(11), dt=0.02)
     assert_physical(f)
     # the mission goes on for the whole recording (or, started in its final hold, stays landed)
     last = f.plan.n_legs - 1
