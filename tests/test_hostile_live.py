@@ -208,16 +208,15 @@ def test_listen_json_labels_honest_vehicles_under_a_flood() -> None:
 
         class Sink:
             def write(self, buf: bytes) -> None:
-                # the flood waits while the listener's socket queue is half full (as bench fuzz keeps a
-                # window in flight): what the listener must survive is the traffic it can read; past
-                # that the kernel drops honest and hostile datagrams alike, whatever the listener does
+                sock2.sendto(buf, addr)  # the honest packet on its schedule, always
+                # the flood holds back while the listener's socket queue is half full (bench fuzz keeps
+                # a window in flight the same way): what the listener must survive is the traffic it
+                # can read; past that the kernel drops honest and hostile datagrams alike, whatever the
+                # listener does (a loaded machine, or the listener still loading its model)
                 backlog = udp_queue(port)
-                t_wait = time.monotonic() + 2.0
-                while backlog is not None and backlog[0] > 100_000 and time.monotonic() < t_wait:
-                    time.sleep(0.002)
-                    backlog = udp_queue(port)
-                sock2.sendto(buf, addr)
-                for _ in range(20):  # 20 hostile datagrams per honest packet: ~1500/s
+                if backlog is not None and backlog[0] > 100_000:
+                    return
+                for _ in range(20):  # 20 hostile datagrams per honest packet: up to ~1500/s
                     sock.sendto(pool[flooded[0] % len(pool)], addr)
                     flooded[0] += 1
 
