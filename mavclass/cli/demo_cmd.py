@@ -12,7 +12,7 @@ import threading
 
 import click
 
-from .options import check_signing_key
+from .options import check_signing_key, positive
 
 
 def __getattr__(name: str):
@@ -21,12 +21,6 @@ def __getattr__(name: str):
 
         return build_demo_fleet
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def _positive(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
-    if value is not None and not value > 0:
-        raise click.BadParameter("must be > 0")
-    return value
 
 
 def _check_port(port: int) -> int:
@@ -47,7 +41,7 @@ def _check_port(port: int) -> int:
 
 
 @click.command()
-@click.option("--duration", type=float, default=60.0, show_default=True, callback=_positive,
+@click.option("--duration", type=float, default=60.0, show_default=True, callback=positive,
               help="Seconds to run (of flight divided by --speed; longer if the machine cannot keep up).")
 @click.option("--port", type=click.IntRange(0, 65535), default=0, show_default=True,
               help="UDP port on 127.0.0.1 (0: a free one).")
@@ -55,7 +49,7 @@ def _check_port(port: int) -> int:
               help="Honest vehicles, CLASS:COUNT,...")
 @click.option("--spoof", default="fixed-wing", show_default=True,
               help="Class of the extra vehicle that declares a false type ('' for none).")
-@click.option("--speed", type=float, default=1.0, show_default=True, callback=_positive,
+@click.option("--speed", type=float, default=1.0, show_default=True, callback=positive,
               help="Simulation pace (times real time, as far as the machine keeps up).")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--model", type=click.Path(exists=True, dir_okay=False), default=None)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from .options import OutputPath, wrote
+from .options import OutputPath, positive, wrote
 
 
 def load_classifier(model: str | None, threads: int | None = 1):  # -> Classifier (torch imported only here)
@@ -31,26 +31,20 @@ def load_classifier(model: str | None, threads: int | None = 1):  # -> Classifie
         raise click.ClickException(f"cannot load model {model or '(default)'}: {exc}") from None
 
 
-def _positive(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
-    if value is not None and not value > 0:
-        raise click.BadParameter("must be > 0")
-    return value
-
-
 @click.command()
 @click.argument("connection", required=False, default="udpin:0.0.0.0:14550")
 @click.option("--replay", type=click.Path(exists=True, dir_okay=False), default=None,
               help="Replay a .tlog through the live path instead of listening.")
-@click.option("--speed", type=float, default=1.0, show_default=True, callback=_positive,
+@click.option("--speed", type=float, default=1.0, show_default=True, callback=positive,
               help="Pace of a --replay (times real time).")
 @click.option("--json", "json_stdout", is_flag=True, help="One JSON object per line per vehicle update on stdout (no table).")
 @click.option("--out", type=OutputPath(dash=False), default=None, help="Append the JSON lines to this file (flushed per line).")
 @click.option("--record", type=OutputPath(dash=False), default=None, help="Keep the raw telemetry in this .tlog.")
 @click.option("--model", type=click.Path(dir_okay=False), default=None, help="Model file (default: the shipped model).")
-@click.option("--window", type=float, default=None, callback=_positive, help="Window seconds (default: the model's).")
-@click.option("--refresh", type=float, default=0.5, show_default=True, callback=_positive,
+@click.option("--window", type=float, default=None, callback=positive, help="Window seconds (default: the model's).")
+@click.option("--refresh", type=float, default=0.5, show_default=True, callback=positive,
               help="Seconds between re-evaluations of one vehicle.")
-@click.option("--duration", type=float, default=None, callback=_positive, help="Stop after this many seconds.")
+@click.option("--duration", type=float, default=None, callback=positive, help="Stop after this many seconds.")
 @click.option("--no-request", is_flag=True, help="Do not ask autopilots for stream rates (SET_MESSAGE_INTERVAL).")
 @click.option("--signing-key", default=None, metavar="KEY",
               help="MAVLink 2 signing key: unsigned and wrongly signed packets are rejected and counted.")

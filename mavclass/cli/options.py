@@ -122,3 +122,10 @@ def table_width(is_terminal: bool) -> int | None:
     if columns.isdigit() and int(columns) > 0:
         return int(columns)
     return shutil.get_terminal_size().columns if is_terminal else None
+
+
+def positive(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
+    """click callback: an optional number that must be > 0 (durations, speeds, window lengths)."""
+    if value is not None and not value > 0:
+        raise click.BadParameter("must be > 0")
+    return value

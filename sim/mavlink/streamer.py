@@ -118,28 +118,27 @@ def ahead(chunks: Iterable[Any], stop: threading.Event, lookahead: int = 3) -> I
     end = object()
     quit_ = threading.Event()
 
+    def put(entry: tuple) -> bool:
+        """Queue ``entry`` unless asked to stop first; False when stopped."""
+        while not (stop.is_set() or quit_.is_set()):
+            try:
+                q.put(entry, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
     def produce() -> None:
         item: Any = end
         try:
             for item in chunks:
-                while not (stop.is_set() or quit_.is_set()):
-                    try:
-                        q.put(("item", item), timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
-                if stop.is_set() or quit_.is_set():
+                if not put(("item", item)):
                     return
             item = end
         except BaseException as exc:  # handed to the consumer
             item = exc
         finally:
-            while not (stop.is_set() or quit_.is_set()):
-                try:
-                    q.put(("end", item), timeout=0.1)
-                    break
-                except queue.Full:
-                    continue
+            put(("end", item))
 
     worker = threading.Thread(target=produce, name="mavclass-sim-fly", daemon=True)
     worker.start()
