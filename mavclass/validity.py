@@ -13,7 +13,7 @@ sample times (sparse telemetry) and what the vehicle reported about itself
 (``Track.status``: armed, landed, GPS fix, estimator health) when given.
 Thresholds are physical limits of the three classes (multirotors, helicopters,
 fixed-wing UAVs), not fits to any log; the one measured floor (telemetry rate)
-comes from ``mavclass evaluate --rate`` on simulated flights (docs/validity.md).
+comes from ``mavclass evaluate --telemetry-rate`` on simulated flights (docs/verdicts.md).
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ class GateLimits:
     ground_height: float = 0.5  # m above the lowest point seen: still on the ground
     ground_speed: float = 1.0  # m/s: horizontal speed of a vehicle carried or taxiing, not flying
     ground_climb: float = 0.3  # m/s: vertical speed of a vehicle that is not climbing
-    min_rate: float = 2.0  # Hz: telemetry floor for derivative estimates (docs/validity.md)
+    min_rate: float = 2.0  # Hz: telemetry floor for derivative estimates (docs/verdicts.md)
 
 
 DEFAULT_LIMITS = GateLimits()
@@ -81,7 +81,7 @@ def _status_reason(track, t0_ms: float, t1_ms: float) -> str:
 
 def _position_status_reason(track, t0_ms: float, t1_ms: float) -> str:
     reason = _reported(track, t0_ms, t1_ms, "position_ok", 0.0,
-                       NO_POSITION + ": the estimator reports no valid position for {share:.0%} of the window")
+                       NO_POSITION + ": the estimator reports no valid or trusted position for {share:.0%} of the window")
     status = getattr(track, "status", None)
     if reason or status is None:
         return reason

@@ -110,18 +110,48 @@ def test_estimator_flag_rules() -> None:
     assert ekf_position_ok(1 | 2 | 4 | 32) == 0.0  # no horizontal position
     assert ekf_position_ok(16 | 128) == 0.0  # constant-position mode
     assert ekf_position_ok(16 | 1024) == 0.0  # EKF_UNINITIALIZED (ArduPilot)
-    assert ekf_position_ok(16 | 1024, uninitialized_bit=False) == 1.0  # ESTIMATOR_GPS_GLITCH is another matter
+    assert ekf_position_ok(16 | 32768) == 0.0  # EKF_GPS_GLITCHING (ArduPilot)
+    assert ekf_position_ok(16 | 1024, px4=True) == 0.0  # ESTIMATOR_GPS_GLITCH (PX4)
+    assert ekf_position_ok(16 | 32768, px4=True) == 1.0  # not a PX4 bit
+    assert ekf_position_ok(16, ratios=(0.2, 0.9, 1.0)) == 1.0
+    assert ekf_position_ok(16, ratios=(0.2, 1.7, 0.1)) == 0.0  # the filter rejects its position fixes
+    assert ekf_position_ok(16, ratios=(float("nan"),)) == 1.0  # an unknown ratio says nothing
+
+
+def test_tlog_innovation_ratios_and_glitch_of_ardupilot(tmp_path: Path) -> None:
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    packets = [(1000, attitude(mav, 1000)),
+               (1000, mav.ekf_status_report_encode(16 | 8, 0.3, 0.5, 0.2, 0.1, 0.0).pack(mav)),
+               (1100, attitude(mav, 1100)),
+               (1100, mav.ekf_status_report_encode(16 | 8, 0.3, 2.5, 0.2, 0.1, 0.0).pack(mav)),
+               (1200, attitude(mav, 1200)),
+               (1200, mav.ekf_status_report_encode(16 | 8, 0.3, 0.5, 0.2, 0.1, 0.0).pack(mav)),
+               (1300, attitude(mav, 1300)),
+               (1300, mav.ekf_status_report_encode(16 | 8 | 32768, 0.3, 0.5, 0.2, 0.1, 0.0).pack(mav))]
+    path = tmp_path / "glitch.tlog"
+    write_tlog(path, packets)
+    assert series(read_tlog(path)[(1, 1)], "position_ok") == [(1000.0, 1.0), (1100.0, 0.0), (1200.0, 1.0),
+                                                             (1300.0, 0.0)]
 
 
 def test_tlog_estimator_status_of_px4(tmp_path: Path) -> None:
     mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
     packets = [(1000, attitude(mav, 1000)),
-               (1000, mav.estimator_status_encode(0, 1 | 16 | 1024, 0, 0, 0, 0, 0, 0, 0, 0).pack(mav)),
+               (1000, mav.estimator_status_encode(0, 1 | 16 | 32768, 0, 0, 0, 0, 0, 0, 0, 0).pack(mav)),
                (1100, attitude(mav, 1100)),
-               (1100, mav.estimator_status_encode(0, 1 | 128, 0, 0, 0, 0, 0, 0, 0, 0).pack(mav))]
+               (1100, mav.estimator_status_encode(0, 1 | 128, 0, 0, 0, 0, 0, 0, 0, 0).pack(mav)),
+               (1200, attitude(mav, 1200)),
+               (1200, mav.estimator_status_encode(0, 1 | 16, 0, 0, 0, 0, 0, 0, 0, 0).pack(mav)),
+               (1300, attitude(mav, 1300)),
+               (1300, mav.estimator_status_encode(0, 1 | 16 | 1024, 0, 0, 0, 0, 0, 0, 0, 0).pack(mav)),
+               (1400, attitude(mav, 1400)),
+               (1400, mav.estimator_status_encode(0, 1 | 16, 0, 0, 0, 0, 0, 0, 0, 0).pack(mav)),
+               (1500, attitude(mav, 1500)),
+               (1500, mav.estimator_status_encode(0, 1 | 16, 0, 1.5, 0, 0, 0, 0, 0, 0).pack(mav))]
     path = tmp_path / "px4.tlog"
     write_tlog(path, packets)
-    assert series(read_tlog(path)[(1, 1)], "position_ok") == [(1000.0, 1.0), (1100.0, 0.0)]
+    assert series(read_tlog(path)[(1, 1)], "position_ok") == [(1000.0, 1.0), (1100.0, 0.0), (1200.0, 1.0),
+                                                             (1300.0, 0.0), (1400.0, 1.0), (1500.0, 0.0)]
 
 
 # ---- DataFlash ------------------------------------------------------------------------------------

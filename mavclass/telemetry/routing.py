@@ -23,11 +23,17 @@ Messages routed (:data:`KIND`):
 - ``EXTENDED_SYS_STATE.landed_state`` -> ``landed`` (1 on ground -> 1;
   2 in air, 3 taking off, 4 landing -> 0; 0 undefined: skipped);
 - ``GPS_RAW_INT.fix_type`` -> ``gps_fix``;
-- ``EKF_STATUS_REPORT.flags`` (ArduPilot) / ``ESTIMATOR_STATUS.flags`` (PX4)
-  -> ``position_ok``: 1 when the horizontal position (relative or absolute)
-  is valid and the filter is neither in constant-position mode nor
-  uninitialised (EKF_UNINITIALIZED, ArduPilot only: bit 1024 means GPS
-  glitch in ESTIMATOR_STATUS);
+- ``EKF_STATUS_REPORT`` (ArduPilot) / ``ESTIMATOR_STATUS`` (PX4) ->
+  ``position_ok``: 1 when the flags say the horizontal position (relative
+  or absolute) is valid, the filter is neither in constant-position mode nor
+  uninitialised (EKF_UNINITIALIZED, ArduPilot's bit 1024) nor reporting a
+  GPS glitch (ArduPilot's EKF_GPS_GLITCHING 32768, PX4's
+  ESTIMATOR_GPS_GLITCH 1024: the filter is rejecting its GPS and will jump
+  when it takes it back), and the velocity and position innovation test
+  ratios (EKF_STATUS_REPORT's ``*_variance`` fields, ESTIMATOR_STATUS's
+  ``vel_ratio`` / ``pos_horiz_ratio`` / ``pos_vert_ratio``) are all <= 1
+  (above 1 the filter rejects those measurements: the DataFlash reader's
+  rule for XKF4 SV/SP/SH);
 - ``PARAM_VALUE`` ``Q_ENABLE`` -> ``Track.parameters`` (a quadplane), per
   system id: ground stations log the autopilot's parameters under other
   component ids.
@@ -66,7 +72,13 @@ GLOBAL_SOURCE = "GLOBAL_POSITION_INT"
 MAV_AUTOPILOT_INVALID = 8
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 _LANDED = {1: 1.0, 2: 0.0, 3: 0.0, 4: 0.0}  # MAV_LANDED_STATE -> landed
-EKF_POS_HORIZ_REL, EKF_POS_HORIZ_ABS, EKF_CONST_POS_MODE, EKF_UNINITIALIZED = 8, 16, 128, 1024
+EKF_POS_HORIZ_REL, EKF_POS_HORIZ_ABS, EKF_CONST_POS_MODE = 8, 16, 128
+EKF_UNINITIALIZED, EKF_GPS_GLITCHING = 1024, 32768  # ArduPilot's EKF_STATUS_FLAGS
+ESTIMATOR_GPS_GLITCH = 1024  # PX4's ESTIMATOR_STATUS_FLAGS (the same bit, another meaning)
+_ARDUPILOT_BAD = EKF_CONST_POS_MODE | EKF_UNINITIALIZED | EKF_GPS_GLITCHING
+_PX4_BAD = EKF_CONST_POS_MODE | ESTIMATOR_GPS_GLITCH
+_RATIO_FIELDS = {"EKF_STATUS_REPORT": ("velocity_variance", "pos_horiz_variance", "pos_vert_variance"),
+                 "ESTIMATOR_STATUS": ("vel_ratio", "pos_horiz_ratio", "pos_vert_ratio")}
 MAX_SYSTEMS = 256  # system ids are one byte: bounded parameter tables
 
 
@@ -75,11 +87,24 @@ def declares_vehicle(m: Any) -> bool:
     return m.autopilot != MAV_AUTOPILOT_INVALID and m.type not in NON_VEHICLE_TYPES
 
 
-def ekf_position_ok(flags: int, uninitialized_bit: bool = True) -> float:
-    """1.0 when estimator flags say the horizontal position is valid (see the module docstring), else 0.0."""
+def ekf_position_ok(flags: int, px4: bool = False, ratios: tuple[float, ...] = ()) -> float:
+    """1.0 when estimator flags say the horizontal position is valid and trusted and no innovation
+    test ratio exceeds 1 (see the module docstring), else 0.0. ``px4``: ESTIMATOR_STATUS's bits."""
     f = int(flags)
-    bad = EKF_CONST_POS_MODE | (EKF_UNINITIALIZED if uninitialized_bit else 0)
-    return 1.0 if (f & (EKF_POS_HORIZ_REL | EKF_POS_HORIZ_ABS)) and not (f & bad) else 0.0
+    bad = _PX4_BAD if px4 else _ARDUPILOT_BAD
+    if not (f & (EKF_POS_HORIZ_REL | EKF_POS_HORIZ_ABS)) or f & bad:
+        return 0.0
+    return 0.0 if any(r > 1.0 for r in ratios) else 1.0  # NaN ratios compare False: no evidence
+
+
+def innovation_ratios(m: Any) -> tuple[float, ...]:
+    """The velocity and position innovation test ratios of an EKF_STATUS_REPORT / ESTIMATOR_STATUS."""
+    out = []
+    for name in _RATIO_FIELDS.get(m.get_type(), ()):
+        value = getattr(m, name, None)
+        if value is not None:
+            out.append(float(value))
+    return tuple(out)
 
 
 def parameter_name(m: Any) -> str:
@@ -175,9 +200,10 @@ class Router:
             if landed is not None:
                 tr.status.add("landed", self.boot_ms, landed)
         elif kind == EKF_STATUS:
-            tr.status.add("position_ok", self.boot_ms, ekf_position_ok(m.flags))
+            tr.status.add("position_ok", self.boot_ms, ekf_position_ok(m.flags, ratios=innovation_ratios(m)))
         elif kind == ESTIMATOR:
-            tr.status.add("position_ok", self.boot_ms, ekf_position_ok(m.flags, uninitialized_bit=False))
+            tr.status.add("position_ok", self.boot_ms,
+                          ekf_position_ok(m.flags, px4=True, ratios=innovation_ratios(m)))
 
     def _use_local(self, tr: Track) -> None:
         """The first LOCAL_POSITION_NED: the position source from now on (live: forget GLOBAL samples)."""

@@ -15,7 +15,9 @@ Fields (:data:`STATUS_FIELDS`), each a number:
   DataFlash land events, ULog vehicle_land_detected);
 - ``gps_fix``: GPS fix type (0-1 none, 2 2D, 3 3D, 4+ DGPS/RTK);
 - ``position_ok``: 1 when the estimator says its horizontal position is
-  valid, 0 when it says it is not (EKF_STATUS_REPORT flags, ULog xy_valid);
+  valid and trusted, 0 when it says it is not, is glitching or rejects its
+  fixes (EKF_STATUS_REPORT / ESTIMATOR_STATUS flags and test ratios, XKF4,
+  ULog xy_valid);
 - ``system_status``: MAV_STATE of the HEARTBEAT (3 standby, 4 active...).
 
 Times are ms on the vehicle's ``time_boot_ms`` clock, as the Track's streams.
