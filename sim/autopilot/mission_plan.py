@@ -2,7 +2,9 @@
 
 A mission is a list of legs; each leg flies to a target point (NED) at a speed,
 then optionally holds there (rotorcraft: hover, possibly panning in yaw;
-fixed-wing: circles of a given radius). N missions of different lengths are
+fixed-wing: circles of a given radius). A rotorcraft ``althold`` leg is a spell of
+ALT_HOLD pilot input instead (:mod:`sim.autopilot.althold`): it starts at once and
+lasts its ``hold`` seconds wherever the vehicle drifts. N missions of different lengths are
 padded into (N, K) arrays so one autopilot call serves the whole batch with no
 Python loop over vehicles. The last leg of every mission holds forever.
 """
@@ -17,7 +19,7 @@ import numpy as np
 # and the scenario namer adds "landed" (holding after a landing) and "turn" (big heading change).
 PHASES: tuple[str, ...] = (
     "takeoff", "climb", "cruise", "descent", "hold", "land", "turn",
-    "launch", "loiter", "approach", "flare", "goaround",
+    "launch", "loiter", "approach", "flare", "goaround", "althold",
 )
 PHASE_INDEX: dict[str, int] = {name: i for i, name in enumerate(PHASES)}
 
@@ -32,7 +34,10 @@ class Leg:
     hold: float = 0.0  # s spent at the target after reaching it; 0 flies through, inf stays
     radius: float = 0.0  # fixed-wing loiter radius while holding, m
     direction: float = 1.0  # fixed-wing loiter sense: +1 clockwise seen from above, -1 counter
-    yaw_rate: float = 0.0  # rotorcraft yaw pan rate while holding, rad/s (inspection)
+    yaw_rate: float = 0.0  # rotorcraft yaw pan rate while holding, rad/s (inspection; ALT_HOLD yaw stick)
+    # ALT_HOLD sticks (althold legs): lean angle (rad), its direction from the nose (rad; nan: the
+    # pilot brakes against the ground velocity with up to that lean), climb rate (m/s, up)
+    stick: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 def estimated_leg_times(start: np.ndarray, legs: list[Leg], horizontal: bool = False,
@@ -68,6 +73,7 @@ class MissionPlan:
     yaw_rate: np.ndarray  # (N, K)
     phase: np.ndarray  # (N, K) int index into PHASES
     n_legs: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # (N,) real legs per mission
+    stick: np.ndarray | None = None  # (N, K, 3) ALT_HOLD sticks (Leg.stick); None: no althold legs
 
     @classmethod
     def from_legs(cls, kinds: list[str], starts: np.ndarray, legs: list[list[Leg]]) -> MissionPlan:
@@ -81,6 +87,8 @@ class MissionPlan:
         direction = np.ones((n, k))
         yaw_rate = np.zeros((n, k))
         phase = np.zeros((n, k), int)
+        manual = any(leg.phase == "althold" for ls in legs for leg in ls)
+        stick = np.zeros((n, k, 3)) if manual else None
         for i, ls in enumerate(legs):
             padded = ls + [ls[-1]] * (k - len(ls))
             for j, leg in enumerate(padded):
@@ -91,9 +99,11 @@ class MissionPlan:
                 direction[i, j] = leg.direction
                 yaw_rate[i, j] = leg.yaw_rate
                 phase[i, j] = PHASE_INDEX[leg.phase]
+                if stick is not None:
+                    stick[i, j] = leg.stick
             hold[i, len(ls) - 1:] = np.inf
         return cls(list(kinds), np.asarray(starts, float), target, speed, hold, radius,
-                   direction, yaw_rate, phase, np.array([len(ls) for ls in legs]))
+                   direction, yaw_rate, phase, np.array([len(ls) for ls in legs]), stick)
 
     def __len__(self) -> int:
         return self.target.shape[0]
@@ -138,6 +148,8 @@ class MissionProgress:
         self.holding = np.zeros(n, bool)
         self.hold_until = np.full(n, np.inf)
         self._current: CurrentLegs | None = None
+        self._start_leg: np.ndarray | None = None  # (N,) leg whose start point is overridden (-1: none)
+        self._start_pos = np.zeros((n, 3))
 
     def current(self) -> CurrentLegs:
         """The current legs' data; recomputed only when some vehicle has changed leg."""
@@ -165,9 +177,23 @@ class MissionProgress:
         return self.plan.target[self.rows, self.leg]
 
     def previous(self) -> np.ndarray:
-        """Start point of the current leg: the previous target, or the mission start."""
+        """Start point of the current leg: the previous target, or the mission start (or where
+        :meth:`start_leg_at` put it)."""
         prev = self.plan.target[self.rows, np.maximum(self.leg - 1, 0)]
-        return np.where((self.leg > 0)[:, None], prev, self.plan.start)
+        prev = np.where((self.leg > 0)[:, None], prev, self.plan.start)
+        if self._start_leg is not None:
+            prev = np.where((self.leg == self._start_leg)[:, None], self._start_pos, prev)
+        return prev
+
+    def start_leg_at(self, mask: np.ndarray, pos: np.ndarray) -> None:
+        """The current legs of the ``mask`` vehicles start from ``pos`` (N, 3) rather than the
+        previous target: after an ALT_HOLD spell the vehicle is wherever the wind and the pilot
+        took it, and the leg that follows (RTL) flies from there."""
+        if self._start_leg is None:
+            self._start_leg = np.full(len(self.rows), -1)
+        self._start_leg[mask] = self.leg[mask]
+        self._start_pos[mask] = pos[mask]
+        self._current = None
 
     def value(self, table: np.ndarray, offset: int = 0) -> np.ndarray:
         """Per-vehicle entry of an (N, K) table at the current leg (+ offset, clipped)."""
@@ -191,5 +217,6 @@ class MissionProgress:
         codes = self.value(self.plan.phase)
         names = [PHASES[c] for c in codes]
         for i in np.flatnonzero(self.holding):
-            names[i] = "loiter" if self.plan.radius[i, self.leg[i]] > 0 else "hold"
+            if names[i] != "althold":
+                names[i] = "loiter" if self.plan.radius[i, self.leg[i]] > 0 else "hold"
         return names
