@@ -18,6 +18,8 @@ the drag, climb and airspeed-error force through the propeller law. Bank and
 pitch commands pass through rate- and acceleration-limited references and the
 throttle through a slew limit, so surfaces never step when a target switches.
 The autopilot sees the mean wind (an estimator's value) but not the gusts.
+Vehicles on a stick leg fly FBWA instead (:mod:`sim.autopilot.fbwa`): their bank, pitch and
+throttle targets come from the pilot's sticks, not from the course and energy loops.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..airframes.fixedwing import FixedWing
+from .fbwa import FbwaPilot
 from .mission_plan import MissionProgress
 from .shaping import clip, follow, wrap
 
@@ -74,8 +77,9 @@ class FixedWingAutopilot:
     """Controller callable for :func:`sim.integrate.rollout`: ``(t, state (N,12)) -> (N, 4)``."""
 
     def __init__(self, frame: FixedWing, progress: MissionProgress, wind_estimate: np.ndarray | None = None,
-                 gains: WingGains | None = None) -> None:
+                 gains: WingGains | None = None, pilot: FbwaPilot | None = None) -> None:
         self.frame = frame
+        self.pilot = pilot  # FBWA on the stick legs (None: AUTO only)
         self.P = frame.params
         self.progress = progress
         n = len(progress.plan)
@@ -120,6 +124,9 @@ class FixedWingAutopilot:
 
         c, along, cross, d_c = geometry()
         reached = np.where(c.radius > 0, d_c < c.radius + G.reach_loiter, c.length_h - along < G.reach)
+        if self.pilot is not None:  # a stick leg ends when its spell is over
+            manual, over = self.pilot.spells(t, pr, x)
+            reached = np.where(manual, over, reached)
         pr.update(t, reached)
         if reached.any():
             c, along, cross, d_c = geometry()
@@ -181,17 +188,25 @@ class FixedWingAutopilot:
         alpha_c = self.alpha_for_lift(V, load)
         pitch_c = gamma_c + alpha_c + G.k_gamma * (gamma_c - gamma)
         pitch_c = clip(pitch_c, -G.pitch_max, G.pitch_max)
+        step = max(t - self._t_last, 0.0)  # 0 if called again at the same time
+        self._t_last = max(t, self._t_last)
 
         # throttle: drag + climb + airspeed error, through the propeller law T = k throttle^2
         cd = P.CD0 + P.CD_alpha * alpha
         thrust = qs * cd + P.m * G0 * np.sin(gamma_c) + P.m * G.k_airspeed * (v_c - V)
         throttle = np.sqrt(clip(thrust, 0.0, self.k_prop) / self.k_prop)
+        if self.pilot is not None:  # FBWA: the sticks' bank, pitch and throttle
+            manual, bank_m, pitch_m, throttle_m, alpha_m = self.pilot.commands(self, t, x, V, gamma, step)
+            if manual.any():
+                bank_c = np.where(manual, bank_m, bank_c)
+                pitch_c = np.where(manual, pitch_m, pitch_c)
+                throttle = np.where(manual, throttle_m, throttle)
+                alpha_c = np.where(manual, alpha_m, alpha_c)
+                self.course_cmd = np.where(manual, chi, self.course_cmd)
 
         # bank and pitch references move towards their commands with limited rate and acceleration
         # (no surface steps when the course or climb command jumps at a waypoint); their rates
         # are feed-forward
-        step = max(t - self._t_last, 0.0)  # 0 if called again at the same time
-        self._t_last = max(t, self._t_last)
         if self.bank_ref is None:
             self.bank_ref, self.pitch_ref, self.throttle = np.array(roll), np.array(pitch), throttle
         self.bank_ref, self.bank_rate = follow(self.bank_ref, self.bank_rate, bank_c, G.k_bank_ref,

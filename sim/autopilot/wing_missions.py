@@ -6,6 +6,12 @@ Landing is an approach down a glide path to 5 m, a flare that floats a few
 hundred metres at 2.5-3 m and 15 m/s (where the wheels would touch; lower
 would put gusty flights below ground), then a go-around (touch-and-go) and a loiter. Loiter radii follow from the airspeed
 and a bank of 15-28 deg, inside the autopilot's 35 deg bank limit.
+
+Randomised vehicles also fly ``fbwa``: after the launch and climb-out a pilot flies
+ArduPlane FBWA on the sticks (:class:`sim.autopilot.fbwa.StickLeg` spells: turns up to
+the bank limit, climbs and dives to the pitch limits, throttle changes across the
+plane's speed range, hands-off spells), then the plane returns home in AUTO (RTL
+loiter) and flies the approach as the other kinds do.
 """
 
 from __future__ import annotations
@@ -14,10 +20,15 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .fbwa import FULL, IDLE, StickLeg
 from .mission_plan import Leg, estimated_leg_times
 
 KINDS: tuple[str, ...] = ("survey", "patrol", "loiter", "circuit")
 KIND_WEIGHTS: tuple[float, ...] = (0.25, 0.35, 0.2, 0.2)
+# randomised vehicles: FBWA with a pilot on the sticks too
+VEHICLE_KINDS: tuple[str, ...] = KINDS + ("fbwa",)
+VEHICLE_KIND_WEIGHTS: tuple[float, ...] = (0.2, 0.3, 0.17, 0.18, 0.15)
+FBWA_SECONDS = (60.0, 180.0)  # least time of stick flying per fbwa mission
 CLIMB_SLOPE = np.radians(7.0)  # leg slopes the planner uses (the autopilot allows 12 up, 8 down)
 DESCENT_SLOPE = np.radians(5.0)
 GLIDE_SLOPE = np.radians(4.5)
@@ -45,8 +56,12 @@ def _same(ref: float) -> float:
 
 
 def estimated_time(start: np.ndarray, legs: list[Leg]) -> np.ndarray:
-    """Rough seconds each leg takes (horizontal distance / airspeed + hold)."""
-    return estimated_leg_times(start, legs, horizontal=True)
+    """Rough seconds each leg takes (horizontal distance / airspeed + hold; a stick spell its duration)."""
+    est = estimated_leg_times(start, legs, horizontal=True)
+    for j, leg in enumerate(legs):
+        if isinstance(leg, StickLeg):
+            est[j] = leg.duration
+    return est
 
 
 class _Builder:
@@ -100,11 +115,44 @@ class _Builder:
         self.go(climb_out, 17.0, phase="goaround")
 
 
+def stick_spell(rng: np.random.Generator, where: np.ndarray, throttle: float,
+                v: Callable[[float], float]) -> StickLeg:
+    """One random spell of FBWA stick inputs, flown around ``where`` (the pilot's field, NED)."""
+    r = rng.random()
+    roll = pitch = 0.0
+    hold = bool(rng.random() < 0.6)
+    if r < 0.35:  # a turn, often at the bank limit; sometimes climbing or diving
+        roll = rng.choice([-1.0, 1.0]) * (1.0 if rng.random() < 0.4 else rng.uniform(0.3, 1.0))
+        duration = rng.uniform(1.0, 10.0)
+        if rng.random() < 0.25:
+            hold, pitch = False, rng.uniform(-0.6, 0.8)
+    elif r < 0.6:  # a climb or a dive, often to the pitch limit, with throttle to match
+        hold = False
+        up = rng.random() < 0.55
+        pitch = (1.0 if rng.random() < 0.35 else rng.uniform(0.3, 1.0)) * (1.0 if up else -1.0)
+        duration = rng.uniform(1.0, 6.0) if up else rng.uniform(1.0, 4.0)
+        if rng.random() < 0.6:
+            throttle = FULL if up else (IDLE if rng.random() < 0.5 else rng.uniform(0.0, 0.3))
+    elif r < 0.8:  # a speed change across the plane's range, wings level
+        throttle = IDLE if rng.random() < 0.1 else (FULL if rng.random() < 0.1 else rng.uniform(0.0, 1.0))
+        duration = rng.uniform(3.0, 10.0)
+        hold = bool(rng.random() < 0.8)
+    else:  # hands off: centred sticks
+        hold = False
+        duration = rng.uniform(2.0, 8.0)
+    phase = "turn" if abs(roll) > 0.2 else ("climb" if pitch > 0.2 else ("descent" if pitch < -0.2 else "cruise"))
+    ramp = rng.uniform(0.05, 0.3) if rng.random() < 0.5 else rng.uniform(0.5, 2.0)  # brisk or gentle
+    speed = v(15.0 + 11.0 * float(np.clip(throttle, 0.0, 1.0)))
+    return StickLeg(tuple(where), float(speed), phase, duration=float(duration), roll=float(roll),
+                    pitch=float(pitch), throttle=float(throttle), ramp=float(ramp), hold_height=hold)
+
+
 def wing_mission(rng: np.random.Generator, min_seconds: float, v: Callable[[float], float] = _same,
-                 bank_scale: float = 1.0) -> tuple[str, np.ndarray, list[Leg]]:
+                 bank_scale: float = 1.0, manual: bool = False) -> tuple[str, np.ndarray, list[Leg]]:
     """(kind, launch point (3,), legs) of one random mission. ``v`` maps the reference plane's
-    speeds onto this vehicle's (:func:`speed_map`), ``bank_scale`` its loiter banks."""
-    kind = str(rng.choice(KINDS, p=KIND_WEIGHTS))
+    speeds onto this vehicle's (:func:`speed_map`), ``bank_scale`` its loiter banks; ``manual``
+    (randomised vehicles) adds the ``fbwa`` kind to the draw."""
+    kind = str(rng.choice(VEHICLE_KINDS, p=VEHICLE_KIND_WEIGHTS) if manual else rng.choice(KINDS, p=KIND_WEIGHTS))
     heading = rng.uniform(-np.pi, np.pi)
     start = np.array([rng.uniform(-200, 200), rng.uniform(-200, 200), -rng.uniform(3.0, 6.0)])
     b = _Builder(start, heading, v)
@@ -145,6 +193,19 @@ def wing_mission(rng: np.random.Generator, min_seconds: float, v: Callable[[floa
             centre[2] = -rng.uniform(50.0, 200.0)
             b.go(centre, speed, hold=rng.uniform(60.0, 300.0), radius=loiter_radius(v(speed), rng, bank_scale),
                  direction=rng.choice([-1.0, 1.0]))
+    elif kind == "fbwa":  # the pilot flies the sticks around where the climb-out ended, then RTL
+        field = b.pos.copy()
+        flown, least = 0.0, rng.uniform(*FBWA_SECONDS)
+        throttle = rng.uniform(0.2, 0.8)
+        while flown < least or budget_left():
+            spell = stick_spell(rng, field, throttle, v)
+            throttle = spell.throttle if 0.0 <= spell.throttle <= 1.0 else rng.uniform(0.2, 0.8)
+            b.legs.append(spell)
+            flown += spell.duration
+        speed = rng.uniform(16.0, 20.0)
+        home = start * [1, 1, 0] + [0, 0, field[2]]  # RTL at the height the pilot started from
+        b.go(home, speed, hold=rng.uniform(20.0, 60.0), radius=loiter_radius(v(speed), rng, bank_scale),
+             direction=rng.choice([-1.0, 1.0]))
     else:  # circuit: touch-and-goes around a rectangular pattern
         runway = start * [1, 1, 0]
         while budget_left() or len(b.legs) < 8:

@@ -43,6 +43,7 @@ from ..airframes import get_airframe
 from ..airframes.base import Airframe
 from ..airframes.fixedwing import FixedWing
 from ..airframes.ranges import DrawnAirframes, draw_airframes
+from ..autopilot.fbwa import FbwaPilot
 from ..autopilot.fixedwing import FixedWingAutopilot, WingGains
 from ..autopilot.mission_plan import PHASE_INDEX, MissionPlan, MissionProgress
 from ..autopilot.rotor_missions import estimated_time as rotor_time
@@ -281,7 +282,7 @@ def setup_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.r
             else:
                 lim = source.limits
                 kind, origin, ls = wing_mission(rng, plan_seconds, speed_map(lim["cruise_lo"][i], lim["cruise_hi"][i]),
-                                                bank_scale=float(lim["bank_max"][i] / np.radians(35.0)))
+                                                bank_scale=float(lim["bank_max"][i] / np.radians(35.0)), manual=True)
             times.append(wing_time(origin, ls))
         else:
             env = None if source is None else vehicle_envelope(source.limits["speed_max"][i],
@@ -307,7 +308,8 @@ def setup_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.r
     ap: FixedWingAutopilot | RotorcraftAutopilot
     if fixed_wing:
         gains = None if drawn is None else replace(WingGains(), bank_max=drawn.limits["bank_max"])
-        ap = FixedWingAutopilot(frame, pr, wind_estimate=field.mean, gains=gains)
+        pilot = None if drawn is None else FbwaPilot.for_vehicles(legs, drawn.limits)  # FBWA on the stick legs
+        ap = FixedWingAutopilot(frame, pr, wind_estimate=field.mean, gains=gains, pilot=pilot)
         x0 = _wing_start(plan, pr, frac, ap, field.mean, rng)
     else:
         face_arr = np.array(face, bool)

@@ -1,0 +1,217 @@
+"""ArduPlane FBWA for the fixed-wing autopilot, and the pilot who flies it.
+
+FBWA (ArduPlane ``mode_fbwa.cpp``): the roll stick commands a bank angle up to the
+bank limit (``ROLL_LIMIT_DEG``, the vehicle's own 35-55 deg), the pitch stick a pitch
+angle between ``PTCH_LIM_MIN_DEG`` (-25 deg default) and ``PTCH_LIM_MAX_DEG`` (+20 deg),
+and the throttle stick the throttle directly (``THR_MIN`` 0 to ``THR_MAX`` 100 %, no
+airspeed control). Centred sticks hold wings level and pitch 0, less ``STAB_PITCH_DOWN``
+(2 deg) scaled by how far the throttle is below ``TRIM_THROTTLE``
+(``Plane::adjust_nav_pitch_throttle``). Stall prevention (``STALL_PREVENTION`` = 1,
+``Plane::update_load_factor``): with r = airspeed / ``AIRSPEED_MIN`` the bank is held
+within acos(1 / r^2), never under 25 deg, and within 25 deg when r <= 1. The autopilot
+turns these targets into surfaces through its rate- and acceleration-limited bank and
+pitch references and its throttle slew limit, with the rudder coordinating as in AUTO.
+
+The stick inputs come from the mission (:class:`StickLeg`: spells of 1-10 s of bank,
+pitch and throttle, gentle or brisk); :class:`FbwaPilot` plays them and, as a real
+pilot does, keeps the plane flying: more throttle and the nose down when slow, less
+throttle and the nose up when fast, a climb when low, a descent when high, a turn back
+when far from the field. All per vehicle, vectorised over N.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .mission_plan import Leg, MissionProgress
+from .shaping import clip, wrap
+
+if TYPE_CHECKING:
+    from .fixedwing import FixedWingAutopilot
+
+G0 = 9.81
+DEG = np.pi / 180.0
+PTCH_LIM_MAX = 20.0 * DEG  # PTCH_LIM_MAX_DEG default
+PTCH_LIM_MIN = -25.0 * DEG  # PTCH_LIM_MIN_DEG default
+STAB_PITCH_DOWN = 2.0 * DEG  # STAB_PITCH_DOWN default
+STALL_ROLL_FLOOR = 25.0 * DEG  # the bank stall prevention always allows
+IDLE, FULL = -1.0, 2.0  # StickLeg.throttle values for idle and full throttle
+
+
+@dataclass
+class StickLeg(Leg):
+    """A spell of FBWA flight: the pilot moves the sticks to these positions (taking ``ramp`` s)
+    and holds them for ``duration`` s. ``throttle`` is the pilot's intent: a fraction 0..1 of the
+    plane's speed range (he sets the throttle that holds that speed), or :data:`IDLE` / :data:`FULL`.
+    ``hold_height``: the pilot works the pitch stick to keep his height instead of holding it."""
+
+    duration: float = 1.0
+    roll: float = 0.0  # roll stick -1..1 (+: right)
+    pitch: float = 0.0  # pitch stick -1..1 (+: nose up)
+    throttle: float = 0.5
+    ramp: float = 0.2
+    hold_height: bool = False
+
+
+@dataclass(frozen=True)
+class PilotLimits:
+    """Where the pilot keeps the plane (m, m/s multiples, s)."""
+
+    height: tuple[float, float] = (30.0, 150.0)  # safe band; corrections start 10-15 m inside it
+    radius: float = 600.0  # m from the field; turns back from 450 m
+    slow: float = 1.25  # x stall: add throttle, nose down (predicted airspeed); done at 1.45 x stall
+    fast: float = 0.97  # x top speed: throttle back, nose up; done at 0.85
+    look_ahead: float = 2.5  # s the pilot anticipates height and airspeed
+
+
+class FbwaPilot:
+    """Stick spells per vehicle (from the legs) and the pilot's corrections; the autopilot asks it
+    for FBWA bank, pitch and throttle targets of the vehicles on a stick leg."""
+
+    def __init__(self, legs: list[list[Leg]], stall: np.ndarray, top_speed: np.ndarray, bank_max: np.ndarray,
+                 limits: PilotLimits | None = None) -> None:
+        n, k = len(legs), max(len(ls) for ls in legs)
+        self.manual = np.zeros((n, k), bool)
+        self.table = np.zeros((n, k, 6))  # duration, roll, pitch, throttle, ramp, hold_height
+        for i, ls in enumerate(legs):
+            for j, leg in enumerate(ls):
+                if isinstance(leg, StickLeg):
+                    self.manual[i, j] = True
+                    self.table[i, j] = (leg.duration, leg.roll, leg.pitch, leg.throttle, max(leg.ramp, 0.02),
+                                        float(leg.hold_height))
+        self.stall = np.asarray(stall, float)
+        self.top = np.asarray(top_speed, float)
+        self.bank_max = np.asarray(bank_max, float)
+        self.airspeed_min = 1.2 * self.stall  # AIRSPEED_MIN for stall prevention
+        self.lim = limits or PilotLimits()
+        self.rows = np.arange(n)
+        self.clock_leg = np.full(n, -1)
+        self.clock_t0 = np.zeros(n)
+        self.h_hold = np.zeros(n)
+        self.sticks = np.zeros((n, 3))  # roll, pitch, throttle as the pilot holds them
+        self.slow = np.zeros(n, bool)
+        self.fast = np.zeros(n, bool)
+        self.low = np.zeros(n, bool)
+        self.high = np.zeros(n, bool)
+        self.far = np.zeros(n, bool)
+        self.v_last: np.ndarray | None = None
+        self.v_dot = np.zeros(n)
+        self.active = np.zeros(n, bool)  # vehicles that were in FBWA at the last call
+        self.trim: np.ndarray | None = None  # TRIM_THROTTLE per vehicle (set on the first call)
+
+    @classmethod
+    def for_vehicles(cls, legs: list[list[Leg]], limits: dict[str, np.ndarray]) -> FbwaPilot | None:
+        """The pilot of drawn vehicles (``DrawnAirframes.limits``); None when no mission has a stick leg."""
+        if not any(isinstance(leg, StickLeg) for ls in legs for leg in ls):
+            return None
+        return cls(legs, limits["stall"], limits["cruise_hi"], limits["bank_max"])
+
+    def spells(self, t: float, pr: MissionProgress, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(on a stick leg, its spell is over) per vehicle; starts the spell clock of a new stick leg."""
+        manual = self.manual[self.rows, pr.leg]
+        new = manual & (pr.leg != self.clock_leg)
+        if new.any():
+            self.clock_leg = np.where(new, pr.leg, self.clock_leg)
+            self.clock_t0 = np.where(new, t, self.clock_t0)
+            lo, hi = self.lim.height
+            self.h_hold = np.where(new, clip(-x[:, 2], lo + 25.0, hi - 25.0), self.h_hold)
+        over = manual & (t - self.clock_t0 >= self.table[self.rows, pr.leg, 0])
+        return manual, over
+
+    def level_throttle(self, ap: FixedWingAutopilot, airspeed: np.ndarray, climb: np.ndarray) -> np.ndarray:
+        """Throttle that holds ``airspeed`` on a climb angle ``climb`` (the pilot knows his plane)."""
+        P = ap.P
+        alpha = ap.alpha_for_lift(airspeed, np.cos(climb))
+        thrust = 0.5 * P.rho * P.S * airspeed**2 * (P.CD0 + P.CD_alpha * alpha) + P.m * G0 * np.sin(climb)
+        return np.sqrt(clip(thrust, 0.0, ap.k_prop) / ap.k_prop)
+
+    def commands(self, ap: FixedWingAutopilot, t: float, x: np.ndarray, airspeed: np.ndarray,
+                 gamma: np.ndarray, step: float) -> tuple[np.ndarray, ...]:
+        """(manual, bank, pitch, throttle, alpha) targets: FBWA for the vehicles on a stick leg."""
+        pr, lim = ap.progress, self.lim
+        manual, _ = self.spells(t, pr, x)
+        spell = self.table[self.rows, pr.leg]
+        entered = manual & ~self.active
+        if entered.any():  # take over the sticks where AUTO left the plane: wings and throttle as they are
+            self.sticks = np.where(entered[:, None], np.stack(
+                [clip(x[:, 6] / self.bank_max, -1, 1), np.zeros_like(airspeed), ap.throttle], axis=1), self.sticks)
+            self.slow &= ~entered
+            self.fast &= ~entered
+            self.low &= ~entered
+            self.high &= ~entered
+            self.far &= ~entered
+        self.active = manual
+        V = airspeed
+        if self.v_last is None or step <= 0.0:
+            self.v_last = np.array(V) if self.v_last is None else self.v_last
+        else:  # airspeed trend, smoothed over ~1 s (gusts)
+            self.v_dot += (step / (1.0 + step)) * ((V - self.v_last) / step - self.v_dot)
+            self.v_last = np.array(V)
+        h = -x[:, 2]
+        climb_rate = -x[:, 5]
+        h_ahead = h + lim.look_ahead * climb_rate
+        v_ahead = V + lim.look_ahead * np.minimum(self.v_dot, 0.0)
+        v_fast = V + lim.look_ahead * np.maximum(self.v_dot, 0.0)
+        lo, hi = lim.height
+        self.low = (self.low | (h_ahead < lo + 12.0)) & (h < lo + 30.0)
+        self.high = (self.high | (h_ahead > hi - 12.0)) & (h > hi - 30.0)
+        self.slow = (self.slow | (v_ahead < lim.slow * self.stall)) & (V < 1.45 * self.stall)
+        self.fast = (self.fast | (v_fast > lim.fast * self.top)) & (V > 0.85 * self.top)
+        home = pr.target()  # a stick leg's target is the pilot's field
+        dx, dy = home[:, 0] - x[:, 0], home[:, 1] - x[:, 1]
+        dist = np.hypot(dx, dy)
+        to_home = wrap(np.arctan2(dy, dx) - np.arctan2(x[:, 4], x[:, 3]))
+        self.far = (self.far | (dist > lim.radius - 150.0)) & (np.abs(to_home) > 20.0 * DEG)
+
+        # what the spell asks for
+        roll_w, pitch_w, thr_i = spell[:, 1], spell[:, 2], spell[:, 3]
+        span = self.top - 1.35 * self.stall
+        v_want = 1.35 * self.stall + clip(thr_i, 0.0, 1.0) * 0.95 * span
+        alpha_level = ap.alpha_for_lift(V, 1.0 / np.maximum(np.cos(x[:, 6]), 0.5))
+        gamma_hold = clip(0.04 * (self.h_hold - h) - 0.15 * climb_rate / np.maximum(V, 1.0), -8 * DEG, 8 * DEG)
+        hold = spell[:, 5] > 0.5
+        pitch_w = np.where(hold, (alpha_level + gamma_hold) / PTCH_LIM_MAX, pitch_w)
+        intended = np.where(pitch_w > 0, pitch_w * PTCH_LIM_MAX, -pitch_w * PTCH_LIM_MIN) - alpha_level
+        thr_w = self.level_throttle(ap, v_want, clip(intended, -10 * DEG, 15 * DEG))
+        thr_w = np.where(thr_i <= IDLE, 0.0, np.where(thr_i >= FULL, 1.0, thr_w))
+        ramp = np.maximum(spell[:, 4], 0.02)  # (0 off the stick legs)
+
+        # the pilot keeps it flying
+        if (self.low | self.high | self.slow | self.fast | self.far).any():
+            level = alpha_level / PTCH_LIM_MAX
+            roll_w = np.where(self.far, np.sign(to_home) * 0.7, roll_w)
+            pitch_w = np.where(self.low, level + 0.4, np.where(self.high, level - 0.35, pitch_w))
+            thr_w = np.where(self.low, np.maximum(thr_w, 0.8), np.where(self.high, np.minimum(thr_w, 0.3), thr_w))
+            pitch_w = np.where(self.slow, np.minimum(pitch_w, level + np.where(self.low, 0.1, -0.25)), pitch_w)
+            thr_w = np.where(self.slow, 1.0, thr_w)
+            pitch_w = np.where(self.fast, np.maximum(pitch_w, level + np.where(self.high, 0.0, 0.3)), pitch_w)
+            thr_w = np.where(self.fast & ~self.slow, 0.0, thr_w)
+            roll_w = np.where(self.slow | self.low, clip(roll_w, -0.4, 0.4), roll_w)
+            ramp = np.where(self.low | self.high | self.slow | self.fast | self.far, np.minimum(ramp, 0.4), ramp)
+        want = np.stack([clip(roll_w, -1, 1), clip(pitch_w, -1, 1), clip(thr_w, 0, 1)], axis=1)
+        move = step / ramp
+        self.sticks = self.sticks + clip(want - self.sticks, -move[:, None], move[:, None])
+        return (manual, *self.fbwa_targets(ap, self.sticks, V, gamma, x[:, 6]))
+
+    def fbwa_targets(self, ap: FixedWingAutopilot, sticks: np.ndarray, airspeed: np.ndarray, gamma: np.ndarray,
+                     roll: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """ArduPlane's FBWA from stick positions: (bank, pitch, throttle, angle of attack feed-forward)."""
+        roll_s, pitch_s, throttle = sticks[:, 0], sticks[:, 1], sticks[:, 2]
+        bank = roll_s * self.bank_max
+        r = airspeed / self.airspeed_min  # stall prevention: the load the airspeed allows
+        allowed = np.where(r > 1.0, np.maximum(np.arccos(clip(1.0 / (r * r), 0.0, 1.0)), STALL_ROLL_FLOOR),
+                           STALL_ROLL_FLOOR)
+        allowed = np.minimum(allowed, self.bank_max)
+        bank = clip(bank, -allowed, allowed)
+        pitch = np.where(pitch_s > 0, pitch_s * PTCH_LIM_MAX, -pitch_s * PTCH_LIM_MIN)
+        if self.trim is None:  # TRIM_THROTTLE: level flight at the plane's trim airspeed
+            v_trim = np.asarray(ap.P.trim_airspeed, float) + np.zeros_like(self.stall)
+            self.trim = np.maximum(self.level_throttle(ap, v_trim, np.zeros_like(v_trim)), 0.05)
+        trim = self.trim
+        pitch = pitch - STAB_PITCH_DOWN * clip((trim - throttle) / trim, 0.0, 1.0)
+        pitch = clip(pitch, PTCH_LIM_MIN, PTCH_LIM_MAX)
+        alpha = ap.alpha_for_lift(airspeed, np.cos(gamma) / np.maximum(np.cos(roll), 0.5))
+        return bank, pitch, throttle, alpha
