@@ -34,10 +34,11 @@ class Leg:
     hold: float = 0.0  # s spent at the target after reaching it; 0 flies through, inf stays
     radius: float = 0.0  # fixed-wing loiter radius while holding, m
     direction: float = 1.0  # fixed-wing loiter sense: +1 clockwise seen from above, -1 counter
-    yaw_rate: float = 0.0  # rotorcraft yaw pan rate while holding, rad/s (inspection; ALT_HOLD yaw stick)
-    # ALT_HOLD sticks (althold legs): lean angle (rad), its direction from the nose (rad; nan: the
-    # pilot brakes against the ground velocity with up to that lean), climb rate (m/s, up)
-    stick: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw_rate: float = 0.0  # rotorcraft yaw pan rate while holding, rad/s (inspection)
+    # ALT_HOLD sticks (althold legs), deflections as the autopilot scales them: lean (0..1 of the lean
+    # limit), its direction from the nose (rad; nan: the pilot brakes against the ground velocity with
+    # up to that lean), throttle (-1..1 of the pilot's descent/climb rate), yaw (-1..1 of the pilot yaw rate)
+    stick: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
 
 
 def estimated_leg_times(start: np.ndarray, legs: list[Leg], horizontal: bool = False,
@@ -73,7 +74,7 @@ class MissionPlan:
     yaw_rate: np.ndarray  # (N, K)
     phase: np.ndarray  # (N, K) int index into PHASES
     n_legs: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # (N,) real legs per mission
-    stick: np.ndarray | None = None  # (N, K, 3) ALT_HOLD sticks (Leg.stick); None: no althold legs
+    stick: np.ndarray | None = None  # (N, K, 4) ALT_HOLD sticks (Leg.stick); None: no althold legs
 
     @classmethod
     def from_legs(cls, kinds: list[str], starts: np.ndarray, legs: list[list[Leg]]) -> MissionPlan:
@@ -88,7 +89,7 @@ class MissionPlan:
         yaw_rate = np.zeros((n, k))
         phase = np.zeros((n, k), int)
         manual = any(leg.phase == "althold" for ls in legs for leg in ls)
-        stick = np.zeros((n, k, 3)) if manual else None
+        stick = np.zeros((n, k, 4)) if manual else None
         for i, ls in enumerate(legs):
             padded = ls + [ls[-1]] * (k - len(ls))
             for j, leg in enumerate(padded):

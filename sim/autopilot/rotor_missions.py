@@ -19,11 +19,13 @@ import numpy as np
 from .mission_plan import Leg, estimated_leg_times
 
 GROUND_Z = -0.2  # NED z of a vehicle standing on the ground, m
+PILOT_CLIMB = (2.5, 1.5)  # m/s: ALT_HOLD full-throttle climb and descent (PILOT_SPEED_UP/_DN defaults), for planning
 KINDS: tuple[str, ...] = ("survey", "patrol", "inspection", "hover", "delivery")
 KIND_WEIGHTS: tuple[float, ...] = (0.25, 0.3, 0.15, 0.1, 0.2)
-# randomised vehicles also fly LOITER with a pilot on the sticks (short velocity bursts, stops, height nudges)
-VEHICLE_KINDS: tuple[str, ...] = KINDS + ("sticks",)
-VEHICLE_KIND_WEIGHTS: tuple[float, ...] = (0.2, 0.25, 0.1, 0.1, 0.15, 0.2)
+# randomised vehicles also fly LOITER with a pilot on the sticks (short velocity bursts, stops, height
+# nudges) and ALT_HOLD (lean bursts, hands off drifting with the wind, yaw and throttle; sim.autopilot.althold)
+VEHICLE_KINDS: tuple[str, ...] = KINDS + ("sticks", "althold")
+VEHICLE_KIND_WEIGHTS: tuple[float, ...] = (0.17, 0.2125, 0.085, 0.085, 0.1275, 0.17, 0.15)  # 0.85 x the six, 0.15
 
 
 @dataclass(frozen=True)
@@ -143,6 +145,9 @@ def rotor_mission(airframe: str, rng: np.random.Generator, min_seconds: float,
             tgt = np.array([b.pos[0] + hop * np.cos(ang), b.pos[1] + hop * np.sin(ang), z])
             pan = rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 0.8) if rng.random() < 0.2 else 0.0
             b.go(tgt, speed, hold=rng.uniform(0.0, 4.0) if rng.random() < 0.6 else 0.0, yaw_rate=pan)
+    elif kind == "althold":
+        face = False
+        _althold_spells(b, rng, env, budget_left)
     else:  # delivery: out, down to each drop, back up, on to the next; then home
         cruise = rng.uniform(*env.altitude)
         fast = rng.uniform(np.mean(env.speed), env.speed[1])
@@ -160,7 +165,45 @@ def rotor_mission(airframe: str, rng: np.random.Generator, min_seconds: float,
         b.go(start + [0, 0, -cruise], fast)
 
     home = np.array([start[0], start[1], b.pos[2]])
-    if np.linalg.norm(home - b.pos) > 1.0:  # RTL: drawn vehicles return at their own WPNAV-like speed
+    # RTL (always after ALT_HOLD: the vehicle is wherever it drifted): drawn vehicles return at their own
+    # WPNAV-like speed
+    if kind == "althold" or np.linalg.norm(home - b.pos) > 1.0:
         b.go(home, rng.uniform(*env.speed) if envelope is None else rng.uniform(0.6, 1.0) * env.speed[1])
     b.go(start, rng.uniform(0.6, 1.5), phase="land")
     return kind, start, b.legs, face
+
+
+def _althold_spells(b: _Builder, rng: np.random.Generator, env: RotorEnvelope, budget_left) -> None:
+    """ALT_HOLD pilot input as a run of ``althold`` legs (:mod:`sim.autopilot.althold` scales the
+    deflections to the vehicle): lean bursts of 0.5-6 s (5 deg to the lean limit, any direction from
+    the nose), often followed by a brake, hands-off spells of 2-20 s (level, drifting with the wind),
+    yaw-rate bursts and climb/descent bursts. The legs' targets are where the spell starts: the
+    vehicle goes wherever the wind and the sticks take it, and RTL flies home from there."""
+    pos = tuple(b.pos)
+    height = -b.pos[2]
+    lo, hi = env.altitude
+    n = 0
+
+    def spell(seconds: float, stick: tuple[float, float, float, float]) -> None:
+        b.legs.append(Leg(pos, 0.0, "althold", hold=float(seconds), stick=stick))
+
+    while budget_left() or n < 6:
+        what = rng.choice(4, p=(0.4, 0.3, 0.15, 0.15))
+        if what == 0:  # lean burst, then the pilot brakes or lets go
+            spell(rng.uniform(0.5, 6.0), (rng.uniform(0.0, 1.0), rng.uniform(-np.pi, np.pi), 0.0, 0.0))
+            if rng.random() < 0.6:
+                spell(rng.uniform(1.0, 4.0), (rng.uniform(0.5, 1.0), np.nan, 0.0, 0.0))
+        elif what == 1:  # hands off: level, drifting
+            spell(rng.uniform(2.0, 20.0), (0.0, 0.0, 0.0, 0.0))
+        elif what == 2:  # yaw
+            spell(rng.uniform(0.5, 4.0), (0.0, 0.0, 0.0, rng.choice([-1.0, 1.0]) * rng.uniform(0.2, 1.0)))
+        else:  # throttle: climb or descend, kept within the working heights
+            seconds = rng.uniform(1.0, 6.0)
+            up = rng.uniform(0.3, 1.0) * (1.0 if rng.random() < 0.5 else -1.0)
+            dh = up * seconds * (PILOT_CLIMB[0] if up > 0 else PILOT_CLIMB[1])
+            if not lo <= height + dh <= hi:
+                up, dh = -up, -dh
+            height = float(np.clip(height + dh, lo, hi))
+            spell(seconds, (0.0, 0.0, up, 0.0))
+        n += 1
+    spell(rng.uniform(2.0, 5.0), (0.0, 0.0, 0.0, 0.0))  # hands off before the mode switch to RTL

@@ -39,6 +39,7 @@ import numpy as np
 from ..airframes.base import col
 from ..airframes.helicopter import Helicopter
 from ..airframes.quadcopter import Quadcopter, RotorcraftBody
+from .althold import AltHold
 from .mission_plan import PHASE_INDEX, MissionProgress
 from .mixers import heli_controls, quad_motor_speeds
 from .rotor_gains import HELI_GAINS, RotorGains, gains_from_limits
@@ -133,6 +134,10 @@ class RotorcraftAutopilot:
         last = np.maximum(plan.n_legs - 1, 0)
         self._touch_leg = np.where(plan.phase[progress.rows, last] == PHASE_INDEX["land"], last, -1)
         self._lift = np.where(self.parked, 0.0, 1.0)
+        # ALT_HOLD legs (randomised vehicles): the pilot flies the attitude (sim.autopilot.althold)
+        self.althold = None if plan.stick is None else AltHold(
+            plan, self.gains, 10.0 if limits is None else limits["speed_max"], heli)
+        self._manual = np.zeros(n, bool)
 
     def ground(self, t: float, state: np.ndarray) -> np.ndarray:
         """Rollout contact hook: the (N,) mask of parked vehicles, held still on the ground.
@@ -186,7 +191,12 @@ class RotorcraftAutopilot:
                            (err < G.reach_hold) & slow)
         landing = pr.leg == self._touch_leg
         reached = np.where(landing, self.parked, reached | self.parked)  # a landing ends on the skids
+        ah = self.althold
+        if ah is not None:  # an ALT_HOLD spell starts at once, wherever the vehicle is
+            reached |= ah.on_legs(pr) & ~pr.holding
         pr.update(t, reached)
+        if ah is not None:
+            self._manual = ah.hand_over(pr, self._manual, pos)
         if reached.any():  # the leg may have changed: recompute its geometry
             c, cross, off, err, to_go = self._leg_frame(pos)
 
@@ -214,6 +224,8 @@ class RotorcraftAutopilot:
         panning = pr.holding & (c.yaw_rate != 0.0)
         self.yaw_ref = np.where(use_leg, c.heading, np.where(panning, x[:, 8], self.yaw_ref))
         yaw_ff = np.where(panning, c.yaw_rate, 0.0)
+        if ah is not None and self._manual.any():
+            v_cmd[:, 2], self.yaw_ref, yaw_ff = ah.guidance(t, x, self._manual, pr, v_cmd[:, 2], self.yaw_ref, yaw_ff)
         return v_cmd, self.yaw_ref, yaw_ff
 
     def __call__(self, t: float, state: np.ndarray) -> np.ndarray:
@@ -245,6 +257,16 @@ class RotorcraftAutopilot:
             self.dyaw[parked] = 0.0
             self.yaw_ref[parked] = yaw[parked]
         self._lift = np.where(parked, 0.0, np.minimum(self._lift + step / LIFTOFF_BLEND_S, 1.0))
+        manual = self._manual if self._manual.any() else None
+        if manual is not None:  # ALT_HOLD: no horizontal velocity loop (its reference follows the vehicle)
+            self.v_ref[manual, :2] = vel[manual, :2]
+            self.a_ref[manual, :2] = 0.0
+            self.i_acc[manual, :2] = 0.0
+        if self.althold is not None and self.althold.left.any():  # back under position control: the
+            back = self.althold.left  # acceleration reference takes over from the pilot's last lean
+            kvm = np.broadcast_to(self.k_v / self.m, back.shape)[back, None]
+            self.v_ref[back, :2] = vel[back, :2]
+            self.a_ref[back, :2] = self.althold.f_h[back] - kvm * (vel[back, :2] - self.wind[back, :2])
         err = self.v_ref - vel
         self.i_acc = clip(self.i_acc + step * G.k_vel_i * err, -G.i_acc_max, G.i_acc_max)
         acc_h = G.k_vel_h * err[:, :2] + self.i_acc[:, :2] + self.a_ref[:, :2]
@@ -255,6 +277,8 @@ class RotorcraftAutopilot:
         fx = acc_h[:, 0] + drag[:, 0]
         fy = acc_h[:, 1] + drag[:, 1]
         fz = np.minimum(acc_z + drag[:, 2] - self.grav, -0.3 * self.grav)  # thrust supplies a - g, upwards
+        if manual is not None:  # the thrust tilted to the pilot's lean
+            fx, fy = self.althold.thrust_direction(x, manual, self.progress, fz, fx, fy, step)
         shrink = np.minimum(1.0, -fz * np.tan(G.tilt_max) / np.maximum(np.hypot(fx, fy), 1e-9))
         fx *= shrink
         fy *= shrink
@@ -280,12 +304,14 @@ class RotorcraftAutopilot:
         # attitude loop (Euler-rate commands) -> body-rate commands
         droll = G.k_att * (roll_d - roll)
         dpitch = G.k_att * (pitch_d - pitch)
-        dyaw = clip(G.k_yaw * wrap(yaw_cmd - yaw) + yaw_ff, -0.8 * G.yaw_rate_max, 0.8 * G.yaw_rate_max)
+        y_cmd, y_max = ((0.8 * G.yaw_rate_max, G.yaw_rate_max) if manual is None
+                        else self.althold.yaw_limits(G.yaw_rate_max, manual))
+        dyaw = clip(G.k_yaw * wrap(yaw_cmd - yaw) + yaw_ff, -y_cmd, y_cmd)
         self.dyaw = self.dyaw + clip(dyaw - self.dyaw, -G.yaw_acc_max * step, G.yaw_acc_max * step)
         dyaw = self.dyaw  # heading rate command with limited change: no yaw-torque steps
         p_c = clip(droll - sp * dyaw, -G.rate_max, G.rate_max)
         q_c = clip(cr * dpitch + sr * cp * dyaw, -G.rate_max, G.rate_max)
-        r_c = clip(-sr * dpitch + cr * cp * dyaw, -G.yaw_rate_max, G.yaw_rate_max)
+        r_c = clip(-sr * dpitch + cr * cp * dyaw, -y_max, y_max)
 
         # rate loop: torque that gives the wanted angular acceleration, with drag and gyroscopic terms
         p, q, r = rates[:, 0], rates[:, 1], rates[:, 2]
