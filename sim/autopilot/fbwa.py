@@ -65,6 +65,7 @@ class PilotLimits:
     slow: float = 1.25  # x stall: add throttle, nose down (predicted airspeed); done at 1.45 x stall
     fast: float = 0.97  # x top speed: throttle back, nose up; done at 0.85
     look_ahead: float = 2.5  # s the pilot anticipates height and airspeed
+    period: float = 0.1  # s between the pilot's decisions (his reaction time)
 
 
 class FbwaPilot:
@@ -97,8 +98,16 @@ class FbwaPilot:
         self.low = np.zeros(n, bool)
         self.high = np.zeros(n, bool)
         self.far = np.zeros(n, bool)
-        self.v_last: np.ndarray | None = None
+        self.want = np.zeros((n, 3))  # where the pilot is moving the sticks to
+        self.stick_rate = np.ones(n)  # stick travel per second
+        self.v_last = np.zeros(n)
         self.v_dot = np.zeros(n)
+        self.t_last = 0.0  # time of the last decision
+        self.t_decide = -np.inf  # time of the next decision
+        self._new_spell = False
+        self._legs: object = None  # the progress's current legs the next two were gathered for
+        self._manual = np.zeros(n, bool)
+        self._duration = np.zeros(n)
         self.active = np.zeros(n, bool)  # vehicles that were in FBWA at the last call
         self.trim: np.ndarray | None = None  # TRIM_THROTTLE per vehicle (set on the first call)
 
@@ -111,14 +120,20 @@ class FbwaPilot:
 
     def spells(self, t: float, pr: MissionProgress, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(on a stick leg, its spell is over) per vehicle; starts the spell clock of a new stick leg."""
-        manual = self.manual[self.rows, pr.leg]
+        c = pr.current()  # gathered again only when a vehicle changes leg
+        if c is not self._legs:
+            self._legs, self._manual, self._duration = c, self.manual[self.rows, c.leg], self.table[self.rows, c.leg, 0]
+        manual = self._manual
+        if not manual.any():
+            return manual, manual
         new = manual & (pr.leg != self.clock_leg)
         if new.any():
+            self._new_spell = True
             self.clock_leg = np.where(new, pr.leg, self.clock_leg)
             self.clock_t0 = np.where(new, t, self.clock_t0)
             lo, hi = self.lim.height
             self.h_hold = np.where(new, clip(-x[:, 2], lo + 25.0, hi - 25.0), self.h_hold)
-        over = manual & (t - self.clock_t0 >= self.table[self.rows, pr.leg, 0])
+        over = manual & (t - self.clock_t0 >= self._duration)
         return manual, over
 
     def level_throttle(self, ap: FixedWingAutopilot, airspeed: np.ndarray, climb: np.ndarray) -> np.ndarray:
@@ -129,58 +144,70 @@ class FbwaPilot:
         return np.sqrt(clip(thrust, 0.0, ap.k_prop) / ap.k_prop)
 
     def commands(self, ap: FixedWingAutopilot, t: float, x: np.ndarray, airspeed: np.ndarray,
-                 gamma: np.ndarray, step: float) -> tuple[np.ndarray, ...]:
-        """(manual, bank, pitch, throttle, alpha) targets: FBWA for the vehicles on a stick leg."""
-        pr, lim = ap.progress, self.lim
-        manual, _ = self.spells(t, pr, x)
-        spell = self.table[self.rows, pr.leg]
+                 step: float) -> tuple[np.ndarray, ...]:
+        """(manual, bank, pitch, throttle) targets: FBWA for the vehicles on a stick leg (when
+        none is, only ``manual``, the rest None). The sticks move towards the pilot's latest wish at
+        every step; the pilot decides anew every :attr:`PilotLimits.period` s or when a spell starts."""
+        manual, _ = self.spells(t, ap.progress, x)
+        if not manual.any():
+            self.active = manual
+            return manual, None, None, None
         entered = manual & ~self.active
         if entered.any():  # take over the sticks where AUTO left the plane: wings and throttle as they are
             self.sticks = np.where(entered[:, None], np.stack(
                 [clip(x[:, 6] / self.bank_max, -1, 1), np.zeros_like(airspeed), ap.throttle], axis=1), self.sticks)
-            self.slow &= ~entered
-            self.fast &= ~entered
-            self.low &= ~entered
-            self.high &= ~entered
-            self.far &= ~entered
+            self.want = np.where(entered[:, None], self.sticks, self.want)
+            for flag in (self.slow, self.fast, self.low, self.high, self.far):
+                flag &= ~entered
+            self.v_last = np.where(entered, airspeed, self.v_last)
+            self.v_dot = np.where(entered, 0.0, self.v_dot)
         self.active = manual
+        if self._new_spell or t >= self.t_decide - 1e-9:
+            self.decide(ap, t, x, airspeed)
+        move = (step * self.stick_rate)[:, None]
+        self.sticks = self.sticks + clip(self.want - self.sticks, -move, move)
+        return (manual, *self.fbwa_targets(ap, self.sticks, airspeed))
+
+    def decide(self, ap: FixedWingAutopilot, t: float, x: np.ndarray, airspeed: np.ndarray) -> None:
+        """The pilot's wish for the sticks: the spell's, unless the plane is slow, fast, low, high or far."""
+        pr, lim = ap.progress, self.lim
+        spell = self.table[self.rows, pr.leg]
         V = airspeed
-        if self.v_last is None or step <= 0.0:
-            self.v_last = np.array(V) if self.v_last is None else self.v_last
-        else:  # airspeed trend, smoothed over ~1 s (gusts)
-            self.v_dot += (step / (1.0 + step)) * ((V - self.v_last) / step - self.v_dot)
-            self.v_last = np.array(V)
+        since = t - self.t_last
+        if since > 0.0:  # airspeed trend, smoothed over ~1 s (gusts)
+            self.v_dot += (since / (1.0 + since)) * ((V - self.v_last) / since - self.v_dot)
+        self.v_last, self.t_last = np.array(V), t
+        self.t_decide, self._new_spell = t + lim.period, False
         h = -x[:, 2]
         climb_rate = -x[:, 5]
         h_ahead = h + lim.look_ahead * climb_rate
-        v_ahead = V + lim.look_ahead * np.minimum(self.v_dot, 0.0)
+        v_slow = V + lim.look_ahead * np.minimum(self.v_dot, 0.0)
         v_fast = V + lim.look_ahead * np.maximum(self.v_dot, 0.0)
         lo, hi = lim.height
         self.low = (self.low | (h_ahead < lo + 12.0)) & (h < lo + 30.0)
         self.high = (self.high | (h_ahead > hi - 12.0)) & (h > hi - 30.0)
-        self.slow = (self.slow | (v_ahead < lim.slow * self.stall)) & (V < 1.45 * self.stall)
+        self.slow = (self.slow | (v_slow < lim.slow * self.stall)) & (V < 1.45 * self.stall)
         self.fast = (self.fast | (v_fast > lim.fast * self.top)) & (V > 0.85 * self.top)
         home = pr.target()  # a stick leg's target is the pilot's field
         dx, dy = home[:, 0] - x[:, 0], home[:, 1] - x[:, 1]
-        dist = np.hypot(dx, dy)
         to_home = wrap(np.arctan2(dy, dx) - np.arctan2(x[:, 4], x[:, 3]))
-        self.far = (self.far | (dist > lim.radius - 150.0)) & (np.abs(to_home) > 20.0 * DEG)
+        self.far = (self.far | (np.hypot(dx, dy) > lim.radius - 150.0)) & (np.abs(to_home) > 20.0 * DEG)
 
-        # what the spell asks for
+        # what the spell asks for: its sticks, or the pitch that holds the height; the throttle that
+        # holds the wanted airspeed on the climb the pitch gives (or idle / full)
         roll_w, pitch_w, thr_i = spell[:, 1], spell[:, 2], spell[:, 3]
-        span = self.top - 1.35 * self.stall
-        v_want = 1.35 * self.stall + clip(thr_i, 0.0, 1.0) * 0.95 * span
+        v_want = 1.35 * self.stall + clip(thr_i, 0.0, 1.0) * 0.95 * (self.top - 1.35 * self.stall)
         alpha_level = ap.alpha_for_lift(V, 1.0 / np.maximum(np.cos(x[:, 6]), 0.5))
         gamma_hold = clip(0.04 * (self.h_hold - h) - 0.15 * climb_rate / np.maximum(V, 1.0), -8 * DEG, 8 * DEG)
-        hold = spell[:, 5] > 0.5
-        pitch_w = np.where(hold, (alpha_level + gamma_hold) / PTCH_LIM_MAX, pitch_w)
+        pitch_w = np.where(spell[:, 5] > 0.5, (alpha_level + gamma_hold) / PTCH_LIM_MAX, pitch_w)
         intended = np.where(pitch_w > 0, pitch_w * PTCH_LIM_MAX, -pitch_w * PTCH_LIM_MIN) - alpha_level
         thr_w = self.level_throttle(ap, v_want, clip(intended, -10 * DEG, 15 * DEG))
         thr_w = np.where(thr_i <= IDLE, 0.0, np.where(thr_i >= FULL, 1.0, thr_w))
-        ramp = np.maximum(spell[:, 4], 0.02)  # (0 off the stick legs)
+        rate = 1.0 / np.maximum(spell[:, 4], 0.02)  # stick travel per second (0 ramp off the stick legs)
 
         # the pilot keeps it flying
-        if (self.low | self.high | self.slow | self.fast | self.far).any():
+        worried = self.low | self.high | self.slow | self.fast | self.far
+        if worried.any():
             level = alpha_level / PTCH_LIM_MAX
             roll_w = np.where(self.far, np.sign(to_home) * 0.7, roll_w)
             pitch_w = np.where(self.low, level + 0.4, np.where(self.high, level - 0.35, pitch_w))
@@ -190,15 +217,13 @@ class FbwaPilot:
             pitch_w = np.where(self.fast, np.maximum(pitch_w, level + np.where(self.high, 0.0, 0.3)), pitch_w)
             thr_w = np.where(self.fast & ~self.slow, 0.0, thr_w)
             roll_w = np.where(self.slow | self.low, clip(roll_w, -0.4, 0.4), roll_w)
-            ramp = np.where(self.low | self.high | self.slow | self.fast | self.far, np.minimum(ramp, 0.4), ramp)
-        want = np.stack([clip(roll_w, -1, 1), clip(pitch_w, -1, 1), clip(thr_w, 0, 1)], axis=1)
-        move = step / ramp
-        self.sticks = self.sticks + clip(want - self.sticks, -move[:, None], move[:, None])
-        return (manual, *self.fbwa_targets(ap, self.sticks, V, gamma, x[:, 6]))
+            rate = np.where(worried, np.maximum(rate, 2.5), rate)
+        self.want = np.stack([clip(roll_w, -1, 1), clip(pitch_w, -1, 1), clip(thr_w, 0, 1)], axis=1)
+        self.stick_rate = rate
 
-    def fbwa_targets(self, ap: FixedWingAutopilot, sticks: np.ndarray, airspeed: np.ndarray, gamma: np.ndarray,
-                     roll: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """ArduPlane's FBWA from stick positions: (bank, pitch, throttle, angle of attack feed-forward)."""
+    def fbwa_targets(self, ap: FixedWingAutopilot, sticks: np.ndarray,
+                     airspeed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """ArduPlane's FBWA from stick positions: (bank, pitch, throttle)."""
         roll_s, pitch_s, throttle = sticks[:, 0], sticks[:, 1], sticks[:, 2]
         bank = roll_s * self.bank_max
         r = airspeed / self.airspeed_min  # stall prevention: the load the airspeed allows
@@ -213,5 +238,4 @@ class FbwaPilot:
         trim = self.trim
         pitch = pitch - STAB_PITCH_DOWN * clip((trim - throttle) / trim, 0.0, 1.0)
         pitch = clip(pitch, PTCH_LIM_MIN, PTCH_LIM_MAX)
-        alpha = ap.alpha_for_lift(airspeed, np.cos(gamma) / np.maximum(np.cos(roll), 0.5))
-        return bank, pitch, throttle, alpha
+        return bank, pitch, throttle

@@ -61,6 +61,9 @@ class WingGains:
     pitch_acc_ref: float = 2.0
     throttle_rate: float = 0.5  # 1/s
     pitch_max: float = np.radians(20.0)
+    # elevator feed-forward from the lift of the shaped bank reference, not of the bank command (which
+    # steps at a waypoint: with a 55 deg bank limit that stepped the elevator); randomised vehicles
+    lift_on_reference: bool = False
     gamma_up: float = np.radians(12.0)
     gamma_down: float = np.radians(8.0)
     p_max: float = 1.5
@@ -195,14 +198,16 @@ class FixedWingAutopilot:
         cd = P.CD0 + P.CD_alpha * alpha
         thrust = qs * cd + P.m * G0 * np.sin(gamma_c) + P.m * G.k_airspeed * (v_c - V)
         throttle = np.sqrt(clip(thrust, 0.0, self.k_prop) / self.k_prop)
+        manual = None
         if self.pilot is not None:  # FBWA: the sticks' bank, pitch and throttle
-            manual, bank_m, pitch_m, throttle_m, alpha_m = self.pilot.commands(self, t, x, V, gamma, step)
+            manual, bank_m, pitch_m, throttle_m = self.pilot.commands(self, t, x, V, step)
             if manual.any():
                 bank_c = np.where(manual, bank_m, bank_c)
                 pitch_c = np.where(manual, pitch_m, pitch_c)
                 throttle = np.where(manual, throttle_m, throttle)
-                alpha_c = np.where(manual, alpha_m, alpha_c)
                 self.course_cmd = np.where(manual, chi, self.course_cmd)
+            else:
+                manual = None
 
         # bank and pitch references move towards their commands with limited rate and acceleration
         # (no surface steps when the course or climb command jumps at a waypoint); their rates
@@ -217,6 +222,10 @@ class FixedWingAutopilot:
         self.throttle = self.throttle + clip(throttle - self.throttle, -G.throttle_rate * step,
                                               G.throttle_rate * step)
         throttle = self.throttle
+        if G.lift_on_reference or manual is not None:  # (FBWA: on the flight path flown)
+            lift_gamma = gamma_c if manual is None else np.where(manual, gamma, gamma_c)
+            alpha_ref = self.alpha_for_lift(V, np.cos(lift_gamma) / np.maximum(np.cos(self.bank_ref), 0.5))
+            alpha_c = alpha_ref if G.lift_on_reference or manual is None else np.where(manual, alpha_ref, alpha_c)
         # Euler-rate commands -> body-rate commands (plus sideslip feedback on yaw)
         droll = G.k_roll * (self.bank_ref - roll) + self.bank_rate
         dpitch = G.k_pitch * (self.pitch_ref - pitch) + self.pitch_rate
