@@ -47,7 +47,8 @@ LEASH_Z = 2.0  # m: the altitude target never runs further than this from the ve
 K_HEIGHT = 1.0  # 1/s: altitude error -> climb rate
 FAR_M, NEAR_M = 100.0, 50.0  # m from home: the pilot starts / stops bringing the vehicle back
 K_PILOT = 1.5  # 1/s: the pilot's lean per m/s of ground-velocity error when braking or bringing it back
-EASE = 0.25  # a lean stick is eased off over the last quarter of the top speed
+EASE = 0.25  # a lean stick is eased off over the last quarter of the top speed...
+LOOK_AHEAD_S = 0.6  # s: ...of the speed it will have this much later (the lean takes time to come off)
 ATC_INPUT_TC = 0.15  # s: attitude input time constant (ArduCopter default, AC_AttitudeControl.cpp)
 LEAN_RATE_MAX = 2.0  # rad/s: fastest the shaped lean target moves
 G = 9.81
@@ -135,7 +136,9 @@ class AltHold:
         lean = np.maximum(stick[:, 0] * self.tilt, np.where(stick[:, 0] > 0.0, LEAN_MIN, 0.0))
         ang = x[:, 8] + np.nan_to_num(stick[:, 1])
         ux, uy = np.cos(ang), np.sin(ang)
-        ease = clip((self.v_cap - (vx * ux + vy * uy)) / (EASE * self.v_cap), 0.0, 1.0)
+        # the speed it is heading for: the pilot sees the vehicle still accelerating on its present lean
+        v_ahead = vx * ux + vy * uy + LOOK_AHEAD_S * G * (self.h_ref[:, 0] * ux + self.h_ref[:, 1] * uy)
+        ease = clip((self.v_cap - v_ahead) / (EASE * self.v_cap), 0.0, 1.0)
         tan_lean = np.tan(np.minimum(lean, self.tilt)) * ease
         hx, hy = tan_lean * ux, tan_lean * uy
         # braking, or bringing it back: lean against the error from the ground velocity wanted
