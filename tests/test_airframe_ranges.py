@@ -150,6 +150,9 @@ def test_helicopter_autopilot_hovers_at_the_roll_trim_in_calm_air() -> None:
         s = f.batch.states
         still = ((np.linalg.norm(s[..., 3:6], axis=-1) < 0.3) & (np.abs(s[..., 9:12]).max(-1) < 0.05)
                  & (s[..., 2] < -1.0))  # airborne, nearly at rest
+        # ... for a whole second around the sample: a hover, not a slow moment of a leg or a sway
+        still = np.lib.stride_tricks.sliding_window_view(still, 25, axis=1).all(-1)
+        s = s[:, 12:12 + still.shape[1]]
         rows = np.flatnonzero(still.sum(1) >= 25)
         assert len(rows) >= 5
         roll = np.array([np.median(s[i, still[i], 6]) for i in rows])

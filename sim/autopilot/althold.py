@@ -47,6 +47,7 @@ LEASH_Z = 2.0  # m: the altitude target never runs further than this from the ve
 K_HEIGHT = 1.0  # 1/s: altitude error -> climb rate
 FAR_M, NEAR_M = 100.0, 50.0  # m from home: the pilot starts / stops bringing the vehicle back
 K_PILOT = 1.5  # 1/s: the pilot's lean per m/s of ground-velocity error when braking or bringing it back
+DEADBAND = 0.3  # m/s: a pilot does not chase the last few tenths of a m/s (nearly still: sticks centred)
 EASE = 0.25  # a lean stick is eased off over the last quarter of the top speed...
 LOOK_AHEAD_S = 0.6  # s: ...of the speed it will have this much later (the lean takes time to come off)
 ATC_INPUT_TC = 0.15  # s: attitude input time constant (ArduCopter default, AC_AttitudeControl.cpp)
@@ -146,7 +147,10 @@ class AltHold:
         if (flying & manual).any():
             v_home = np.minimum(0.6 * self.v_cap, 0.3 * np.maximum(dist - 0.5 * NEAR_M, 0.0))
             k = np.where(self.returning, v_home / np.maximum(dist, 1e-9), 0.0)
-            ax, ay = K_PILOT * (k * to_x - vx), K_PILOT * (k * to_y - vy)
+            ex, ey = k * to_x - vx, k * to_y - vy
+            e = np.hypot(ex, ey)
+            gain = K_PILOT * np.maximum(e - DEADBAND, 0.0) / np.maximum(e, 1e-9)
+            ax, ay = gain * ex, gain * ey
             cap = np.tan(np.where(self.returning, 0.8 * self.tilt, np.minimum(lean, self.tilt)))
             a = np.hypot(ax, ay) / G
             s = np.minimum(1.0, cap / np.maximum(a, 1e-9)) / G
