@@ -61,9 +61,9 @@ class PilotLimits:
     """Where the pilot keeps the plane (m, m/s multiples, s)."""
 
     height: tuple[float, float] = (30.0, 150.0)  # safe band; corrections start 10-15 m inside it
-    radius: float = 600.0  # m from the field; turns back from 450 m
+    radius: float = 600.0  # m from the field; turns back early enough to stay inside it
     slow: float = 1.25  # x stall: add throttle, nose down (predicted airspeed); done at 1.45 x stall
-    fast: float = 0.97  # x top speed: throttle back, nose up; done at 0.85
+    fast: float = 0.92  # x top speed: throttle back, nose up; done at 0.85
     look_ahead: float = 2.5  # s the pilot anticipates height and airspeed
     period: float = 0.1  # s between the pilot's decisions (his reaction time)
 
@@ -191,7 +191,9 @@ class FbwaPilot:
         home = pr.target()  # a stick leg's target is the pilot's field
         dx, dy = home[:, 0] - x[:, 0], home[:, 1] - x[:, 1]
         to_home = wrap(np.arctan2(dy, dx) - np.arctan2(x[:, 4], x[:, 3]))
-        self.far = (self.far | (np.hypot(dx, dy) > lim.radius - 150.0)) & (np.abs(to_home) > 20.0 * DEG)
+        turn = V * V / (G0 * np.tan(0.9 * self.bank_max))  # radius of his turn back
+        turn_back = np.maximum(lim.radius - 2.0 * turn - 60.0, 150.0)
+        self.far = (self.far | (np.hypot(dx, dy) > turn_back)) & (np.abs(to_home) > 20.0 * DEG)
 
         # what the spell asks for: its sticks, or the pitch that holds the height; the throttle that
         # holds the wanted airspeed on the climb the pitch gives (or idle / full)
@@ -209,7 +211,7 @@ class FbwaPilot:
         worried = self.low | self.high | self.slow | self.fast | self.far
         if worried.any():
             level = alpha_level / PTCH_LIM_MAX
-            roll_w = np.where(self.far, np.sign(to_home) * 0.7, roll_w)
+            roll_w = np.where(self.far, np.sign(to_home) * 0.9, roll_w)
             pitch_w = np.where(self.low, level + 0.4, np.where(self.high, level - 0.35, pitch_w))
             thr_w = np.where(self.low, np.maximum(thr_w, 0.8), np.where(self.high, np.minimum(thr_w, 0.3), thr_w))
             pitch_w = np.where(self.slow, np.minimum(pitch_w, level + np.where(self.low, 0.1, -0.25)), pitch_w)
