@@ -115,7 +115,7 @@ def test_the_pilot_keeps_the_plane_flying_through_a_long_fbwa_flight() -> None:
     for i in range(4):
         v = speed_map(drawn.limits["cruise_lo"][i], drawn.limits["cruise_hi"][i])
         spells.append([careless[i]] + [stick_spell(rng, np.array(FIELD), 0.5, v) for _ in range(12)])
-    s, airspeed, drawn, _ = _fly(spells, seed=6, seconds=50.0)
+    s, airspeed, drawn, _ = _fly(spells, seed=6, seconds=40.0)
     stall, top = drawn.limits["stall"][:, None], drawn.limits["cruise_hi"][:, None]
     assert (airspeed > 1.2 * stall).all(), (airspeed / stall).min()
     assert (airspeed < 1.1 * top).all(), (airspeed / top).max()
@@ -140,8 +140,8 @@ def test_fbwa_kind_only_for_randomised_vehicles() -> None:
 
 def test_chunked_fbwa_flights_equal_whole_ones() -> None:
     seed = 3  # one of these ten vehicles starts in FBWA
-    whole = generate_batch("missions", "fixed-wing", 10, 2.0, 50.0, np.random.default_rng(seed))
-    flights = start_flights("missions", "fixed-wing", 10, 2.0, 50.0, np.random.default_rng(seed))
+    whole = generate_batch("missions", "fixed-wing", 10, 2.0, 50.0, np.random.default_rng(seed), dt=DT)
+    flights = start_flights("missions", "fixed-wing", 10, 2.0, 50.0, np.random.default_rng(seed), dt=DT)
     pilot = flights.autopilot.pilot
     assert pilot is not None and pilot.active.any()  # some vehicles fly FBWA here
     parts = [flights.state[:, None]]

@@ -200,6 +200,8 @@ class FixedWingAutopilot:
         throttle = np.sqrt(clip(thrust, 0.0, self.k_prop) / self.k_prop)
         manual = None
         if self.pilot is not None:  # FBWA: the sticks' bank, pitch and throttle
+            if self.bank_ref is None:  # a flight starting in FBWA: the pilot takes over at AUTO's throttle
+                self.throttle = throttle
             manual, bank_m, pitch_m, throttle_m = self.pilot.commands(self, t, x, V, step)
             if manual.any():
                 bank_c = np.where(manual, bank_m, bank_c)
