@@ -6,7 +6,8 @@ with a vertical landing followed by a hold there. On the ground the vehicle is
 parked by the autopilot's contact hook (:mod:`sim.autopilot.rotorcraft`): held
 still with its centre of mass at GROUND_Z (0.2 m up, about where a landed
 vehicle's centre sits), level, during the idle leg and after touchdown.
-Missions are made at least ``min_seconds`` long (by estimated flight time) so a
+Randomised vehicles also fly ``sticks`` (LOITER with a pilot) and ``althold`` (ALT_HOLD spells,
+then RTL from wherever the vehicle drifted). Missions are made at least ``min_seconds`` long (by estimated flight time) so a
 long recording does not run out of mission.
 """
 

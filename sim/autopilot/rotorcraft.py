@@ -16,6 +16,11 @@ step when a mission target switches. The last step is the only airframe-specific
 :func:`heli_controls`). Limits on tilt, rates and speeds keep flights inside
 what small rotorcraft fly (tilt <= 30 deg commanded, rates <= 2.5 / 1.2 rad/s).
 
+ALT_HOLD (``althold`` legs, :mod:`sim.autopilot.althold`): the horizontal position and velocity
+loops are bypassed, the pilot's lean sets the thrust direction, the vertical loop holds the height
+the throttle moves, the yaw stick sets the heading rate; back under position control the velocity
+loop starts from the vehicle's velocity and the pilot's last lean.
+
 Ground contact: a vehicle on its mission's idle leg (leg 0) or that has touched
 down on its final landing leg is *parked*: :meth:`RotorcraftAutopilot.ground`,
 the :func:`sim.integrate.rollout` contact hook, holds it exactly at rest on the
