@@ -82,7 +82,7 @@ def test_pitch_stick_and_throttle_give_arduplanes_fbwa_targets() -> None:
     pilot = ap.pilot
     n = len(spells)
     fast = 2.0 * pilot.airspeed_min
-    trim = pilot.trim
+    trim = pilot.trim_throttle(ap)
 
     def targets(roll: float, pitch_s: float, throttle: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, ...]:
         sticks = np.stack([np.full(n, roll), np.full(n, pitch_s), throttle], axis=1)

@@ -110,6 +110,7 @@ class FbwaPilot:
         self._duration = np.zeros(n)
         self.active = np.zeros(n, bool)  # vehicles that were in FBWA at the last call
         self.trim: np.ndarray | None = None  # TRIM_THROTTLE per vehicle (set on the first call)
+        self.targets: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # the last FBWA targets
 
     @classmethod
     def for_vehicles(cls, legs: list[list[Leg]], limits: dict[str, np.ndarray]) -> FbwaPilot | None:
@@ -136,6 +137,13 @@ class FbwaPilot:
         over = manual & (t - self.clock_t0 >= self._duration)
         return manual, over
 
+    def trim_throttle(self, ap: FixedWingAutopilot) -> np.ndarray:
+        """TRIM_THROTTLE: the throttle of level flight at the plane's trim airspeed."""
+        if self.trim is None:
+            v_trim = np.asarray(ap.P.trim_airspeed, float) + np.zeros_like(self.stall)
+            self.trim = np.maximum(self.level_throttle(ap, v_trim, np.zeros_like(v_trim)), 0.05)
+        return self.trim
+
     def level_throttle(self, ap: FixedWingAutopilot, airspeed: np.ndarray, climb: np.ndarray) -> np.ndarray:
         """Throttle that holds ``airspeed`` on a climb angle ``climb`` (the pilot knows his plane)."""
         P = ap.P
@@ -143,30 +151,34 @@ class FbwaPilot:
         thrust = 0.5 * P.rho * P.S * airspeed**2 * (P.CD0 + P.CD_alpha * alpha) + P.m * G0 * np.sin(climb)
         return np.sqrt(clip(thrust, 0.0, ap.k_prop) / ap.k_prop)
 
-    def commands(self, ap: FixedWingAutopilot, t: float, x: np.ndarray, airspeed: np.ndarray,
-                 step: float) -> tuple[np.ndarray, ...]:
+    def commands(self, ap: FixedWingAutopilot, t: float, x: np.ndarray,
+                 airspeed: np.ndarray) -> tuple[np.ndarray, ...]:
         """(manual, bank, pitch, throttle) targets: FBWA for the vehicles on a stick leg (when
-        none is, only ``manual``, the rest None). The sticks move towards the pilot's latest wish at
-        every step; the pilot decides anew every :attr:`PilotLimits.period` s or when a spell starts."""
+        none is, only ``manual``, the rest None). The pilot decides, moves the sticks and FBWA turns
+        them into targets every :attr:`PilotLimits.period` s (his reaction time; RC frames come faster,
+        but the autopilot's shaped references smooth the steps) and when a spell starts."""
         manual, _ = self.spells(t, ap.progress, x)
         if not manual.any():
             self.active = manual
             return manual, None, None, None
         entered = manual & ~self.active
         if entered.any():  # take over the sticks where AUTO left the plane: wings and throttle as they are
+            throttle = ap.throttle if ap.bank_ref is not None else self.trim_throttle(ap)  # (starting in FBWA)
             self.sticks = np.where(entered[:, None], np.stack(
-                [clip(x[:, 6] / self.bank_max, -1, 1), np.zeros_like(airspeed), ap.throttle], axis=1), self.sticks)
+                [clip(x[:, 6] / self.bank_max, -1, 1), np.zeros_like(airspeed), throttle], axis=1), self.sticks)
             self.want = np.where(entered[:, None], self.sticks, self.want)
             for flag in (self.slow, self.fast, self.low, self.high, self.far):
                 flag &= ~entered
             self.v_last = np.where(entered, airspeed, self.v_last)
             self.v_dot = np.where(entered, 0.0, self.v_dot)
         self.active = manual
-        if self._new_spell or t >= self.t_decide - 1e-9:
+        if self._new_spell or t >= self.t_decide - 1e-9 or self.targets is None:
+            elapsed = min(t - self.t_last, self.lim.period)
             self.decide(ap, t, x, airspeed)
-        move = (step * self.stick_rate)[:, None]
-        self.sticks = self.sticks + clip(self.want - self.sticks, -move, move)
-        return (manual, *self.fbwa_targets(ap, self.sticks, airspeed))
+            move = (elapsed * self.stick_rate)[:, None]
+            self.sticks = self.sticks + clip(self.want - self.sticks, -move, move)
+            self.targets = self.fbwa_targets(ap, self.sticks, airspeed)
+        return (manual, *self.targets)
 
     def decide(self, ap: FixedWingAutopilot, t: float, x: np.ndarray, airspeed: np.ndarray) -> None:
         """The pilot's wish for the sticks: the spell's, unless the plane is slow, fast, low, high or far."""
@@ -234,10 +246,7 @@ class FbwaPilot:
         allowed = np.minimum(allowed, self.bank_max)
         bank = clip(bank, -allowed, allowed)
         pitch = np.where(pitch_s > 0, pitch_s * PTCH_LIM_MAX, -pitch_s * PTCH_LIM_MIN)
-        if self.trim is None:  # TRIM_THROTTLE: level flight at the plane's trim airspeed
-            v_trim = np.asarray(ap.P.trim_airspeed, float) + np.zeros_like(self.stall)
-            self.trim = np.maximum(self.level_throttle(ap, v_trim, np.zeros_like(v_trim)), 0.05)
-        trim = self.trim
+        trim = self.trim_throttle(ap)
         pitch = pitch - STAB_PITCH_DOWN * clip((trim - throttle) / trim, 0.0, 1.0)
         pitch = clip(pitch, PTCH_LIM_MIN, PTCH_LIM_MAX)
         return bank, pitch, throttle

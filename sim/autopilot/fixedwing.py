@@ -61,8 +61,8 @@ class WingGains:
     pitch_acc_ref: float = 2.0
     throttle_rate: float = 0.5  # 1/s
     pitch_max: float = np.radians(20.0)
-    # elevator feed-forward from the lift of the shaped bank reference, not of the bank command (which
-    # steps at a waypoint: with a 55 deg bank limit that stepped the elevator); randomised vehicles
+    # angle of attack (pitch and elevator feed-forward) from the lift of the shaped bank reference, not of
+    # the bank command (which steps at a waypoint: with a 55 deg bank limit that stepped the elevator)
     lift_on_reference: bool = False
     gamma_up: float = np.radians(12.0)
     gamma_down: float = np.radians(8.0)
@@ -187,29 +187,32 @@ class FixedWingAutopilot:
         h = -x[:, 2]
         gamma_c = clip(gamma_ff + G.k_h * (h_ref - h), -G.gamma_down, G.gamma_up)
         gamma = np.arcsin(clip(-va[:, 2] / V, -1.0, 1.0))
-        load = np.cos(gamma_c) / np.maximum(np.cos(bank_c), 0.5)
+        step = max(t - self._t_last, 0.0)  # 0 if called again at the same time
+        self._t_last = max(t, self._t_last)
+        manual = None
+        if self.pilot is not None:  # FBWA: the sticks' bank, pitch and throttle
+            manual, bank_m, pitch_m, throttle_m = self.pilot.commands(self, t, x, V)
+            if manual.any():
+                bank_c = np.where(manual, bank_m, bank_c)
+                self.course_cmd = np.where(manual, chi, self.course_cmd)
+            else:
+                manual = None
+        # lift for the bank flown (randomised vehicles: the shaped reference's, which does not step at a
+        # waypoint) on the commanded climb (FBWA: on the flight path flown)
+        bank_lift = self.bank_ref if G.lift_on_reference and self.bank_ref is not None else bank_c
+        gamma_lift = gamma_c if manual is None else np.where(manual, gamma, gamma_c)
+        load = np.cos(gamma_lift) / np.maximum(np.cos(bank_lift), 0.5)
         alpha_c = self.alpha_for_lift(V, load)
         pitch_c = gamma_c + alpha_c + G.k_gamma * (gamma_c - gamma)
         pitch_c = clip(pitch_c, -G.pitch_max, G.pitch_max)
-        step = max(t - self._t_last, 0.0)  # 0 if called again at the same time
-        self._t_last = max(t, self._t_last)
 
         # throttle: drag + climb + airspeed error, through the propeller law T = k throttle^2
         cd = P.CD0 + P.CD_alpha * alpha
         thrust = qs * cd + P.m * G0 * np.sin(gamma_c) + P.m * G.k_airspeed * (v_c - V)
         throttle = np.sqrt(clip(thrust, 0.0, self.k_prop) / self.k_prop)
-        manual = None
-        if self.pilot is not None:  # FBWA: the sticks' bank, pitch and throttle
-            if self.bank_ref is None:  # a flight starting in FBWA: the pilot takes over at AUTO's throttle
-                self.throttle = throttle
-            manual, bank_m, pitch_m, throttle_m = self.pilot.commands(self, t, x, V, step)
-            if manual.any():
-                bank_c = np.where(manual, bank_m, bank_c)
-                pitch_c = np.where(manual, pitch_m, pitch_c)
-                throttle = np.where(manual, throttle_m, throttle)
-                self.course_cmd = np.where(manual, chi, self.course_cmd)
-            else:
-                manual = None
+        if manual is not None:
+            pitch_c = np.where(manual, pitch_m, pitch_c)
+            throttle = np.where(manual, throttle_m, throttle)
 
         # bank and pitch references move towards their commands with limited rate and acceleration
         # (no surface steps when the course or climb command jumps at a waypoint); their rates
@@ -224,10 +227,6 @@ class FixedWingAutopilot:
         self.throttle = self.throttle + clip(throttle - self.throttle, -G.throttle_rate * step,
                                               G.throttle_rate * step)
         throttle = self.throttle
-        if G.lift_on_reference or manual is not None:  # (FBWA: on the flight path flown)
-            lift_gamma = gamma_c if manual is None else np.where(manual, gamma, gamma_c)
-            alpha_ref = self.alpha_for_lift(V, np.cos(lift_gamma) / np.maximum(np.cos(self.bank_ref), 0.5))
-            alpha_c = alpha_ref if G.lift_on_reference or manual is None else np.where(manual, alpha_ref, alpha_c)
         # Euler-rate commands -> body-rate commands (plus sideslip feedback on yaw)
         droll = G.k_roll * (self.bank_ref - roll) + self.bank_rate
         dpitch = G.k_pitch * (self.pitch_ref - pitch) + self.pitch_rate

@@ -196,8 +196,9 @@ def wing_mission(rng: np.random.Generator, min_seconds: float, v: Callable[[floa
     elif kind == "fbwa":  # the pilot flies the sticks around where the climb-out ended, then RTL
         field = b.pos.copy()
         flown, least = 0.0, rng.uniform(*FBWA_SECONDS)
+        before = float(estimated_time(start, b.legs).sum())
         throttle = rng.uniform(0.2, 0.8)
-        while flown < least or budget_left():
+        while flown < least or before + flown < min_seconds:  # (budget_left, summed as it goes)
             spell = stick_spell(rng, field, throttle, v)
             throttle = spell.throttle if 0.0 <= spell.throttle <= 1.0 else rng.uniform(0.2, 0.8)
             b.legs.append(spell)
