@@ -88,10 +88,28 @@ class AltHold:
         self._leaning = np.zeros(n, bool)
         self.f_h = np.zeros((n, 2))  # last horizontal specific-force demand (fx, fy), m/s^2
         self.left = np.zeros(n, bool)  # left ALT_HOLD at the last hand-over
+        # the sticks scaled to each vehicle, per leg (N, K): gathered only when a vehicle changes leg
+        st = plan.stick
+        defl = st[..., 0]
+        lean = np.minimum(np.maximum(defl * self.tilt[:, None], np.where(defl > 0.0, LEAN_MIN, 0.0)),
+                          self.tilt[:, None])
+        self._tables = (plan.phase == self.code, lean, np.tan(lean), np.nan_to_num(st[..., 1]), np.isnan(st[..., 1]),
+                        np.where(st[..., 2] >= 0.0, st[..., 2] * self.climb_up[:, None],
+                                 st[..., 2] * self.climb_dn[:, None]),
+                        st[..., 3] * self.yaw_rate[:, None])
+        self._seen: np.ndarray | None = None
+        self._now: tuple = ()
+
+    def _legs(self, pr: MissionProgress) -> tuple:
+        """(manual, lean, tan lean, direction from the nose, brake, climb rate, yaw rate) at the current legs."""
+        if self._seen is None or not np.array_equal(self._seen, pr.leg):
+            self._seen = pr.leg.copy()
+            self._now = tuple(tab[pr.rows, pr.leg] for tab in self._tables)
+        return self._now
 
     def on_legs(self, pr: MissionProgress) -> np.ndarray:
         """(N,) bool: on an althold leg."""
-        return pr.value(self.plan.phase) == self.code
+        return self._legs(pr)[0]
 
     def hand_over(self, pr: MissionProgress, before: np.ndarray, pos: np.ndarray) -> np.ndarray:
         """After the mission moved on: vehicles leaving ALT_HOLD start their next leg (RTL) from where
@@ -108,42 +126,38 @@ class AltHold:
         feed-forward (the yaw stick; heading held when centred) for the ALT_HOLD rows."""
         step = max(t - self._t_last, 0.0) if np.isfinite(self._t_last) else 0.0
         self._t_last = max(t, self._t_last)
-        stick = pr.value(self.plan.stick)
+        climb, yaw_rate = self._legs(pr)[5:]
         z = x[:, 2]
         entering = manual & ~self.active
         self.z_hold = np.where(entering, z, self.z_hold)
-        thr = stick[:, 2]
-        climb = np.where(thr >= 0.0, thr * self.climb_up, thr * self.climb_dn)
         z_hold = clip(self.z_hold - climb * step, -ALTITUDE[1], -ALTITUDE[0])
         self.z_hold = np.where(manual, clip(z_hold, z - LEASH_Z, z + LEASH_Z), self.z_hold)
         vz = clip(-climb + K_HEIGHT * (self.z_hold - z), -self.climb_up, self.climb_dn)
-        yawing = manual & (stick[:, 3] != 0.0)
+        yawing = manual & (yaw_rate != 0.0)
         self.active = manual.copy()
         self.returning &= manual
         return (np.where(manual, vz, vz_cmd), np.where(yawing, x[:, 8], yaw_ref),
-                np.where(manual, stick[:, 3] * self.yaw_rate, yaw_ff))
+                np.where(manual, yaw_rate, yaw_ff))
 
     def thrust_direction(self, x: np.ndarray, manual: np.ndarray, pr: MissionProgress, fz: np.ndarray,
                          fx: np.ndarray, fy: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
         """Horizontal specific-force demand (fx, fy) that tilts the thrust (vertical part ``fz``) to the
         pilot's lean, for the ALT_HOLD rows (the others keep ``fx``, ``fy``)."""
-        stick = pr.value(self.plan.stick)
+        _, lean, tan_lean, offset, brake = self._legs(pr)[:5]
         vx, vy = x[:, 3], x[:, 4]
         to_x, to_y = self.home[:, 0] - x[:, 0], self.home[:, 1] - x[:, 1]
         dist = np.hypot(to_x, to_y)
         slow = vx * vx + vy * vy < 1.5**2
         self.returning = manual & ((dist > FAR_M) | (self.returning & ~((dist < NEAR_M) & slow)))
         # lean bursts: a direction from the nose, eased off near the top speed
-        lean = np.maximum(stick[:, 0] * self.tilt, np.where(stick[:, 0] > 0.0, LEAN_MIN, 0.0))
-        ang = x[:, 8] + np.nan_to_num(stick[:, 1])
+        ang = x[:, 8] + offset
         ux, uy = np.cos(ang), np.sin(ang)
         # the speed it is heading for: the pilot sees the vehicle still accelerating on its present lean
         v_ahead = vx * ux + vy * uy + LOOK_AHEAD_S * G * (self.h_ref[:, 0] * ux + self.h_ref[:, 1] * uy)
         ease = clip((self.v_cap - v_ahead) / (EASE * self.v_cap), 0.0, 1.0)
-        tan_lean = np.tan(np.minimum(lean, self.tilt)) * ease
-        hx, hy = tan_lean * ux, tan_lean * uy
+        hx, hy = tan_lean * ease * ux, tan_lean * ease * uy
         # braking, or bringing it back: lean against the error from the ground velocity wanted
-        flying = self.returning | np.isnan(stick[:, 1])
+        flying = self.returning | brake
         if (flying & manual).any():
             v_home = np.minimum(0.6 * self.v_cap, 0.3 * np.maximum(dist - 0.5 * NEAR_M, 0.0))
             k = np.where(self.returning, v_home / np.maximum(dist, 1e-9), 0.0)
@@ -151,7 +165,7 @@ class AltHold:
             e = np.hypot(ex, ey)
             gain = K_PILOT * np.maximum(e - DEADBAND, 0.0) / np.maximum(e, 1e-9)
             ax, ay = gain * ex, gain * ey
-            cap = np.tan(np.where(self.returning, 0.8 * self.tilt, np.minimum(lean, self.tilt)))
+            cap = np.where(self.returning, np.tan(0.8 * self.tilt), tan_lean)
             a = np.hypot(ax, ay) / G
             s = np.minimum(1.0, cap / np.maximum(a, 1e-9)) / G
             hx, hy = np.where(flying, ax * s, hx), np.where(flying, ay * s, hy)
