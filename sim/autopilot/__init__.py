@@ -2,8 +2,11 @@
 
 - :mod:`.mission_plan`: missions as padded leg tables and the tracker that steps through them;
 - :mod:`.rotor_missions`, :mod:`.wing_missions`: random missions of each kind of aircraft;
-- :mod:`.rotorcraft`: position/velocity/attitude/rate cascade for quadcopter and helicopter;
-- :mod:`.fixedwing`: airspeed, altitude and course hold on throttle and surfaces.
+- :mod:`.rotorcraft`: position/velocity/attitude/rate cascade for quadcopter and helicopter
+  (gains in :mod:`.rotor_gains`, the pilot's ALT_HOLD sticks in :mod:`.althold`, motor and
+  swashplate mixing in :mod:`.mixers`);
+- :mod:`.fixedwing`: airspeed, altitude and course hold on throttle and surfaces (the pilot's
+  FBWA sticks in :mod:`.fbwa`).
 """
 
 from .fixedwing import FixedWingAutopilot, WingGains
