@@ -97,7 +97,8 @@ def test_derivatives_zero_while_parked_and_match_the_states_elsewhere(airframe: 
     free = ~edge & ~parked
     assert np.abs(slope[..., 0:3] - d[..., 0:3])[free].max() < 1e-3
     assert np.abs(slope[..., 3:6] - d[..., 3:6])[free].max() < 0.1
-    assert np.abs(slope[..., 9:12] - d[..., 9:12])[free].max() < 0.5
+    # (rad/s^2: the central slope's error grows with the angular jerk of gusts, up to 12 m/s winds)
+    assert np.abs(slope[..., 9:12] - d[..., 9:12])[free].max() < 0.7
 
 
 @pytest.mark.parametrize("airframe", ROTORCRAFT)

@@ -233,7 +233,7 @@ def test_wind_on_and_off(airframe: str) -> None:
     mean_speed = np.linalg.norm(windy.wind_estimate, axis=1)
     # drawn vehicles: the wind limit scales with size (and what the vehicle can fly against)
     assert (mean_speed <= windy.drawn.limits["wind_max"] + 1e-9).all() and mean_speed.max() > 0.5
-    assert mean_speed.max() <= 8.0
+    assert mean_speed.max() <= 12.0  # the largest drawn vehicles' limit (sim/airframes/ranges.py)
     gust = windy.wind - windy.wind_estimate[:, None, :]
     assert gust.std() > 0.05 and np.abs(gust).max() < 5.0
     assert not np.allclose(calm.batch.states, windy.batch.states)

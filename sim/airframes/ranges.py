@@ -167,9 +167,10 @@ def _rotor_limits(m: np.ndarray, kv_m: np.ndarray, tilt: np.ndarray, acc_rp: np.
         "speed_max": np.minimum(speed_hi, 0.9 * air_max),
         "climb_max": rng.uniform(1.0, 5.0, n), "descent_max": rng.uniform(1.0, 3.0, n),
         "wp_accel": rng.uniform(1.0, 5.0, n), "jerk_max": rng.uniform(3.0, 10.0, n),
-        # mean wind and gusts scaled with size (a 250 g quad is not flown in 8 m/s), and never more
-        # than the vehicle can hold its position against
-        "wind_max": np.minimum(3.0 + 5.0 * q, 0.5 * air_max), "gust_max": 0.6 + 0.6 * q,
+        # mean wind and gusts scaled with size (public wind ratings of camera multirotors: about
+        # 10.7 m/s for the 250 g class, 12-15 m/s for 1-9 kg ones), and never more than 0.6 of
+        # the airspeed the vehicle can hold its position against
+        "wind_max": np.minimum(5.0 + 7.0 * q, 0.6 * air_max), "gust_max": 0.6 + 0.6 * q,
     }
 
 
@@ -207,7 +208,7 @@ def _fixed_wing(n: int, rng: np.random.Generator) -> DrawnAirframes:
     )
     limits = {"mass": m, "flying_wing": wing.astype(float), "stall": stall, "cruise_lo": cruise_lo,
               "cruise_hi": cruise_hi, "bank_max": u(*R["bank_max_deg"]) * DEG,
-              "wind_max": 6.0 * np.minimum(1.0, cruise_lo / 15.0), "gust_max": 0.6 + 0.4 * q}
+              "wind_max": np.minimum(0.5 * cruise_lo, 10.0), "gust_max": 0.6 + 0.4 * q}  # half the slowest cruise
     return DrawnAirframes(FixedWing(params), limits)
 
 
