@@ -22,15 +22,26 @@ when far from the field. All per vehicle, vectorised over N.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 
 from .mission_plan import Leg, MissionProgress
 from .shaping import clip, wrap
 
-if TYPE_CHECKING:
-    from .fixedwing import FixedWingAutopilot
+
+class FixedWingAutopilot(Protocol):
+    """What the pilot reads from the fixed-wing autopilot that flies his sticks
+    (:class:`sim.autopilot.fixedwing.FixedWingAutopilot`; named here, not imported: that
+    module imports this one)."""
+
+    P: Any  # the airframe's parameters
+    progress: MissionProgress
+    k_prop: np.ndarray
+    throttle: np.ndarray
+    bank_ref: np.ndarray | None
+
+    def alpha_for_lift(self, airspeed: np.ndarray, load: np.ndarray) -> np.ndarray: ...
 
 G0 = 9.81
 DEG = np.pi / 180.0
