@@ -77,8 +77,8 @@ EKF_UNINITIALIZED, EKF_GPS_GLITCHING = 1024, 32768  # ArduPilot's EKF_STATUS_FLA
 ESTIMATOR_GPS_GLITCH = 1024  # PX4's ESTIMATOR_STATUS_FLAGS (the same bit, another meaning)
 _ARDUPILOT_BAD = EKF_CONST_POS_MODE | EKF_UNINITIALIZED | EKF_GPS_GLITCHING
 _PX4_BAD = EKF_CONST_POS_MODE | ESTIMATOR_GPS_GLITCH
-_RATIO_FIELDS = {"EKF_STATUS_REPORT": ("velocity_variance", "pos_horiz_variance", "pos_vert_variance"),
-                 "ESTIMATOR_STATUS": ("vel_ratio", "pos_horiz_ratio", "pos_vert_ratio")}
+_RATIO_FIELDS = {False: ("velocity_variance", "pos_horiz_variance", "pos_vert_variance"),  # EKF_STATUS_REPORT
+                 True: ("vel_ratio", "pos_horiz_ratio", "pos_vert_ratio")}  # ESTIMATOR_STATUS (PX4)
 MAX_SYSTEMS = 256  # system ids are one byte: bounded parameter tables
 
 
@@ -97,14 +97,11 @@ def ekf_position_ok(flags: int, px4: bool = False, ratios: tuple[float, ...] = (
     return 0.0 if any(r > 1.0 for r in ratios) else 1.0  # NaN ratios compare False: no evidence
 
 
-def innovation_ratios(m: Any) -> tuple[float, ...]:
-    """The velocity and position innovation test ratios of an EKF_STATUS_REPORT / ESTIMATOR_STATUS."""
-    out = []
-    for name in _RATIO_FIELDS.get(m.get_type(), ()):
-        value = getattr(m, name, None)
-        if value is not None:
-            out.append(float(value))
-    return tuple(out)
+def estimator_position_ok(m: Any, px4: bool) -> float:
+    """:func:`ekf_position_ok` of an EKF_STATUS_REPORT (ArduPilot) or ESTIMATOR_STATUS (``px4``):
+    its flags and its velocity and position innovation test ratios."""
+    ratios = tuple(float(v) for v in (getattr(m, name, None) for name in _RATIO_FIELDS[px4]) if v is not None)
+    return ekf_position_ok(m.flags, px4=px4, ratios=ratios)
 
 
 def parameter_name(m: Any) -> str:
@@ -200,10 +197,9 @@ class Router:
             if landed is not None:
                 tr.status.add("landed", self.boot_ms, landed)
         elif kind == EKF_STATUS:
-            tr.status.add("position_ok", self.boot_ms, ekf_position_ok(m.flags, ratios=innovation_ratios(m)))
+            tr.status.add("position_ok", self.boot_ms, estimator_position_ok(m, px4=False))
         elif kind == ESTIMATOR:
-            tr.status.add("position_ok", self.boot_ms,
-                          ekf_position_ok(m.flags, px4=True, ratios=innovation_ratios(m)))
+            tr.status.add("position_ok", self.boot_ms, estimator_position_ok(m, px4=True))
 
     def _use_local(self, tr: Track) -> None:
         """The first LOCAL_POSITION_NED: the position source from now on (live: forget GLOBAL samples)."""
