@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from chunked_flights import chunked_states
 
 import sim.autopilot.rotor_missions as rotor_missions
 from sim.airframes.ranges import draw_airframes
@@ -174,9 +175,6 @@ def test_althold_missions_stream_bit_identically_and_name_their_phase(monkeypatc
     args = ("missions", "helicopter", 3, 1.0, 50.0)
     whole = generate_batch(*args, np.random.default_rng(8))
     flights = start_flights(*args, np.random.default_rng(8))
-    parts = [flights.state[:, None]]
-    for m in (13, 20, 16):
-        parts.append(flights.advance(m)[1][:, 1:])
-    assert np.array_equal(np.concatenate(parts, axis=1), whole.states)
+    assert np.array_equal(chunked_states(flights, (13, 20, 16)), whole.states)
     assert all(name.startswith("mission:althold@") for name in whole.scenarios)
     assert any(name.endswith("@althold") for name in whole.scenarios)

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+from chunked_flights import chunked_states
 
 from sim.airframes.ranges import draw_airframes
 from sim.autopilot.fbwa import (
@@ -144,10 +145,6 @@ def test_chunked_fbwa_flights_equal_whole_ones() -> None:
     flights = start_flights("missions", "fixed-wing", 10, 2.0, 50.0, np.random.default_rng(seed), dt=DT)
     pilot = flights.autopilot.pilot
     assert pilot is not None and pilot.active.any()  # some vehicles fly FBWA here
-    parts = [flights.state[:, None]]
-    for m in (13, 40, 46):
-        _, states = flights.advance(m)
-        parts.append(states[:, 1:])
-    assert np.array_equal(np.concatenate(parts, axis=1), whole.states)
+    assert np.array_equal(chunked_states(flights, (13, 40, 46)), whole.states)
     assert flights.scenarios == whole.scenarios
     assert any(name.startswith("mission:fbwa@") for name in whole.scenarios)

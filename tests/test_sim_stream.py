@@ -8,6 +8,7 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from chunked_flights import chunked_states
 from click.testing import CliRunner
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
@@ -46,11 +47,7 @@ def test_a_streamed_fleet_flies_exactly_what_fly_fleet_flies_whatever_the_chunks
 def test_chunked_flights_from_a_random_mission_point_and_paper_runs_equal_whole_ones(family, kind, start):
     whole = generate_batch(family, kind, 2, 1.5, 100.0, np.random.default_rng(8), start=start)
     flights = start_flights(family, kind, 2, 1.5, 100.0, np.random.default_rng(8), start=start)
-    parts = [flights.state[:, None]]
-    for m in (7, 60, 82):
-        _, states = flights.advance(m)
-        parts.append(states[:, 1:])
-    assert np.array_equal(np.concatenate(parts, axis=1), whole.states)
+    assert np.array_equal(chunked_states(flights, (7, 60, 82)), whole.states)
     assert flights.scenarios == whole.scenarios
 
 
