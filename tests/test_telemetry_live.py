@@ -282,3 +282,36 @@ def test_udpout_link_announces_itself_and_reads_replies() -> None:
             time.sleep(0.02)
         assert (11, 1) in link.keys()
     vehicle.close()
+
+
+def test_datagram_count_never_runs_ahead_of_the_handling() -> None:
+    """Whoever waits for ``datagrams`` to reach a count may read the Tracks at once: a datagram is counted
+    only after its messages are handled (a count taken at read time raced the snapshot under load)."""
+    port = free_udp_port()
+    link = LiveLink(f"udpin:127.0.0.1:{port}", start=False)
+    seen_while_handling: list[int] = []
+    handle = link._handle_safely
+
+    def slow_handle(m, now: float) -> None:
+        seen_while_handling.append(link.datagrams)
+        time.sleep(0.001)  # a loaded machine: the sender runs ahead, the reader reads batches
+        handle(m, now)
+
+    link._handle_safely = slow_handle
+    enc = mavlink2.MAVLink(None, srcSystem=7, srcComponent=1)
+    packets = [enc.heartbeat_encode(2, 3, 0, 0, 4).pack(enc)]
+    packets += [enc.local_position_ned_encode(100 * i, 0.0, 0.0, -5.0, 0.0, 0.0, 0.0).pack(enc) for i in range(300)]
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    link.start()
+    try:
+        for buf in packets:
+            sock.sendto(buf, ("127.0.0.1", port))
+        deadline = time.monotonic() + 10
+        while link.datagrams < len(packets) and time.monotonic() < deadline:
+            time.sleep(0.01)
+    finally:
+        link.stop()
+        sock.close()
+    assert link.datagrams == len(packets) == len(seen_while_handling)
+    # one message per datagram: the i-th handled message sees at most i datagrams counted before it
+    assert all(n <= i for i, n in enumerate(seen_while_handling)), seen_while_handling[:20]

@@ -129,7 +129,8 @@ class LiveLink(LinkReader, VehicleTable):
         self._bad: collections.Counter[str] = collections.Counter()
         self._removed_drops: collections.Counter[str] = collections.Counter()
         self.packets = 0  # messages handled (good and BAD_DATA)
-        self.datagrams = 0  # UDP datagrams read (mavudp links)
+        self.datagrams = 0  # UDP datagrams read and handled (mavudp links): a barrier for whoever waits on it
+        self._datagrams_read = 0  # read, their messages not yet handled
         self.evicted = 0
         self.expired = 0
         self.error: str | None = None
@@ -276,11 +277,11 @@ class LiveLink(LinkReader, VehicleTable):
                 if (pollable and conn.select(0.05)) or not pollable:
                     now = time.time()
                     msgs = read_batch(_BATCH)
-                    if msgs:
-                        with self._lock:
-                            for m in msgs:
-                                self._handle_safely(m, now)
-                    else:
+                    with self._lock:
+                        for m in msgs:
+                            self._handle_safely(m, now)
+                        self._count_handled_datagrams()
+                    if not msgs:
                         time.sleep(0.005)  # ready but nothing parsed (end of a file, a partial packet)
                 if time.monotonic() >= next_housekeeping:
                     self._housekeeping()

@@ -91,7 +91,7 @@ class LinkReader:
 
     def _parse_datagram(self, data: bytes) -> list:
         """The messages of one whole datagram (pymavlink's parse_buffer), bad ones as BAD_DATA."""
-        self.datagrams += 1
+        self._datagrams_read += 1
         conn = self._conn
         if getattr(conn, "first_byte", False):
             conn.auto_mavlink_version(data)
@@ -124,7 +124,14 @@ class LinkReader:
         with self._lock:
             for m in msgs:
                 self._handle_safely(m, t)
+            self._count_handled_datagrams()
         return len(msgs)
+
+    def _count_handled_datagrams(self) -> None:
+        """Count the datagrams read so far as handled (the caller holds the lock and has handled them):
+        ``datagrams`` never runs ahead of the Tracks, so waiting for it waits for the handling too."""
+        self.datagrams += self._datagrams_read
+        self._datagrams_read = 0
 
     def _stream_reader(self) -> Any:
         """Batches of messages from a byte-stream link (TCP, serial, file) via pymavlink's recv_msg."""
