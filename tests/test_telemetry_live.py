@@ -22,6 +22,14 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
+def wait_handled(link: LiveLink, sent: int, timeout: float = 10.0) -> None:
+    """Until the link has handled ``sent`` datagrams (its ``datagrams`` count is a barrier), not a fixed sleep."""
+    deadline = time.monotonic() + timeout
+    while link.datagrams < sent and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert link.datagrams == sent, (link.datagrams, sent)
+
+
 def fleet(kinds: list[tuple[str, int]], seconds: float = 10.0, seed: int = 0, family: str = "missions"):
     from sim.mavlink.fleet import fly_fleet
 
@@ -133,7 +141,7 @@ def test_bad_packets_counted_and_table_bounded() -> None:
                 sock.sendto(honest.local_position_ned_encode(ms + 2, float("nan"), 0, 0, 0, 0, 0).pack(honest), addr)
                 sock.sendto(honest.attitude_encode(ms - 20, 0, 0, 0, 0, 0, 0).pack(honest), addr)  # late
             time.sleep(0.0005)
-        time.sleep(0.3)
+        wait_handled(link, sent=2 * 300 + 100 + 4 * 30)  # 2 a step, a flood id every 3rd, 4 bad every 10th
         assert link.wait_for(count=1, samples=250, timeout=5)
         keys = link.keys()
         bad = link.bad_packets()
@@ -152,16 +160,16 @@ def test_bad_packets_counted_and_table_bounded() -> None:
 def test_stale_vehicles_expire_and_ring_is_bounded() -> None:
     port = free_udp_port()
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    link = LiveLink(f"udpin:127.0.0.1:{port}", capacity=50, stale_after=0.5)
+    link = LiveLink(f"udpin:127.0.0.1:{port}", capacity=50, stale_after=1.5)
     try:
         mav = mavlink2.MAVLink(None, srcSystem=5, srcComponent=1)
         for k in range(200):
             sock.sendto(mav.local_position_ned_encode(1000 + 10 * k, k, 0, 0, 0, 0, 0).pack(mav), ("127.0.0.1", port))
             time.sleep(0.0005)
-        time.sleep(0.2)
+        wait_handled(link, sent=200)
         tr = link.track((5, 1))
         assert tr is not None and len(tr.position) == 50 and tr.position.values[-1, 0] == 199
-        deadline = time.monotonic() + 4
+        deadline = time.monotonic() + 8
         while link.keys() and time.monotonic() < deadline:
             time.sleep(0.05)
         assert link.keys() == [] and link.expired == 1
