@@ -33,8 +33,10 @@ def wind_option(func):
 
     return click.option(
         "--wind", type=click.Choice(list(WINDS)), default=None,
-        help="Air for simulated missions: gusty (their default: a mean wind of up to 3 m/s for the quadcopter, "
-             "6 m/s for the others, and gusts) or calm (still air). The paper family always flies in calm air.",
+        help="Air for simulated missions: gusty (their default: a mean wind and gusts drawn per flight, up to "
+             "5-12 m/s by size for randomised rotorcraft and half the slowest cruise for fixed-wings; 3 m/s for "
+             "the reference quadcopter, 6 m/s for the other reference airframes) or calm (still air). "
+             "The paper family always flies in calm air.",
     )(func)
 
 
