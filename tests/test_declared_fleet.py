@@ -103,6 +103,36 @@ def test_tlog_invalid_autopilot_heartbeat_makes_no_vehicle_and_quadplane_from_re
     assert tr.declared == "fixed-wing" and tr.declared_class == "fixed-wing"
 
 
+@pytest.mark.parametrize(("autopilot", "mav_type", "custom_mode", "declared"), [
+    (3, 1, 19, "quadplane"),  # ArduPlane in QLOITER: a quadplane even with no Q_ENABLE logged
+    (3, 1, 25, "quadplane"),  # LOITER_ALT_QLAND
+    (3, 1, 24, "fixed-wing"),  # THERMAL is not a Q mode
+    (3, 1, 10, "fixed-wing"),  # AUTO
+    (12, 1, 19, "fixed-wing"),  # PX4's custom_mode numbers mean something else
+    (3, 2, 19, "quadcopter"),  # ArduCopter's mode 19 (AVOID_ADSB): not a plane at all
+])
+def test_arduplane_q_mode_heartbeat_declares_a_quadplane(tmp_path: Path, autopilot: int, mav_type: int,
+                                                         custom_mode: int, declared: str) -> None:
+    ap = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    packets = []
+    for k in range(20):
+        ms = 1000 + 100 * k
+        packets.append((ms, ap.attitude_encode(ms, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0).pack(ap)))
+        if k % 5 == 0:  # the Q mode only from the second heartbeat on, as after a mode change
+            mode = custom_mode if k else 0
+            packets.append((ms, ap.heartbeat_encode(mav_type, autopilot, 128 | 1, mode, 4).pack(ap)))
+    path = tmp_path / "q.tlog"
+    _write(path, packets)
+    assert read_tlog(path)[(1, 1)].declared == declared
+    link = LiveLink("udpin:127.0.0.1:0", start=False, heartbeat=False)
+    try:
+        for _, pkt in packets:
+            link.feed(pkt)
+        assert link.track((1, 1)).declared == declared
+    finally:
+        link.stop()
+
+
 def test_live_invalid_autopilot_heartbeat_admits_nothing_and_declares_nothing() -> None:
     link = LiveLink("udpin:127.0.0.1:0", start=False, heartbeat=False)
     try:

@@ -17,7 +17,12 @@ Messages routed (:data:`KIND`):
 - ``ATTITUDE`` -> the attitude stream;
 - ``HEARTBEAT`` of an autopilot (``autopilot != MAV_AUTOPILOT_INVALID``, a
   vehicle MAV_TYPE) -> the declared type, status ``armed`` (base_mode bit
-  128) and ``system_status``. Another component's heartbeat (autopilot
+  128) and ``system_status``. An ArduPilot FIXED_WING heartbeat in one of
+  ArduPlane's QuadPlane modes (custom_mode 17-23 QSTABILIZE..QACRO, 25
+  LOITER_ALT_QLAND) sets ``Q_ENABLE`` = 1 in ``Track.parameters``: ArduPlane
+  refuses those modes unless Q_ENABLE = 1, and its heartbeat says FIXED_WING
+  for a quadplane by default (Q_MAV_TYPE 0), so a hovering quadplane whose
+  parameters were not logged is still declared a VTOL. Another component's heartbeat (autopilot
   INVALID: a companion computer, a second "QUADROTOR" heartbeat from
   component 0 seen in real tlogs) declares nothing and makes no Track;
 - ``EXTENDED_SYS_STATE.landed_state`` -> ``landed`` (1 on ground -> 1;
@@ -70,6 +75,9 @@ MESSAGE_IDS = {"LOCAL_POSITION_NED": 32, "ATTITUDE": 30, "HEARTBEAT": 0, "GLOBAL
 LOCAL_SOURCE = "LOCAL_POSITION_NED"
 GLOBAL_SOURCE = "GLOBAL_POSITION_INT"
 MAV_AUTOPILOT_INVALID = 8
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+MAV_TYPE_FIXED_WING = 1
+ARDUPLANE_QUADPLANE_MODES = frozenset({17, 18, 19, 20, 21, 22, 23, 25})  # ArduPlane's Mode::Number, Q modes
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 _LANDED = {1: 1.0, 2: 0.0, 3: 0.0, 4: 0.0}  # MAV_LANDED_STATE -> landed
 EKF_POS_HORIZ_REL, EKF_POS_HORIZ_ABS, EKF_CONST_POS_MODE = 8, 16, 128
@@ -187,6 +195,9 @@ class Router:
         elif kind == HEARTBEAT:
             if declares_vehicle(m):
                 tr.set_heartbeat(m.type, m.autopilot)
+                if (m.type == MAV_TYPE_FIXED_WING and m.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA
+                        and m.custom_mode in ARDUPLANE_QUADPLANE_MODES):
+                    tr.set_parameter("Q_ENABLE", 1.0)  # only a quadplane enters a Q mode
                 add = tr.status.add
                 add("armed", self.boot_ms, 1.0 if m.base_mode & MAV_MODE_FLAG_SAFETY_ARMED else 0.0)
                 add("system_status", self.boot_ms, m.system_status)
