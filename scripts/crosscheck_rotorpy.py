@@ -25,17 +25,16 @@ and forward-right-down are both the rotation by pi about x of those
 
 from __future__ import annotations
 
-import csv
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import click
 import numpy as np
 
+from sim.mavlink.external import crosscheck_options, flight_extremes, fly_flights, write_flight_tlog
+
 VEHICLES = ("hummingbird", "px4-sih")
 TRAJECTORIES = ("minsnap", "lissajous", "circle")
 D = np.diag([1.0, -1.0, -1.0])
-START_UNIX = 1_765_000_000.0  # fixed, so files are reproducible
 HEIGHT = 10.0  # m above RotorPy's origin
 
 
@@ -85,9 +84,6 @@ def fly_one(job: tuple[int, int, str, float, float, str]) -> dict:
     from rotorpy.wind.default_winds import ConstantWind
     from rotorpy.world import World
 
-    from sim.mavlink.encoder import EmittedVehicle, declared_mav_type, encode_stream
-    from sim.mavlink.schedule import vehicle_telemetry
-    from sim.mavlink.tlog_writer import write_tlog
 
     index, seed, out, seconds, rate, vehicle = job
     rng = np.random.default_rng([seed, index])
@@ -107,48 +103,24 @@ def fly_one(job: tuple[int, int, str, float, float, str]) -> dict:
     result = env.run(t_final=seconds, terminate=False)
     s = result["state"]
     states = to_ned_states(s["x"], s["v"], s["q"], s["w"])
-    telemetry = vehicle_telemetry(result["time"], states, position_rate=rate, attitude_rate=rate,
-                                  rng=np.random.default_rng([seed, index, 1]), boot_ms=60_000)
-    mav_type = declared_mav_type("quadcopter", "true", rng)
     name = f"rotorpy-{index:03d}-{vehicle}-{kind}.tlog"
-    write_tlog(Path(out) / name, encode_stream([EmittedVehicle(1, "quadcopter", mav_type, telemetry)]), START_UNIX)
-    tilt = np.degrees(np.arccos(np.clip(np.cos(states[:, 6]) * np.cos(states[:, 7]), -1.0, 1.0)))
+    write_flight_tlog(Path(out) / name, "quadcopter", result["time"], states, rate, np.random.default_rng([seed, index, 1]))
     return {"file": name, "class": "quadcopter", "flight": "yes", "vehicle": vehicle, "trajectory": kind,
-            "wind_m_s": round(wind_speed, 2), "exit": result["exit"].name,
-            "max_speed_m_s": round(float(np.linalg.norm(states[:, 3:6], axis=1).max()), 2),
-            "max_tilt_deg": round(float(tilt.max()), 1),
-            "max_rate_deg_s": round(float(np.degrees(np.linalg.norm(states[:, 9:12], axis=1)).max()), 1)}
+            "wind_m_s": round(wind_speed, 2), "exit": result["exit"].name, **flight_extremes(states)}
 
 
 @click.command()
-@click.option("--out", type=click.Path(file_okay=False), required=True, help="Folder for the .tlog files and truth.csv.")
-@click.option("--flights", default=12, show_default=True, type=click.IntRange(1, 1000))
-@click.option("--seed", default=1, show_default=True, type=int)
-@click.option("--seconds", default=60.0, show_default=True, type=click.FloatRange(12.0, 600.0),
-              help="Seconds of flight each.")
-@click.option("--rate", default=25.0, show_default=True, type=click.FloatRange(1.0, 100.0),
-              help="LOCAL_POSITION_NED and ATTITUDE rate (Hz).")
+@crosscheck_options
 @click.option("--vehicle", "vehicles", multiple=True, type=click.Choice(VEHICLES), default=VEHICLES,
               show_default=True, help="RotorPy vehicles, drawn in turn (repeatable).")
-@click.option("-j", "--jobs", default=2, show_default=True, type=click.IntRange(1, 64), help="Worker processes.")
 def main(out: str, flights: int, seed: int, seconds: float, rate: float, vehicles: tuple[str, ...], jobs: int) -> None:
     """Fly RotorPy multirotors and write them as .tlog files with a truth.csv for `mavclass label --truth`."""
     try:
         import rotorpy  # noqa: F401
     except ImportError as exc:
         raise click.ClickException("RotorPy is not installed: pip install -e '.[crosscheck]'") from exc
-    from tqdm import tqdm
-
-    Path(out).mkdir(parents=True, exist_ok=True)
     jobs_list = [(i, seed, out, seconds, rate, vehicles[i % len(vehicles)]) for i in range(flights)]
-    with ProcessPoolExecutor(jobs) as pool:
-        rows = list(tqdm(pool.map(fly_one, jobs_list), total=flights, desc="rotorpy flights", unit="flight"))
-    truth = Path(out) / "truth.csv"
-    with truth.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    click.echo(f"wrote {flights} .tlog files and {truth} (seed {seed}); now: mavclass label {out} --truth {truth}")
+    fly_flights(fly_one, jobs_list, out, jobs, "rotorpy", seed)
 
 
 if __name__ == "__main__":
