@@ -62,6 +62,9 @@ def test_every_datagram_reaches_a_pymavlink_endpoint_unchanged_and_replies_come_
             time.sleep(0.0005)
         got = _receive(gcs, len(sent))
         assert got == sent  # same count, same bytes, same order
+        deadline = time.monotonic() + 5  # forwarded at read time; counted once handled (a barrier)
+        while link.datagrams < len(sent) and time.monotonic() < deadline:
+            time.sleep(0.01)
         stats = link.stats()["forward"]
         assert stats["received"] == len(sent) == link.datagrams
         assert stats["sinks"][f"udpout:127.0.0.1:{out_port}"]["sent"] == len(sent)
