@@ -40,7 +40,7 @@ def _fly(spells: list[list[StickLeg]], seed: int, seconds: float, rate: float = 
     plan = MissionPlan.from_legs(["fbwa"] * n, np.tile(FIELD, (n, 1)), spells)
     pr = MissionProgress(plan)
     ap = FixedWingAutopilot(drawn.frame, pr, gains=replace(WingGains(), bank_max=lim["bank_max"], lift_on_reference=True),
-                            pilot=FbwaPilot.for_vehicles(spells, lim))
+                            pilot=FbwaPilot.for_vehicles(plan, lim))
     v0 = 0.5 * (lim["cruise_lo"] + lim["cruise_hi"])
     x0 = np.zeros((n, 12))
     x0[:, 2] = FIELD[2]

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mission_plan import PHASE_INDEX, MissionPlan, MissionProgress
+from .mission_plan import MissionPlan, MissionProgress
 from .rotor_gains import RotorGains
 from .shaping import clip, follow
 
@@ -65,11 +65,10 @@ class AltHold:
     (3 x the AUTO yaw rate limit, :mod:`sim.airframes.ranges`)."""
 
     def __init__(self, plan: MissionPlan, gains: RotorGains, speed_max: np.ndarray | float, heli: bool) -> None:
-        if plan.stick is None:
+        if plan.stick is None or plan.manual is None:
             raise ValueError("the plan has no althold legs")
         n = len(plan)
         self.plan = plan
-        self.code = PHASE_INDEX["althold"]
         ones = np.ones(n)
         self.tilt = gains.tilt_max * ones
         self.v_cap = speed_max * ones
@@ -93,7 +92,7 @@ class AltHold:
         defl = st[..., 0]
         lean = np.minimum(np.maximum(defl * self.tilt[:, None], np.where(defl > 0.0, LEAN_MIN, 0.0)),
                           self.tilt[:, None])
-        self._tables = (plan.phase == self.code, lean, np.tan(lean), np.nan_to_num(st[..., 1]), np.isnan(st[..., 1]),
+        self._tables = (plan.manual, lean, np.tan(lean), np.nan_to_num(st[..., 1]), np.isnan(st[..., 1]),
                         np.where(st[..., 2] >= 0.0, st[..., 2] * self.climb_up[:, None],
                                  st[..., 2] * self.climb_dn[:, None]),
                         st[..., 3] * self.yaw_rate[:, None])

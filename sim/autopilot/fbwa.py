@@ -26,7 +26,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from .mission_plan import Leg, MissionProgress
+from .mission_plan import Leg, MissionPlan, MissionProgress
 from .shaping import clip, wrap
 
 
@@ -66,6 +66,10 @@ class StickLeg(Leg):
     ramp: float = 0.2
     hold_height: bool = False
 
+    def __post_init__(self) -> None:  # the plan's stick table carries them (MissionPlan.stick)
+        self.stick = (self.duration, self.roll, self.pitch, self.throttle, max(self.ramp, 0.02),
+                      float(self.hold_height))
+
 
 @dataclass(frozen=True)
 class PilotLimits:
@@ -80,20 +84,16 @@ class PilotLimits:
 
 
 class FbwaPilot:
-    """Stick spells per vehicle (from the legs) and the pilot's corrections; the autopilot asks it
+    """Stick spells per vehicle (the plan's stick table) and the pilot's corrections; the autopilot asks it
     for FBWA bank, pitch and throttle targets of the vehicles on a stick leg."""
 
-    def __init__(self, legs: list[list[Leg]], stall: np.ndarray, top_speed: np.ndarray, bank_max: np.ndarray,
+    def __init__(self, plan: MissionPlan, stall: np.ndarray, top_speed: np.ndarray, bank_max: np.ndarray,
                  limits: PilotLimits | None = None) -> None:
-        n, k = len(legs), max(len(ls) for ls in legs)
-        self.manual = np.zeros((n, k), bool)
-        self.table = np.zeros((n, k, 6))  # duration, roll, pitch, throttle, ramp, hold_height
-        for i, ls in enumerate(legs):
-            for j, leg in enumerate(ls):
-                if isinstance(leg, StickLeg):
-                    self.manual[i, j] = True
-                    self.table[i, j] = (leg.duration, leg.roll, leg.pitch, leg.throttle, max(leg.ramp, 0.02),
-                                        float(leg.hold_height))
+        if plan.stick is None or plan.manual is None:
+            raise ValueError("the plan has no stick legs")
+        n = len(plan)
+        self.manual = plan.manual
+        self.table = plan.stick  # duration, roll, pitch, throttle, ramp, hold_height (StickLeg.stick)
         self.stall = np.asarray(stall, float)
         self.top = np.asarray(top_speed, float)
         self.bank_max = np.asarray(bank_max, float)
@@ -124,11 +124,11 @@ class FbwaPilot:
         self.targets: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # the last FBWA targets
 
     @classmethod
-    def for_vehicles(cls, legs: list[list[Leg]], limits: dict[str, np.ndarray]) -> FbwaPilot | None:
+    def for_vehicles(cls, plan: MissionPlan, limits: dict[str, np.ndarray]) -> FbwaPilot | None:
         """The pilot of drawn vehicles (``DrawnAirframes.limits``); None when no mission has a stick leg."""
-        if not any(isinstance(leg, StickLeg) for ls in legs for leg in ls):
+        if plan.manual is None:
             return None
-        return cls(legs, limits["stall"], limits["cruise_hi"], limits["bank_max"])
+        return cls(plan, limits["stall"], limits["cruise_hi"], limits["bank_max"])
 
     def spells(self, t: float, pr: MissionProgress, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(on a stick leg, its spell is over) per vehicle; starts the spell clock of a new stick leg."""

@@ -35,10 +35,12 @@ class Leg:
     radius: float = 0.0  # fixed-wing loiter radius while holding, m
     direction: float = 1.0  # fixed-wing loiter sense: +1 clockwise seen from above, -1 counter
     yaw_rate: float = 0.0  # rotorcraft yaw pan rate while holding, rad/s (inspection)
-    # ALT_HOLD sticks (althold legs), deflections as the autopilot scales them: lean (0..1 of the lean
-    # limit), its direction from the nose (rad; nan: the pilot brakes against the ground velocity with
-    # up to that lean), throttle (-1..1 of the pilot's descent/climb rate), yaw (-1..1 of the pilot yaw rate)
-    stick: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    # a pilot's stick spell instead of autopilot guidance (empty: an autopilot leg). Its values are the
+    # pilot model's: ALT_HOLD (rotorcraft althold legs, sim.autopilot.althold) lean 0..1 of the lean
+    # limit, its direction from the nose (rad; nan: brake against the ground velocity with up to that
+    # lean), throttle -1..1 of the pilot's descent/climb rate, yaw -1..1 of the pilot yaw rate; FBWA
+    # (fixed-wing, sim.autopilot.fbwa.StickLeg) duration, roll, pitch, throttle, ramp, hold height
+    stick: tuple[float, ...] = ()
 
 
 def estimated_leg_times(start: np.ndarray, legs: list[Leg], horizontal: bool = False,
@@ -74,7 +76,8 @@ class MissionPlan:
     yaw_rate: np.ndarray  # (N, K)
     phase: np.ndarray  # (N, K) int index into PHASES
     n_legs: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # (N,) real legs per mission
-    stick: np.ndarray | None = None  # (N, K, 4) ALT_HOLD sticks (Leg.stick); None: no althold legs
+    stick: np.ndarray | None = None  # (N, K, F) pilot sticks (Leg.stick, zeros on autopilot legs); None: none
+    manual: np.ndarray | None = None  # (N, K) bool: a pilot's stick leg; None with ``stick``
 
     @classmethod
     def from_legs(cls, kinds: list[str], starts: np.ndarray, legs: list[list[Leg]]) -> MissionPlan:
@@ -88,8 +91,9 @@ class MissionPlan:
         direction = np.ones((n, k))
         yaw_rate = np.zeros((n, k))
         phase = np.zeros((n, k), int)
-        manual = any(leg.phase == "althold" for ls in legs for leg in ls)
-        stick = np.zeros((n, k, 4)) if manual else None
+        width = max(len(leg.stick) for ls in legs for leg in ls)
+        stick = np.zeros((n, k, width)) if width else None
+        manual = np.zeros((n, k), bool) if width else None
         for i, ls in enumerate(legs):
             padded = ls + [ls[-1]] * (k - len(ls))
             for j, leg in enumerate(padded):
@@ -100,11 +104,12 @@ class MissionPlan:
                 direction[i, j] = leg.direction
                 yaw_rate[i, j] = leg.yaw_rate
                 phase[i, j] = PHASE_INDEX[leg.phase]
-                if stick is not None:
-                    stick[i, j] = leg.stick
+                if stick is not None and leg.stick:
+                    stick[i, j, :len(leg.stick)] = leg.stick
+                    manual[i, j] = True
             hold[i, len(ls) - 1:] = np.inf
         return cls(list(kinds), np.asarray(starts, float), target, speed, hold, radius,
-                   direction, yaw_rate, phase, np.array([len(ls) for ls in legs]), stick)
+                   direction, yaw_rate, phase, np.array([len(ls) for ls in legs]), stick, manual)
 
     def __len__(self) -> int:
         return self.target.shape[0]

@@ -308,7 +308,7 @@ def setup_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.r
     ap: FixedWingAutopilot | RotorcraftAutopilot
     if fixed_wing:
         gains = None if drawn is None else replace(WingGains(), bank_max=drawn.limits["bank_max"], lift_on_reference=True)
-        pilot = None if drawn is None else FbwaPilot.for_vehicles(legs, drawn.limits)  # FBWA on the stick legs
+        pilot = None if drawn is None else FbwaPilot.for_vehicles(plan, drawn.limits)  # FBWA on the stick legs
         ap = FixedWingAutopilot(frame, pr, wind_estimate=field.mean, gains=gains, pilot=pilot)
         x0 = _wing_start(plan, pr, frac, ap, field.mean, rng)
     else:
