@@ -8,7 +8,7 @@ __all__ = ["VehicleLabel", "label_log", "load_model", "read_log"]
 
 def __getattr__(name: str):
     if name in __all__:
-        from . import api
+        from mavclass import api
 
         return getattr(api, name)
     raise AttributeError(f"module 'mavclass' has no attribute {name!r}")

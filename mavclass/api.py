@@ -5,7 +5,7 @@
         print(v.system_id, v.declared, v.label, v.confidence, v.reason)
 
 Everything goes through the same readers, window builder, classifier and
-verdict layer as ``mavclass label`` (one path: :func:`mavclass.labelling.label_file`).
+verdict layer as ``mavclass label`` (one path: :func:`mavclass.labelling.fleet.label_file`).
 """
 
 from __future__ import annotations
@@ -36,21 +36,21 @@ class VehicleLabel:
 
 def load_model(path: str | os.PathLike | None = None, threads: int | None = None) -> Any:
     """The classifier of a model file (default: the shipped model); see ``Classifier.predict``."""
-    from .model.classifier import Classifier
+    from mavclass.model.classifier import Classifier
 
     return Classifier.load(path, threads)
 
 
 def read_log(path: str | os.PathLike) -> dict:
     """``{(system id, component id): Track}`` of a .tlog, DataFlash .bin or PX4 .ulg file."""
-    from .telemetry.logfile import read_log as _read
+    from mavclass.telemetry.logfile import read_log as _read
 
     return _read(path)
 
 
 def label_log(path: str | os.PathLike, model: str | os.PathLike | None = None) -> list[VehicleLabel]:
     """The verdict of every vehicle of one log (never raises for a bad log: its row carries the reason)."""
-    from .labelling import label_file
+    from mavclass.labelling.fleet import label_file
 
     result = label_file(path, model=None if model is None else str(model))
     out = []

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mavclass.atomic import atomic_write, write_bytes_atomic, write_text_atomic
+from mavclass.outputs.atomic import atomic_write, write_bytes_atomic, write_text_atomic
 
 
 def leftovers(folder: Path) -> list[str]:
@@ -48,7 +48,7 @@ def test_killed_writer_leaves_the_old_file(tmp_path: Path) -> None:
     p.write_bytes(b"complete old file")
     code = textwrap.dedent(f"""
         import sys, time
-        from mavclass.atomic import atomic_write
+        from mavclass.outputs.atomic import atomic_write
         with atomic_write({str(p)!r}, "wb") as f:
             f.write(b"x" * 1_000_000)
             f.flush()

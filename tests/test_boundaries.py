@@ -106,9 +106,9 @@ def test_the_simulator_imports_nothing_from_the_tool():
 def test_label_and_listen_load_no_simulator_code(tmp_path):
     code = f"""
 import sys
-from mavclass.labelling import label_logs
-from mavclass.session import run_listen, ListenConfig
-import mavclass.cli.label_cmd, mavclass.cli.listen_cmd, mavclass.live_table
+from mavclass.labelling.fleet import label_logs
+from mavclass.live.session import run_listen, ListenConfig
+import mavclass.cli.label_cmd, mavclass.cli.listen_cmd, mavclass.live.table
 report = label_logs([{str(ROOT / 'logs' / 'quadcopter.tlog')!r}])
 assert len(report.rows) == 1, report.rows
 loaded = sorted(m for m in sys.modules if m == "sim" or m.startswith("sim."))
@@ -117,3 +117,58 @@ print("SIM", loaded)
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=240, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "SIM []" in proc.stdout, proc.stdout
+
+
+# The subpackages of mavclass/ in the order of the data path (issue 23): a package may import
+# only itself and the packages before it. `mavclass` alone (the root: __init__ and api) comes
+# after every library package and before the command layer.
+LAYERS = (
+    "mavclass.outputs",  # atomic writers, JSON, short names: used by every layer
+    "mavclass.telemetry",  # bytes -> Tracks -> windows
+    "mavclass.verdicts",  # gate, calibration, evidence, verdicts (numpy over losses)
+    "mavclass.model",  # the PIRNN and the classifier (losses per class)
+    "mavclass.labelling",  # logs -> labelled vehicles, reports, scores
+    "mavclass.live",  # live link -> monitor -> status, table, session
+    "mavclass.training",  # simulated data, training, evaluation, calibration fitting
+    "mavclass",  # the public API (mavclass/api.py)
+    "mavclass.cli",  # click commands
+    "mavclass.bench",  # benchmarks
+)
+
+
+def layer_of(module: str) -> int | None:
+    """Index in LAYERS of the subpackage that holds ``module`` (None outside mavclass)."""
+    best = None
+    for i, pkg in enumerate(LAYERS):
+        if module == pkg or module.startswith(pkg + "."):
+            if best is None or len(pkg) > len(LAYERS[best]):
+                best = i
+    return best
+
+
+def layering_violations(graph: dict[str, set[str]]) -> list[tuple[str, str]]:
+    """Imports that go against the data path: a module importing a later layer."""
+    bad = []
+    for mod, targets in graph.items():
+        here = layer_of(mod)
+        if here is None:
+            continue
+        for t in targets:
+            there = layer_of(t)
+            if there is not None and there > here:
+                bad.append((mod, t))
+    return sorted(bad)
+
+
+def test_the_layer_check_finds_an_import_against_the_data_path():
+    assert layering_violations({"mavclass.telemetry.track": {"mavclass.live.monitor"}}) == [
+        ("mavclass.telemetry.track", "mavclass.live.monitor")]
+    assert layering_violations({"mavclass.live.monitor": {"mavclass.telemetry.track"}}) == []
+
+
+def test_every_mavclass_module_lives_in_a_layer_and_imports_only_earlier_layers():
+    graph = import_graph()
+    roots = sorted(m for m in graph if m.startswith("mavclass.") and m.count(".") == 1
+                   and not any(m == p for p in LAYERS) and m != "mavclass.api")
+    assert roots == [], f"modules at the package root outside the layers: {roots}"
+    assert layering_violations(graph) == []

@@ -1,4 +1,4 @@
-"""Confidence calibration (mavclass.calibration): its stored form, its place in model files, its fits."""
+"""Confidence calibration (mavclass.verdicts.calibration): its stored form, its place in model files, its fits."""
 
 from __future__ import annotations
 
@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 import torch
 
-from mavclass.calibration import (
+from mavclass.model.features import get_feature_set
+from mavclass.model.modelfile import ModelBundle, ModelFileError, Normaliser, load_model, save_model
+from mavclass.model.network import PIRNN
+from mavclass.verdicts.calibration import (
     Calibration,
     fit_flight_exponent,
     fit_temperature,
@@ -18,9 +21,6 @@ from mavclass.calibration import (
     softmax_losses,
     window_probabilities,
 )
-from mavclass.model.features import get_feature_set
-from mavclass.model.modelfile import ModelBundle, ModelFileError, Normaliser, load_model, save_model
-from mavclass.model.network import PIRNN
 
 torch.set_num_threads(1)
 CLASSES = ["quadcopter", "fixed-wing", "helicopter"]

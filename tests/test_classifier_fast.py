@@ -16,9 +16,9 @@ import torch
 
 from mavclass.model.classifier import AMBIGUOUS, ROWS_PER_PASS, Classifier, sample_indices
 from mavclass.model.features import make_inputs_targets, smoothing_length
-from mavclass.model.sources import analytic_windows, simulate
-from mavclass.motion import STATIC_THRESHOLD
-from mavclass.windowbatch import WindowBatch
+from mavclass.telemetry.motion import STATIC_THRESHOLD
+from mavclass.telemetry.windowbatch import WindowBatch
+from mavclass.training.sources import analytic_windows, simulate
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 

@@ -1,9 +1,9 @@
-"""Evidence over many windows (mavclass.evidence): per-class loss sums and the data covered, bounded."""
+"""Evidence over many windows (mavclass.verdicts.evidence): per-class loss sums and the data covered, bounded."""
 
 import numpy as np
 import pytest
 
-from mavclass.evidence import Evidence, covered_windows
+from mavclass.verdicts.evidence import Evidence, covered_windows
 
 
 def test_running_evidence_sums_the_finite_windows_and_stays_bounded():

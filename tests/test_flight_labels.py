@@ -9,7 +9,7 @@ import torch
 from click.testing import CliRunner
 
 from mavclass.cli.main import cli
-from mavclass.model.evaluation import flight_accuracy
+from mavclass.training.evaluation import flight_accuracy
 
 torch.set_num_threads(1)
 
@@ -28,7 +28,7 @@ def test_flight_accuracy_counts_right_flights_per_class_and_vote():
 
 
 def test_confident_flights_share_and_accuracy():
-    from mavclass.model.evaluation import confident_flights
+    from mavclass.training.evaluation import confident_flights
 
     flights = pd.DataFrame({
         "class": ["quadcopter", "helicopter", "helicopter", "fixed-wing"],
@@ -45,7 +45,7 @@ def test_confident_flights_share_and_accuracy():
 
 def test_classification_subset_keeps_windows_aligned():
     from mavclass.model.classifier import Classifier
-    from mavclass.model.sources import evaluation_windows
+    from mavclass.training.sources import evaluation_windows
 
     clf = Classifier.load(None)
     lw = evaluation_windows("missions", 2, 4, "estimated", 4.0, clf.class_names)  # short windows: cheaper flights

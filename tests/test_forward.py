@@ -10,9 +10,9 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
-from mavclass.forwarding import Forwarder
-from mavclass.session import free_udp_port
+from mavclass.live.session import free_udp_port
 from mavclass.telemetry.connection import ConnectionStringError, check_connection
+from mavclass.telemetry.forwarding import Forwarder
 from mavclass.telemetry.live import LiveLink
 
 

@@ -8,7 +8,7 @@ import functools
 import numpy as np
 import pytest
 
-from mavclass.motion import motion_score
+from mavclass.telemetry.motion import motion_score
 from sim.airframes import get_airframe
 from sim.autopilot.mission_plan import Leg, MissionPlan, MissionProgress
 from sim.autopilot.rotor_missions import GROUND_Z

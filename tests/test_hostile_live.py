@@ -186,7 +186,7 @@ def test_listen_json_labels_honest_vehicles_under_a_flood() -> None:
 
     from mavclass.bench.live_bench import udp_queue
     from mavclass.cli.main import cli
-    from mavclass.session import free_udp_port
+    from mavclass.live.session import free_udp_port
     from sim.mavlink.fleet import fly_fleet
     from sim.mavlink.streamer import stream_vehicles
 

@@ -12,11 +12,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mavclass import labelling
-from mavclass.evidence import AMBIGUOUS
-from mavclass.labelling import find_logs, label_file, summarise_track
-from mavclass.verdict import ROTORCRAFT
-from mavclass.windowbatch import WindowBatch
+from mavclass.labelling import fleet as labelling
+from mavclass.labelling.fleet import find_logs, label_file, summarise_track
+from mavclass.telemetry.windowbatch import WindowBatch
+from mavclass.verdicts.evidence import AMBIGUOUS
+from mavclass.verdicts.verdict import ROTORCRAFT
 
 CLASSES = ["quadcopter", "fixed-wing", "helicopter"]
 REPO = Path(__file__).resolve().parents[1]
@@ -388,7 +388,7 @@ def test_timeline_and_plot(tmp_path):
     # CSV numbers carry 4 significant digits: each p is within 5e-5 of its value
     assert np.allclose(df[[f"p_{c}" for c in CLASSES]].sum(axis=1), 1.0, rtol=0, atol=2e-4)
     # each vehicle's "manoeuvring" count is its informative windows with a horizontal manoeuvre
-    from mavclass.motion import MANOEUVRE_SPREAD
+    from mavclass.telemetry.motion import MANOEUVRE_SPREAD
 
     rows = json.loads(_run([str(LOGS / SPOOF_LOG), "--format", "json"]).output)
     for row in rows:

@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from rich.console import Console
 
-from mavclass.live_table import render_table
-from mavclass.monitor import JsonLineSink, Monitor, VehicleStatus, is_mismatch
+from mavclass.live.monitor import JsonLineSink, Monitor, VehicleStatus, is_mismatch
+from mavclass.live.table import render_table
 from mavclass.telemetry.declared import MAV_TYPE_CLASS
 from mavclass.telemetry.track import Track
-from mavclass.windowbatch import WindowBatch
+from mavclass.telemetry.windowbatch import WindowBatch
 
 CLASSES = ["quadcopter", "fixed-wing", "helicopter"]
 REPO = Path(__file__).resolve().parents[1]
@@ -262,7 +262,7 @@ def test_listen_json_labels_every_simulated_vehicle_and_flags_the_spoofer(fleet,
 
     from mavclass.bench.live_bench import udp_queue
     from mavclass.cli.main import cli
-    from mavclass.session import free_udp_port
+    from mavclass.live.session import free_udp_port
     from sim.mavlink.streamer import start_streaming
 
     port = free_udp_port()
@@ -401,7 +401,7 @@ def test_replay_windows_match_the_label_timeline_window_by_window(tmp_path):
     lines = _lines(res.output)
     # the file path at full precision (the --timeline CSV rounds times to 4 significant digits:
     # 1118.747 s reads 1119, too coarse to pair windows 0.1 s apart)
-    from mavclass.labelling import label_logs
+    from mavclass.labelling.fleet import label_logs
 
     tl = label_logs([SPOOF_LOG], hop=0.1).timeline
     assert len(tl)
@@ -473,7 +473,7 @@ def test_an_autopilot_peer_is_asked_for_both_streams_at_the_model_rate():
 
     from pymavlink import mavutil
 
-    from mavclass.session import ListenConfig, free_udp_port, run_listen
+    from mavclass.live.session import ListenConfig, free_udp_port, run_listen
 
     port = free_udp_port()
     cfg = ListenConfig(connection=f"udpin:127.0.0.1:{port}", duration=2.5, table=False)
@@ -526,7 +526,7 @@ def test_json_mode_keeps_stdout_for_json_while_pymavlink_retries_a_tcp_link(flee
 
     import mavclass.telemetry.live as live
     from mavclass.cli.main import cli
-    from mavclass.session import free_udp_port
+    from mavclass.live.session import free_udp_port
     from sim.mavlink.encoder import encode_stream
 
     port = free_udp_port()

@@ -6,10 +6,10 @@ import torch
 
 from mavclass.model.classifier import AMBIGUOUS, Classifier
 from mavclass.model.features import FEATURE_SETS, make_inputs_targets
-from mavclass.model.recipes import get_recipe
-from mavclass.model.sources import analytic_windows, simulate
-from mavclass.model.training import Sequences, train_network
-from mavclass.windowbatch import WindowBatch
+from mavclass.telemetry.windowbatch import WindowBatch
+from mavclass.training.loop import Sequences, train_network
+from mavclass.training.recipes import get_recipe
+from mavclass.training.sources import analytic_windows, simulate
 
 torch.set_num_threads(1)
 NAMES = ["quadcopter", "fixed-wing", "helicopter"]

@@ -87,7 +87,7 @@ def test_train_from_labelled_logs(tmp_path):
 
 def test_evaluate_plots_write_every_sweep(tmp_path):
     """--plots: confusion matrix and accuracy against window, telemetry rate and loss, as PNG and in the JSON."""
-    from mavclass.model.eval_run import LOSS_SWEEP, RATE_SWEEP, WINDOW_SWEEP
+    from mavclass.training.eval_run import LOSS_SWEEP, RATE_SWEEP, WINDOW_SWEEP
 
     out = tmp_path / "e.json"
     res = CliRunner().invoke(cli, ["evaluate", "--family", "missions", "--per-class", "1", "--seed", "5",
@@ -111,7 +111,7 @@ def test_evaluate_plots_write_every_sweep(tmp_path):
 
 
 def test_scenario_of_reads_fast_path_and_analytic_sources():
-    from mavclass.model.evaluation import scenario_of
+    from mavclass.training.evaluation import scenario_of
 
     assert scenario_of("sim:quadcopter:3:mission:patrol@cruise#4:1") == "cruise"
     assert scenario_of("sim:helicopter:0:yaw_left") == "yaw_left"

@@ -12,7 +12,7 @@ from mavclass.model.classifier import Classifier, resolve_model_path
 from mavclass.model.features import get_feature_set
 from mavclass.model.modelfile import ModelBundle, ModelFileError, Normaliser, load_model, save_model
 from mavclass.model.network import PIRNN
-from mavclass.windowbatch import WindowBatch
+from mavclass.telemetry.windowbatch import WindowBatch
 
 torch.set_num_threads(1)
 

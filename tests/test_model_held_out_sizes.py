@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mavclass.model.sources import simulate
+from mavclass.training.sources import simulate
 from sim.airframes.ranges import RANGES, _size, draw_airframes, size_band
 
 NAMES = ["quadcopter", "fixed-wing", "helicopter"]
@@ -44,8 +44,8 @@ def test_unknown_band_is_refused():
 
 
 def test_held_out_sizes_scores_both_bands_beside_each_other():
-    from mavclass.model import eval_run, eval_text
     from mavclass.model.classifier import Classifier
+    from mavclass.training import eval_run, eval_text
 
     clf = Classifier.load(threads=1)
     s = eval_run.EvalSettings("missions", 1, 3, "estimated", 2.0, "gusty")  # 2-s windows of 4-s flights: quick

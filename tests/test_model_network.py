@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from mavclass.model.network import PIRNN
-from mavclass.model.training import _chunk_starts, hybrid_loss
+from mavclass.training.loop import _chunk_starts, hybrid_loss
 
 torch.set_num_threads(1)
 
@@ -93,8 +93,8 @@ def test_chunks_are_consecutive_steps_of_one_sequence():
 
 
 def test_paper_recipe_schedule():
-    from mavclass.model.recipes import get_recipe
-    from mavclass.model.training import _lr_factor
+    from mavclass.training.loop import _lr_factor
+    from mavclass.training.recipes import get_recipe
 
     paper = get_recipe("paper")
     assert (paper.batch_samples, paper.epochs, paper.patience, paper.threshold, paper.split) == (256, 100, 30, 1e-5, (0.8, 0.1, 0.1))

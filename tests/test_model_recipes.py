@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from mavclass.model.modelfile import load_model
-from mavclass.model.plan import load_plan
+from mavclass.training.plan import load_plan
 
 ROOT = Path(__file__).resolve().parents[1]
 RECIPE_KEYS_OF_V3 = ("lr", "batch_samples", "chunk_len", "epochs", "schedule", "targets", "smoothing_seconds",

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from mavclass.model.classifier import Classifier
-from mavclass.model.sources import evaluation_windows
+from mavclass.training.sources import evaluation_windows
 
 torch.set_num_threads(1)
 MODELS = Path(__file__).resolve().parents[1] / "models"

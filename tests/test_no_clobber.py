@@ -13,14 +13,14 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from mavclass.atomic import (
+from mavclass.cli.main import cli
+from mavclass.outputs.atomic import (
     atomic_write,
     replace_target,
     write_text_atomic,
     write_via_file,
     writes_through,
 )
-from mavclass.cli.main import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 LOG = str(ROOT / "logs" / "quadcopter.tlog")
@@ -128,7 +128,7 @@ def test_dev_full_raises_naming_it_and_stays_a_device(full: Path) -> None:
 
 
 def test_dev_stdout_and_dash_go_to_our_stdout_in_order() -> None:
-    code = ("from mavclass.atomic import write_text_atomic as w\n"
+    code = ("from mavclass.outputs.atomic import write_text_atomic as w\n"
             "print('first', flush=True); w('-', 'dash\\n'); w('/dev/stdout', 'dev\\n'); print('last')\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True).stdout
     assert out == "first\ndash\ndev\nlast\n"

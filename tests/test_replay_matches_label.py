@@ -1,5 +1,5 @@
 """One answer from one log: ``label FILE`` and ``listen --replay FILE`` give each vehicle the same final
-verdict, because the live evidence is cut on label's grid (mavclass.live_evidence), not at the refresh pace."""
+verdict, because the live evidence is cut on label's grid (mavclass.live.evidence), not at the refresh pace."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ SAMPLES = [LOGS / "three-vehicles-spoof.tlog", LOGS / "fixed-wing.tlog"]
 
 
 def test_the_live_evidence_grid_is_labels_grid():
-    from mavclass.labelling import DEFAULT_HOP
-    from mavclass.live_evidence import EVIDENCE_HOP
+    from mavclass.labelling.fleet import DEFAULT_HOP
+    from mavclass.live.evidence import EVIDENCE_HOP
 
     assert EVIDENCE_HOP == DEFAULT_HOP
 
@@ -24,8 +24,8 @@ def test_replay_and_label_give_the_same_final_verdict(log):
     if not log.exists():
         pytest.skip("sample logs not generated")
     from mavclass.cli.listen_cmd import load_classifier
-    from mavclass.labelling import label_file
-    from mavclass.session import ListenConfig, run_listen
+    from mavclass.labelling.fleet import label_file
+    from mavclass.live.session import ListenConfig, run_listen
 
     rows = {r["system_id"]: r for r in label_file(log).rows}
     last = {}

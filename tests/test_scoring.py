@@ -1,4 +1,4 @@
-"""Fleet scoring (mavclass.scoring, ``mavclass label DIR --truth FILE.csv``)."""
+"""Fleet scoring (mavclass.labelling.scoring, ``mavclass label DIR --truth FILE.csv``)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 from mavclass.cli.main import cli
-from mavclass.scoring import TruthFileError, format_score, read_truth, score_report
+from mavclass.labelling.scoring import TruthFileError, format_score, read_truth, score_report
 
 CLASSES = ["quadcopter", "fixed-wing", "helicopter"]
 LOGS = Path(__file__).resolve().parents[1] / "logs"
@@ -151,7 +151,7 @@ def test_label_score_options_user_errors(tmp_path):
 
 
 def test_score_json_is_valid_when_some_rows_have_errors_and_others_no_reason():
-    from mavclass.labelling import _report, error_row
+    from mavclass.labelling.fleet import _report, error_row
 
     ok = {**_row("clean.tlog", "fixed-wing", 0.99, "fixed-wing"), "component_id": 1}
     bad = error_row("/data/broken.tlog", "unreadable: ValueError", CLASSES)

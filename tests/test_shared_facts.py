@@ -10,8 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from mavclass.model.modelfile import load_model
-from mavclass.state import ATTITUDE, N_STATE, POSITION, RATES, STATE_NAMES, VELOCITY
 from mavclass.telemetry.declared import MAV_TYPE_CLASS, combine_kinds, declared_class, firmware_kind
+from mavclass.telemetry.state import ATTITUDE, N_STATE, POSITION, RATES, STATE_NAMES, VELOCITY
 from sim.airframes import CLASS_NAMES, MAV_TYPES
 from sim.mavlink.dataflash_writer import KINDS, VARIANTS
 

@@ -229,7 +229,7 @@ def test_listen_with_signing_key_lists_only_signed_vehicles() -> None:
 
     from mavclass.bench.live_bench import udp_queue
     from mavclass.cli.main import cli
-    from mavclass.session import free_udp_port
+    from mavclass.live.session import free_udp_port
     from mavclass.telemetry.signing import SigningSink
     from sim.mavlink.fleet import fly_fleet
     from sim.mavlink.streamer import stream_vehicles

@@ -11,10 +11,10 @@ import pytest
 from click.testing import CliRunner
 from rich.console import Console
 
-from mavclass.label_report import shorten_middle, truncate_end
-from mavclass.labelling import LabelReport, error_row, format_table
-from mavclass.live_table import LiveDisplay, natural_width, render_table
-from mavclass.vehicle_status import VehicleStatus
+from mavclass.labelling.fleet import LabelReport, error_row, format_table
+from mavclass.labelling.report import shorten_middle, truncate_end
+from mavclass.live.status import VehicleStatus
+from mavclass.live.table import LiveDisplay, natural_width, render_table
 
 CLASSES = ["quadcopter", "fixed-wing", "helicopter"]
 ROOT = Path(__file__).resolve().parents[1]

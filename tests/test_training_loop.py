@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import torch
 
-from mavclass.model.batches import _ChunkBatches
-from mavclass.model.recipes import get_recipe
-from mavclass.model.sources import analytic_windows, simulate
-from mavclass.model.training import Sequences, train_network
+from mavclass.training.batches import _ChunkBatches
+from mavclass.training.loop import Sequences, train_network
+from mavclass.training.recipes import get_recipe
+from mavclass.training.sources import analytic_windows, simulate
 
 torch.set_num_threads(1)
 NAMES = ["quadcopter", "fixed-wing", "helicopter"]

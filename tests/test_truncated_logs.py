@@ -40,8 +40,8 @@ def test_the_readers_say_whether_a_file_ends_mid_record(tmp_path):
 
 def test_label_calls_a_cut_log_truncated_in_the_table_csv_and_json(tmp_path):
     """One labelling run, written the three ways ``label`` writes it (the same functions as the CLI)."""
-    from mavclass.label_report import csv_text
-    from mavclass.labelling import format_table, label_logs, report_records
+    from mavclass.labelling.fleet import format_table, label_logs, report_records
+    from mavclass.labelling.report import csv_text
 
     files = [_cut(BIN, tmp_path / "cut.bin", 0.6), _cut(TLOG, tmp_path / "cut.tlog", 0.6),
              _cut(BIN, tmp_path / "short.bin", 0.1)]

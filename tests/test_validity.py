@@ -1,5 +1,5 @@
-"""The validity gate (mavclass.validity) end to end: one small crafted .tlog per gate reason, labelled
-with the shipped model through ``mavclass.labelling.label_file``; every window must be gated with the
+"""The validity gate (mavclass.verdicts.validity) end to end: one small crafted .tlog per gate reason, labelled
+with the shipped model through ``mavclass.labelling.fleet.label_file``; every window must be gated with the
 right named reason and the vehicle called invalid, while a smooth armed flight is not gated."""
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from mavclass.labelling import label_file
-from mavclass.validity import (
+from mavclass.labelling.fleet import label_file
+from mavclass.verdicts.validity import (
     BENCH,
     IMPLAUSIBLE,
     NO_POSITION,

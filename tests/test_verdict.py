@@ -1,4 +1,4 @@
-"""The verdict layer (mavclass.verdict): window verdicts, vehicle verdicts, the one MISMATCH rule."""
+"""The verdict layer (mavclass.verdicts.verdict): window verdicts, vehicle verdicts, the one MISMATCH rule."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from mavclass.calibration import Calibration
-from mavclass.evidence import AMBIGUOUS
-from mavclass.verdict import (
+from mavclass.verdicts.calibration import Calibration
+from mavclass.verdicts.evidence import AMBIGUOUS
+from mavclass.verdicts.verdict import (
     DEFAULT_CONFIG,
     INVALID,
     ROTORCRAFT,
@@ -84,7 +84,7 @@ def test_is_mismatch_cases(declared, verdict, confidence, expected):
 
 
 def test_is_mismatch_is_reexported_by_the_monitor_with_the_new_signature():
-    from mavclass.monitor import is_mismatch as live
+    from mavclass.live.monitor import is_mismatch as live
 
     assert live("fixed-wing", ROTORCRAFT, 0.99, CLASSES) and not live("helicopter", ROTORCRAFT, 0.99, CLASSES)
     assert is_mismatch("quadcopter", "fixed-wing", 0.8, CLASSES, VerdictConfig(confident=0.75))

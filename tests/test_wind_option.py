@@ -11,7 +11,7 @@ import torch
 from click.testing import CliRunner
 
 from mavclass.cli.main import cli
-from mavclass.motion import (
+from mavclass.telemetry.motion import (
     HORIZONTAL_STILL,
     MANOEUVRE_SPREAD,
     horizontal_spread,

@@ -24,8 +24,8 @@ def _listener(in_port: int, out_port: int, seconds: float, model: str | None, re
     """Child process: ``listen udpin:127.0.0.1:IN --forward udpout:127.0.0.1:OUT`` with the real classifier."""
     import io
 
-    from ..cli.listen_cmd import load_classifier
-    from ..session import ListenConfig, run_listen
+    from mavclass.cli.listen_cmd import load_classifier
+    from mavclass.live.session import ListenConfig, run_listen
 
     classifier = load_classifier(model)
     cfg = ListenConfig(connection=f"udpin:127.0.0.1:{in_port}", forward=(f"udpout:127.0.0.1:{out_port}",),
@@ -78,11 +78,10 @@ def _run(packets: list[bytes], times: list[float], target: tuple[str, int], gcs:
 @click.option("--seed", type=int, default=0, show_default=True)
 def bench_forward(vehicles: int, seconds: float, model: str | None, seed: int) -> None:
     """Median latency added by ``listen --forward`` (vs straight loopback UDP), while it classifies."""
+    from mavclass.bench.live_bench import split_fleet, udp_queue
+    from mavclass.live.session import free_udp_port
     from sim.mavlink.encoder import encode_stream
     from sim.mavlink.fleet import class_names, fly_fleet
-
-    from ..session import free_udp_port
-    from .live_bench import split_fleet, udp_queue
 
     spec = split_fleet(vehicles, list(class_names()))
     fleet = fly_fleet(spec, "missions", seconds + 12.0, 25.0, 25.0, declare="true", seed=seed)

@@ -40,8 +40,14 @@ from pathlib import Path
 import click
 import numpy as np
 
-from .hostile_inputs import PNG_HEAD, HostileTraffic, corrupt_log, read_outcome, sample_logs
-from .live_fuzz import (
+from mavclass.bench.hostile_inputs import (
+    PNG_HEAD,
+    HostileTraffic,
+    corrupt_log,
+    read_outcome,
+    sample_logs,
+)
+from mavclass.bench.live_fuzz import (
     _rss_mb,
     clean_reception,
     label_honest,
@@ -59,7 +65,7 @@ def run_fill(packets: int, vehicles: int = 256) -> dict:
     every check and stays in the table), fed straight into a link; RSS growth of this process."""
     from pymavlink.dialects.v20 import common as mavlink2
 
-    from ..telemetry.live import LiveLink
+    from mavclass.telemetry.live import LiveLink
 
     link = LiveLink("udpin:127.0.0.1:0", start=False, max_vehicles=vehicles)
     mavs = [mavlink2.MAVLink(None, srcSystem=1 + i % 255, srcComponent=1 + i // 255) for i in range(vehicles)]
@@ -90,8 +96,8 @@ def run_signing_fuzz(n: int, window: int = 500) -> dict:
     signed ones, interleaved, over loopback into a LiveLink with the key: accepted and rejected shares."""
     from pymavlink.dialects.v20 import common as mavlink2
 
-    from ..telemetry.live import LiveLink
-    from ..telemetry.signing import enable_signing
+    from mavclass.telemetry.live import LiveLink
+    from mavclass.telemetry.signing import enable_signing
 
     key, rng = "bench key", np.random.default_rng(0)
     good = [enable_signing(mavlink2.MAVLink(None, srcSystem=s, srcComponent=1), key) for s in (1, 2, 3)]

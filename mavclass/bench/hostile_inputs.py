@@ -215,7 +215,7 @@ def corrupt_log(data: bytes, rng: np.random.Generator, kind: str | None = None) 
 def read_outcome(path: str | os.PathLike) -> tuple[str, str]:
     """("tracks", summary) or ("error", one-line reason) for a file, or ("crash", traceback line) on any other
     exception: the contract of ``read_log``."""
-    from ..telemetry.tlog import TelemetryFileError, read_log
+    from mavclass.telemetry.tlog import TelemetryFileError, read_log
 
     try:
         tracks = read_log(path)

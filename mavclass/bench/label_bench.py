@@ -68,7 +68,7 @@ def bench_label(logs: tuple[str, ...], repeat: int, copies: int, jobs: int, seco
     """Label LOGS (default: simulated logs generated in a temporary folder) against pymavlink iterating them."""
     import tempfile
 
-    from ..labelling import _classifier, find_logs, label_logs
+    from mavclass.labelling.fleet import _classifier, find_logs, label_logs
 
     tmp = None
     if logs:

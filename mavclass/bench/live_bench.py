@@ -92,12 +92,11 @@ def bench_live(vehicles: int, duration: float, rate: float, refresh: float, fami
 
     import psutil
 
+    from mavclass.live.monitor import Monitor
+    from mavclass.live.session import free_udp_port
+    from mavclass.telemetry.live import LiveLink
+    from mavclass.telemetry.track import LIVE_CAPACITY
     from sim.mavlink.fleet import class_names
-
-    from ..monitor import Monitor
-    from ..session import free_udp_port
-    from ..telemetry.live import LiveLink
-    from ..telemetry.track import LIVE_CAPACITY
 
     if os.environ.get("MAVCLASS_SWITCH"):
         sys.setswitchinterval(float(os.environ["MAVCLASS_SWITCH"]))
@@ -112,7 +111,7 @@ def bench_live(vehicles: int, duration: float, rate: float, refresh: float, fami
                                               ready, go, sent, done), daemon=True)
     child.start()
 
-    from ..cli.listen_cmd import load_classifier
+    from mavclass.cli.listen_cmd import load_classifier
 
     classifier = load_classifier(model)
     proc = psutil.Process()

@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .hostile_inputs import HostileTraffic
+from mavclass.bench.hostile_inputs import HostileTraffic
 
 
 def _rss_mb() -> float:
@@ -22,7 +22,7 @@ def _rss_mb() -> float:
 
 def clean_reception(sent: list[tuple[float, bytes]]) -> dict:
     """The Tracks a LiveLink builds from exactly these (wall time, packet) datagrams, with nothing else."""
-    from ..telemetry.live import LiveLink
+    from mavclass.telemetry.live import LiveLink
 
     link = LiveLink("udpin:127.0.0.1:0", start=False)
     try:
@@ -86,10 +86,9 @@ def run_live_fuzz(packets: int, seconds: float = 12.0, seed: int = 0, window: in
     """
     import multiprocessing as mp
 
+    from mavclass.telemetry.live import LiveLink
     from sim.mavlink.fleet import fly_fleet
     from sim.mavlink.streamer import stream_vehicles
-
-    from ..telemetry.live import LiveLink
 
     flown = fly_fleet([("quadcopter", 1), ("fixed-wing", 1), ("helicopter", 1)], family=family,
                       duration=seconds, seed=seed + 1)
@@ -197,8 +196,8 @@ def run_live_fuzz(packets: int, seconds: float = 12.0, seed: int = 0, window: in
 
 def label_honest(snap: dict, reference: dict, flown: list) -> dict:
     """Label of each honest vehicle under attack and from a clean reception, and its true class."""
-    from ..model.classifier import Classifier
-    from ..telemetry.windows import build_windows
+    from mavclass.model.classifier import Classifier
+    from mavclass.telemetry.windows import build_windows
 
     clf = Classifier.load(threads=1)
     out = {}

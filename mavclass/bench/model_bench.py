@@ -20,8 +20,8 @@ def _previous_classifier_type():
     """A Classifier whose losses are computed as before the folded inference path (the baseline)."""
     import torch
 
-    from ..model.classifier import Classifier, _run_passes, sample_indices
-    from ..model.features import make_inputs_targets, smooth_windows
+    from mavclass.model.classifier import Classifier, _run_passes, sample_indices
+    from mavclass.model.features import make_inputs_targets, smooth_windows
 
     class PreviousClassifier(Classifier):
         """``window_losses`` as it was: PIRNN.forward_all_classes (tanh, every output), np.where copies,
@@ -89,10 +89,10 @@ def bench_model(model_path, batch, repeats, runs, threads, baseline, seed) -> No
     against the previous implementation in the same run."""
     import torch
 
-    from ..model.classifier import Classifier
-    from ..model.modelfile import ModelFileError
-    from ..model.sources import simulate
-    from ..windowbatch import WindowBatch
+    from mavclass.model.classifier import Classifier
+    from mavclass.model.modelfile import ModelFileError
+    from mavclass.telemetry.windowbatch import WindowBatch
+    from mavclass.training.sources import simulate
 
     try:
         clf = Classifier.load(model_path, threads=threads)

@@ -16,11 +16,11 @@ import click
 @click.option("--seed", default=0, show_default=True, type=int)
 def bench_train(budget, per_class, test_per_class, recipe, threads, seed) -> None:
     """Paper protocol (paper family, 100 Hz, analytic derivatives): train for --budget s, test on fresh flights."""
-    from ..model.classifier import Classifier
-    from ..model.evaluation import evaluate
-    from ..model.pipeline import run_training
-    from ..model.recipes import get_recipe
-    from ..model.sources import (
+    from mavclass.model.classifier import Classifier
+    from mavclass.training.evaluation import evaluate
+    from mavclass.training.pipeline import run_training
+    from mavclass.training.recipes import get_recipe
+    from mavclass.training.sources import (
         EVAL_SEED_OFFSET,
         analytic_windows,
         default_class_names,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .main import LazyGroup
+from mavclass.cli.main import LazyGroup
 
 BENCHES: dict[str, tuple[str, str]] = {
     "sim": ("mavclass.bench.sim_bench:bench_sim", "Time paper-scale dataset generation."),

@@ -7,7 +7,7 @@ import time
 
 import click
 
-from .options import OutputPath, output_errors, wrote
+from mavclass.cli.options import OutputPath, output_errors, wrote
 
 
 @click.command()
@@ -28,9 +28,9 @@ def calibrate(model: str, output: str | None, family: str, per_class: int, secon
     Window temperature, the flight-evidence exponent (windows of one flight are correlated), a
     probability floor, and per-class residual limits beyond which a window is `unfamiliar`.
     """
-    from ..model.calibrate import fit_calibration
-    from ..model.classifier import Classifier
-    from ..model.modelfile import ModelFileError, save_model
+    from mavclass.model.classifier import Classifier
+    from mavclass.model.modelfile import ModelFileError, save_model
+    from mavclass.training.calibrate import fit_calibration
 
     try:
         clf = Classifier.load(model)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from .options import OutputPath, check_wind, output_errors, wind_option, wrote
+from mavclass.cli.options import OutputPath, check_wind, output_errors, wind_option, wrote
 
 
 @click.command("dataset")
@@ -67,7 +67,7 @@ def dataset(family: str, per_class: int, seconds: float, rate: float, rate_alias
     t_gen = time.perf_counter() - t0
     if not quiet:
         click.echo(f"simulated in {t_gen:.1f} s; writing {out} ...", err=True)
-    from ..atomic import write_via_file, writes_through
+    from mavclass.outputs.atomic import write_via_file, writes_through
 
     path = out if writes_through(out) or out.suffix == ".npz" else out.with_name(out.name + ".npz")  # as save_dataset
     with output_errors(out):  # a device or FIFO gets the bytes; a symlink's target is replaced

@@ -12,7 +12,7 @@ import threading
 
 import click
 
-from .options import check_signing_key, positive
+from mavclass.cli.options import check_signing_key, positive
 
 
 def __getattr__(name: str):
@@ -27,7 +27,7 @@ def _check_port(port: int) -> int:
     """The port, or a free one for 0; a busy port is a usage error now, not after the simulation."""
     import socket
 
-    from ..session import free_udp_port
+    from mavclass.live.session import free_udp_port
 
     if port == 0:
         return free_udp_port()
@@ -60,11 +60,10 @@ def _check_port(port: int) -> int:
 def demo(duration: float, port: int, vehicles: str, spoof: str, speed: float, seed: int,
          model: str | None, json_stdout: bool, signing_key: str | None) -> None:
     """Simulated vehicles (one spoofing its type) and the live classifier, on 127.0.0.1, for about a minute."""
+    from mavclass.cli.listen_cmd import load_classifier
+    from mavclass.live.session import ListenConfig, ListenError, run_listen, stop_on_signals
     from sim.mavlink.demo_fleet import demo_spec, fly_demo
     from sim.mavlink.streamer import open_output
-
-    from ..session import ListenConfig, ListenError, run_listen, stop_on_signals
-    from .listen_cmd import load_classifier
 
     for hint, extra in (("--vehicles", None), ("--spoof", spoof or None)):
         try:
@@ -74,7 +73,7 @@ def demo(duration: float, port: int, vehicles: str, spoof: str, speed: float, se
     port = _check_port(port)
     out = open_output(f"udpout:127.0.0.1:{port}")
     if signing_key is not None:
-        from ..telemetry.signing import SigningSink
+        from mavclass.telemetry.signing import SigningSink
 
         out = SigningSink(out, signing_key)
     # the simulator sets up (its warm-up) while the model loads, and sends once the listener is up

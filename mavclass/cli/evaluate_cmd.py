@@ -8,10 +8,10 @@ from pathlib import Path
 
 import click
 
-from ..atomic import write_text_atomic
-from ..model.eval_run import LOSS_SWEEP, RATE_SWEEP, WINDOW_SWEEP
-from .model_outputs import _drawn, evaluation_plots, rate_hint
-from .options import OutputPath, check_wind, output_errors, wind_option, wrote
+from mavclass.cli.model_outputs import _drawn, evaluation_plots, rate_hint
+from mavclass.cli.options import OutputPath, check_wind, output_errors, wind_option, wrote
+from mavclass.outputs.atomic import write_text_atomic
+from mavclass.training.eval_run import LOSS_SWEEP, RATE_SWEEP, WINDOW_SWEEP
 
 __all__ = ["evaluate", "_drawn", "LOSS_SWEEP", "RATE_SWEEP", "WINDOW_SWEEP"]
 
@@ -52,14 +52,13 @@ def evaluate(model_path, family, per_class, seed, noise, sim_rate, telemetry_rat
     """Report like the paper's Tables IV and V on fresh flights (seeds printed)."""
     import pandas as pd
 
+    from mavclass.model.classifier import Classifier
+    from mavclass.model.modelfile import ModelFileError
+    from mavclass.outputs.jsonable import to_jsonable
+    from mavclass.training import eval_run as er
+    from mavclass.training import eval_text as et
+    from mavclass.training.evaluation import noise_table
     from sim.scenarios import family_wind
-
-    from ..jsonable import to_jsonable
-    from ..model import eval_run as er
-    from ..model import eval_text as et
-    from ..model.classifier import Classifier
-    from ..model.evaluation import noise_table
-    from ..model.modelfile import ModelFileError
 
     try:
         clf = Classifier.load(model_path)

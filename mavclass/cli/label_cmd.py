@@ -1,4 +1,4 @@
-"""``mavclass label LOG...``: thin wrapper over :func:`mavclass.labelling.label_logs`."""
+"""``mavclass label LOG...``: thin wrapper over :func:`mavclass.labelling.fleet.label_logs`."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from pathlib import Path
 
 import click
 
-from ..atomic import write_text_atomic
-from .options import OutputPath, output_errors, table_width, wrote
+from mavclass.cli.options import OutputPath, output_errors, table_width, wrote
+from mavclass.outputs.atomic import write_text_atomic
 
 
 @click.command()
@@ -40,13 +40,13 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
 
     Exit status 1 when any file could not be read (its row says why).
     """
-    from ..label_report import csv_text
-    from ..labelling import format_table, label_logs, plot_report, report_records
+    from mavclass.labelling.fleet import format_table, label_logs, plot_report, report_records
+    from mavclass.labelling.report import csv_text
 
     if model is not None and not Path(model).is_file():
         raise click.ClickException(f"model file not found: {model}")
     if not dask_address:  # fail fast on a bad model (a Dask cluster loads it where it runs)
-        from ..labelling import _classifier
+        from mavclass.labelling.fleet import _classifier
 
         try:
             _classifier(model)
@@ -59,7 +59,7 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
         raise click.BadParameter("must be > 0", param_hint="--hop")
     truth_rows = None
     if truth is not None:
-        from ..scoring import TruthFileError, read_truth
+        from mavclass.labelling.scoring import TruthFileError, read_truth
 
         try:
             truth_rows = read_truth(truth)
@@ -99,8 +99,8 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
 
 def _score(report, truth_rows: dict, score_json: str | None, err: bool) -> None:
     """Print the fleet's scores (on stderr when stdout carries CSV / JSON) and write them as JSON."""
-    from ..jsonable import to_jsonable
-    from ..scoring import format_score, score_report
+    from mavclass.labelling.scoring import format_score, score_report
+    from mavclass.outputs.jsonable import to_jsonable
 
     score = score_report(report.rows, truth_rows, report.class_names)
     click.echo(("\n" if not err else "") + format_score(score), err=err)

@@ -1,4 +1,4 @@
-"""``mavclass listen [CONNECTION]``: thin wrapper over :func:`mavclass.session.run_listen`."""
+"""``mavclass listen [CONNECTION]``: thin wrapper over :func:`mavclass.live.session.run_listen`."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from .options import OutputPath, positive, wrote
+from mavclass.cli.options import OutputPath, positive, wrote
 
 
 def load_classifier(model: str | None, threads: int | None = 1):  # -> Classifier (torch imported only here)
@@ -16,8 +16,8 @@ def load_classifier(model: str | None, threads: int | None = 1):  # -> Classifie
     busy 2-core machine a second thread spin-waiting against the packet reader
     made a 20-window batch 10x slower (measured 580 ms vs 33 ms).
     """
-    from ..model.classifier import Classifier
-    from ..model.modelfile import ModelFileError
+    from mavclass.model.classifier import Classifier
+    from mavclass.model.modelfile import ModelFileError
 
     try:
         if threads is not None:
@@ -64,8 +64,8 @@ def listen(connection: str, replay: str | None, speed: float, json_stdout: bool,
     """
     import threading
 
-    from ..session import ListenConfig, ListenError, run_listen, stop_on_signals
-    from ..telemetry.connection import ConnectionStringError, check_connection
+    from mavclass.live.session import ListenConfig, ListenError, run_listen, stop_on_signals
+    from mavclass.telemetry.connection import ConnectionStringError, check_connection
 
     try:
         for text, is_forward in ((connection, False), *((f, True) for f in forward)):

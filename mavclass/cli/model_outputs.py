@@ -8,13 +8,13 @@ from typing import Any
 
 import click
 
-from .options import output_errors, wrote
+from mavclass.cli.options import output_errors, wrote
 
 
 def _loss_plot(history: dict, out: Path, plots: str | None, draw: Any) -> Path | None:
     """The loss-curve PNG, in ``--plots`` or beside the model; none beside a model written to a device or
     FIFO (that folder, /dev say, is no place for it)."""
-    from ..atomic import writes_through
+    from mavclass.outputs.atomic import writes_through
 
     if not plots and writes_through(out):
         return None
@@ -31,7 +31,7 @@ def _save_or_rescue(bundle, output: str) -> Path:
     it in the temporary folder and say where, so the training time is not lost."""
     import tempfile
 
-    from ..model.modelfile import save_model
+    from mavclass.model.modelfile import save_model
 
     try:
         return save_model(bundle, output)
@@ -65,8 +65,8 @@ def rate_hint(meanings: str) -> Any:
 
 def evaluation_plots(clf, s, ev, out: dict, pdir: Path) -> dict:
     """The confusion and reliability figures and the three sweeps, drawn and printed; the sweep records."""
-    from ..model.eval_run import sweeps
-    from ..model.plots import plot_confusion, plot_reliability, plot_sweep
+    from mavclass.training.eval_run import sweeps
+    from mavclass.training.plots import plot_confusion, plot_reliability, plot_sweep
 
     pdir.mkdir(parents=True, exist_ok=True)
     _drawn(plot_confusion, ev.summary["confusion"], pdir / "confusion.png", f"{s.family}, {s.derivatives}, {s.window:g} s")

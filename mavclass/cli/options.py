@@ -11,14 +11,14 @@ from pathlib import Path
 
 import click
 
-from ..atomic import is_stdout, replace_target, writes_through
+from mavclass.outputs.atomic import is_stdout, replace_target, writes_through
 
 
 def check_signing_key(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
     """``--signing-key``: refuse an unusable key before anything starts (the key itself is derived later)."""
     if value is None:
         return None
-    from ..telemetry.signing import signing_key
+    from mavclass.telemetry.signing import signing_key
 
     try:
         signing_key(value)
@@ -74,7 +74,7 @@ class OutputPath(click.Path):
     then a usage error before the work, not a traceback after it; the writers make missing folders.
 
     ``-`` (standard output, unless ``dash=False``: streams that share stdout with other output), a device or
-    a FIFO are accepted as they are: they are written through, never replaced (:mod:`mavclass.atomic`). A
+    a FIFO are accepted as they are: they are written through, never replaced (:mod:`mavclass.outputs.atomic`). A
     symlink is judged by the folder of its target, which is what gets replaced."""
 
     def __init__(self, folder: bool = False, dash: bool = True, **kwargs) -> None:

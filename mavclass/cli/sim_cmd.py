@@ -8,7 +8,7 @@ import threading
 
 import click
 
-from .options import OutputPath, check_signing_key, check_wind, wind_option, wrote
+from mavclass.cli.options import OutputPath, check_signing_key, check_wind, wind_option, wrote
 
 DECLARE_CHOICES = ("true", "generic", "spoof")
 DISK_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EIO}  # a failed --record, not link
@@ -83,7 +83,7 @@ def sim(vehicles: str, to: str, family: str, duration: float | None, start: str,
     except OSError as exc:
         raise click.ClickException(f"cannot write {record}: {exc.strerror or exc}") from None
     if signing_key is not None:  # sign on the way out; the recording gets the same signed packets
-        from ..telemetry.signing import SigningSink
+        from mavclass.telemetry.signing import SigningSink
 
         sink, recorder = SigningSink(sink, signing_key, also=(recorder,) if recorder else ()), None
     length = "until Ctrl-C" if duration is None else f"{duration:g} s"

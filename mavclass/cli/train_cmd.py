@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import click
 
-from .model_outputs import _loss_plot, _save_or_rescue, rate_hint
-from .options import OutputPath, check_wind, wind_option, wrote
+from mavclass.cli.model_outputs import _loss_plot, _save_or_rescue, rate_hint
+from mavclass.cli.options import OutputPath, check_wind, wind_option, wrote
 
 __all__ = ["train", "_loss_plot", "_save_or_rescue"]
 
@@ -35,11 +35,11 @@ __all__ = ["train", "_loss_plot", "_save_or_rescue"]
 def train(recipe, families, per_class, logs, manifest, seed, budget, epochs, threads, init, output, plots, wind,
           progress) -> None:
     """Train a PIRNN model and write it (with its training record) to --output."""
-    from ..model.assemble import assemble
-    from ..model.modelfile import ModelFileError, load_model
-    from ..model.pipeline import run_training
-    from ..model.plan import load_plan
-    from ..model.plots import plot_loss_curves
+    from mavclass.model.modelfile import ModelFileError, load_model
+    from mavclass.training.assemble import assemble
+    from mavclass.training.pipeline import run_training
+    from mavclass.training.plan import load_plan
+    from mavclass.training.plots import plot_loss_curves
 
     try:
         plan = load_plan(recipe)

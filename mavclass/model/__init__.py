@@ -1,4 +1,4 @@
-"""PIRNN model: invariant features, network, model file, classifier, training and evaluation.
+"""PIRNN model for inference: invariant features, network, model file and the classifier.
 
 Importing this package is cheap; the heavy parts import torch when used.
 """
@@ -10,11 +10,11 @@ __all__ = ["Classifier", "Classification", "ModelFileError", "AMBIGUOUS"]
 
 def __getattr__(name: str):
     if name in ("Classifier", "Classification", "AMBIGUOUS"):
-        from . import classifier
+        from mavclass.model import classifier
 
         return getattr(classifier, name)
     if name == "ModelFileError":
-        from .modelfile import ModelFileError
+        from mavclass.model.modelfile import ModelFileError
 
         return ModelFileError
     raise AttributeError(name)

@@ -5,7 +5,7 @@ then for each class i, L_i = mean over the window's samples of the
 weighted mean squared error between predicted and observed standardised
 targets; p_i = softmax(-gamma * L_i); the label is argmin L_i.
 
-A window whose data carry no motion (:func:`mavclass.motion.is_informative`
+A window whose data carry no motion (:func:`mavclass.telemetry.motion.is_informative`
 false: parked, or hovering perfectly still) is labelled ``ambiguous`` with the
 reason, and its probabilities are reported as uniform (1/C each) since the
 data cannot favour any class; its losses are still given. An informative
@@ -28,13 +28,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..calibration import Calibration
-from ..evidence import AMBIGUOUS as AMBIGUOUS  # one name for "no class", re-exported
-from ..motion import STATIC_THRESHOLD
-from ..windowbatch import WindowBatch
-from .features import make_inputs_targets, smooth_windows
-from .modelfile import ModelBundle, ModelFileError, load_model
-from .network import AllClassInference
+from mavclass.model.features import make_inputs_targets, smooth_windows
+from mavclass.model.modelfile import ModelBundle, ModelFileError, load_model
+from mavclass.model.network import AllClassInference
+from mavclass.telemetry.motion import STATIC_THRESHOLD
+from mavclass.telemetry.windowbatch import WindowBatch
+from mavclass.verdicts.calibration import Calibration
+from mavclass.verdicts.evidence import (
+    AMBIGUOUS as AMBIGUOUS,  # one name for "no class", re-exported
+)
 
 DEFAULT_MODEL_NAME = "default.pt"
 ROWS_PER_PASS = 1024  # samples per forward pass (times the classes); 2048 and 4096 measured within noise of it (2026-12)
@@ -241,7 +243,7 @@ class Classifier:
 
     def predict_proba(self, windows: WindowBatch) -> np.ndarray:
         """Calibrated class probabilities (W, C), columns in ``class_names`` order (scikit-learn style)."""
-        from ..calibration import window_probabilities
+        from mavclass.verdicts.calibration import window_probabilities
 
         losses = self.window_losses(windows.states, windows.derivatives, rate=windows.rate)
         return window_probabilities(losses, self.gamma, self.calibration, self.class_names)
@@ -249,8 +251,8 @@ class Classifier:
     def predict(self, windows: WindowBatch) -> list[str]:
         """One verdict per window (a class, rotorcraft, ambiguous, invalid, unfamiliar): the windows'
         own data pass the validity gate (no track: no status or raw-rate checks)."""
-        from ..validity import gate_windows
-        from ..verdict import judge_windows
+        from mavclass.verdicts.validity import gate_windows
+        from mavclass.verdicts.verdict import judge_windows
 
         cls = self.classify(windows)
         return judge_windows(cls.losses, cls.informative, gate_windows(windows), self.class_names, self.gamma,

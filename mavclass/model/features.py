@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..state import POSITION, RATES, VELOCITY
+from mavclass.telemetry.state import POSITION, RATES, VELOCITY
 
 GRAVITY_NED = np.array([0.0, 0.0, 9.81])
 

@@ -10,7 +10,7 @@ code. Keys:
 - ``weights``: the network's state dict; ``input_mean``/``input_std``/
   ``target_mean``/``target_std``/``target_weights``: float32 vectors.
 
-Files are written atomically (:mod:`mavclass.atomic`: temporary file, then ``os.replace``).
+Files are written atomically (:mod:`mavclass.outputs.atomic`: temporary file, then ``os.replace``).
 """
 
 from __future__ import annotations
@@ -24,10 +24,10 @@ from pathlib import Path
 
 import torch
 
-from ..atomic import atomic_write
-from ..calibration import Calibration
-from .features import get_feature_set
-from .network import PIRNN
+from mavclass.model.features import get_feature_set
+from mavclass.model.network import PIRNN
+from mavclass.outputs.atomic import atomic_write
+from mavclass.verdicts.calibration import Calibration
 
 FORMAT = "mavclass-pirnn"
 FORMAT_VERSION = 1

@@ -106,7 +106,7 @@ def open_connection(connection: str, source_system: int = 255, source_component:
         except OSError:
             raise
         except Exception as exc:  # pymavlink's file readers fail on damaged logs with any kind of error
-            from .errors import TelemetryFileError
+            from mavclass.telemetry.errors import TelemetryFileError
 
             raise TelemetryFileError(f"{connection}: cannot open ({type(exc).__name__}: {exc})") from None
     port = getattr(conn, "port", None)

@@ -49,12 +49,12 @@ from array import array
 
 import numpy as np
 
-from .dataflash_open import _close_reader, _construct, open_dataflash  # noqa: F401 - re-exported
-from .declared import CLASS_MAV_TYPE, NAME_MAV_TYPE, combine_kinds, firmware_kind
-from .errors import TelemetryFileError, dataflash_ends_mid_record, mark_truncated
-from .geo import course_to_ne, geodetic_to_ned, valid_fix
-from .quiet import _quiet
-from .track import FILE_CAPACITY, Track
+from mavclass.telemetry.dataflash_open import _close_reader, _construct, open_dataflash  # noqa: F401 - re-exported
+from mavclass.telemetry.declared import CLASS_MAV_TYPE, NAME_MAV_TYPE, combine_kinds, firmware_kind
+from mavclass.telemetry.errors import TelemetryFileError, dataflash_ends_mid_record, mark_truncated
+from mavclass.telemetry.geo import course_to_ne, geodetic_to_ned, valid_fix
+from mavclass.telemetry.quiet import _quiet
+from mavclass.telemetry.track import FILE_CAPACITY, Track
 
 EKF_MESSAGES = ("XKF1", "NKF1", "EKF1")
 HEALTH_MESSAGES = ("XKF4", "NKF4", "EKF4")

@@ -7,8 +7,8 @@ import contextlib
 import os
 from typing import Any
 
-from .errors import TelemetryFileError, require_log_file
-from .quiet import _quiet
+from mavclass.telemetry.errors import TelemetryFileError, require_log_file
+from mavclass.telemetry.quiet import _quiet
 
 
 def _close_reader(reader: object) -> None:

@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..windowbatch import WindowBatch
-from .track import FILE_CAPACITY, Track
-from .windows import build_windows
+from mavclass.telemetry.track import FILE_CAPACITY, Track
+from mavclass.telemetry.windowbatch import WindowBatch
+from mavclass.telemetry.windows import build_windows
 
 
 def _mav_type(airframe: str) -> int | None:

@@ -18,7 +18,7 @@ Design (why):
   :mod:`mavclass.telemetry.vehicle_table`, the packet reader (whole
   datagrams, byte streams) in :mod:`mavclass.telemetry.live_reader`, the
   connection opening in :mod:`mavclass.telemetry.connection`.
-- ``forward`` (``listen --forward``, :mod:`mavclass.forwarding`): every chunk
+- ``forward`` (``listen --forward``, :mod:`mavclass.telemetry.forwarding`): every chunk
   read is passed on unchanged before it is parsed; what the sinks send back
   is queued to the vehicles.
 - Bad input is counted, never raised: pymavlink's BAD_DATA by reason (CRC,
@@ -37,13 +37,13 @@ import time
 from collections import OrderedDict, deque
 from typing import Any
 
-from ..atomic import with_parent
-from .connection import open_connection
-from .live_reader import LinkReader, _bad_reason  # noqa: F401 - _bad_reason re-exported
-from .routing import MESSAGE_IDS, SystemParameters
-from .signing import SignatureVerifier
-from .track import LIVE_CAPACITY, Track
-from .vehicle_table import (  # noqa: F401 - re-exported
+from mavclass.outputs.atomic import with_parent
+from mavclass.telemetry.connection import open_connection
+from mavclass.telemetry.live_reader import LinkReader, _bad_reason  # noqa: F401 - _bad_reason re-exported
+from mavclass.telemetry.routing import MESSAGE_IDS, SystemParameters
+from mavclass.telemetry.signing import SignatureVerifier
+from mavclass.telemetry.track import LIVE_CAPACITY, Track
+from mavclass.telemetry.vehicle_table import (  # noqa: F401 - re-exported
     _LEVEL_UP,
     _LEVELS,
     _SAMPLE_TYPES,
@@ -73,7 +73,7 @@ class LiveLink(LinkReader, VehicleTable):
     good packet received to a .tlog. ``heartbeat`` sends a GCS HEARTBEAT at
     1 Hz (default: on for every link but ``udpin:``, where vehicles speak first). ``signing_key`` (a
     passphrase or 64 hex characters, see :func:`mavclass.telemetry.signing.signing_key`) accepts only
-    packets signed with that key. ``forwarder`` (a :class:`mavclass.forwarding.Forwarder`) gets every
+    packets signed with that key. ``forwarder`` (a :class:`mavclass.telemetry.forwarding.Forwarder`) gets every
     chunk read, unchanged. The reader starts at once unless
     ``start=False``; :meth:`stop` ends it and closes everything.
     """
@@ -107,7 +107,7 @@ class LiveLink(LinkReader, VehicleTable):
         self.forwarder = forwarder
         self._encoder = mavlink2.MAVLink(None, srcSystem=source_system, srcComponent=source_component)
         if self.verifier is not None:
-            from .signing import enable_signing
+            from mavclass.telemetry.signing import enable_signing
 
             enable_signing(self._encoder, self.verifier.key)  # what we send is signed too
             self.verifier.install(self._conn.mav)

@@ -11,7 +11,7 @@ import sys
 import time
 from typing import Any
 
-from .signing import reject_reason
+from mavclass.telemetry.signing import reject_reason
 
 
 def _bad_reason(msg: Any) -> str:

@@ -12,8 +12,8 @@ import importlib.util
 import os
 from pathlib import Path
 
-from .errors import TelemetryFileError
-from .track import FILE_CAPACITY, Track
+from mavclass.telemetry.errors import TelemetryFileError
+from mavclass.telemetry.track import FILE_CAPACITY, Track
 
 _DATAFLASH_HEAD = b"\xa3\x95"
 _ULOG_HEAD = b"ULog"
@@ -84,15 +84,17 @@ def read_log(path: str | os.PathLike, capacity: int = FILE_CAPACITY, stats: dict
     if kind == "empty":
         raise TelemetryFileError(f"{path}: empty file")
     if kind == "tlog":
-        from .tlog_reader import read_tlog
+        from mavclass.telemetry.tlog_reader import read_tlog
 
         tracks = read_tlog(path, capacity=capacity, stats=stats)
     elif kind == "ulog":
-        from .ulog import read_ulog  # written alongside; imported only when a ULog is met
+        from mavclass.telemetry.ulog import (
+            read_ulog,  # written alongside; imported only when a ULog is met
+        )
 
         tracks = read_ulog(path, capacity=capacity, stats=stats)
     else:
-        from .dataflash import read_dataflash
+        from mavclass.telemetry.dataflash import read_dataflash
 
         tracks = read_dataflash(path, capacity=capacity, stats=stats)
     if not any(len(t.position) or len(t.attitude) for t in tracks.values()):

@@ -56,9 +56,9 @@ from typing import Any
 
 import numpy as np
 
-from .declared import NON_VEHICLE_TYPES
-from .geo import geodetic_to_ned, valid_fix
-from .track import TRACKED_PARAMETERS, Track, position_stream
+from mavclass.telemetry.declared import NON_VEHICLE_TYPES
+from mavclass.telemetry.geo import geodetic_to_ned, valid_fix
+from mavclass.telemetry.track import TRACKED_PARAMETERS, Track, position_stream
 
 POSITION, ATTITUDE, GLOBAL, HEARTBEAT, EXT_STATE, GPS_RAW, EKF_STATUS, ESTIMATOR, PARAM, BAD = range(10)
 KIND: dict[str, int] = {

@@ -1,6 +1,6 @@
 """What a vehicle says about itself over time (armed, landed, GPS fix, estimator health), on its own clock.
 
-The validity gate (:mod:`mavclass.validity`) asks, for each window, what the
+The validity gate (:mod:`mavclass.verdicts.validity`) asks, for each window, what the
 vehicle reported during it: a window flown disarmed, on the ground, with no
 3D fix under a GPS-derived position, or with an estimator that says its
 position is not valid, is not flight data. Readers (tlog, live link,

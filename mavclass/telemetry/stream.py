@@ -13,7 +13,7 @@ from array import array
 
 import numpy as np
 
-from .clock import (
+from mavclass.telemetry.clock import (
     JUMP_REVOKE_SAMPLES,
     LATE_AHEAD_MAX,
     LATE_RUN,

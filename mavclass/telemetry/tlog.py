@@ -10,10 +10,10 @@ Nothing imports this module back, so it closes no import circle.
 
 from __future__ import annotations
 
-from .declared import NON_VEHICLE_TYPES
-from .errors import TelemetryFileError
-from .logfile import read_log, sniff_log
-from .tlog_reader import MAX_FILE_VEHICLES, TLOG_TYPES, open_tlog, read_tlog
+from mavclass.telemetry.declared import NON_VEHICLE_TYPES
+from mavclass.telemetry.errors import TelemetryFileError
+from mavclass.telemetry.logfile import read_log, sniff_log
+from mavclass.telemetry.tlog_reader import MAX_FILE_VEHICLES, TLOG_TYPES, open_tlog, read_tlog
 
 __all__ = ["MAX_FILE_VEHICLES", "NON_VEHICLE_TYPES", "TLOG_TYPES", "TelemetryFileError", "open_tlog", "read_log",
            "read_tlog", "sniff_log"]

@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import os
 
-from .errors import TelemetryFileError, mark_truncated, tlog_ends_mid_record
-from .routing import (
+from mavclass.telemetry.errors import TelemetryFileError, mark_truncated, tlog_ends_mid_record
+from mavclass.telemetry.routing import (
     BAD,
     DATA_KINDS,
     HEARTBEAT,
@@ -34,7 +34,7 @@ from .routing import (
     SystemParameters,
     declares_vehicle,
 )
-from .track import FILE_CAPACITY, Track
+from mavclass.telemetry.track import FILE_CAPACITY, Track
 
 TLOG_TYPES = ROUTED_TYPES
 MAX_FILE_VEHICLES = 1024

@@ -43,15 +43,15 @@ from typing import Any
 
 import numpy as np
 
-from .clock import (
+from mavclass.telemetry.clock import (
     JUMP_REVOKE_SAMPLES,
     LATE_AHEAD_MAX,
     LATE_RUN,
     REBOOT_CONFIRM_MS,
     REBOOT_TOLERANCE_MS,
 )
-from .status import StatusSeries
-from .stream import (
+from mavclass.telemetry.status import StatusSeries
+from mavclass.telemetry.stream import (
     ANGLE_LIMIT_RAD,
     ATTITUDE_FIELDS,
     FILE_CAPACITY,
@@ -127,7 +127,7 @@ class Track:
 
     def set_heartbeat(self, mav_type: int, autopilot: int | None = None) -> None:
         """Record the declared MAV_TYPE (and autopilot) of the latest HEARTBEAT."""
-        from .declared import declared_name
+        from mavclass.telemetry.declared import declared_name
 
         self.mav_type = int(mav_type)
         self.autopilot = None if autopilot is None else int(autopilot)
@@ -146,7 +146,7 @@ class Track:
             return
         self.parameters[name] = v
         if self.mav_type is not None:
-            from .declared import declared_name
+            from mavclass.telemetry.declared import declared_name
 
             self.declared = declared_name(self.mav_type, self.parameters)
 
@@ -155,7 +155,7 @@ class Track:
     def declared_class(self) -> str | None:
         """The class of what the vehicle declares: "quadcopter" (any multirotor), "fixed-wing",
         "helicopter", "vtol", or None (see :func:`mavclass.telemetry.declared.declared_class`)."""
-        from .declared import declared_class
+        from mavclass.telemetry.declared import declared_class
 
         return declared_class(self.declared if self.declared is not None else self.mav_type)
 

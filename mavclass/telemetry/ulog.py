@@ -49,11 +49,11 @@ import os
 import numpy as np
 from pyulog import ULog
 
-from .dataflash import _euler_rates, _interp_rates
-from .declared import declared_name
-from .errors import TelemetryFileError, mark_truncated
-from .track import FILE_CAPACITY, MAX_TIME_MS, Track
-from .ulog_bounded import MAX_FIELDS, MAX_INFO, MAX_ITEMS, TOPICS, _open
+from mavclass.telemetry.dataflash import _euler_rates, _interp_rates
+from mavclass.telemetry.declared import declared_name
+from mavclass.telemetry.errors import TelemetryFileError, mark_truncated
+from mavclass.telemetry.track import FILE_CAPACITY, MAX_TIME_MS, Track
+from mavclass.telemetry.ulog_bounded import MAX_FIELDS, MAX_INFO, MAX_ITEMS, TOPICS, _open
 
 MAV_AUTOPILOT_PX4 = 12
 VTOL_MAV_TYPES = frozenset(range(19, 26))  # VTOL_TAILSITTER_DUOROTOR .. VTOL_RESERVED5

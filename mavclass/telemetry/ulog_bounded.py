@@ -13,8 +13,8 @@ from typing import Any
 
 from pyulog import ULog
 
-from .errors import TelemetryFileError, require_log_file
-from .quiet import _quiet
+from mavclass.telemetry.errors import TelemetryFileError, require_log_file
+from mavclass.telemetry.quiet import _quiet
 
 # topic -> cap on its messages, in multiples of ``capacity`` (gyros run faster than the attitude)
 TOPICS: dict[str, int] = {

@@ -29,9 +29,17 @@ from __future__ import annotations
 import struct
 from typing import Any
 
-from .live_reader import _bad_reason
-from .routing import BAD, DATA_KINDS, HEARTBEAT, KIND, PARAM, Router, declares_vehicle
-from .track import Track
+from mavclass.telemetry.live_reader import _bad_reason
+from mavclass.telemetry.routing import (
+    BAD,
+    DATA_KINDS,
+    HEARTBEAT,
+    KIND,
+    PARAM,
+    Router,
+    declares_vehicle,
+)
+from mavclass.telemetry.track import Track
 
 ESTABLISHED_SAMPLES = 20
 ESTABLISHED_SECONDS = 2.0

@@ -27,9 +27,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from ..windowbatch import WindowBatch
-from .derivatives import estimate_derivatives
-from .track import Track
+from mavclass.telemetry.derivatives import estimate_derivatives
+from mavclass.telemetry.track import Track
+from mavclass.telemetry.windowbatch import WindowBatch
 
 _ROLL, _YAW = 0, 2  # columns of the attitude stream to unwrap
 _BLOCK_S = 600  # long spans are resampled in blocks of about this many seconds (bounded memory)

@@ -1,0 +1,229 @@
+"""The ``label`` report: rows and timeline as DataFrames, JSON records, the terminal table, the plot.
+
+Kept apart from the labelling work (:mod:`mavclass.labelling.fleet`), which makes the rows.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from mavclass.outputs.atomic import save_figure_atomic
+from mavclass.outputs.classnames import short_name
+from mavclass.outputs.jsonable import to_jsonable
+from mavclass.verdicts.evidence import AMBIGUOUS
+
+MAX_PLOT_VEHICLES = 12
+
+
+@dataclass
+class LabelReport:
+    """All files: ``rows`` (one per log and vehicle) and ``timeline`` (one per window) as DataFrames."""
+
+    rows: pd.DataFrame
+    timeline: pd.DataFrame
+    class_names: list[str]
+    paths: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def failed(self) -> bool:
+        return bool(self.rows["error"].notna().any()) if len(self.rows) else False
+
+
+# --- output ------------------------------------------------------------------------------------
+
+
+def report_records(report: LabelReport) -> list[dict[str, Any]]:
+    """JSON-ready rows: NaN -> None, shares nested under ``shares`` as well as flat."""
+    out = []
+    for rec in report.rows.to_dict(orient="records"):
+        clean = {k: to_jsonable(v) for k, v in rec.items()}
+        clean["shares"] = {k[len("share_"):]: clean[k] for k in rec if k.startswith("share_")}
+        out.append(clean)
+    return out
+
+
+CSV_DIGITS = 4  # significant digits of CSV numbers (a confidence of 0.9999999999999998 reads 1)
+
+
+def _sig(value: float) -> str:
+    """``value`` to CSV_DIGITS significant digits, but never cut above the unit: a time of 12345.6 s reads
+    12346, not 1.235e+04 (tiny values keep their exponent: 5.503e-14)."""
+    if abs(value) >= 10 ** CSV_DIGITS:
+        return f"{value:.0f}"
+    return f"{value:.{CSV_DIGITS}g}"
+
+
+def csv_text(df: pd.DataFrame) -> str:
+    """The CSV of ``df`` with its floats rounded (:func:`_sig`); JSON keeps its own rounding."""
+    return df.to_csv(index=False, float_format=_sig)
+
+
+# Narrow headers for the terminal table (CSV and JSON keep every column with its full name).
+TABLE_HEADERS = {"system_id": "sys", "component_id": "comp", "confidence": "conf", "windows": "win",
+                 "evidence": "evid", "manoeuvring": "manoeuv", "mismatch": "flag"}
+REASON_WIDTH = 20  # characters of the reason column kept while other columns are dropped to fit
+FILE_WIDTHS = (16, 10)  # a long file name is shortened to these (in two steps) before columns go
+ELLIPSIS = "…"
+
+
+@dataclass
+class TableColumn:
+    """One column of the terminal table: header, cells as text, right-aligned or not."""
+
+    header: str
+    cells: list[str]
+    right: bool = False
+
+    @property
+    def width(self) -> int:
+        return max([len(self.header), *map(len, self.cells)])
+
+
+def shorten_middle(text: str, width: int) -> str:
+    """``text`` cut in the middle to ``width`` characters (the start and the suffix of a file name stay)."""
+    if len(text) <= width:
+        return text
+    if width <= 1:
+        return ELLIPSIS[:width]
+    tail = (width - 1) // 2
+    return text[:width - 1 - tail] + ELLIPSIS + (text[-tail:] if tail else "")
+
+
+def truncate_end(text: str, width: int) -> str:
+    """``text`` cut at the end to ``width`` characters, with an ellipsis when anything is lost."""
+    return text if len(text) <= width else text[:max(0, width - 1)] + ELLIPSIS[:width]
+
+
+def _cell_2f(v: Any) -> str:
+    return "" if pd.isna(v) else f"{v:.2f}"
+
+
+def _cell_int(v: Any) -> str:
+    return "" if pd.isna(v) else str(int(v))
+
+
+def _table_columns(report: LabelReport) -> list[TableColumn]:
+    """Every column of the terminal table in display order, cells as full text (nothing cut yet)."""
+    df = report.rows
+    num, whole = _cell_2f, _cell_int
+    declared = df["declared_name"].fillna(df["declared"]).fillna("?")
+    why = df["error"].fillna(df["reason"]).fillna(df["phases"]).fillna(df["note"]).fillna("")
+    cols = [TableColumn("file", [Path(f).name for f in df["file"]]),
+            TableColumn("sys", [whole(v) for v in df["system_id"]], right=True),
+            TableColumn("declared", [str(v) for v in declared]),
+            TableColumn("label", ["" if pd.isna(v) else str(v) for v in df["label"]]),
+            TableColumn("conf", [num(v) for v in df["confidence"]], right=True)]
+    cols += [TableColumn(f"p {short_name(c)}", [num(v) for v in df[f"p_{c}"]], right=True) for c in report.class_names]
+    cols += [TableColumn(TABLE_HEADERS[k], [whole(v) for v in df[k]], right=True)
+             for k in ("windows", "evidence", "manoeuvring")]
+    cols.append(TableColumn("flag", ["MISMATCH" if v else "" for v in df["mismatch"]]))
+    if any(why):
+        cols.append(TableColumn("why", [str(v) for v in why]))
+    return cols
+
+
+def _table_width(cols: Sequence[TableColumn]) -> int:
+    return sum(c.width for c in cols) + max(0, len(cols) - 1)
+
+
+def _cut(col: TableColumn, width: int, how: Callable[[str, int], str]) -> TableColumn:
+    return TableColumn(col.header, [how(v, width) for v in col.cells], col.right)
+
+
+def _fit_columns(cols: list[TableColumn], width: int) -> list[TableColumn]:
+    """Columns chosen by priority to fit ``width``: the reason (at REASON_WIDTH) and the counts go first,
+    then the file name is shortened in the middle, then the class probabilities go; sys, declared, label,
+    conf and flag always stay. The reason then gets whatever room is left, truncated at its end."""
+    why = next((c for c in cols if c.header == "why"), None)
+    rest = [c for c in cols if c is not why]
+    short_why = [_cut(why, REASON_WIDTH, truncate_end)] if why else []
+    drops = [["manoeuv"], ["evid"], ["win"], [FILE_WIDTHS[0]],
+             *[[c.header] for c in reversed(rest) if c.header.startswith("p ")], [FILE_WIDTHS[1]]]
+    for step in [[], *drops]:
+        for item in step:
+            if isinstance(item, int):
+                rest = [_cut(c, item, shorten_middle) if c.header == "file" else c for c in rest]
+            else:
+                rest = [c for c in rest if c.header != item]
+        if _table_width(rest + short_why) <= width:
+            break
+    room = width - _table_width(rest) - 1
+    if why and room >= min(REASON_WIDTH, why.width):
+        rest.append(_cut(why, room, truncate_end))
+    return rest
+
+
+def _render_columns(cols: Sequence[TableColumn]) -> str:
+    """Header and rows, one space between columns; numbers right-aligned, text left-aligned (last: no pad)."""
+    def line(cells: Sequence[str]) -> str:
+        parts = [v.rjust(c.width) if c.right else v.ljust(c.width) for c, v in zip(cols, cells, strict=True)]
+        return " ".join(parts).rstrip()
+
+    lines = [line([c.header for c in cols])]
+    lines += [line([c.cells[i] for c in cols]) for i in range(len(cols[0].cells))]
+    return "\n".join(lines)
+
+
+def format_table(report: LabelReport, width: int | None = None) -> str:
+    """The terminal table: the verdict, the class probabilities, the flag, why.
+
+    With ``width`` (a terminal's columns) the columns are chosen by priority to fit it (sys, declared,
+    label, conf and flag always readable); without, the full fixed layout, nothing cut, for files and pipes.
+    """
+    if report.rows.empty:
+        return "(no logs)"
+    cols = _table_columns(report)
+    return _render_columns(cols if width is None else _fit_columns(cols, width))
+
+
+def plot_report(report: LabelReport, path: str | os.PathLike) -> None:
+    """Flight path coloured by window label, and confidences over time, one row per vehicle."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    vehicles = report.paths[:MAX_PLOT_VEHICLES]  # a figure, not an archive: bounded size
+    n = max(1, len(vehicles))
+    fig, axes = plt.subplots(n, 2, figsize=(11, 3.6 * n), squeeze=False)
+    palette = {c: f"C{i}" for i, c in enumerate(report.class_names)}
+    palette[AMBIGUOUS] = "0.6"
+    for (ax_path, ax_conf), veh in zip(axes, vehicles, strict=False):
+        for lab, north, east in zip(veh["label"], veh["north"], veh["east"], strict=False):
+            ax_path.plot(east, north, color=palette.get(lab, "k"), lw=1.5)
+        ax_path.set_xlabel("east (m)")
+        ax_path.set_ylabel("north (m)")
+        ax_path.set_aspect("equal", adjustable="datalim")
+        name = f"{Path(veh['file']).name} sys {veh['system_id']}/{veh['component_id']}"
+        ax_path.set_title(name, fontsize=9)
+        tl = report.timeline[(report.timeline["file"] == veh["file"])
+                             & (report.timeline["system_id"] == veh["system_id"])
+                             & (report.timeline["component_id"] == veh["component_id"])]
+        mid = (tl["t_start"] + tl["t_end"]) / 2
+        for c in report.class_names:  # each window drawn over the time it covers, joined at the middles
+            ax_conf.hlines(tl[f"p_{c}"], tl["t_start"], tl["t_end"], color=palette[c], lw=2, alpha=0.5)
+            ax_conf.plot(mid, tl[f"p_{c}"], color=palette[c], label=c, marker=".", lw=1)
+        amb = tl[~tl["informative"].astype(bool)]
+        for t0, t1 in zip(amb["t_start"], amb["t_end"], strict=False):
+            ax_conf.axvspan(t0, t1, color="0.9", lw=0)
+        ax_conf.set_ylim(-0.02, 1.02)
+        ax_conf.set_xlabel("time (s, vehicle clock); bars: each window's span")
+        ax_conf.set_ylabel("confidence")
+        ax_conf.legend(fontsize=8, loc="center right")
+    if not vehicles:
+        axes[0][0].text(0.5, 0.5, "no labelled vehicles", ha="center", va="center")
+    handles = [plt.Line2D([], [], color=col, lw=2) for col in palette.values()]
+    fig.legend(handles, list(palette), loc="upper center", ncol=len(palette), fontsize=8)
+    if len(report.paths) > len(vehicles):
+        fig.suptitle(f"first {len(vehicles)} of {len(report.paths)} vehicles", x=0.02, ha="left", fontsize=8)
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    try:
+        save_figure_atomic(fig, path, dpi=110)
+    finally:
+        plt.close(fig)

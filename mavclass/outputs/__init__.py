@@ -1,0 +1,1 @@
+"""Output helpers every layer may use: atomic file writers, NaN-free JSON, short class names."""

@@ -1,0 +1,71 @@
+"""How much motion a window carries, judged from the data alone (never from the model).
+
+A vehicle parked or hovering perfectly still produces the same telemetry
+whatever it is, so no classifier can tell it apart; such windows must be
+reported ``ambiguous``. The score is the largest of speed, angular rate,
+acceleration and angular acceleration over the window, each divided by a
+small reference scale: a score below 1 means the window is static.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from mavclass.telemetry.state import RATES, VELOCITY
+
+# Reference scales: well above float32 / millisecond quantisation noise of
+# MAVLink telemetry, well below any real manoeuvre.
+SPEED_SCALE = 0.05  # m/s
+RATE_SCALE = 0.01  # rad/s
+ACCEL_SCALE = 0.05  # m/s^2
+ANG_ACCEL_SCALE = 0.05  # rad/s^2
+STATIC_THRESHOLD = 1.0
+
+
+def motion_score(states: np.ndarray, derivatives: np.ndarray) -> np.ndarray:
+    """Score for windows shaped (..., T, 12): the max over time of the scaled motion magnitudes."""
+    states = np.asarray(states, dtype=np.float64)
+    derivatives = np.asarray(derivatives, dtype=np.float64)
+    speed = np.linalg.norm(states[..., VELOCITY], axis=-1) / SPEED_SCALE
+    rate = np.linalg.norm(states[..., RATES], axis=-1) / RATE_SCALE
+    accel = np.linalg.norm(derivatives[..., VELOCITY], axis=-1) / ACCEL_SCALE
+    ang_accel = np.linalg.norm(derivatives[..., RATES], axis=-1) / ANG_ACCEL_SCALE
+    per_step = np.maximum.reduce([speed, rate, accel, ang_accel])
+    return np.nanmax(per_step, axis=-1)
+
+
+def is_informative(states: np.ndarray, derivatives: np.ndarray) -> np.ndarray:
+    """True where a window carries motion a classifier can judge."""
+    return motion_score(states, derivatives) >= STATIC_THRESHOLD
+
+
+# Horizontal manoeuvre: in closed-loop flight the autopilot's thrust and rate loops hide every
+# rotorcraft difference but the horizontal drag slope (k_v/m), and an unknown wind absorbs a
+# constant horizontal velocity; what is left to tell a quadcopter from a helicopter is how much the
+# horizontal velocity varies over the window (scripts/identifiability.py). 0.5 m/s was picked on
+# evaluation seed 11 (never a reported seed) as the spread above which the shipped model is
+# >= 98% right on gusty missions.
+MANOEUVRE_SPREAD = 0.5  # m/s
+
+
+def horizontal_spread(states: np.ndarray) -> np.ndarray:
+    """Spread of the horizontal ground velocity over windows (..., T, 12): sqrt(var vn + var ve), m/s."""
+    v = np.asarray(states, dtype=np.float64)[..., 3:5]
+    return np.sqrt(np.nanvar(v[..., 0], axis=-1) + np.nanvar(v[..., 1], axis=-1))
+
+
+# Horizontally still: a window whose horizontal ground speed never exceeds this is a take-off,
+# climb, descent or landing, or a still hover. In calm air an autopilot-flown quadcopter and
+# helicopter fly such windows alike to within the motion floor above
+# (scripts/identifiability.py --twins), so they cannot be told apart from the data.
+HORIZONTAL_STILL = 0.1  # m/s
+
+
+def max_horizontal_speed(states: np.ndarray) -> np.ndarray:
+    """Largest horizontal ground speed over windows (..., T, 12), m/s."""
+    v = np.asarray(states, dtype=np.float64)[..., 3:5]
+    with warnings.catch_warnings():  # a window without a finite sample gives NaN, quietly
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmax(np.hypot(v[..., 0], v[..., 1]), axis=-1)

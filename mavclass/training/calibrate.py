@@ -1,0 +1,88 @@
+"""Fit a model's confidence calibration on held-out simulated flights (``mavclass calibrate``).
+
+The flights are drawn with seeds ``seed + CALIBRATION_SEED_OFFSET``, apart from
+training seeds and from evaluation seeds (``EVAL_SEED_OFFSET``), whole from the
+mission start as logs run, through the telemetry path at drawn message rates
+and packet loss, cut into windows every half window as ``mavclass label``
+cuts logs, and gated by the same validity gate. See :mod:`mavclass.verdicts.calibration`
+for what is fitted.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mavclass.training.sources import TelemetrySettings, simulate, telemetry_windows
+from mavclass.verdicts.calibration import (
+    Calibration,
+    fit_flight_exponent,
+    fit_temperature,
+    residual_limits,
+)
+from mavclass.verdicts.evidence import covered_windows
+from mavclass.verdicts.validity import gate_windows
+from mavclass.verdicts.verdict import DEFAULT_CONFIG
+
+CALIBRATION_SEED_OFFSET = 3_333_333
+
+
+def calibration_windows(class_names: list[str], per_class: int, seed: int, flight_seconds: float,
+                        window_seconds: float, grid_rate: float, family: str = "missions",
+                        rates: tuple[float, float] = (4.0, 50.0), loss: tuple[float, float] = (0.0, 0.3)):
+    """Labelled windows (every half window) of held-out whole flights, and their data seed."""
+    data_seed = seed + CALIBRATION_SEED_OFFSET
+    start = "beginning" if family == "missions" else "random"
+    batches = simulate(family, per_class, flight_seconds, 100.0, data_seed, class_names, start=start)
+    settings = TelemetrySettings(window_seconds=window_seconds, grid_rate=grid_rate, rates=rates, loss=loss,
+                                 groups=4, hop=window_seconds / 2)
+    lw = telemetry_windows(batches, class_names, settings, np.random.default_rng(data_seed + 1),
+                           {"family": family, "data_seed": data_seed})
+    return lw, data_seed
+
+
+def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seconds: float = 60.0,
+                    family: str = "missions", split_classes: tuple[str, ...] = DEFAULT_CONFIG.rotorcraft,
+                    ) -> Calibration:
+    """The calibration of ``classifier`` (a loaded :class:`~mavclass.model.classifier.Classifier`)."""
+    names = classifier.class_names
+    lw, data_seed = calibration_windows(names, per_class, seed, flight_seconds, classifier.window_seconds,
+                                        classifier.rate, family)
+    result = classifier.classify(lw.windows)
+    gate = gate_windows(lw.windows)
+    use = np.asarray(result.informative, bool) & np.array([not g for g in gate]) & np.isfinite(result.losses).all(1)
+    losses, truth = result.losses[use], lw.labels[use]
+    if len(np.unique(truth)) < len(names):
+        raise ValueError("calibration flights gave no informative window of some class; use more flights")
+    temperature = fit_temperature(losses, truth, classifier.gamma)
+    limits = residual_limits(losses, truth, names)
+    best = np.argmin(losses, axis=1)
+    familiar = losses[np.arange(len(best)), best] <= np.array([limits[names[b]] for b in best])
+    groups = lw.groups[use]
+    t_start = np.asarray(lw.windows.t_start)[use]
+    means, covered, flight_truth = [], [], []
+    for g in np.unique(groups):
+        sel = (groups == g) & familiar
+        if sel.any():
+            means.append(losses[sel].mean(0))
+            covered.append(covered_windows(t_start[sel], classifier.window_seconds))
+            flight_truth.append(int(truth[sel][0]))
+    means_a, covered_a, flight_truth_a = np.asarray(means), np.asarray(covered), np.asarray(flight_truth)
+    exponent = fit_flight_exponent(means_a, covered_a, flight_truth_a, classifier.gamma, temperature)
+    split = [names.index(c) for c in split_classes if c in names]
+    split_t, split_a = temperature, exponent
+    if len(split) >= 2:  # the split inside the group: its own windows and flights only
+        win = np.isin(truth, split)
+        remap = {c: k for k, c in enumerate(split)}
+        split_t = fit_temperature(losses[win][:, split], np.array([remap[t] for t in truth[win]]), classifier.gamma)
+        fl = np.isin(flight_truth_a, split)
+        split_a = fit_flight_exponent(means_a[fl][:, split], covered_a[fl],
+                                      np.array([remap[t] for t in flight_truth_a[fl]]), classifier.gamma, split_t)
+    return Calibration(
+        window_temperature=temperature, flight_exponent=exponent, floor=1.0 / (len(means) + 1),
+        residual_limit=limits, split_classes=[names[i] for i in split] if len(split) >= 2 else [],
+        split_temperature=split_t, split_exponent=split_a,
+        fitted_on={"family": family, "per_class": per_class, "seed": seed, "data_seed": data_seed,
+                   "flight_seconds": flight_seconds, "windows": int(use.sum()), "flights": len(means),
+                   "telemetry_rates": [4.0, 50.0], "loss": [0.0, 0.3],
+                   "gated_out": int(sum(bool(g) for g in gate))},
+    )

@@ -1,0 +1,197 @@
+"""The validity gate: is a window flight data at all, before any class is judged?
+
+Real logs are full of data that is not flight: vehicles disarmed on the
+ground or carried about, estimators that have not converged (velocities of
+hundreds of m/s), a vehicle upside down on the bench, positions stuck while
+the attitude moves, GPS glitches, telemetry too sparse to differentiate. A
+classifier asked about such a window answers anyway, and confidently; the
+gate names why the window is not judged instead. One reason per window, the
+first that applies in :data:`REASONS` order; ``""`` means valid.
+
+Sources: the window's own states and derivatives (always), the Track's raw
+sample times (sparse telemetry) and what the vehicle reported about itself
+(``Track.status``: armed, landed, GPS fix, estimator health) when given.
+Thresholds are physical limits of the three classes (multirotors, helicopters,
+fixed-wing UAVs), not fits to any log; the one measured floor (telemetry rate)
+comes from ``mavclass evaluate --telemetry-rate`` on simulated flights (docs/verdicts.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mavclass.telemetry.state import PITCH, POSITION, RATES, ROLL, VELOCITY
+
+NOT_ARMED = "not armed"
+ON_GROUND = "on the ground"
+BENCH = "handled on the bench"
+NO_POSITION = "no position estimate"
+IMPLAUSIBLE = "implausible states"
+SPARSE = "telemetry too sparse"
+REASONS = (NOT_ARMED, ON_GROUND, BENCH, NO_POSITION, IMPLAUSIBLE, SPARSE)
+
+# Position sources derived from a GPS alone: without a 3D fix they are no position at all.
+GPS_POSITION_SOURCES = frozenset({"GLOBAL_POSITION_INT", "GPS", "POS", "vehicle_global_position"})
+
+
+@dataclass(frozen=True)
+class GateLimits:
+    """Physical limits; a window beyond any of them is not flight of a UAV of these classes."""
+
+    max_horizontal_speed: float = 80.0  # m/s: fast fixed-wing UAVs dash at 40-60 m/s
+    max_vertical_speed: float = 40.0  # m/s: a steep fixed-wing dive; multirotors descend at <= 5
+    max_acceleration: float = 60.0  # m/s^2 (~6 g): beyond it, a GPS glitch or a diverged estimator
+    max_bench_tilt_deg: float = 80.0  # ArduCopter's hard lean limit; beyond it while slow: handled, not flown
+    bench_speed: float = 3.0  # m/s: below this a vehicle past the tilt limit is not flying
+    flat_position: float = 1e-3  # m (and m/s): position and velocity this flat are not an estimate
+    moving_attitude: float = 0.02  # rad/s: the attitude moves while the position stays flat
+    integration_slack: float = 10.0  # m: position may stray this far from the integrated velocity
+    integration_share: float = 0.3  # ... plus this share of the path flown
+    ground_height: float = 0.5  # m above the lowest point seen: still on the ground
+    ground_speed: float = 1.0  # m/s: horizontal speed of a vehicle carried or taxiing, not flying
+    ground_climb: float = 0.3  # m/s: vertical speed of a vehicle that is not climbing
+    min_rate: float = 2.0  # Hz: telemetry floor for derivative estimates (docs/verdicts.md)
+
+
+DEFAULT_LIMITS = GateLimits()
+
+
+def _reported(track, t0_ms: float, t1_ms: float, name: str, value: float, reason: str) -> str:
+    """``reason`` when the vehicle reported ``name`` = ``value`` for at least half the window, else "".
+
+    Time before the vehicle's first report of ``name`` is unknown, not the value.
+    """
+    status = getattr(track, "status", None)
+    try:
+        share = float(status.share_between(name, t0_ms, t1_ms, value)) if status is not None else float("nan")
+    except Exception:  # noqa: BLE001 - a status that cannot answer says nothing
+        return ""
+    return reason.format(share=share) if share == share and share >= 0.5 else ""
+
+
+def _status_reason(track, t0_ms: float, t1_ms: float) -> str:
+    """Why the vehicle's own reports say this span is not flight ("" when they do not say so)."""
+    return (_reported(track, t0_ms, t1_ms, "armed", 0.0,
+                      NOT_ARMED + ": the vehicle reports disarmed for {share:.0%} of the window")
+            or _reported(track, t0_ms, t1_ms, "landed", 1.0,
+                         ON_GROUND + ": the vehicle reports itself landed for {share:.0%} of the window"))
+
+
+def _position_status_reason(track, t0_ms: float, t1_ms: float) -> str:
+    reason = _reported(track, t0_ms, t1_ms, "position_ok", 0.0,
+                       NO_POSITION + ": the estimator reports no valid or trusted position for {share:.0%} of the window")
+    status = getattr(track, "status", None)
+    if reason or status is None:
+        return reason
+    if getattr(track, "position_source", "") in GPS_POSITION_SOURCES:
+        try:
+            fixes = status.values_between("gps_fix", t0_ms, t1_ms)
+        except Exception:  # noqa: BLE001
+            fixes = np.zeros(0)
+        if len(fixes) and float(np.max(fixes)) < 3:
+            return f"{NO_POSITION}: GPS fix below 3D (fix type {int(np.max(fixes))}) under a GPS-derived position"
+    return ""
+
+
+def _tilt_deg(states: np.ndarray) -> np.ndarray:
+    roll, pitch = states[:, ROLL], states[:, PITCH]
+    return np.degrees(np.arccos(np.clip(np.cos(roll) * np.cos(pitch), -1.0, 1.0)))
+
+
+def _data_reason(states: np.ndarray, derivs: np.ndarray, rate: float, limits: GateLimits,
+                 ground_down: float | None) -> str:
+    """Why a window's own data cannot be flight ("" when nothing is wrong with it)."""
+    pos, vel = states[:, POSITION], states[:, VELOCITY]
+    hspeed = np.hypot(vel[:, 0], vel[:, 1])
+    speed = np.linalg.norm(vel, axis=1)
+    if not (np.isfinite(pos).all() and np.isfinite(vel).all()):
+        return f"{IMPLAUSIBLE}: non-finite position or velocity"
+    tilt = _tilt_deg(states)
+    if np.nanmax(tilt) > limits.max_bench_tilt_deg and np.nanmax(speed) < limits.bench_speed:
+        return (f"{BENCH}: tilted {np.nanmax(tilt):.0f} deg (beyond any class's flight envelope) "
+                f"at {np.nanmax(speed):.1f} m/s")
+    rates = states[:, RATES]
+    if (np.ptp(pos, axis=0).max() < limits.flat_position and np.abs(vel).max() < limits.flat_position
+            and np.nanmax(np.linalg.norm(rates, axis=1)) > limits.moving_attitude):
+        return f"{NO_POSITION}: position and velocity flat while the attitude moves"
+    if hspeed.max() > limits.max_horizontal_speed:
+        return f"{IMPLAUSIBLE}: horizontal speed {hspeed.max():.0f} m/s (no aircraft of these classes flies it)"
+    if np.abs(vel[:, 2]).max() > limits.max_vertical_speed:
+        return f"{IMPLAUSIBLE}: vertical speed {np.abs(vel[:, 2]).max():.0f} m/s"
+    accel = np.linalg.norm(derivs[:, VELOCITY], axis=1)
+    if np.nanmax(accel) > limits.max_acceleration:
+        return f"{IMPLAUSIBLE}: acceleration {np.nanmax(accel):.0f} m/s^2 (a glitch or a diverged estimator)"
+    dt = 1.0 / rate
+    travelled = np.sum(0.5 * (vel[1:] + vel[:-1]), axis=0) * dt
+    moved = pos[-1] - pos[0]
+    stray = float(np.linalg.norm(moved - travelled))
+    path = float(np.sum(0.5 * (speed[1:] + speed[:-1])) * dt)
+    if stray > limits.integration_slack + limits.integration_share * path:
+        return f"{IMPLAUSIBLE}: position strays {stray:.0f} m from the integrated velocity"
+    if ground_down is not None and np.isfinite(ground_down):
+        height = ground_down - pos[:, 2]  # NED: down is positive
+        if (height.max() < limits.ground_height and hspeed.max() < limits.ground_speed
+                and np.abs(vel[:, 2]).max() < limits.ground_climb):
+            return f"{ON_GROUND}: no climb and no ground speed within {limits.ground_height:g} m of the lowest point"
+    return ""
+
+
+def _sparse_reason(track, t0_ms: float, t1_ms: float, limits: GateLimits) -> str:
+    worst = None
+    for name, stream in (("position", getattr(track, "position", None)), ("attitude", getattr(track, "attitude", None))):
+        if stream is None:
+            continue
+        t = stream.time_ms
+        n = int(np.searchsorted(t, t1_ms, side="right") - np.searchsorted(t, t0_ms, side="left"))
+        hz = n / max((t1_ms - t0_ms) / 1000.0, 1e-9)
+        if worst is None or hz < worst[1]:
+            worst = (name, hz)
+    if worst is not None and worst[1] < limits.min_rate:
+        return f"{SPARSE}: {worst[0]} at {worst[1]:.1f} Hz (< {limits.min_rate:g} Hz)"
+    return ""
+
+
+def ground_reference(track) -> float | None:
+    """The lowest point (largest NED down) of a track's position stream, or None without samples."""
+    pos = getattr(track, "position", None)
+    if pos is None or not len(pos):
+        return None
+    z = np.asarray(pos.values[:, 2], dtype=float)
+    z = z[np.isfinite(z)]
+    return float(z.max()) if len(z) else None
+
+
+def gate_windows(windows, track=None, limits: GateLimits = DEFAULT_LIMITS,
+                 ground_down: float | None = None) -> list[str]:
+    """One reason per window ("" = valid flight data), from the data and, with ``track``, its
+    raw sample times and status. ``ground_down``: the lowest point seen (NED down, m) for the
+    data-only ground test; by default the track's own lowest point when a track is given. The
+    data-only test is skipped for a vehicle that reports its armed or landed state (every
+    MAVLink heartbeat does): a live listener that joins a hovering vehicle has not seen the ground."""
+    n = len(windows)
+    if n == 0:
+        return []
+    status = getattr(track, "status", None)
+    if status is not None and (status.known("armed") or status.known("landed")):
+        ground_down = None  # the vehicle says whether it is armed or landed: trust that, not the height
+    elif ground_down is None and track is not None:
+        ground_down = ground_reference(track)
+    out: list[str] = []
+    seconds = float(windows.seconds)
+    for i in range(n):
+        t0 = float(windows.t_start[i]) * 1000.0
+        t1 = t0 + seconds * 1000.0
+        reason = _status_reason(track, t0, t1) if track is not None else ""
+        if not reason:
+            reason = _data_reason(windows.states[i], windows.derivatives[i], windows.rate, limits, ground_down)
+        if not reason and track is not None:
+            reason = _position_status_reason(track, t0, t1) or _sparse_reason(track, t0, t1, limits)
+        out.append(reason)
+    return out
+
+
+def reason_code(reason: str) -> str:
+    """The named reason of a gate message (its part before the colon), "" for a valid window."""
+    return reason.split(":", 1)[0] if reason else ""

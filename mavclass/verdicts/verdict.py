@@ -1,0 +1,236 @@
+"""The verdict layer: the one place where window results become what the tool tells a user.
+
+Every window and every vehicle gets exactly one verdict (``listen``, ``label``,
+``evaluate`` and the Python API all call this module):
+
+- a class name (``quadcopter`` = any multirotor, ``fixed-wing``, ``helicopter``)
+  when the calibrated probability of that class is at least ``confident``,
+  or when fixed-wing is the best fit (fixed-wing has no sibling to split with);
+- ``rotorcraft``: fixed-wing is not the best fit, but the data do not resolve
+  quadcopter against helicopter (in the paper's models their vertical
+  flight is identical); its confidence is the two rotorcraft together;
+- ``ambiguous``: the window carries no motion, every class fits;
+- ``invalid`` with a named reason (:mod:`mavclass.verdicts.validity`): not flight data;
+- ``unfamiliar``: the best class fits worse than it ever did on held-out
+  simulated windows of that class (:mod:`mavclass.verdicts.calibration`): none of the
+  models explains the data;
+- for a vehicle only, ``vtol``: confident fixed-wing and confident rotorcraft
+  phases in the same flight.
+
+Only a class or ``rotorcraft`` is evidence. Only a confident class verdict
+raises MISMATCH against a declared class, and ``rotorcraft`` against a
+declared fixed-wing (the coarse level).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mavclass.verdicts.calibration import Calibration, flight_probabilities, window_probabilities
+from mavclass.verdicts.evidence import AMBIGUOUS, Evidence
+
+ROTORCRAFT = "rotorcraft"
+INVALID = "invalid"
+UNFAMILIAR = "unfamiliar"
+VTOL = "vtol"
+NOT_AIRCRAFT = "not an aircraft"
+
+
+@dataclass(frozen=True)
+class VerdictConfig:
+    """The rules' few numbers. ``confident``: a class verdict on a rotorcraft, and MISMATCH, need it."""
+
+    confident: float = 0.9
+    rotorcraft: tuple[str, ...] = ("quadcopter", "helicopter")  # classes that make up ``rotorcraft``
+    vtol_min_windows: int = 3  # confident windows of each phase before a vehicle is called a VTOL
+    vtol_min_share: float = 0.15  # ... and each phase's share of the evidence windows
+
+
+DEFAULT_CONFIG = VerdictConfig()
+
+
+def decide(probabilities: dict[str, float], config: VerdictConfig = DEFAULT_CONFIG) -> tuple[str, float]:
+    """(verdict, its confidence) from calibrated class probabilities: a class, or ``rotorcraft``."""
+    if not probabilities:
+        return AMBIGUOUS, math.nan
+    best = max(probabilities, key=lambda c: probabilities[c])
+    p_best = float(probabilities[best])
+    if best not in config.rotorcraft:
+        return best, p_best
+    if p_best >= config.confident:
+        return best, p_best
+    return ROTORCRAFT, float(sum(probabilities.get(c, 0.0) for c in config.rotorcraft))
+
+
+def is_mismatch(declared_class: str | None, verdict: str | None, confidence: float | None,
+                class_names: Sequence[str], config: VerdictConfig = DEFAULT_CONFIG) -> bool:
+    """True when a confident verdict contradicts the declared class.
+
+    Nothing to contradict for an undeclared, generic or VTOL vehicle; nothing contradicts it but a
+    class verdict, or ``rotorcraft`` against a declared fixed-wing, at >= ``confident``.
+    """
+    if declared_class not in class_names or verdict is None or declared_class == verdict:
+        return False
+    if confidence is None or not math.isfinite(confidence) or confidence < config.confident:
+        return False
+    if verdict in class_names:
+        return True
+    return verdict == ROTORCRAFT and declared_class not in config.rotorcraft
+
+
+@dataclass
+class WindowVerdicts:
+    """One verdict per window, aligned with the WindowBatch it came from."""
+
+    labels: list[str]
+    confidences: np.ndarray  # (W,) of the verdict (nan for invalid / ambiguous)
+    probabilities: np.ndarray  # (W, C) calibrated; uniform where the data cannot favour a class
+    reasons: list[str]  # why a window is not a class ("" when it is)
+    losses: np.ndarray  # (W, C) raw losses
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    @property
+    def evidence(self) -> np.ndarray:
+        """(W,) bool: the window counts towards the vehicle's verdict (a class or ``rotorcraft``)."""
+        return np.array([lab not in (AMBIGUOUS, INVALID, UNFAMILIAR) for lab in self.labels], dtype=bool)
+
+
+def judge_windows(losses: np.ndarray, informative: np.ndarray, gate: Sequence[str], class_names: Sequence[str],
+                  gamma: float, calibration: Calibration | None = None,
+                  config: VerdictConfig = DEFAULT_CONFIG) -> WindowVerdicts:
+    """Window verdicts from per-class losses (W, C), data-based informativeness and gate reasons."""
+    cal = calibration or Calibration()
+    losses = np.asarray(losses, dtype=float).reshape(-1, len(class_names))
+    n, n_cls = losses.shape
+    informative = np.asarray(informative, dtype=bool).reshape(n)
+    probs = window_probabilities(losses, gamma, cal, class_names) if n else np.zeros((0, n_cls))
+    labels, reasons = [], []
+    conf = np.full(n, math.nan)
+    for w in range(n):
+        row = losses[w]
+        if gate[w]:
+            labels.append(INVALID)
+            reasons.append(gate[w])
+            probs[w] = 1.0 / n_cls
+        elif not np.isfinite(row).all():
+            labels.append(AMBIGUOUS)
+            reasons.append("no valid samples in the window")
+            probs[w] = 1.0 / n_cls
+        elif not informative[w]:
+            labels.append(AMBIGUOUS)
+            reasons.append("no dynamics to judge: parked or perfectly still (every class fits)")
+            probs[w] = 1.0 / n_cls
+        else:
+            best = int(np.argmin(row))
+            limit = cal.residual_limit.get(class_names[best])
+            if limit is not None and row[best] > limit:
+                labels.append(UNFAMILIAR)
+                reasons.append(f"best fit {class_names[best]} at loss {row[best]:.3g}, beyond the "
+                               f"{limit:.3g} seen on simulated {class_names[best]} windows")
+                continue
+            verdict, c = decide(dict(zip(class_names, probs[w], strict=True)), config)
+            labels.append(verdict)
+            conf[w] = c
+            reasons.append("")
+    return WindowVerdicts(labels, conf, probs, reasons, losses)
+
+
+@dataclass
+class VehicleEvidence(Evidence):
+    """A vehicle's evidence (live "since seen", or a whole log): the loss sums of its evidence windows
+    (see :class:`mavclass.verdicts.evidence.Evidence`), plus how many windows got each verdict, the named
+    reasons of its invalid windows, and its confident phases (fixed-wing / rotorcraft) for VTOLs."""
+
+    counts: Counter = field(default_factory=Counter)
+    invalid_reasons: Counter = field(default_factory=Counter)
+    phases: Counter = field(default_factory=Counter)
+
+    def add_window(self, verdict: str, confidence: float, losses: np.ndarray, reason: str = "",
+                   t_end: float | None = None, seconds: float | None = None, manoeuvring: bool = False,
+                   config: VerdictConfig = DEFAULT_CONFIG) -> None:
+        """Count one judged window (bounded: counters keyed by a few verdicts and reason names)."""
+        self.counts[verdict] += 1
+        if verdict == INVALID:
+            from mavclass.verdicts.validity import reason_code
+
+            self.invalid_reasons[reason_code(reason)] += 1
+            return
+        if verdict in (AMBIGUOUS, UNFAMILIAR):
+            return
+        if not self.add(losses, t_end, seconds, manoeuvring):
+            return
+        if confidence is not None and math.isfinite(confidence) and confidence >= config.confident:
+            self.phases[ROTORCRAFT if verdict in (*config.rotorcraft, ROTORCRAFT) else verdict] += 1
+
+    @property
+    def judged(self) -> int:
+        return int(sum(self.counts.values()))
+
+
+@dataclass
+class VehicleVerdict:
+    """What the tool says about one vehicle over all its windows."""
+
+    label: str | None  # a verdict, or None before the first window
+    confidence: float  # nan when the verdict is not a class / rotorcraft
+    probabilities: dict[str, float]
+    reason: str
+    mismatch: bool
+    counts: dict[str, int]
+    phases: dict[str, int]
+    evidence_windows: int
+    manoeuvring: int
+
+
+def judge_vehicle(ev: VehicleEvidence, class_names: Sequence[str], gamma: float,
+                  calibration: Calibration | None = None, declared_class: str | None = None,
+                  config: VerdictConfig = DEFAULT_CONFIG) -> VehicleVerdict:
+    """The vehicle's verdict: the paper's argmin rule over its evidence windows, calibrated, or why not."""
+    cal = calibration or Calibration()
+    counts = dict(ev.counts)
+    phases = dict(ev.phases)
+
+    def out(label, confidence=math.nan, probs=None, reason="", mismatch=False):
+        return VehicleVerdict(label, confidence, probs or {}, reason, mismatch, counts, phases, ev.windows,
+                              ev.manoeuvring)
+
+    if not ev.judged:
+        return out(None)
+    unfamiliar = counts.get(UNFAMILIAR, 0)
+    if ev.windows == 0 and unfamiliar == 0:
+        if counts.get(AMBIGUOUS, 0):
+            return out(AMBIGUOUS, reason="no motion to judge in any valid window")
+        top, k = ev.invalid_reasons.most_common(1)[0] if ev.invalid_reasons else ("not flight data", 0)
+        return out(INVALID, reason=f"{top} ({k} of {ev.judged} windows)")
+    if unfamiliar > ev.windows:
+        return out(UNFAMILIAR, reason=f"{unfamiliar} of {unfamiliar + ev.windows} judged windows fit no class "
+                                      "as well as simulated flights of that class do")
+    fw = [c for c in class_names if c not in config.rotorcraft]
+    k_rot = phases.get(ROTORCRAFT, 0)
+    k_fw = sum(phases.get(c, 0) for c in fw)
+    if min(k_rot, k_fw) >= config.vtol_min_windows and min(k_rot, k_fw) >= config.vtol_min_share * ev.windows:
+        return out(VTOL, reason=f"confident fixed-wing ({k_fw}) and rotorcraft ({k_rot}) phases")
+    p = flight_probabilities(ev.sums / ev.windows, ev.covered, gamma, cal, class_names)
+    probs = {c: float(v) for c, v in zip(class_names, p, strict=True)}
+    label, confidence = decide(probs, config)
+    return out(label, confidence, probs, "", is_mismatch(declared_class, label, confidence, class_names, config))
+
+
+def judge_log(verdicts: WindowVerdicts, t_start: np.ndarray, seconds: float, manoeuvring: np.ndarray,
+              class_names: Sequence[str], gamma: float, calibration: Calibration | None = None,
+              declared_class: str | None = None,
+              config: VerdictConfig = DEFAULT_CONFIG) -> tuple[VehicleVerdict, VehicleEvidence]:
+    """A whole log's verdict for one vehicle: its windows fed in time order to the same evidence as live."""
+    ev = VehicleEvidence(len(class_names))
+    order = np.argsort(np.asarray(t_start, dtype=float), kind="stable")
+    for i in order:
+        ev.add_window(verdicts.labels[i], float(verdicts.confidences[i]), verdicts.losses[i], verdicts.reasons[i],
+                      float(t_start[i]) + seconds, seconds, bool(manoeuvring[i]), config)
+    return judge_vehicle(ev, class_names, gamma, calibration, declared_class, config), ev
