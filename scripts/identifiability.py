@@ -11,7 +11,7 @@ with k_v / m = 1.0 /s for the quadcopter and 0.33 /s for the helicopter, and
 ``w`` the wind. The autopilot cancels everything else (inertia, angular drag,
 gyroscopic terms) in its rate loop. For each window the test picks the class
 whose drag law leaves the smaller residual (informative windows only, as
-judged by :mod:`mavclass.motion`; samples parked on the ground are left out of
+judged by :mod:`mavclass.telemetry.motion`; samples parked on the ground are left out of
 the residual, since the ground holds the vehicle there), with the wind
 
 - ``true``: the simulator's own wind at every sample (an oracle no observer has),
@@ -23,7 +23,7 @@ the residual, since the ground holds the vehicle there), with the wind
 rotorcraft, in calm air, or in gusts with the helicopter's wind 3x the quadcopter's
 (equal drag force on a vehicle at rest in the air, since k_v/m differs by 3). It
 reports how many informative windows the two fly alike, within the motion floor of
-:mod:`mavclass.motion`, and how often the shipped model gives both twins one label
+:mod:`mavclass.telemetry.motion`, and how often the shipped model gives both twins one label
 (then one of them is wrong whatever the label).
 
 With randomised airframes (the ``missions`` family's default since issue 13, ``--airframes
@@ -52,7 +52,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from mavclass.model.features import _rotation_body_to_ned  # noqa: E402
-from mavclass.motion import RATE_SCALE, SPEED_SCALE, is_informative  # noqa: E402
+from mavclass.telemetry.motion import RATE_SCALE, SPEED_SCALE, is_informative  # noqa: E402
 from sim.airframes import get_airframe  # noqa: E402
 from sim.scenarios.missions import WIND_LIMITS, fly_missions  # noqa: E402
 
@@ -124,7 +124,7 @@ def physics_table(per_class: int, seed: int, seconds: float, rate: float) -> Non
 
 
 # Twins: windows that differ by less than these everywhere (velocity and rate: the motion floor
-# below which mavclass.motion calls a window static; position relative to the window start).
+# below which mavclass.telemetry.motion calls a window static; position relative to the window start).
 TWIN_POSITION = 0.05  # m
 TWIN_ATTITUDE = 0.01  # rad
 SPEED_BINS = (0.0, 0.1, 0.3, 1.0, np.inf)  # largest horizontal ground speed in the window, m/s
@@ -189,7 +189,7 @@ def twin_table(per_class: int, seed: int, window_s: float, flight_s: float = 60.
                f"rotorcraft from the ground, {flight_s:g} s, data seed {seed}; {window_s:g}-s windows every "
                f"{window_s / 2:g} s at 25 Hz")
     click.echo(f"twins: alike within {TWIN_POSITION:g} m, {TWIN_ATTITUDE:g} rad, {SPEED_SCALE:g} m/s and "
-               f"{RATE_SCALE:g} rad/s at every sample (the motion floor of mavclass.motion)")
+               f"{RATE_SCALE:g} rad/s at every sample (the motion floor of mavclass.telemetry.motion)")
     for gusty in (False, True):
         flights = twin_flights(per_class, flight_s, seed, gusty, airframes)
         w = twin_windows(flights, window_s)
@@ -224,7 +224,7 @@ def learned_ceiling(per_class: int, seed: int) -> None:
     from torch import nn
 
     from mavclass.model.features import make_inputs_targets
-    from mavclass.model.sources import evaluation_windows
+    from mavclass.training.sources import evaluation_windows
 
     names = ["quadcopter", "fixed-wing", "helicopter"]
 

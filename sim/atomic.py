@@ -1,7 +1,7 @@
 """Atomic whole-file writes for the simulator's outputs (datasets, plots, logs).
 
 sim/ must not import mavclass (the simulator knows nothing of the classifier), so it
-keeps this small copy of the rule mavclass.atomic follows: write a temporary file in
+keeps this small copy of the rule mavclass.outputs.atomic follows: write a temporary file in
 the destination's folder, fsync it, then ``os.replace`` it over the destination. A
 failure part-way leaves the previous file untouched and no temporary file behind.
 """
