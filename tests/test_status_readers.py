@@ -276,3 +276,35 @@ def test_status_series_stays_bounded_on_a_flapping_field(tmp_path: Path) -> None
     t, _ = tr.status.changes("armed")
     assert MAX_CHANGES // 2 < len(t) <= MAX_CHANGES
     assert np.all(np.diff(t) > 0)
+
+
+def test_an_empty_estimator_report_is_not_a_report(tmp_path: Path) -> None:
+    """EKF_STATUS_REPORT / ESTIMATOR_STATUS with flags and every ratio 0 (an autopilot that sends the
+    message without filling it) leaves position_ok unknown; flags 0 with a filled ratio is a report."""
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    empty = [(ms, p) for k in range(5) for ms in [1000 + 100 * k]
+             for p in (attitude(mav, ms), mav.ekf_status_report_encode(0, 0, 0, 0, 0, 0).pack(mav))]
+    path = tmp_path / "empty.tlog"
+    write_tlog(path, empty)
+    tr = read_tlog(path)[(1, 1)]
+    assert not tr.status.known("position_ok")
+    filled = empty + [(1600, attitude(mav, 1600)), (1600, mav.ekf_status_report_encode(0, 0.4, 0, 0, 0, 0).pack(mav))]
+    write_tlog(path, filled)
+    assert series(read_tlog(path)[(1, 1)], "position_ok") == [(1600.0, 0.0)]
+    px4 = [(1000, attitude(mav, 1000)),
+           (1000, mav.estimator_status_encode(1_000_000, 0, 0, 0, 0, 0, 0, 0, 0, 0).pack(mav))]
+    write_tlog(path, px4)
+    assert not read_tlog(path)[(1, 1)].status.known("position_ok")
+
+
+def test_dataflash_estimator_health_all_zero_is_not_reported(tmp_path: Path) -> None:
+    recs: list = []
+    for k in range(20):
+        us = 1_000_000 + 100_000 * k
+        recs += [att(us), (F_XKF4, (us, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0, 0, 0, 0))]
+    path = tmp_path / "zero.bin"
+    write_dataflash(path, recs)
+    assert not read_dataflash(path)[(1, 1)].status.known("position_ok")
+    recs.append(xkf4(3_100_000, 0, sp=0.2))  # one filled record: the log reports its estimator
+    write_dataflash(path, recs)
+    assert read_dataflash(path)[(1, 1)].status.known("position_ok")

@@ -205,8 +205,8 @@ def _status(tr: Track, events: list, gps: _Rows, health: dict[str, _Rows]) -> No
         h = health[name].array()
         h = h[h[:, 1] == np.nanmin(h[:, 1])]
         ss, ratio = h[:, 2], h[:, 3]
-        if np.isnan(ss).all() and np.isnan(ratio).all():
-            continue
+        if not (np.nan_to_num(ss) != 0).any() and not (np.nan_to_num(ratio) != 0).any():
+            continue  # every status and ratio empty or zero for the whole log: not reported, not failed
         ss_int = np.where(np.isfinite(ss), ss, 0).astype(np.int64)
         ss_ok = ~np.isfinite(ss) | (((ss_int & NAV_POS_HORIZ) != 0) & ((ss_int & NAV_CONST_POS_MODE) == 0))
         with np.errstate(invalid="ignore"):

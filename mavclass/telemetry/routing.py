@@ -105,10 +105,15 @@ def ekf_position_ok(flags: int, px4: bool = False, ratios: tuple[float, ...] = (
     return 0.0 if any(r > 1.0 for r in ratios) else 1.0  # NaN ratios compare False: no evidence
 
 
-def estimator_position_ok(m: Any, px4: bool) -> float:
+def estimator_position_ok(m: Any, px4: bool) -> float | None:
     """:func:`ekf_position_ok` of an EKF_STATUS_REPORT (ArduPilot) or ESTIMATOR_STATUS (``px4``):
-    its flags and its velocity and position innovation test ratios."""
+    its flags and its velocity and position innovation test ratios. None for an empty report
+    (flags and every ratio 0): an autopilot that sends the message without running or filling
+    that estimator has not reported, which is not a report of failure (a running estimator
+    always sets some flag: attitude, or ArduPilot's "uninitialised")."""
     ratios = tuple(float(v) for v in (getattr(m, name, None) for name in _RATIO_FIELDS[px4]) if v is not None)
+    if int(m.flags) == 0 and not any(r != 0.0 for r in ratios):  # NaN ratios count as filled
+        return None
     return ekf_position_ok(m.flags, px4=px4, ratios=ratios)
 
 
@@ -207,10 +212,10 @@ class Router:
             landed = _LANDED.get(m.landed_state)
             if landed is not None:
                 tr.status.add("landed", self.boot_ms, landed)
-        elif kind == EKF_STATUS:
-            tr.status.add("position_ok", self.boot_ms, estimator_position_ok(m, px4=False))
-        elif kind == ESTIMATOR:
-            tr.status.add("position_ok", self.boot_ms, estimator_position_ok(m, px4=True))
+        elif kind in (EKF_STATUS, ESTIMATOR):
+            ok = estimator_position_ok(m, px4=kind == ESTIMATOR)
+            if ok is not None:  # an empty report is not a report
+                tr.status.add("position_ok", self.boot_ms, ok)
 
     def _use_local(self, tr: Track) -> None:
         """The first LOCAL_POSITION_NED: the position source from now on (live: forget GLOBAL samples)."""
