@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import sysconfig
 import zipfile
 from pathlib import Path
 
@@ -35,10 +36,18 @@ def test_the_wheel_carries_the_shipped_models(wheel):
 @pytest.mark.slow
 def test_an_installed_wheel_labels_a_log_from_another_folder(wheel, tmp_path):
     venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], check=True, timeout=120)
+    # No --system-site-packages: from inside a venv that would expose the base interpreter's packages,
+    # not this environment's (issue 22 item 1). The wheel's dependencies come from the running
+    # environment through a .pth file of plain paths (its own .pth files, such as the source tree's
+    # editable install, are not processed, so only the wheel provides mavclass).
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
     py = venv / "bin" / "python"
-    subprocess.run([str(py), "-m", "pip", "install", "-q", "--no-deps", "--no-index", str(wheel)],
-                   check=True, timeout=240)
+    site_dir = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                              check=True, capture_output=True, text=True, timeout=60).stdout.strip()
+    running = dict.fromkeys(sysconfig.get_paths()[k] for k in ("purelib", "platlib"))
+    (Path(site_dir) / "running_environment.pth").write_text("".join(f"{p}\n" for p in running))
+    subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps",
+                    "--no-index", str(wheel)], check=True, timeout=240)
     where = tmp_path / "elsewhere"
     where.mkdir()
     code = ("import mavclass, sys; print(mavclass.__file__); "
