@@ -22,7 +22,11 @@ from mavclass.cli.options import OutputPath, output_errors, wrote
               help="Seconds per flight (missions fly from their start, as logs do).")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Calibration flights use seed + 3333333 (never a training or evaluation seed).")
-def calibrate(model: str, output: str | None, family: str, per_class: int, seconds: float, seed: int) -> None:
+@click.option("--telemetry-world", type=click.Choice(["default", "autopilot"]), default="default", show_default=True,
+              help="Telemetry path of the flights: default, or autopilot (estimator, baro, AHRS, held samples, rates "
+                   "drawn per flight).")
+def calibrate(model: str, output: str | None, family: str, per_class: int, seconds: float, seed: int,
+              telemetry_world: str) -> None:
     """Fit how far MODEL's confidences can be trusted and store it in the model file.
 
     Window temperature, the flight-evidence exponent (windows of one flight are correlated), a
@@ -40,7 +44,7 @@ def calibrate(model: str, output: str | None, family: str, per_class: int, secon
                f"seed {seed} + 3333333)...", err=True)
     t0 = time.perf_counter()
     try:
-        cal = fit_calibration(clf, per_class, seed, seconds, family)
+        cal = fit_calibration(clf, per_class, seed, seconds, family, telemetry_world=telemetry_world)
     except ValueError as exc:
         raise click.ClickException(str(exc)) from None
     clf.bundle.calibration = cal

@@ -46,9 +46,12 @@ __all__ = ["evaluate", "_drawn", "LOSS_SWEEP", "RATE_SWEEP", "WINDOW_SWEEP"]
 @click.option("--held-out-sizes", is_flag=True,
               help="Also test on the smallest and largest sixth of each class's airframe masses against the middle "
                    "(missions; held out for a model trained with airframe_sizes = \"inner\").")
+@click.option("--telemetry-world", type=click.Choice(["default", "autopilot"]), default="default", show_default=True,
+              help="Telemetry path: default (truth at --telemetry-rate) or autopilot (estimator with GPS fusion, baro, "
+                   "AHRS noise and bias, held samples, rates drawn per flight: --telemetry-rate unused).")
 @wind_option
 def evaluate(model_path, family, per_class, seed, noise, sim_rate, telemetry_rate, window, loss, derivatives,
-             json_path, plots, gamma, min_gap, flight_seconds, held_out_sizes, wind) -> None:
+             json_path, plots, gamma, min_gap, flight_seconds, held_out_sizes, telemetry_world, wind) -> None:
     """Report like the paper's Tables IV and V on fresh flights (seeds printed)."""
     import pandas as pd
 
@@ -70,7 +73,8 @@ def evaluate(model_path, family, per_class, seed, noise, sim_rate, telemetry_rat
         clf.bundle.min_loss_gap = min_gap
     check_wind([family], wind)
     s = er.EvalSettings(family, per_class, seed, derivatives or ("analytic" if family == "paper" else "estimated"),
-                        window or clf.window_seconds, family_wind(family, wind), sim_rate, telemetry_rate, loss)
+                        window or clf.window_seconds, family_wind(family, wind), sim_rate, telemetry_rate, loss,
+                        telemetry_world=telemetry_world)
     try:
         er.check_settings(s, clf.window_seconds, flight_seconds, held_out_sizes)
     except er.SettingsError as exc:

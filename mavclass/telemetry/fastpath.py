@@ -39,6 +39,7 @@ def tracks_from_batch(
     rng: np.random.Generator | None = None,
     boot_ms: int | None = None,
     first_sysid: int = 1,
+    telemetry_world: str = "default",
 ) -> list[Track]:
     """One Track per trajectory of a ``sim.trajectory.TrajectoryBatch``, keyed (first_sysid + i, 1).
 
@@ -47,16 +48,27 @@ def tracks_from_batch(
     telemetry schedule (``vehicle_telemetry(..., rng)``), then, only if
     ``loss > 0``, its loss masks; so with ``loss=0`` and the same ``rng`` the
     schedule equals what the MAVLink emitter would send.
+
+    ``telemetry_world="autopilot"`` sends each trajectory through its own per-flight draw of
+    :mod:`sim.mavlink.autopilot_world` (estimator, baro, AHRS, hold, its own ATTITUDE and
+    LOCAL_POSITION_NED rates and jitter: ``position_rate``, ``attitude_rate`` and ``jitter`` are
+    then not used); the draw comes first from ``rng``, then its telemetry, then the loss masks.
     """
+    from sim.mavlink.autopilot_world import TELEMETRY_WORLDS, autopilot_telemetry, draw_world
     from sim.mavlink.schedule import vehicle_telemetry
 
     if not 0.0 <= loss < 1.0:
         raise ValueError(f"loss must be in [0, 1), got {loss}")
+    if telemetry_world not in TELEMETRY_WORLDS:
+        raise ValueError(f"telemetry world must be one of {', '.join(TELEMETRY_WORLDS)}, got {telemetry_world!r}")
     rng = np.random.default_rng() if rng is None else rng
     mav_type = _mav_type(batch.airframe)
     tracks = []
     for i in range(len(batch)):
-        tel = vehicle_telemetry(batch.time, batch.states[i], position_rate, attitude_rate, jitter, rng, boot_ms)
+        if telemetry_world == "autopilot":
+            tel = autopilot_telemetry(batch.time, batch.states[i], draw_world(rng), rng, boot_ms)
+        else:
+            tel = vehicle_telemetry(batch.time, batch.states[i], position_rate, attitude_rate, jitter, rng, boot_ms)
         pt, pv, at, av = tel.position_time_ms, tel.position, tel.attitude_time_ms, tel.attitude
         if loss > 0:
             kp = rng.random(pt.shape[0]) >= loss
@@ -81,6 +93,7 @@ def windows_from_batch(
     max_gap: float = 1.0,
     boot_ms: int | None = None,
     savgol_seconds: float | None = None,
+    telemetry_world: str = "default",
 ) -> WindowBatch:
     """Windows of every trajectory, through the same builder as live and file data (training).
 
@@ -88,9 +101,10 @@ def windows_from_batch(
     yields a common span slightly shorter than T: ask for windows a little
     shorter than the trajectories (e.g. 9.5 s of 10 s flights), or fly longer.
     ``source`` of each window is ``sim:<airframe>:<trajectory index>:<scenario>``
-    (split train / test by trajectory with it).
+    (split train / test by trajectory with it). ``telemetry_world``: see :func:`tracks_from_batch`.
     """
-    tracks = tracks_from_batch(batch, position_rate, attitude_rate, loss, jitter, rng, boot_ms)
+    tracks = tracks_from_batch(batch, position_rate, attitude_rate, loss, jitter, rng, boot_ms,
+                               telemetry_world=telemetry_world)
     batches = [build_windows(t, seconds, rate, hop, max_gap, savgol_seconds) for t in tracks]
     batches = [b for b in batches if len(b)]
     if not batches:

@@ -68,7 +68,7 @@ def assemble(data: DataPlan, seed: int, init: ModelBundle | None = None) -> Trai
             batches = simulate(fam, data.per_class, secs, TELEMETRY_SIM_RATE, fseed, wind=air,
                                sizes=data.airframe_sizes)
             settings = TelemetrySettings(window_seconds=data.window, grid_rate=data.grid_rate or DEFAULT_GRID_RATE,
-                                         rates=data.telemetry_rates, loss=data.loss)
+                                         rates=data.telemetry_rates, loss=data.loss, world=data.telemetry_world)
             parts.append(telemetry_windows(batches, [b.airframe for b in batches], settings,
                                            np.random.default_rng(fseed + 500), {"family": fam}))
     for path in data.datasets:
@@ -85,5 +85,6 @@ def assemble(data: DataPlan, seed: int, init: ModelBundle | None = None) -> Trai
                          "(set sim_rate / grid_rate in the recipe)")
     lw = LabelledWindows.concat(parts) if len(parts) > 1 else parts[0]
     info = {"families": list(families), "per_class": data.per_class, "derivatives": derivatives, "seed": seed,
-            "wind": wind, **({"airframe_sizes": data.airframe_sizes} if data.airframe_sizes else {})}
+            "wind": wind, **({"airframe_sizes": data.airframe_sizes} if data.airframe_sizes else {}),
+            **({"telemetry_world": data.telemetry_world} if data.telemetry_world != "default" else {})}
     return TrainingData(lw, info, time.perf_counter() - t0)

@@ -28,13 +28,14 @@ CALIBRATION_SEED_OFFSET = 3_333_333
 
 def calibration_windows(class_names: list[str], per_class: int, seed: int, flight_seconds: float,
                         window_seconds: float, grid_rate: float, family: str = "missions",
-                        rates: tuple[float, float] = (4.0, 50.0), loss: tuple[float, float] = (0.0, 0.3)):
+                        rates: tuple[float, float] = (4.0, 50.0), loss: tuple[float, float] = (0.0, 0.3),
+                        telemetry_world: str = "default"):
     """Labelled windows (every half window) of held-out whole flights, and their data seed."""
     data_seed = seed + CALIBRATION_SEED_OFFSET
     start = "beginning" if family == "missions" else "random"
     batches = simulate(family, per_class, flight_seconds, 100.0, data_seed, class_names, start=start)
     settings = TelemetrySettings(window_seconds=window_seconds, grid_rate=grid_rate, rates=rates, loss=loss,
-                                 groups=4, hop=window_seconds / 2)
+                                 groups=4, hop=window_seconds / 2, world=telemetry_world)
     lw = telemetry_windows(batches, class_names, settings, np.random.default_rng(data_seed + 1),
                            {"family": family, "data_seed": data_seed})
     return lw, data_seed
@@ -42,11 +43,12 @@ def calibration_windows(class_names: list[str], per_class: int, seed: int, fligh
 
 def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seconds: float = 60.0,
                     family: str = "missions", split_classes: tuple[str, ...] = DEFAULT_CONFIG.rotorcraft,
-                    ) -> Calibration:
-    """The calibration of ``classifier`` (a loaded :class:`~mavclass.model.classifier.Classifier`)."""
+                    telemetry_world: str = "default") -> Calibration:
+    """The calibration of ``classifier`` (a loaded :class:`~mavclass.model.classifier.Classifier`);
+    ``telemetry_world`` "autopilot" fits it on flights through :mod:`sim.mavlink.autopilot_world`."""
     names = classifier.class_names
     lw, data_seed = calibration_windows(names, per_class, seed, flight_seconds, classifier.window_seconds,
-                                        classifier.rate, family)
+                                        classifier.rate, family, telemetry_world=telemetry_world)
     result = classifier.classify(lw.windows)
     gate = gate_windows(lw.windows)
     use = np.asarray(result.informative, bool) & np.array([not g for g in gate]) & np.isfinite(result.losses).all(1)
@@ -84,5 +86,6 @@ def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seco
         fitted_on={"family": family, "per_class": per_class, "seed": seed, "data_seed": data_seed,
                    "flight_seconds": flight_seconds, "windows": int(use.sum()), "flights": len(means),
                    "telemetry_rates": [4.0, 50.0], "loss": [0.0, 0.3],
-                   "gated_out": int(sum(bool(g) for g in gate))},
+                   "gated_out": int(sum(bool(g) for g in gate)),
+                   **({"telemetry_world": telemetry_world} if telemetry_world != "default" else {})},
     )

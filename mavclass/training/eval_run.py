@@ -55,6 +55,7 @@ class EvalSettings:
     telemetry_rate: float = 25.0  # Hz, MAVLink message rate on the telemetry path
     loss: float = 0.0
     sizes: str | None = None  # a band of airframe sizes (sim.airframes.ranges.SIZE_BANDS), None: all
+    telemetry_world: str = "default"  # default | autopilot (sim.mavlink.autopilot_world; draws its own rates)
 
     @property
     def data_seed(self) -> int:
@@ -80,7 +81,7 @@ class EvalSettings:
                                   window or self.window, clf.class_names, sim_rate=self.sim_rate, grid_rate=clf.rate,
                                   telemetry_rate=telemetry_rate or self.telemetry_rate,
                                   loss=self.loss if loss is None else loss, flight_seconds=flight_seconds,
-                                  batches=batches, sizes=self.sizes)
+                                  batches=batches, sizes=self.sizes, telemetry_world=self.telemetry_world)
 
 
 class SettingsError(ValueError):
@@ -96,6 +97,8 @@ def check_settings(s: EvalSettings, model_window: float, flight_seconds: float |
     """Refuse, before anything is simulated, what cannot be run (:class:`SettingsError`)."""
     if s.derivatives == "analytic" and s.loss:
         raise SettingsError("--loss", "packet loss needs the telemetry path (--derivatives estimated)")
+    if s.derivatives == "analytic" and s.telemetry_world != "default":
+        raise SettingsError("--telemetry-world", "a telemetry world needs the telemetry path (--derivatives estimated)")
     if flight_seconds is not None and s.family != "missions":
         raise SettingsError("--flight-seconds", "whole flights need the missions family (they fly from the mission start)")
     if flight_seconds is not None and flight_seconds < model_window:
@@ -140,7 +143,7 @@ def record(clf: Classifier, s: EvalSettings, ev: WindowEvaluation) -> dict:
         "rate": s.sim_rate if analytic else s.telemetry_rate,  # kept for older readers: the next two say which
         "sim_rate": s.sim_rate if analytic else 100.0, "telemetry_rate": None if analytic else s.telemetry_rate,
         "grid_rate": s.sim_rate if analytic else clf.rate,
-        "loss": s.loss, "gamma": clf.gamma, "min_loss_gap": clf.bundle.min_loss_gap,
+        "loss": s.loss, "telemetry_world": None if analytic else s.telemetry_world, "gamma": clf.gamma, "min_loss_gap": clf.bundle.min_loss_gap,
         **{k: summary[k] for k in RECORD_KEYS if k in summary},
         "calibration": clf.calibration.to_dict(),
         "report": summary["report_paper_style"], "report_informative": summary["report_informative"],
@@ -231,7 +234,8 @@ def whole_flights(clf: Classifier, s: EvalSettings, seconds: float) -> dict:
     data_seed = s.data_seed + 3  # apart from the window set's flights
     batches = simulate("missions", s.per_class, seconds, 100.0, data_seed, clf.class_names, s.air,
                        start="beginning", sizes=s.sizes)
-    flights = flight_labels(clf, batches, np.random.default_rng(data_seed + 1), s.telemetry_rate, s.loss)
+    flights = flight_labels(clf, batches, np.random.default_rng(data_seed + 1), s.telemetry_rate, s.loss,
+                            telemetry_world=s.telemetry_world)
     out: dict = {"seconds": seconds, "data_seed": data_seed, "telemetry_rate": s.telemetry_rate, "loss": s.loss,
                  "accuracy": flight_accuracy(flights),
                  "manoeuvring_windows_per_flight": float(flights["manoeuvring"].mean()) if len(flights) else None}

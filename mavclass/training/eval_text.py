@@ -16,7 +16,8 @@ def pct(x: float | None) -> str:
 def header(model: str, train_seed: object, s: EvalSettings, grid_rate: float) -> str:
     """The first line: the model, its training seed and every seed and setting of the test flights."""
     path = f"{s.sim_rate:g} Hz" if s.derivatives == "analytic" else \
-        f"telemetry {s.telemetry_rate:g} Hz, loss {s.loss:g}, grid {grid_rate:g} Hz"
+        f"telemetry {s.telemetry_rate:g} Hz, loss {s.loss:g}, grid {grid_rate:g} Hz" if s.telemetry_world == "default" \
+        else f"telemetry world {s.telemetry_world} (rates drawn per flight), loss {s.loss:g}, grid {grid_rate:g} Hz"
     sizes = f", airframe sizes {s.sizes}" if s.sizes else ""
     return (f"model {model} (trained with seed {train_seed}); test flights: family {s.family} ({s.air} air), "
             f"{s.per_class} per class, seed {s.seed} (data seed {s.data_seed}){sizes}; derivatives {s.derivatives}; "

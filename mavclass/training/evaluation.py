@@ -193,8 +193,9 @@ def accuracy_by_horizontal_motion(result: Classification, lw: LabelledWindows) -
 
 
 def flight_labels(classifier: Classifier, batches: list, rng: np.random.Generator, telemetry_rate: float = 25.0,
-                  loss: float = 0.0) -> pd.DataFrame:
-    """One row per simulated flight: the verdict ``mavclass label`` gives it.
+                  loss: float = 0.0, telemetry_world: str = "default") -> pd.DataFrame:
+    """One row per simulated flight: the verdict ``mavclass label`` gives it (``telemetry_world``: see
+    :func:`mavclass.telemetry.fastpath.tracks_from_batch`).
 
     Each flight becomes telemetry, windows every half window (as ``label``
     cuts logs), and :func:`mavclass.labelling.fleet.summarise_track` makes its
@@ -208,7 +209,8 @@ def flight_labels(classifier: Classifier, batches: list, rng: np.random.Generato
     rows = []
     for c, batch in enumerate(batches):
         wb = windows_from_batch(batch, telemetry_rate, telemetry_rate, loss, rng=rng, seconds=classifier.window_seconds,
-                                rate=classifier.rate, hop=classifier.window_seconds * DEFAULT_HOP)
+                                rate=classifier.rate, hop=classifier.window_seconds * DEFAULT_HOP,
+                                telemetry_world=telemetry_world)
         if not len(wb):
             continue
         result = classifier.classify(wb)

@@ -29,6 +29,7 @@ from mavclass.training.recipes import RECIPES, Recipe, get_recipe
 
 FAMILIES = ("paper", "missions")
 DERIVATIVES = ("analytic", "estimated")
+TELEMETRY_WORLDS = ("default", "autopilot")  # as sim.mavlink.autopilot_world.TELEMETRY_WORLDS (plans load without sim)
 MAX_RECIPE_BYTES = 1_000_000
 
 
@@ -45,6 +46,7 @@ class DataPlan:
     grid_rate: float | None = None  # Hz, the window grid on the telemetry path (default 25, or the logs' model's)
     telemetry_rates: tuple[float, float] = (4.0, 50.0)  # Hz, MAVLink message rates drawn per group
     loss: tuple[float, float] = (0.0, 0.3)  # packet loss fractions drawn per group
+    telemetry_world: str = "default"  # default | autopilot (sim.mavlink.autopilot_world: estimator, AHRS, own rates)
     wind: str | None = None  # gusty | calm for missions (None: the family's default)
     airframe_sizes: str | None = None  # "inner": leave out each class's smallest and largest sixth (held-out check)
     noise_augment: tuple[float, float] | None = None  # (sx, sd): also train on a noisy copy (the paper's noise)
@@ -129,7 +131,7 @@ def data_plan(table: dict) -> DataPlan:
         name = f"data.{key}"
         if key in ("families", "datasets", "logs"):
             out[key] = _strings(name, value)
-        elif key in ("derivatives", "wind", "manifest", "airframe_sizes"):
+        elif key in ("derivatives", "wind", "manifest", "airframe_sizes", "telemetry_world"):
             out[key] = _typed(name, value, str)
         elif key == "per_class":
             out[key] = _typed(name, value, int, positive=True)
@@ -145,6 +147,9 @@ def data_plan(table: dict) -> DataPlan:
         raise ValueError(f"data.derivatives: expected one of {', '.join(DERIVATIVES)}, got {plan.derivatives!r}")
     if plan.airframe_sizes not in (None, "inner", "outer"):
         raise ValueError(f"data.airframe_sizes: expected inner or outer, got {plan.airframe_sizes!r}")
+    if plan.telemetry_world not in TELEMETRY_WORLDS:
+        raise ValueError(f"data.telemetry_world: expected one of {', '.join(TELEMETRY_WORLDS)}, "
+                         f"got {plan.telemetry_world!r}")
     if plan.telemetry_rates[0] <= 0:
         raise ValueError("data.telemetry_rates: rates must be > 0")
     return plan

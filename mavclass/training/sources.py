@@ -125,10 +125,12 @@ class TelemetrySettings:
     loss: tuple[float, float] = (0.0, 0.3)  # packet loss fraction range
     groups: int = 4  # rate/loss draws per class (each is one fast-path call)
     hop: float | None = None  # seconds between window starts (None: back to back)
+    world: str = "default"  # telemetry world (sim.mavlink.autopilot_world.TELEMETRY_WORLDS); autopilot: own rates
 
     def as_dict(self) -> dict:
-        return {"window_seconds": self.window_seconds, "grid_rate": self.grid_rate, "rates": list(self.rates),
-                "loss": list(self.loss), "groups": self.groups, "hop": self.hop}
+        out = {"window_seconds": self.window_seconds, "grid_rate": self.grid_rate, "rates": list(self.rates),
+               "loss": list(self.loss), "groups": self.groups, "hop": self.hop}
+        return out if self.world == "default" else dict(out, world=self.world)
 
 
 def _take(batch, idx: np.ndarray):
@@ -168,11 +170,11 @@ def telemetry_windows(batches: list, class_names: list[str], settings: Telemetry
             sub = _take(b, idx)
             wb = windows_from_batch(sub, position_rate=tel_rate, attitude_rate=tel_rate, loss=loss,
                                     seconds=settings.window_seconds, rate=settings.grid_rate, rng=rng,
-                                    hop=settings.hop)
+                                    hop=settings.hop, telemetry_world=settings.world)
             if len(wb):
                 parts.append(LabelledWindows(wb, np.full(len(wb), c), window_groups(wb, len(idx), 0), list(class_names)))
-            draws.append({"class": class_names[c], "n": int(len(idx)), "rate": round(tel_rate, 2), "loss": round(loss, 3),
-                          "windows": int(len(wb))})
+            draws.append({"class": class_names[c], "n": int(len(idx)), "loss": round(loss, 3), "windows": int(len(wb)),
+                          **({"rate": round(tel_rate, 2)} if settings.world == "default" else {"world": settings.world})})
             offset += len(idx)
     if not parts:
         raise ValueError("the telemetry path produced no windows (flights shorter than one window?)")
@@ -208,11 +210,13 @@ EVAL_SEED_OFFSET = 7_777_777  # evaluation flights use seed + this, never a trai
 def evaluation_windows(family: str, per_class: int, seed: int, derivatives: str, window_seconds: float,
                  class_names: list[str], sim_rate: float = 100.0, grid_rate: float = 25.0,
                  telemetry_rate: float = 25.0, loss: float = 0.0, flight_seconds: float | None = None,
-                 batches: list | None = None, wind: str | None = None, sizes: str | None = None) -> LabelledWindows:
+                 batches: list | None = None, wind: str | None = None, sizes: str | None = None,
+                 telemetry_world: str = "default") -> LabelledWindows:
     """Fresh labelled windows for evaluation (one window per flight on the analytic path).
 
     ``batches`` reuses already simulated flights (sweeps); otherwise they are
-    simulated with seed ``seed + EVAL_SEED_OFFSET``.
+    simulated with seed ``seed + EVAL_SEED_OFFSET``. ``telemetry_world`` (telemetry path):
+    "default" or "autopilot" (:mod:`sim.mavlink.autopilot_world`, which draws its own rates).
     """
     data_seed = seed + EVAL_SEED_OFFSET
     info = {"family": family, "per_class": per_class, "seed": seed, "data_seed": data_seed, "derivatives": derivatives}
@@ -223,7 +227,8 @@ def evaluation_windows(family: str, per_class: int, seed: int, derivatives: str,
     secs = flight_seconds or window_seconds + 2.0
     batches = batches or simulate(family, per_class, secs, 100.0, data_seed, class_names, wind, sizes=sizes)
     settings = TelemetrySettings(window_seconds=window_seconds, grid_rate=grid_rate,
-                                 rates=(telemetry_rate, telemetry_rate), loss=(loss, loss), groups=1)
+                                 rates=(telemetry_rate, telemetry_rate), loss=(loss, loss), groups=1,
+                                 world=telemetry_world)
     lw = telemetry_windows(batches, class_names, settings, np.random.default_rng(data_seed + 1), info)
     # one window per flight keeps the support equal to the flights (the first window of each)
     _, first = np.unique(lw.groups, return_index=True)
