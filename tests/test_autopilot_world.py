@@ -164,3 +164,16 @@ def test_autopilot_world_through_the_fast_path() -> None:
     assert not np.allclose(a.states[..., 6], d.states[..., 6], atol=1e-4)
     with pytest.raises(ValueError, match="telemetry world"):
         tracks_from_batch(batch, telemetry_world="px4")
+
+
+def test_recipe_key_and_settings() -> None:
+    """A recipe names the world under [data]; a misspelt world is refused, naming the key."""
+    from mavclass.training.plan import data_plan
+    from mavclass.training.sources import TelemetrySettings
+
+    assert data_plan({"families": ["missions"], "telemetry_world": "autopilot"}).telemetry_world == "autopilot"
+    assert data_plan({"families": ["missions"]}).telemetry_world == "default"
+    with pytest.raises(ValueError, match="data.telemetry_world"):
+        data_plan({"telemetry_world": "px4"})
+    assert "world" not in TelemetrySettings().as_dict()  # default settings' record unchanged
+    assert TelemetrySettings(world="autopilot").as_dict()["world"] == "autopilot"
