@@ -45,11 +45,12 @@ def smooth_flight(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def write_log(path: Path, motion: Callable = smooth_flight, rate: float = 20.0, base_mode: int = ARMED,
-              landed_state: int | None = None, global_only: bool = False, gps_fix: int | None = None) -> Path:
+              landed_state: int | None = None, global_only: bool = False, gps_fix: int | None = None,
+              seconds: float = SECONDS, mav_type: int = mavlink2.MAV_TYPE_QUADROTOR) -> Path:
     """A one-vehicle .tlog (ArduPilot quadrotor): HEARTBEAT at 1 Hz, position and attitude at ``rate``,
     optional EXTENDED_SYS_STATE / GPS_RAW_INT at 1 Hz; records = 8-byte big-endian µs stamp + packet."""
     mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
-    t = np.arange(1.0, 1.0 + SECONDS, 1.0 / rate)
+    t = np.arange(1.0, 1.0 + seconds, 1.0 / rate)
     pos, att = motion(t)
     records: list[tuple[float, int, bytes]] = []  # (time s, order, packet)
     for ti, p, a in zip(t, pos, att, strict=True):
@@ -65,8 +66,8 @@ def write_log(path: Path, motion: Callable = smooth_flight, rate: float = 20.0, 
             pkt = mav.local_position_ned_encode(ms, *map(float, p))
         records.append((ti, 1, pkt.pack(mav)))
         records.append((ti + 0.002, 2, mav.attitude_encode(ms + 2, *map(float, a)).pack(mav)))
-    for s in np.arange(1.0, 1.0 + SECONDS, 1.0):
-        records.append((s + 0.01, 0, mav.heartbeat_encode(mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA,
+    for s in np.arange(1.0, 1.0 + seconds, 1.0):
+        records.append((s + 0.01, 0, mav.heartbeat_encode(mav_type, mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA,
                                                           base_mode, 3, mavlink2.MAV_STATE_ACTIVE, 3).pack(mav)))
         if landed_state is not None:
             records.append((s + 0.02, 0, mav.extended_sys_state_encode(0, landed_state).pack(mav)))
@@ -154,3 +155,61 @@ def test_the_control_flight_from_global_position_with_a_3d_fix_is_not_gated(tmp_
     """The GPS case above fails for its fix alone: the same flight with fix type 3 passes."""
     row, timeline = _label(write_log(tmp_path / "global3d.tlog", global_only=True, gps_fix=3))
     assert timeline and all(w["label"] != "invalid" for w in timeline), [(w["label"], w["reason"]) for w in timeline]
+
+
+# --- armed but not flying (issue 19 item 4) ------------------------------------------------------
+
+
+def parked_with_drift(attitude_deg: tuple[float, float], climb_to: float = 0.0, climb_s: float = 0.0):
+    """Motion of a vehicle standing armed: barometric height drifting 1.5 m over the log, GPS
+    position wandering 0.4 m, attitude with 0.1 deg of vibration noise (``attitude_deg`` = its
+    resting roll, pitch); with ``climb_to`` it first climbs there in ``climb_s`` and hovers as still."""
+
+    def motion(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        rng = np.random.default_rng(5)
+        span = t[-1] - t[0]
+        drift = 1.5 * (t - t[0]) / span
+        n, e = 0.4 * np.sin(0.05 * t), 0.4 * np.cos(0.07 * t)
+        climb = np.clip((t - t[0]) / climb_s, 0.0, 1.0) * climb_to if climb_s else np.zeros_like(t)
+        d = -drift - climb
+        smooth = np.column_stack([n, e, d])
+        vel = np.gradient(smooth, t, axis=0) + 0.03 * rng.standard_normal((len(t), 3))  # the estimator's velocity
+        smooth[:, 2] += 0.05 * rng.standard_normal(len(t))  # barometric noise on the height
+        att = np.zeros((len(t), 6))
+        att[:, 0:2] = np.radians(attitude_deg) + np.radians(0.1) * rng.standard_normal((len(t), 2))
+        att[:, 2] = 0.3 + np.radians(0.1) * rng.standard_normal(len(t))
+        att[:, 3:6] = 0.004 * rng.standard_normal((len(t), 3))
+        return np.column_stack([smooth, vel]), att
+
+    return motion
+
+
+PARKED = {  # MAV_TYPE, resting roll and pitch (deg)
+    "fixed-wing": (mavlink2.MAV_TYPE_FIXED_WING, (0.5, 4.0)),
+    "quadcopter": (mavlink2.MAV_TYPE_QUADROTOR, (0.3, -0.5)),
+    "helicopter": (mavlink2.MAV_TYPE_HELICOPTER, (2.5, 0.5)),
+}
+
+
+@pytest.mark.parametrize("kind", list(PARKED))
+def test_armed_and_parked_with_barometric_drift_is_on_the_ground(tmp_path, kind):
+    """Armed (every heartbeat says so), no land detector, height drifting 1.5 m: every judged
+    window is on the ground, the vehicle gets no class and no MISMATCH."""
+    mav_type, attitude = PARKED[kind]
+    row, timeline = _label(write_log(tmp_path / f"parked-{kind}.tlog", motion=parked_with_drift(attitude),
+                                     seconds=90.0, mav_type=mav_type))
+    assert row["label"] == "invalid" and row["reason"].startswith(ON_GROUND), row
+    assert not row["mismatch"]
+    assert all(w["label"] in ("invalid", "ambiguous") for w in timeline), timeline
+
+
+def test_a_still_hover_is_evidence_once_shown_airborne(tmp_path):
+    """The same stillness 12 m above where the vehicle took off is flight; so is a still window
+    the land detector reports in the air."""
+    row, timeline = _label(write_log(tmp_path / "hover.tlog", motion=parked_with_drift((0.3, -0.5), 12.0, 8.0),
+                                     seconds=60.0))
+    late = [w for w in timeline if w["t_start"] >= 15.0]
+    assert late and not any(str(w["reason"] or "").startswith(ON_GROUND) for w in late), late
+    row, timeline = _label(write_log(tmp_path / "hover-in-air.tlog", motion=parked_with_drift((0.3, -0.5)),
+                                     seconds=60.0, landed_state=mavlink2.MAV_LANDED_STATE_IN_AIR))
+    assert not any(str(w["reason"] or "").startswith(ON_GROUND) for w in timeline), timeline

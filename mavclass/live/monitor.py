@@ -34,7 +34,7 @@ from mavclass.live.vehicle import (
     _window_fill,
 )
 from mavclass.verdicts.evidence import AMBIGUOUS as AMBIGUOUS  # re-exported
-from mavclass.verdicts.validity import gate_windows
+from mavclass.verdicts.validity import gate_windows, ground_reference
 from mavclass.verdicts.verdict import (
     DEFAULT_CONFIG,
     VehicleEvidence,
@@ -91,6 +91,7 @@ class Monitor:
         self._requested: dict[tuple[int, int], float] = {}  # key -> wall time of the last stream request
         self._last_try: dict[tuple[int, int], float] = {}  # key -> wall time of a window attempt that failed
         self._evidence: dict[tuple[int, int], VehicleEvidence] = {}  # key -> its windows' verdicts and loss sums
+        self._ground: dict[tuple[int, int], float] = {}  # key -> lowest point seen (NED down, m)
         self._grid = EvidenceGrid(self.window_seconds, self.rate)  # the evidence windows: label's grid
         self._copy_seconds = self.window_seconds + 3.0  # what a window needs, with context and margin
         self.classify_calls = 0
@@ -118,6 +119,7 @@ class Monitor:
                 self._last_try.pop(key, None)
                 self._requested.pop(key, None)
                 self._evidence.pop(key, None)
+                self._ground.pop(key, None)
                 self._grid.forget(key)
         candidates: list[tuple[float, int, Any, VehicleStatus]] = []
         for n, v in enumerate(vehicles):
@@ -193,8 +195,13 @@ class Monitor:
         gate: list[str] = []
         for part, v in zip(parts, [v for v, _, _, _ in due] + [v for v, _, _, e in due if e is not None], strict=True):
             try:
-                # no data-only ground test live: a listener that joins a hovering vehicle never saw the ground
-                gate += gate_windows(part, _track_of(v), ground_down=math.nan)
+                # the lowest point seen since the vehicle was first seen (the copy may be a recent part)
+                track = _track_of(v)
+                seen = ground_reference(track)
+                low = self._ground.get(_key(v))
+                if seen is not None and (low is None or seen > low):
+                    low = self._ground[_key(v)] = seen
+                gate += gate_windows(part, track, ground_down=math.nan if low is None else low)
             except Exception as exc:  # noqa: BLE001 - a gate that cannot judge lets the window through
                 self._count_error("gate", exc)
                 gate += [""] * len(part)

@@ -49,7 +49,13 @@ class GateLimits:
     moving_attitude: float = 0.02  # rad/s: the attitude moves while the position stays flat
     integration_slack: float = 10.0  # m: position may stray this far from the integrated velocity
     integration_share: float = 0.3  # ... plus this share of the path flown
-    ground_height: float = 0.5  # m above the lowest point seen: still on the ground
+    # m above the lowest point seen: still on the ground. A parked vehicle's barometric height
+    # drifts by a metre or more over minutes (temperature, weather), and a GPS-derived height
+    # wanders more; 2 m allows for that. A still hover below it is not shown to be airborne.
+    ground_height: float = 2.0
+    # deg: roll and pitch standard deviation of a vehicle resting on its gear (sensor and motor
+    # vibration only); a vehicle never seen on the ground must also be this quiet to be called so
+    ground_attitude_sd: float = 0.3
     ground_speed: float = 1.0  # m/s: horizontal speed of a vehicle carried or taxiing, not flying
     ground_climb: float = 0.3  # m/s: vertical speed of a vehicle that is not climbing
     min_rate: float = 2.0  # Hz: telemetry floor for derivative estimates (docs/verdicts.md)
@@ -79,6 +85,32 @@ def _status_reason(track, t0_ms: float, t1_ms: float) -> str:
                          ON_GROUND + ": the vehicle reports itself landed for {share:.0%} of the window"))
 
 
+def reported_airborne(track, t0_ms: float, t1_ms: float) -> bool:
+    """True when the vehicle's land detector (EXTENDED_SYS_STATE, DataFlash EV / STAT, PX4's
+    vehicle_land_detected) says it is in the air for at least half of the span."""
+    status = getattr(track, "status", None)
+    try:
+        share = float(status.share_between("landed", t0_ms, t1_ms, 0.0)) if status is not None else float("nan")
+    except Exception:  # noqa: BLE001 - a status that cannot answer says nothing
+        return False
+    return share == share and share >= 0.5
+
+
+def ground_seen(track) -> bool:
+    """True when the vehicle was seen on the ground: reported disarmed or landed at some time, or
+    it reports neither (its data alone must tell). A vehicle armed and never landed in all we
+    have (a listener that joined it in flight, a log that starts airborne) has not been."""
+    status = getattr(track, "status", None)
+    if status is None:
+        return True
+    try:
+        if not (status.known("armed") or status.known("landed")):
+            return True
+        return bool((status.changes("armed")[1] == 0).any() or (status.changes("landed")[1] == 1).any())
+    except Exception:  # noqa: BLE001 - a status that cannot answer says nothing
+        return True
+
+
 def _position_status_reason(track, t0_ms: float, t1_ms: float) -> str:
     reason = _reported(track, t0_ms, t1_ms, "position_ok", 0.0,
                        NO_POSITION + ": the estimator reports no valid or trusted position for {share:.0%} of the window")
@@ -101,7 +133,7 @@ def _tilt_deg(states: np.ndarray) -> np.ndarray:
 
 
 def _data_reason(states: np.ndarray, derivs: np.ndarray, rate: float, limits: GateLimits,
-                 ground_down: float | None) -> str:
+                 ground_down: float | None, ground_seen: bool = True) -> str:
     """Why a window's own data cannot be flight ("" when nothing is wrong with it)."""
     pos, vel = states[:, POSITION], states[:, VELOCITY]
     hspeed = np.hypot(vel[:, 0], vel[:, 1])
@@ -132,9 +164,12 @@ def _data_reason(states: np.ndarray, derivs: np.ndarray, rate: float, limits: Ga
         return f"{IMPLAUSIBLE}: position strays {stray:.0f} m from the integrated velocity"
     if ground_down is not None and np.isfinite(ground_down):
         height = ground_down - pos[:, 2]  # NED: down is positive
+        quiet = ground_seen or bool(np.degrees(np.nanstd(states[:, [ROLL, PITCH]], axis=0)).max()
+                                    < limits.ground_attitude_sd)
         if (height.max() < limits.ground_height and hspeed.max() < limits.ground_speed
-                and np.abs(vel[:, 2]).max() < limits.ground_climb):
-            return f"{ON_GROUND}: no climb and no ground speed within {limits.ground_height:g} m of the lowest point"
+                and np.abs(vel[:, 2]).max() < limits.ground_climb and quiet):
+            return (f"{ON_GROUND}: still (no climb, no ground speed) within {limits.ground_height:g} m of the lowest "
+                    "point, and not reported airborne")
     return ""
 
 
@@ -167,17 +202,20 @@ def gate_windows(windows, track=None, limits: GateLimits = DEFAULT_LIMITS,
                  ground_down: float | None = None) -> list[str]:
     """One reason per window ("" = valid flight data), from the data and, with ``track``, its
     raw sample times and status. ``ground_down``: the lowest point seen (NED down, m) for the
-    data-only ground test; by default the track's own lowest point when a track is given. The
-    data-only test is skipped for a vehicle that reports its armed or landed state (every
-    MAVLink heartbeat does): a live listener that joins a hovering vehicle has not seen the ground."""
+    data-only ground test; by default the track's own lowest point when a track is given.
+
+    Being armed is not being airborne: a plane waits armed on the runway, a copter sits armed
+    before take-off, and a still window there looks like a hover. So a still window within
+    ``ground_height`` of the lowest point is ``on the ground`` unless the vehicle's land
+    detector says it is in the air (then it is trusted). A vehicle never seen on the ground
+    (:func:`ground_seen`: a listener joined it in flight) must also rest as still as a vehicle on
+    its gear, so a hover at the lowest point seen is not refused."""
     n = len(windows)
     if n == 0:
         return []
-    status = getattr(track, "status", None)
-    if status is not None and (status.known("armed") or status.known("landed")):
-        ground_down = None  # the vehicle says whether it is armed or landed: trust that, not the height
-    elif ground_down is None and track is not None:
+    if ground_down is None and track is not None:
         ground_down = ground_reference(track)
+    seen = ground_seen(track) if track is not None else True
     out: list[str] = []
     seconds = float(windows.seconds)
     for i in range(n):
@@ -185,7 +223,8 @@ def gate_windows(windows, track=None, limits: GateLimits = DEFAULT_LIMITS,
         t1 = t0 + seconds * 1000.0
         reason = _status_reason(track, t0, t1) if track is not None else ""
         if not reason:
-            reason = _data_reason(windows.states[i], windows.derivatives[i], windows.rate, limits, ground_down)
+            ground = None if track is not None and reported_airborne(track, t0, t1) else ground_down
+            reason = _data_reason(windows.states[i], windows.derivatives[i], windows.rate, limits, ground, seen)
         if not reason and track is not None:
             reason = _position_status_reason(track, t0, t1) or _sparse_reason(track, t0, t1, limits)
         out.append(reason)
