@@ -21,6 +21,9 @@ from mavclass.outputs.atomic import write_text_atomic
 @click.option("--hop", type=float, default=None, help="Seconds between window starts (default: half a window).")
 @click.option("--timeline", type=OutputPath(), default=None, help="Write one CSV row per window here.")
 @click.option("--plot", type=OutputPath(), default=None, help="PNG: flight paths by label and confidences over time.")
+@click.option("--report", "report_html", type=OutputPath(dash=False), default=None, metavar="FILE.html",
+              help="One self-contained HTML page (opens offline): per log and vehicle the verdict and why, "
+                   "the track, the window timeline and probabilities; with --truth the fleet's scores.")
 @click.option("--jobs", "-j", type=click.IntRange(min=0), default=1, show_default=True, help="Worker processes (0: one per core).")
 @click.option("--dask", "dask_address", default=None, metavar="ADDRESS", help="Run on a Dask distributed scheduler (tcp://host:8786).")
 @click.option("--truth", type=click.Path(dir_okay=False, path_type=str), default=None,
@@ -30,7 +33,7 @@ from mavclass.outputs.atomic import write_text_atomic
 @click.option("--progress/--no-progress", default=None, help="Progress bar on stderr (default: when it is a terminal).")
 def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | None, hop: float | None,
           timeline: str | None, plot: str | None, jobs: int, dask_address: str | None, truth: str | None,
-          score_json: str | None, progress: bool | None) -> None:
+          score_json: str | None, progress: bool | None, report_html: str | None = None) -> None:
     """Label the vehicles in .tlog / .bin / .ulg LOGS (files or folders): one row per log and vehicle.
 
     Each vehicle gets one verdict: a class (quadcopter = any multirotor, fixed-wing, helicopter),
@@ -69,7 +72,7 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
         raise click.BadParameter("needs --truth", param_hint="--score-json")
     try:
         report = label_logs(logs, model=model, jobs=jobs, dask=dask_address, window=window, hop=hop,
-                            keep_path=plot is not None, progress=progress)
+                            keep_path=plot is not None or report_html is not None, progress=progress)
     except OSError as exc:  # e.g. a Dask scheduler that cannot be reached
         raise click.ClickException(f"{type(exc).__name__}: {exc}") from None
     if report.rows.empty:
@@ -89,23 +92,31 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
         with output_errors(plot):
             plot_report(report, plot)
         wrote(plot)
+    score = None
     if truth_rows is not None:
-        _score(report, truth_rows, score_json, err=fmt != "table")
+        score = _score(report, truth_rows, score_json, err=fmt != "table", roots=logs)
+    if report_html:
+        from mavclass.web.report import write_report
+
+        with output_errors(report_html):
+            write_report(report, report_html, score)
+        wrote(report_html)
     if report.failed:
         n = int(report.rows["error"].notna().sum())
         click.echo(f"mavclass label: {n} row(s) with errors", err=True)
         sys.exit(1)
 
 
-def _score(report, truth_rows: dict, score_json: str | None, err: bool) -> None:
+def _score(report, truth_rows: dict, score_json: str | None, err: bool, roots: tuple[str, ...] = ()) -> dict:
     """Print the fleet's scores (on stderr when stdout carries CSV / JSON) and write them as JSON."""
     from mavclass.labelling.scoring import format_score, score_report
     from mavclass.outputs.jsonable import to_jsonable
 
-    score = score_report(report.rows, truth_rows, report.class_names)
+    score = score_report(report.rows, truth_rows, report.class_names, roots=roots)
     click.echo(("\n" if not err else "") + format_score(score), err=err)
     if score_json:
         doc = json.dumps(to_jsonable(score), indent=2, allow_nan=False)
         with output_errors(score_json):
             write_text_atomic(score_json, doc + "\n")
         wrote(score_json)
+    return score

@@ -18,7 +18,13 @@ from mavclass.telemetry.motion import HORIZONTAL_STILL, max_horizontal_speed
 from mavclass.training.noise import PAPER_LEVELS, add_paper_noise, component_std
 from mavclass.training.sources import LabelledWindows
 from mavclass.verdicts.calibration import Calibration, reliability
-from mavclass.verdicts.verdict import DEFAULT_CONFIG, ROTORCRAFT, VerdictConfig, judge_windows
+from mavclass.verdicts.verdict import (
+    DEFAULT_CONFIG,
+    ROTORCRAFT,
+    VerdictConfig,
+    is_confident_error,
+    judge_windows,
+)
 
 
 def classification_report(truth: list[str], pred: list[str], class_names: list[str]) -> pd.DataFrame:
@@ -60,8 +66,9 @@ def verdict_scores(result: Classification, lw: LabelledWindows, gamma: float, ca
 
     ``accuracy_coarse``: the verdict is on the right side of fixed-wing vs rotorcraft;
     ``resolved_share``: true rotorcraft windows given a class rather than ``rotorcraft``;
-    ``accuracy_resolved``: of those, right; ``confident_error_rate``: a wrong class (or ``rotorcraft``
-    for a fixed-wing) at >= ``config.confident``; ``expected_calibration_error`` of the best class's
+    ``accuracy_resolved``: of those, right; ``confident_error_rate``: confident errors as
+    :func:`mavclass.verdicts.verdict.is_confident_error` defines them (the definition ``label --truth``
+    counts too); ``expected_calibration_error`` of the best class's
     calibrated probability; unfamiliar windows count as wrong everywhere.
     """
     names = lw.class_names
@@ -75,8 +82,8 @@ def verdict_scores(result: Classification, lw: LabelledWindows, gamma: float, ca
     rotor = np.array([x in config.rotorcraft for x in t], dtype=bool)
     rotor_side = rotor & np.array([coarse(x, config) == ROTORCRAFT for x in v], dtype=bool)
     resolved = rotor_side & np.array([x in names for x in v], dtype=bool)
-    sure = np.isfinite(c) & (c >= config.confident)
-    wrong = np.array([coarse(a, config) != coarse(b, config) or (a in names and a != b) for a, b in zip(v, t, strict=True)])
+    confident_errors = np.array([is_confident_error(a, x, b, config) for a, x, b in zip(v, c, t, strict=True)],
+                                dtype=bool)
     best_p = verdicts.probabilities[inf].max(1) if inf.any() else np.zeros(0)
     best = np.asarray(names, dtype=object)[verdicts.probabilities[inf].argmax(1)] if inf.any() else np.zeros(0, object)
     calib = reliability(best_p, best == t)
@@ -88,7 +95,7 @@ def verdict_scores(result: Classification, lw: LabelledWindows, gamma: float, ca
         "accuracy_coarse": mean(coarse_right),
         "resolved_share": float(resolved.sum() / rotor_side.sum()) if rotor_side.any() else float("nan"),
         "accuracy_resolved": float((v[resolved] == t[resolved]).mean()) if resolved.any() else float("nan"),
-        "confident_error_rate": mean(sure & wrong),
+        "confident_error_rate": mean(confident_errors),
         "unfamiliar_share": mean(v == "unfamiliar"),
         "expected_calibration_error": calib["expected_calibration_error"],
         "reliability": calib,

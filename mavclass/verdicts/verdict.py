@@ -83,6 +83,26 @@ def is_mismatch(declared_class: str | None, verdict: str | None, confidence: flo
     return verdict == ROTORCRAFT and declared_class not in config.rotorcraft
 
 
+def is_confident_error(verdict: str | None, confidence: float | None, true_class: str,
+                       config: VerdictConfig = DEFAULT_CONFIG) -> bool:
+    """True when a verdict says something false at >= ``confident`` (docs/verdicts.md, "Confident errors").
+
+    The one definition ``label --truth`` and ``evaluate`` count: a class other than the true class, or
+    ``rotorcraft`` when the true class is not a rotorcraft class (a fixed-wing, or not an aircraft).
+    ``ambiguous``, ``invalid`` and ``unfamiliar`` claim nothing, and nothing is false of a true VTOL
+    (``vtol``): it flies as a fixed-wing and as a rotorcraft (only ``vtol`` is right for it, though).
+    """
+    if verdict is None or confidence is None or not math.isfinite(confidence) or confidence < config.confident:
+        return False
+    if true_class == VTOL:
+        return False
+    if verdict == ROTORCRAFT:
+        return true_class not in config.rotorcraft
+    if verdict in (AMBIGUOUS, INVALID, UNFAMILIAR, VTOL, NOT_AIRCRAFT):
+        return False
+    return verdict != true_class
+
+
 @dataclass
 class WindowVerdicts:
     """One verdict per window, aligned with the WindowBatch it came from."""
