@@ -129,6 +129,7 @@ LAYERS = (
     "mavclass.model",  # the PIRNN and the classifier (losses per class)
     "mavclass.labelling",  # logs -> labelled vehicles, reports, scores
     "mavclass.live",  # live link -> monitor -> status, table, session
+    "mavclass.web",  # the live web page and the HTML report (reads live, labelling, verdicts)
     "mavclass.training",  # simulated data, training, evaluation, calibration fitting
     "mavclass",  # the public API (mavclass/api.py)
     "mavclass.cli",  # click commands

@@ -13,6 +13,7 @@ import threading
 import click
 
 from mavclass.cli.options import check_signing_key, positive
+from mavclass.cli.web_options import TILES_HELP, WEB_HELP
 
 
 def __getattr__(name: str):
@@ -57,10 +58,13 @@ def _check_port(port: int) -> int:
 @click.option("--signing-key", default=None, metavar="KEY", callback=check_signing_key,
               help="MAVLink 2 signing on both sides: the simulator signs every packet, the listener "
                    "accepts only packets signed with this key (64 hex digits, or a passphrase hashed with SHA-256).")
+@click.option("--web", default=None, metavar="[HOST:]PORT", help=WEB_HELP)
+@click.option("--tiles", default=None, metavar="URL", help=TILES_HELP)
 def demo(duration: float, port: int, vehicles: str, spoof: str, speed: float, seed: int,
-         model: str | None, json_stdout: bool, signing_key: str | None) -> None:
+         model: str | None, json_stdout: bool, signing_key: str | None, web: str | None, tiles: str | None) -> None:
     """Simulated vehicles (one spoofing its type) and the live classifier, on 127.0.0.1, for about a minute."""
     from mavclass.cli.listen_cmd import load_classifier
+    from mavclass.cli.web_options import check_web, open_view
     from mavclass.live.session import ListenConfig, ListenError, run_listen, stop_on_signals
     from sim.mavlink.demo_fleet import demo_spec, fly_demo
     from sim.mavlink.streamer import open_output
@@ -70,6 +74,7 @@ def demo(duration: float, port: int, vehicles: str, spoof: str, speed: float, se
             spec, spoof_kind = demo_spec(vehicles, extra)
         except ValueError as exc:
             raise click.BadParameter(str(exc), param_hint=hint) from None
+    check_web(web, tiles)
     port = _check_port(port)
     out = open_output(f"udpout:127.0.0.1:{port}")
     if signing_key is not None:
@@ -86,16 +91,20 @@ def demo(duration: float, port: int, vehicles: str, spoof: str, speed: float, se
     cfg = ListenConfig(connection=f"udpin:127.0.0.1:{port}", duration=None, json_stdout=json_stdout,
                        title=f"mavclass demo (udp 127.0.0.1:{port}, {duration:g} s{signed})", request_streams=False,
                        signing_key=signing_key)
+    view = None
     try:
         classifier = load_classifier(model)
+        view = open_view(web, tiles, classifier, cfg.title, cfg.connection)
         ready.set()  # the link opens within milliseconds: the first packets are not lost
         with stop_on_signals(stop):
-            run_listen(cfg, classifier, stop=stop)
+            run_listen(cfg, classifier, stop=stop, view=view)
     except ListenError as exc:
         raise click.ClickException(str(exc)) from None
     finally:
         stop.set()
         thread.join(timeout=5)
+        if view is not None:
+            view.close()
     if errors:
         raise click.ClickException(f"the simulator failed: {type(errors[0]).__name__}: {errors[0]}")
 

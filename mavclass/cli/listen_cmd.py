@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from mavclass.cli.options import OutputPath, positive, wrote
+from mavclass.cli.web_options import TILES_HELP, WEB_HELP, check_web, open_view
 
 
 def load_classifier(model: str | None, threads: int | None = 1):  # -> Classifier (torch imported only here)
@@ -53,10 +54,12 @@ def load_classifier(model: str | None, threads: int | None = 1):  # -> Classifie
 @click.option("--forward", multiple=True, metavar="CONNECTION",
               help="Pass every packet received on, unchanged, to this connection (udpout:HOST:PORT, "
                    "tcp:HOST:PORT, serial device); repeatable. E.g. a ground station on udpout:127.0.0.1:14551.")
+@click.option("--web", default=None, metavar="[HOST:]PORT", help=WEB_HELP)
+@click.option("--tiles", default=None, metavar="URL", help=TILES_HELP)
 def listen(connection: str, replay: str | None, speed: float, json_stdout: bool, out: str | None,
            record: str | None, model: str | None, window: float | None, refresh: float,
            duration: float | None, no_request: bool, signing_key: str | None, max_vehicles: int | None,
-           forward: tuple[str, ...]) -> None:
+           forward: tuple[str, ...], web: str | None, tiles: str | None) -> None:
     """Classify live MAVLink vehicles (default: udpin:0.0.0.0:14550, where vehicles send to a GCS).
 
     CONNECTION: udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, a serial device
@@ -76,6 +79,7 @@ def listen(connection: str, replay: str | None, speed: float, json_stdout: bool,
     ctx = click.get_current_context()
     if replay is None and ctx.get_parameter_source("speed") == click.core.ParameterSource.COMMANDLINE:
         raise click.BadParameter("only a replay has a speed (give --replay FILE.tlog)", param_hint="--speed")
+    check_web(web, tiles)
     if model is not None and not Path(model).is_file():
         raise click.ClickException(f"model file not found: {model}")
     classifier = load_classifier(model)
@@ -84,9 +88,10 @@ def listen(connection: str, replay: str | None, speed: float, json_stdout: bool,
                        request_streams=not no_request, signing_key=signing_key, max_vehicles=max_vehicles,
                        forward=tuple(forward))
     stop = threading.Event()
+    view = open_view(web, tiles, classifier, f"mavclass listen ({connection})", connection)
     try:
         with stop_on_signals(stop):
-            monitor = run_listen(cfg, classifier, stop=stop)
+            monitor = run_listen(cfg, classifier, stop=stop, view=view)
     except ListenError as exc:  # e.g. port in use, serial device missing, bad key
         raise click.ClickException(str(exc)) from None
     except OSError as exc:  # a late write failure (closing --out on a full disk): one line, not tracebacks
@@ -94,6 +99,9 @@ def listen(connection: str, replay: str | None, speed: float, json_stdout: bool,
         raise click.ClickException(f"cannot write {name}: {exc.strerror or exc}") from None
     except KeyboardInterrupt:
         monitor = None
+    finally:
+        if view is not None:
+            view.close()
     _say_written(monitor, out, record)
 
 

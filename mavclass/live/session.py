@@ -65,8 +65,11 @@ def free_udp_port(host: str = "127.0.0.1") -> int:
 
 def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None = None,
                stdout: IO[str] | None = None, console: Any = None,
-               on_status: Callable[[VehicleStatus], None] | None = None) -> Monitor:
-    """Open the link, classify until done, write JSON lines / the table; always close and flush."""
+               on_status: Callable[[VehicleStatus], None] | None = None, view: Any = None) -> Monitor:
+    """Open the link, classify until done, write JSON lines / the table; always close and flush.
+
+    ``view`` (the web page, :class:`mavclass.web.view.LiveView`) gets every fresh status
+    (``on_status``) and ``publish(monitor)`` every ``view.tick`` s from this loop."""
     import sys
 
     from mavclass.telemetry.live import LiveLink
@@ -137,6 +140,8 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
                     run_stop.set()
             if on_status is not None:
                 on_status(st)
+            if view is not None:
+                view.on_status(st)
 
         waiting = None if cfg.replay else WaitingLine(link, cfg.connection, say)
         on_tick = waiting.check if waiting is not None else None
@@ -158,7 +163,10 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
                     done_at.append(time.monotonic())
                 return time.monotonic() - done_at[0] > 0.5
 
-        run_monitor(monitor, cfg.duration, run_stop, emit, on_tick, until=until)
+        if view is not None:
+            on_tick = _with_view(on_tick, view)
+        run_monitor(monitor, cfg.duration, run_stop, emit, on_tick, until=until,
+                    tick=view.tick if view is not None else 1.0)
         if replay_thread is not None and not replay_thread.is_alive() and not replayed.get("packets"):
             raise ListenError(f"{cfg.replay}: no MAVLink packets found (not a .tlog telemetry log?)")
         if sink.broken_pipe and stdout is sys.stdout:
@@ -178,6 +186,20 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
             stdout.flush()
         except (OSError, ValueError):
             pass
+
+
+def _with_view(on_tick: Callable[[Any], None] | None, view: Any) -> Callable[[Any], None]:
+    """The loop's tick with the web page published at every call; the table and the waiting line
+    keep their own pace of one a second."""
+    last = [-1e9]
+
+    def tick(monitor: Any) -> None:
+        view.publish(monitor)
+        if on_tick is not None and time.monotonic() - last[0] >= 0.95:
+            last[0] = time.monotonic()
+            on_tick(monitor)
+
+    return tick
 
 
 def _say_stderr(text: str) -> None:

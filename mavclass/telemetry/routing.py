@@ -239,6 +239,7 @@ class Router:
         alt = m.alt * 1e-3
         if self._origin is None:
             self._origin = (lat, lon, alt)
+            tr.origin = self._origin  # lets a map put the local metres back on the globe
         if self.live:
             n, e, d = geodetic_to_ned(lat, lon, alt, self._origin)[0].tolist()
             self._pos(t, n, e, d, m.vx * 0.01, m.vy * 0.01, m.vz * 0.01)

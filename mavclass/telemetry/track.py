@@ -71,6 +71,9 @@ __all__ = ["Track", "Stream", "total_dropped", "position_stream", "attitude_stre
            "ANGLE_LIMIT_RAD", "RATE_LIMIT_RADS", "POSITION_FIELDS", "ATTITUDE_FIELDS", "REBOOT_TOLERANCE_MS",
            "REBOOT_CONFIRM_MS", "JUMP_REVOKE_SAMPLES", "LATE_RUN", "LATE_AHEAD_MAX"]
 
+TEXTS_KEPT = 8
+"""STATUSTEXT lines a live Track keeps (the newest): text a vehicle sends, bounded."""
+
 TRACKED_PARAMETERS = frozenset({"Q_ENABLE"})
 """Vehicle parameters a Track keeps (Q_ENABLE = 1: an ArduPlane quadplane, declared "vtol")."""
 
@@ -107,6 +110,9 @@ class Track:
     position_source: str = ""  # what fed the position stream: LOCAL_POSITION_NED, GLOBAL_POSITION_INT, XKF1, POS, GPS...
     parameters: dict[str, float] = field(default_factory=dict)  # the few that refine the declaration (TRACKED_PARAMETERS)
     route: Any = field(default=None, repr=False, compare=False)  # a reader's routing state (routing.py); never copied
+    # live only: the last STATUSTEXT lines (wall time, severity, text), at most TEXTS_KEPT; shown by the web page
+    texts: list[tuple[float, int, str]] = field(default_factory=list)
+    origin: tuple[float, float, float] | None = None  # lat, lon, alt of the first fix of a GLOBAL_POSITION_INT stream
 
     def __post_init__(self) -> None:
         if self.position is None:
@@ -202,7 +208,7 @@ class Track:
             message_counts=dict(self.message_counts), first_seen=self.first_seen,
             last_seen=self.last_seen, source=self.source, address=self.address,
             status=self.status.copy(), position_source=self.position_source,
-            parameters=dict(self.parameters),
+            parameters=dict(self.parameters), texts=list(self.texts), origin=self.origin,
         )
 
     def summary(self) -> dict:

@@ -39,7 +39,7 @@ from mavclass.telemetry.routing import (
     Router,
     declares_vehicle,
 )
-from mavclass.telemetry.track import Track
+from mavclass.telemetry.track import TEXTS_KEPT, Track
 
 ESTABLISHED_SAMPLES = 20
 ESTABLISHED_SECONDS = 2.0
@@ -87,6 +87,8 @@ class VehicleTable:
         if kind is None:
             if mtype.startswith("UNKNOWN"):
                 self._bad["unknown_message"] += 1
+            elif mtype == "STATUSTEXT":
+                self._note_text(m, now)
             return
         h = m._header
         key = (h.srcSystem, h.srcComponent)
@@ -125,6 +127,20 @@ class VehicleTable:
             n = _samples(counts)
             if n in _LEVEL_UP:
                 self._set_level(key, n)
+
+    def _note_text(self, m: Any, now: float) -> None:
+        """Keep a vehicle's STATUSTEXT (the newest TEXTS_KEPT, 50 printable characters each) on its Track,
+        or on a Track of the same system; text is data for display, never interpreted."""
+        h = m._header
+        tr = self._tracks.get((h.srcSystem, h.srcComponent))
+        if tr is None:
+            tr = next((t for k, t in self._tracks.items() if k[0] == h.srcSystem), None)
+        if tr is None:
+            return
+        text = m.text.decode("utf-8", "replace") if isinstance(m.text, (bytes, bytearray)) else str(m.text)
+        text = "".join(c if c.isprintable() else " " for c in text.split("\x00", 1)[0][:50])
+        tr.texts.append((now, int(m.severity), text))
+        del tr.texts[:-TEXTS_KEPT]
 
     def _make_track(self, key: tuple[int, int], now: float) -> Track:
         tr = Track(key=key, capacity=self.capacity, ring=True, source=self.connection)
