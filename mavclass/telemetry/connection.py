@@ -10,6 +10,7 @@ prints while opening goes to stderr.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import re
 import socket
@@ -93,12 +94,52 @@ def stdout_to_stderr() -> Any:
                 os.close(saved)
 
 
+class PortInUseError(OSError):
+    """A UDP port another program has bound: pymavlink would bind it too (SO_REUSEADDR) and take
+    its traffic silently, so the tool refuses and says how to share the stream."""
+
+
+def share_hint(port: int | str = "PORT") -> str:
+    """How to share one telemetry stream between programs (one binds the port, it passes it on)."""
+    return ("to share one stream, let the program that holds the port pass it on and listen there: "
+            f"mavclass listen udpin:0.0.0.0:{port} --forward udpout:127.0.0.1:14551 for a ground station "
+            f"on 14551, or mavproxy.py --master=udpin:0.0.0.0:{port} --out=udpout:127.0.0.1:14551 "
+            "--out=udpout:127.0.0.1:14552 and mavclass listen udpin:127.0.0.1:14552")
+
+
+def ensure_udp_port_free(connection: str) -> None:
+    """PortInUseError when ``connection`` is a UDP server (``udpin:`` / ``udp:``) whose port is bound.
+
+    Why: on Linux a second socket with SO_REUSEADDR (as pymavlink binds) shares the port and receives
+    the datagrams in place of the first: beside a ground station it would take its telemetry. A probe
+    bound without SO_REUSEADDR fails on any port in use, whoever holds it.
+    """
+    body = next((connection[len(p):] for p in ("udpin:", "udp:") if connection.startswith(p)), None)
+    if body is None:
+        return
+    host, sep, port_text = body.rpartition(":")
+    if not sep or not port_text.isdigit() or int(port_text) == 0:
+        return  # pymavlink says what is wrong with the string
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.bind((host, int(port_text)))
+        except OSError as exc:
+            if exc.errno == errno.EADDRINUSE:
+                refused = PortInUseError(f"UDP port {port_text} is already in use by another program (a "
+                                         f"ground station, another listener); {share_hint(port_text)}")
+                refused.errno = errno.EADDRINUSE
+                raise refused from None
+            # another failure (an address not on this machine) is pymavlink's to report
+
+
 def open_connection(connection: str, source_system: int = 255, source_component: int = 190) -> Any:
-    """pymavlink's connection for ``connection``, its prints on stderr; a UDP port gets a large
+    """pymavlink's connection for ``connection``, its prints on stderr; a UDP port another program
+    holds is refused (:func:`ensure_udp_port_free`); a UDP port gets a large
     receive buffer to absorb bursts while a consumer copies a snapshot. (The CLI checks the string
     first with :func:`check_connection`; library callers may pass anything pymavlink opens.)"""
     from pymavlink import mavutil
 
+    ensure_udp_port_free(connection)
     with stdout_to_stderr():
         try:
             conn = mavutil.mavlink_connection(connection, source_system=source_system,
