@@ -25,8 +25,11 @@ from mavclass.cli.options import OutputPath, output_errors, wrote
 @click.option("--telemetry-world", type=click.Choice(["default", "autopilot"]), default="default", show_default=True,
               help="Telemetry path of the flights: default, or autopilot (estimator, baro, AHRS, held samples, rates "
                    "drawn per flight).")
+@click.option("--logs", "log_truth", type=click.Path(dir_okay=False, exists=True, path_type=str), default=None,
+              help="A file,class CSV of labelled logs (e.g. SITL flights from scripts/sitl_flights.py, files "
+                   "relative to it) whose windows join the residual limits and the coarse ratio.")
 def calibrate(model: str, output: str | None, family: str, per_class: int, seconds: float, seed: int,
-              telemetry_world: str) -> None:
+              telemetry_world: str, log_truth: str | None) -> None:
     """Fit how far MODEL's confidences can be trusted and store it in the model file.
 
     Window temperature, the flight-evidence exponent (windows of one flight are correlated), a
@@ -44,7 +47,8 @@ def calibrate(model: str, output: str | None, family: str, per_class: int, secon
                f"seed {seed} + 3333333)...", err=True)
     t0 = time.perf_counter()
     try:
-        cal = fit_calibration(clf, per_class, seed, seconds, family, telemetry_world=telemetry_world)
+        cal = fit_calibration(clf, per_class, seed, seconds, family, telemetry_world=telemetry_world,
+                              log_truth=log_truth)
     except ValueError as exc:
         raise click.ClickException(str(exc)) from None
     clf.bundle.calibration = cal

@@ -148,7 +148,7 @@ def _report(results: list[LogResult], class_names: list[str]) -> LabelReport:
     columns = ["file", "system_id", "component_id", "declared", "label", "confidence",
                *[f"p_{c}" for c in class_names], "windows", "informative", "evidence", "manoeuvring",
                *[f"share_{c}" for c in share_names(class_names)], "mismatch", "reason", "phases",
-               "declared_name", "note", "error"]
+               "roll_trim_deg", "roll_trim_se_deg", "heading_spread_deg", "declared_name", "note", "error"]
     df = pd.DataFrame(rows, columns=columns)
     for col in ("system_id", "component_id"):
         df[col] = df[col].astype("Int64")

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from mavclass.telemetry.trim import trim_rows
 from mavclass.verdicts.calibration import Calibration
 from mavclass.verdicts.evidence import AMBIGUOUS
 from mavclass.verdicts.validity import gate_windows
@@ -54,7 +55,7 @@ class LogResult:
 
 
 def find_logs(paths: Iterable[str | os.PathLike]) -> list[Path]:
-    """Files as given, folders expanded recursively to their .tlog / .bin files, in sorted order.
+    """Files as given, folders expanded recursively to their .tlog / .bin / .ulg files, in sorted order.
 
     A missing path is kept so that it gets its own error row.
     """
@@ -94,8 +95,9 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
     t_start = np.asarray(windows.t_start, dtype=float) if n else np.zeros(0)
     if declared_class is None and declared in class_names:
         declared_class = declared
+    trim = trim_rows(windows.states, windows.derivatives, windows.rate) if n else None
     vv, _ = judge_log(verdicts, t_start, windows.seconds if n else 0.0, manoeuvring, class_names, gamma,
-                      calibration, declared_class, config)
+                      calibration, declared_class, config, trim)
     valid = np.array([lab != INVALID for lab in verdicts.labels], dtype=bool)
     informative = np.asarray(cls.informative, dtype=bool).reshape(n) & valid
     row: dict[str, Any] = {"file": file, "system_id": int(key[0]), "component_id": int(key[1]),
@@ -111,6 +113,10 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
     row["mismatch"] = bool(vv.mismatch)
     row["reason"] = vv.reason or None
     row["phases"] = ", ".join(f"{k} {v}" for k, v in sorted(vv.phases.items())) if vv.label == VTOL else None
+    fit = vv.trim
+    row["roll_trim_deg"] = fit.roll_trim_deg if fit is not None else math.nan
+    row["roll_trim_se_deg"] = fit.se_deg if fit is not None else math.nan
+    row["heading_spread_deg"] = fit.heading_spread_deg if fit is not None else math.nan
     row["note"] = None if n else "shorter than one window"
     row["error"] = None
 
@@ -154,7 +160,8 @@ def error_row(file: str, reason: str, class_names: Sequence[str] = ()) -> dict[s
     row["evidence"] = 0
     for c in share_names(class_names):
         row[f"share_{c}"] = math.nan
-    row.update({"mismatch": False, "reason": None, "phases": None, "note": None, "error": reason})
+    row.update({"mismatch": False, "reason": None, "phases": None, "roll_trim_deg": math.nan,
+                "roll_trim_se_deg": math.nan, "heading_spread_deg": math.nan, "note": None, "error": reason})
     return row
 
 
@@ -228,7 +235,9 @@ def label_file(path: str | os.PathLike, model: str | None = None, window: float 
     if not p.exists():
         return LogResult([error_row(file, "no such file")])
     if p.is_dir():
-        return LogResult([error_row(file, "a folder with no .tlog / .bin files")])
+        n = len(find_logs([p]))
+        return LogResult([error_row(file, f"a folder of {n} log(s): label each file (mavclass label or "
+                                    "label_logs reads folders)" if n else "a folder with no .tlog / .bin / .ulg files")])
     try:
         classifier = _classifier(model)
     except Exception as exc:  # noqa: BLE001 - reported on the row

@@ -33,6 +33,7 @@ from mavclass.live.vehicle import (
     _vehicles_of,
     _window_fill,
 )
+from mavclass.telemetry.trim import trim_rows
 from mavclass.verdicts.evidence import AMBIGUOUS as AMBIGUOUS  # re-exported
 from mavclass.verdicts.validity import gate_windows, ground_reference
 from mavclass.verdicts.verdict import (
@@ -219,10 +220,13 @@ class Monitor:
             st.spread = float(window.spread[0])
             evidence = self._evidence.setdefault(st.key, VehicleEvidence(len(self.class_names)))
             t_end = float(window.t_start[0] + window.seconds)
+            trim = (trim_rows(ev_windows.states, ev_windows.derivatives, ev_windows.rate)
+                    if ev_windows is not None and len(ev_windows) else None)
             for k in range(len(ev_windows) if ev_windows is not None else 0):
                 evidence.add_window(verdicts.labels[j], float(verdicts.confidences[j]), cls.losses[j],
                                     verdicts.reasons[j], float(ev_windows.t_start[k] + ev_windows.seconds),
-                                    float(ev_windows.seconds), bool(ev_windows.manoeuvring[k]), self.config)
+                                    float(ev_windows.seconds), bool(ev_windows.manoeuvring[k]), self.config,
+                                    trim, k, verdicts.coarse[j])
                 j += 1
             vv = judge_vehicle(evidence, self.class_names, gamma, calibration, st.declared, self.config)
             st.flight_label, st.flight_probabilities, st.flight_reason = vv.label, vv.probabilities, vv.reason

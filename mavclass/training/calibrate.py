@@ -10,16 +10,21 @@ for what is fitted.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
+from mavclass.telemetry.trim import trim_rows
 from mavclass.training.sources import TelemetrySettings, simulate, telemetry_windows
 from mavclass.verdicts.calibration import (
     Calibration,
+    fit_coarse_ratio,
     fit_flight_exponent,
     fit_temperature,
     residual_limits,
 )
 from mavclass.verdicts.evidence import covered_windows
+from mavclass.verdicts.trim_evidence import fit_se_scale, pool_flight
 from mavclass.verdicts.validity import gate_windows
 from mavclass.verdicts.verdict import DEFAULT_CONFIG
 
@@ -41,11 +46,67 @@ def calibration_windows(class_names: list[str], per_class: int, seed: int, fligh
     return lw, data_seed
 
 
+def _trim_se_scale(lw, use: np.ndarray, names: list[str], zero_trim: str = "quadcopter") -> float:
+    """The roll-trim fit's standard-error scale from held-out multirotor flights, whose true body
+    trim is zero in the simulator (mavclass.verdicts.trim_evidence)."""
+    if zero_trim not in names:
+        return 0.0
+    rows = trim_rows(lw.windows.states, lw.windows.derivatives, lw.windows.rate)
+    t_start = np.asarray(lw.windows.t_start, dtype=float)
+    fits = []
+    for g in np.unique(lw.groups[use & (lw.labels == names.index(zero_trim))]):
+        idx = np.nonzero(use & (lw.groups == g))[0]
+        fit = pool_flight(rows, idx, t_start, float(lw.windows.seconds)).fit()
+        if fit is not None:
+            fits.append(fit)
+    return fit_se_scale(fits)
+
+
+def log_calibration_losses(classifier, truth_csv: str, hop: float = 0.5) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Losses and true class indices of the valid, informative windows of labelled logs (a
+    ``file,class`` CSV, files relative to it, e.g. written by scripts/sitl_flights.py): real
+    autopilot output (estimator, AHRS, rate loops) beside the simulator's, for the residual limits
+    and the coarse ratio. Rows of other classes (vtol) are skipped."""
+    import pandas as pd
+
+    from mavclass.telemetry.logfile import read_log
+    from mavclass.telemetry.windows import build_windows
+
+    names = list(classifier.class_names)
+    table = pd.read_csv(truth_csv)
+    if not {"file", "class"} <= set(table.columns):
+        raise ValueError(f"{truth_csv}: expected columns file,class")
+    base = Path(truth_csv).resolve().parent
+    losses, truth, used = [], [], 0
+    for file, cls in zip(table["file"], table["class"], strict=True):
+        if cls not in names:
+            continue
+        path = Path(file) if Path(file).is_absolute() else base / file
+        if not path.exists():
+            raise ValueError(f"{truth_csv}: no such log {path}")
+        for track in read_log(path).values():
+            wb = build_windows(track, classifier.window_seconds, classifier.rate,
+                               hop=classifier.window_seconds * hop)
+            if not len(wb):
+                continue
+            res = classifier.classify(wb)
+            gate = gate_windows(wb, track)
+            keep = np.asarray(res.informative, bool) & np.array([not g for g in gate]) & np.isfinite(res.losses).all(1)
+            losses.append(res.losses[keep])
+            truth.append(np.full(int(keep.sum()), names.index(cls)))
+        used += 1
+    if not losses:
+        return np.zeros((0, len(names))), np.zeros(0, int), {"logs": 0}
+    return np.concatenate(losses), np.concatenate(truth), {"logs": used, "truth": str(truth_csv)}
+
+
 def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seconds: float = 60.0,
                     family: str = "missions", split_classes: tuple[str, ...] = DEFAULT_CONFIG.rotorcraft,
-                    telemetry_world: str = "default") -> Calibration:
+                    telemetry_world: str = "default", log_truth: str | None = None) -> Calibration:
     """The calibration of ``classifier`` (a loaded :class:`~mavclass.model.classifier.Classifier`);
-    ``telemetry_world`` "autopilot" fits it on flights through :mod:`sim.mavlink.autopilot_world`."""
+    ``telemetry_world`` "autopilot" fits it on flights through :mod:`sim.mavlink.autopilot_world`;
+    ``log_truth``: a ``file,class`` CSV of labelled logs (SITL flights) whose windows join the
+    residual limits and the coarse ratio (temperatures and exponents stay the simulator's)."""
     names = classifier.class_names
     lw, data_seed = calibration_windows(names, per_class, seed, flight_seconds, classifier.window_seconds,
                                         classifier.rate, family, telemetry_world=telemetry_world)
@@ -56,7 +117,9 @@ def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seco
     if len(np.unique(truth)) < len(names):
         raise ValueError("calibration flights gave no informative window of some class; use more flights")
     temperature = fit_temperature(losses, truth, classifier.gamma)
-    limits = residual_limits(losses, truth, names)
+    log_losses, log_truth_idx, log_info = (log_calibration_losses(classifier, log_truth) if log_truth
+                                           else (np.zeros((0, len(names))), np.zeros(0, int), {}))
+    limits = residual_limits(np.concatenate([losses, log_losses]), np.concatenate([truth, log_truth_idx]), names)
     best = np.argmin(losses, axis=1)
     familiar = losses[np.arange(len(best)), best] <= np.array([limits[names[b]] for b in best])
     groups = lw.groups[use]
@@ -79,7 +142,11 @@ def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seco
         fl = np.isin(flight_truth_a, split)
         split_a = fit_flight_exponent(means_a[fl][:, split], covered_a[fl],
                                       np.array([remap[t] for t in flight_truth_a[fl]]), classifier.gamma, split_t)
+    trim_scale = _trim_se_scale(lw, use, names)
+    coarse = fit_coarse_ratio(np.concatenate([losses, log_losses]), np.concatenate([truth, log_truth_idx]), names,
+                              split_classes)
     return Calibration(
+        trim_se_scale=trim_scale, coarse_ratio=coarse,
         window_temperature=temperature, flight_exponent=exponent, floor=1.0 / (len(means) + 1),
         residual_limit=limits, split_classes=[names[i] for i in split] if len(split) >= 2 else [],
         split_temperature=split_t, split_exponent=split_a,
@@ -87,5 +154,6 @@ def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seco
                    "flight_seconds": flight_seconds, "windows": int(use.sum()), "flights": len(means),
                    "telemetry_rates": [4.0, 50.0], "loss": [0.0, 0.3],
                    "gated_out": int(sum(bool(g) for g in gate)),
+                   **({"log_windows": int(len(log_truth_idx)), **log_info} if log_truth else {}),
                    **({"telemetry_world": telemetry_world} if telemetry_world != "default" else {})},
     )

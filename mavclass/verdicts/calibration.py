@@ -50,6 +50,12 @@ class Calibration:
     split_temperature: float = 1.0
     split_exponent: float = 1.0
     fitted_on: dict = field(default_factory=dict)  # seeds, flights, windows, rates: how it was made
+    # scale on the roll-trim fit's standard error (mavclass.verdicts.trim_evidence); 0: the trim is
+    # not used (a calibration made before it was fitted)
+    trim_se_scale: float = 0.0
+    # an unfamiliar window whose other kind (fixed-wing against rotorcraft) fits this many times worse
+    # still says which kind it is (mavclass.verdicts.verdict.coarse_answer); 0: off
+    coarse_ratio: float = 0.0
 
     @property
     def fitted(self) -> bool:
@@ -67,7 +73,8 @@ class Calibration:
                   float(doc.get("floor", 0.0)),
                   {str(k): float(v) for k, v in dict(doc.get("residual_limit", {})).items()},
                   [str(c) for c in doc.get("split_classes", [])], float(doc.get("split_temperature", 1.0)),
-                  float(doc.get("split_exponent", 1.0)), dict(doc.get("fitted_on", {})))
+                  float(doc.get("split_exponent", 1.0)), dict(doc.get("fitted_on", {})),
+                  float(doc.get("trim_se_scale", 0.0)), float(doc.get("coarse_ratio", 0.0)))
         if not (math.isfinite(cal.window_temperature) and cal.window_temperature > 0):
             raise ValueError(f"window_temperature must be positive, got {cal.window_temperature}")
         if not (0.0 <= cal.flight_exponent <= 1.0):
@@ -78,6 +85,10 @@ class Calibration:
             raise ValueError(f"split_temperature must be positive, got {cal.split_temperature}")
         if not (0.0 <= cal.split_exponent <= 1.0):
             raise ValueError(f"split_exponent must lie in [0, 1], got {cal.split_exponent}")
+        if not (math.isfinite(cal.trim_se_scale) and 0.0 <= cal.trim_se_scale <= 100.0):
+            raise ValueError(f"trim_se_scale must lie in [0, 100], got {cal.trim_se_scale}")
+        if not (math.isfinite(cal.coarse_ratio) and cal.coarse_ratio >= 0.0):
+            raise ValueError(f"coarse_ratio must be finite and >= 0, got {cal.coarse_ratio}")
         if any(not (math.isfinite(v) and v > 0) for v in cal.residual_limit.values()):
             raise ValueError("residual limits must be positive and finite")
         return cal
@@ -181,6 +192,30 @@ def residual_limits(losses: np.ndarray, truth: np.ndarray, class_names: Sequence
         if len(own):
             out[name] = float(max(np.quantile(own, quantile), 1e-9))
     return out
+
+
+COARSE_MARGIN = 1.5  # the coarse ratio is this far beyond the largest by which a wrong kind ever won
+COARSE_FLOOR = 3.0  # ... and never below this (a finite set of windows vouches for little)
+
+
+def fit_coarse_ratio(losses: np.ndarray, truth: np.ndarray, class_names: Sequence[str],
+                     rotorcraft: Sequence[str], margin: float = COARSE_MARGIN, floor: float = COARSE_FLOOR) -> float:
+    """The loss ratio (other kind's best over the winner's) beyond which a window's coarse answer is
+    clear: ``margin`` times the largest ratio by which the wrong kind (fixed-wing against
+    rotorcraft) won on held-out labelled windows, at least ``floor``."""
+    losses = np.asarray(losses, dtype=float)
+    truth = np.asarray(truth)
+    rot = np.array([c in rotorcraft for c in class_names])
+    if rot.all() or not rot.any() or not len(losses):
+        return 0.0
+    best_rot = np.min(losses[:, rot], axis=1)
+    best_other = np.min(losses[:, ~rot], axis=1)
+    says_rot = best_rot <= best_other
+    is_rot = rot[truth]
+    ratio = np.where(says_rot, best_other / np.maximum(best_rot, 1e-12), best_rot / np.maximum(best_other, 1e-12))
+    wrong = (says_rot != is_rot) & np.isfinite(ratio)
+    worst = float(ratio[wrong].max()) if wrong.any() else 1.0
+    return float(max(margin * worst, floor))
 
 
 def reliability(confidence: np.ndarray, correct: np.ndarray, bins: int = 10) -> dict:

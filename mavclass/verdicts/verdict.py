@@ -33,6 +33,12 @@ import numpy as np
 
 from mavclass.verdicts.calibration import Calibration, flight_probabilities, window_probabilities
 from mavclass.verdicts.evidence import AMBIGUOUS, Evidence
+from mavclass.verdicts.trim_evidence import (
+    TrimEvidence,
+    TrimFit,
+    helicopter_share,
+    split_rotorcraft,
+)
 
 ROTORCRAFT = "rotorcraft"
 INVALID = "invalid"
@@ -49,6 +55,7 @@ class VerdictConfig:
     rotorcraft: tuple[str, ...] = ("quadcopter", "helicopter")  # classes that make up ``rotorcraft``
     vtol_min_windows: int = 3  # confident windows of each phase before a vehicle is called a VTOL
     vtol_min_share: float = 0.15  # ... and each phase's share of the evidence windows
+    coarse_agreement: float = 0.9  # share of a mostly unfamiliar vehicle's windows that must agree on the kind
 
 
 DEFAULT_CONFIG = VerdictConfig()
@@ -112,6 +119,7 @@ class WindowVerdicts:
     probabilities: np.ndarray  # (W, C) calibrated; uniform where the data cannot favour a class
     reasons: list[str]  # why a window is not a class ("" when it is)
     losses: np.ndarray  # (W, C) raw losses
+    coarse: list[str] = field(default_factory=list)  # an unfamiliar window's clear coarse answer, else ""
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -132,6 +140,7 @@ def judge_windows(losses: np.ndarray, informative: np.ndarray, gate: Sequence[st
     informative = np.asarray(informative, dtype=bool).reshape(n)
     probs = window_probabilities(losses, gamma, cal, class_names) if n else np.zeros((0, n_cls))
     labels, reasons = [], []
+    coarse = [""] * n
     conf = np.full(n, math.nan)
     for w in range(n):
         row = losses[w]
@@ -152,14 +161,33 @@ def judge_windows(losses: np.ndarray, informative: np.ndarray, gate: Sequence[st
             limit = cal.residual_limit.get(class_names[best])
             if limit is not None and row[best] > limit:
                 labels.append(UNFAMILIAR)
-                reasons.append(f"best fit {class_names[best]} at loss {row[best]:.3g}, beyond the "
-                               f"{limit:.3g} seen on simulated {class_names[best]} windows")
+                why = (f"best fit {class_names[best]} at loss {row[best]:.3g}, beyond the "
+                       f"{limit:.3g} seen on simulated {class_names[best]} windows")
+                group, ratio = coarse_answer(row, class_names, config)
+                if cal.coarse_ratio > 0 and ratio >= cal.coarse_ratio:
+                    coarse[w] = group
+                    why += f"; the coarse answer is clear: {group} (the other kind fits {ratio:.1f}x worse)"
+                reasons.append(why)
                 continue
             verdict, c = decide(dict(zip(class_names, probs[w], strict=True)), config)
             labels.append(verdict)
             conf[w] = c
             reasons.append("")
-    return WindowVerdicts(labels, conf, probs, reasons, losses)
+    return WindowVerdicts(labels, conf, probs, reasons, losses, coarse)
+
+
+def coarse_answer(row: np.ndarray, class_names: Sequence[str], config: VerdictConfig = DEFAULT_CONFIG
+                  ) -> tuple[str, float]:
+    """The coarse group a window's losses favour (``rotorcraft``, or a class outside it) and how many
+    times worse the best class of the other side fits (inf when one side has no class)."""
+    rot = [i for i, c in enumerate(class_names) if c in config.rotorcraft]
+    other = [i for i in range(len(class_names)) if i not in rot]
+    best = int(np.argmin(row))
+    mine, theirs = (rot, other) if best in rot else (other, rot)
+    group = ROTORCRAFT if best in rot and len(rot) > 1 else class_names[best]
+    if not theirs:
+        return group, math.inf
+    return group, float(np.min(row[theirs]) / max(float(np.min(row[mine])), 1e-12))
 
 
 @dataclass
@@ -171,21 +199,31 @@ class VehicleEvidence(Evidence):
     counts: Counter = field(default_factory=Counter)
     invalid_reasons: Counter = field(default_factory=Counter)
     phases: Counter = field(default_factory=Counter)
+    trim: TrimEvidence = field(default_factory=TrimEvidence)
+    unfamiliar_coarse: Counter = field(default_factory=Counter)  # unfamiliar windows' clear coarse answers
 
     def add_window(self, verdict: str, confidence: float, losses: np.ndarray, reason: str = "",
                    t_end: float | None = None, seconds: float | None = None, manoeuvring: bool = False,
-                   config: VerdictConfig = DEFAULT_CONFIG) -> None:
-        """Count one judged window (bounded: counters keyed by a few verdicts and reason names)."""
+                   config: VerdictConfig = DEFAULT_CONFIG, trim=None, trim_index: int = 0,
+                   coarse: str = "") -> None:
+        """Count one judged window (bounded: counters keyed by a few verdicts and reason names).
+        ``trim``: the window's :class:`~mavclass.telemetry.trim.TrimRows` (row ``trim_index``), pooled
+        for an evidence window with the share of its data not counted before."""
         self.counts[verdict] += 1
         if verdict == INVALID:
             from mavclass.verdicts.validity import reason_code
 
             self.invalid_reasons[reason_code(reason)] += 1
             return
+        if verdict == UNFAMILIAR and coarse:
+            self.unfamiliar_coarse[coarse] += 1
         if verdict in (AMBIGUOUS, UNFAMILIAR):
             return
+        before = self.covered
         if not self.add(losses, t_end, seconds, manoeuvring):
             return
+        if trim is not None:
+            self.trim.add(trim, trim_index, self.covered - before)
         if confidence is not None and math.isfinite(confidence) and confidence >= config.confident:
             self.phases[ROTORCRAFT if verdict in (*config.rotorcraft, ROTORCRAFT) else verdict] += 1
 
@@ -207,6 +245,7 @@ class VehicleVerdict:
     phases: dict[str, int]
     evidence_windows: int
     manoeuvring: int
+    trim: TrimFit | None = None  # the flight's body-fixed roll trim fit (tail-rotor evidence), if any
 
 
 def judge_vehicle(ev: VehicleEvidence, class_names: Sequence[str], gamma: float,
@@ -217,9 +256,11 @@ def judge_vehicle(ev: VehicleEvidence, class_names: Sequence[str], gamma: float,
     counts = dict(ev.counts)
     phases = dict(ev.phases)
 
+    fit = ev.trim.fit(cal.trim_se_scale or 1.0)  # reported as fitted; used only once calibrated
+
     def out(label, confidence=math.nan, probs=None, reason="", mismatch=False):
         return VehicleVerdict(label, confidence, probs or {}, reason, mismatch, counts, phases, ev.windows,
-                              ev.manoeuvring)
+                              ev.manoeuvring, fit)
 
     if not ev.judged:
         return out(None)
@@ -230,6 +271,9 @@ def judge_vehicle(ev: VehicleEvidence, class_names: Sequence[str], gamma: float,
         top, k = ev.invalid_reasons.most_common(1)[0] if ev.invalid_reasons else ("not flight data", 0)
         return out(INVALID, reason=f"{top} ({k} of {ev.judged} windows)")
     if unfamiliar > ev.windows:
+        said = _coarse_despite_unfamiliar(ev, unfamiliar, class_names, config)
+        if said is not None:
+            return out(said[0], reason=said[1])
         return out(UNFAMILIAR, reason=f"{unfamiliar} of {unfamiliar + ev.windows} judged windows fit no class "
                                       "as well as simulated flights of that class do")
     fw = [c for c in class_names if c not in config.rotorcraft]
@@ -239,18 +283,39 @@ def judge_vehicle(ev: VehicleEvidence, class_names: Sequence[str], gamma: float,
         return out(VTOL, reason=f"confident fixed-wing ({k_fw}) and rotorcraft ({k_rot}) phases")
     p = flight_probabilities(ev.sums / ev.windows, ev.covered, gamma, cal, class_names)
     probs = {c: float(v) for c, v in zip(class_names, p, strict=True)}
+    if cal.trim_se_scale > 0 and len(config.rotorcraft) == 2:  # the tail rotor's evidence, when calibrated
+        probs = split_rotorcraft(probs, helicopter_share(fit), *config.rotorcraft)
     label, confidence = decide(probs, config)
     return out(label, confidence, probs, "", is_mismatch(declared_class, label, confidence, class_names, config))
 
 
+def _coarse_despite_unfamiliar(ev: VehicleEvidence, unfamiliar: int, class_names: Sequence[str],
+                               config: VerdictConfig) -> tuple[str, str] | None:
+    """(verdict, reason) when a mostly unfamiliar vehicle's windows still agree on the coarse kind
+    (docs/verdicts.md: the dynamics are unfamiliar, the kind is not); None otherwise. Its confidence
+    is not a calibrated probability, so it never raises MISMATCH."""
+    if not ev.unfamiliar_coarse:
+        return None
+    group, k = ev.unfamiliar_coarse.most_common(1)[0]
+    if k < config.vtol_min_windows or k < config.coarse_agreement * unfamiliar:
+        return None
+    if any(c != group for c in ev.phases):  # a confident phase of the other kind: not one clear answer
+        return None
+    return group, (f"dynamics unfamiliar in {unfamiliar} of {unfamiliar + ev.windows} judged windows (beyond the "
+                   f"residuals of simulated flights), but {k} of them fit {group} far better than the other "
+                   "kind; not calibrated as a probability, so no MISMATCH")
+
+
 def judge_log(verdicts: WindowVerdicts, t_start: np.ndarray, seconds: float, manoeuvring: np.ndarray,
               class_names: Sequence[str], gamma: float, calibration: Calibration | None = None,
-              declared_class: str | None = None,
-              config: VerdictConfig = DEFAULT_CONFIG) -> tuple[VehicleVerdict, VehicleEvidence]:
-    """A whole log's verdict for one vehicle: its windows fed in time order to the same evidence as live."""
+              declared_class: str | None = None, config: VerdictConfig = DEFAULT_CONFIG,
+              trim=None) -> tuple[VehicleVerdict, VehicleEvidence]:
+    """A whole log's verdict for one vehicle: its windows fed in time order to the same evidence as live
+    (``trim``: the windows' :class:`~mavclass.telemetry.trim.TrimRows`, aligned with them)."""
     ev = VehicleEvidence(len(class_names))
     order = np.argsort(np.asarray(t_start, dtype=float), kind="stable")
     for i in order:
         ev.add_window(verdicts.labels[i], float(verdicts.confidences[i]), verdicts.losses[i], verdicts.reasons[i],
-                      float(t_start[i]) + seconds, seconds, bool(manoeuvring[i]), config)
+                      float(t_start[i]) + seconds, seconds, bool(manoeuvring[i]), config, trim, int(i),
+                      verdicts.coarse[i] if verdicts.coarse else "")
     return judge_vehicle(ev, class_names, gamma, calibration, declared_class, config), ev

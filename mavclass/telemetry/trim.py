@@ -1,0 +1,121 @@
+"""Heading-trim statistics: what a window says about a lean that is fixed in the body frame.
+
+A helicopter's tail rotor pushes it sideways, and it hangs rolled by its hover
+trim (ArduPilot's ATC_HOVR_ROL_TRM, about 3 deg) to hold position; a
+multirotor has no such force. In one window the two look alike, because a side
+wind leans a multirotor the same way. But the wind is fixed in the world and
+the trim in the body: over a flight whose heading changes, a lean that turns
+with the vehicle is the tail rotor, one that stays put in the world is wind.
+
+The model, for steady 1-s bins of a window (small accelerations, slow rates):
+the thrust direction's horizontal lean in the yaw-aligned frame,
+u = -tan(pitch) forward and w = tan(roll) / cos(pitch) right, is
+
+    [u, w] = R(yaw)^T (a / g + K v + c) + [u0, w0]
+
+with ``a`` and ``v`` the horizontal acceleration and ground velocity (NED),
+``K v + c`` a linear drag against the air (``c = -K wind``: fixed in the world),
+and ``[u0, w0]`` a body-fixed offset: the hover trim (w0) plus any level error
+of the attitude estimate. It is linear in (w0, u0, c_N, c_E, K), so a window
+contributes its normal-equation sums and a flight adds them up, bounded, live
+or from a log (:mod:`mavclass.verdicts.trim_evidence` solves and judges them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mavclass.telemetry.state import PITCH, RATES, ROLL, VELOCITY, YAW
+
+G = 9.80665
+N_PARAMS = 5  # w0, u0, c_N, c_E, K
+BIN_SECONDS = 1.0  # bins about as long as the autopilot's attitude loop settles: residuals close to independent
+MAX_TILT_DEG = 35.0  # beyond it the small-lean model and the drag law stop holding
+MAX_ACCEL = 3.0  # m/s^2, horizontal: steady enough that the lean is trim, wind and drag
+MAX_SPEED = 8.0  # m/s: slow flight, where a linear drag law holds for rotorcraft
+MAX_RATE = 0.5  # rad/s, roll and pitch rates: not in a manoeuvre
+HEADING_BINS = 36  # 10-deg sectors: how much of the compass the steady flight covered
+
+
+@dataclass
+class TrimRows:
+    """Per-window normal-equation sums: ``xtx`` (W, 5, 5), ``xty`` (W, 5), ``yty`` (W,), ``rows`` (W,)
+    (two rows per steady bin), and the headings of the steady bins as (W, HEADING_BINS) counts."""
+
+    xtx: np.ndarray
+    xty: np.ndarray
+    yty: np.ndarray
+    rows: np.ndarray
+    headings: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+
+def empty_rows(n: int) -> TrimRows:
+    return TrimRows(np.zeros((n, N_PARAMS, N_PARAMS)), np.zeros((n, N_PARAMS)), np.zeros(n), np.zeros(n),
+                    np.zeros((n, HEADING_BINS)))
+
+
+def _bins(x: np.ndarray, per_bin: int) -> np.ndarray:
+    """(W, S, ...) -> (W, B, ...) bin means over whole bins of ``per_bin`` samples."""
+    w, s = x.shape[:2]
+    b = s // per_bin
+    return x[:, : b * per_bin].reshape(w, b, per_bin, *x.shape[2:]).mean(axis=2)
+
+
+def trim_rows(states: np.ndarray, derivatives: np.ndarray, rate: float) -> TrimRows:
+    """The regression sums of every window of (W, S, 12) states and derivatives on a ``rate`` Hz grid."""
+    states = np.asarray(states, dtype=np.float64)
+    derivatives = np.asarray(derivatives, dtype=np.float64)
+    n = states.shape[0]
+    per_bin = max(int(round(BIN_SECONDS * rate)), 1)
+    if n == 0 or states.shape[1] < per_bin:
+        return empty_rows(n)
+    roll, pitch, yaw = (_bins(states[..., k], per_bin) for k in (ROLL, PITCH, YAW))
+    vel = _bins(states[..., VELOCITY], per_bin)
+    acc = _bins(derivatives[..., VELOCITY], per_bin)
+    rates = np.abs(states[..., RATES][..., :2])
+    w, s = rates.shape[:2]
+    b = s // per_bin
+    rate_max = rates[:, : b * per_bin].reshape(w, b, per_bin, 2).max(axis=(2, 3))
+    with np.errstate(invalid="ignore"):
+        tilt = np.degrees(np.arccos(np.clip(np.cos(roll) * np.cos(pitch), -1.0, 1.0)))
+        steady = ((tilt < MAX_TILT_DEG) & (np.hypot(acc[..., 0], acc[..., 1]) < MAX_ACCEL)
+                  & (np.hypot(vel[..., 0], vel[..., 1]) < MAX_SPEED) & (rate_max < MAX_RATE))
+    steady &= np.isfinite(roll) & np.isfinite(pitch) & np.isfinite(yaw) & np.isfinite(vel).all(-1) & np.isfinite(acc).all(-1)
+    c, s_ = np.cos(yaw), np.sin(yaw)
+    vn, ve, an, ae = vel[..., 0], vel[..., 1], acc[..., 0] / G, acc[..., 1] / G
+    u = -np.tan(pitch) - (c * an + s_ * ae)
+    wv = np.tan(roll) / np.cos(pitch) - (-s_ * an + c * ae)
+    zero, one = np.zeros_like(c), np.ones_like(c)
+    x_u = np.stack([zero, one, c, s_, c * vn + s_ * ve], axis=-1)  # (W, B, 5)
+    x_w = np.stack([one, zero, -s_, c, -s_ * vn + c * ve], axis=-1)
+    m = steady[..., None]
+    x_u, x_w = np.where(m, x_u, 0.0), np.where(m, x_w, 0.0)
+    u, wv = np.where(steady, u, 0.0), np.where(steady, wv, 0.0)
+    xtx = np.einsum("wbi,wbj->wij", x_u, x_u) + np.einsum("wbi,wbj->wij", x_w, x_w)
+    xty = np.einsum("wbi,wb->wi", x_u, u) + np.einsum("wbi,wb->wi", x_w, wv)
+    yty = (u**2 + wv**2).sum(1)
+    sector = (np.floor(np.mod(np.where(steady, yaw, 0.0), 2 * np.pi) / (2 * np.pi) * HEADING_BINS)).astype(int)
+    sector = np.clip(sector, 0, HEADING_BINS - 1)
+    headings = np.zeros((n, HEADING_BINS))
+    rows_i, _ = np.nonzero(steady)
+    np.add.at(headings, (rows_i, sector[steady]), 1.0)
+    return TrimRows(xtx, xty, yty, 2.0 * steady.sum(1), headings)
+
+
+def heading_spread_deg(headings: np.ndarray) -> float:
+    """Degrees of the compass covered: 360 less the widest run of empty sectors (circular)."""
+    occupied = np.asarray(headings) > 0
+    if not occupied.any():
+        return 0.0
+    ring = np.concatenate([occupied, occupied])
+    gap = run = 0
+    for o in ring:
+        run = 0 if o else run + 1
+        gap = max(gap, run)
+    gap = min(gap, len(occupied))
+    return float(360.0 * (len(occupied) - gap) / len(occupied))

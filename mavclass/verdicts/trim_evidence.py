@@ -1,0 +1,154 @@
+"""Flight-level evidence of a tail rotor: the body-fixed roll trim, with its uncertainty.
+
+A flight's steady bins (:mod:`mavclass.telemetry.trim`) are pooled into one
+least-squares fit of a body-fixed lean (w0: right, u0: forward) beside a
+world-fixed wind lean and a drag slope. Only a flight whose heading changes
+separates the two; the fit's own covariance says how well it did, so a flight
+flown on one heading gives no evidence, and the evidence grows as headings
+accumulate (live "since seen" and whole logs alike).
+
+The classes' trims are physical, not fitted to any log:
+- a multirotor has no body-fixed side force: w0 is the level error of its
+  attitude estimate, sd ``LEVEL_SD_DEG`` (accelerometer calibration and
+  AHRS_TRIM typically leave under a degree);
+- a single-rotor helicopter hangs at its hover roll trim against the tail
+  rotor: ArduPilot's ATC_HOVR_ROL_TRM defaults to 3 deg (range 0-10; SITL
+  TradHeli flights fit 2.7-5.1 deg), either sign with the rotor's direction:
+  |w0| about ``HELI_TRIM_DEG`` +- ``HELI_TRIM_SD_DEG``, plus the level error.
+
+A fit whose offset lies beyond any helicopter's trim (``MAX_TRIM_DEG``) is not
+explained by either and gives no evidence; ``MODEL_SD_DEG`` is added to the
+fit's standard error for what the linear drag law leaves out. These numbers
+are the prior; ``se_scale`` (the calibration's ``trim_se_scale``) is fitted on
+held-out simulated flights so that the fit's z-scores have unit spread.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mavclass.telemetry.trim import HEADING_BINS, N_PARAMS, TrimRows, heading_spread_deg
+
+LEVEL_SD_DEG = 1.0
+HELI_TRIM_DEG = 3.5
+HELI_TRIM_SD_DEG = 1.2
+MAX_TRIM_DEG = 7.0
+MODEL_SD_DEG = 0.5
+MIN_ROWS = 40  # 20 steady seconds before the fit is tried
+
+
+@dataclass
+class TrimFit:
+    """The flight's body-fixed lean: ``roll_trim_deg`` (w0 as an angle) and its standard error."""
+
+    roll_trim_deg: float
+    se_deg: float
+    pitch_trim_deg: float
+    steady_seconds: float
+    heading_spread_deg: float
+
+    def to_dict(self) -> dict:
+        return {"roll_trim_deg": self.roll_trim_deg, "se_deg": self.se_deg, "pitch_trim_deg": self.pitch_trim_deg,
+                "steady_seconds": self.steady_seconds, "heading_spread_deg": self.heading_spread_deg}
+
+
+@dataclass
+class TrimEvidence:
+    """Pooled regression sums of a vehicle's evidence windows (bounded: a few dozen floats)."""
+
+    xtx: np.ndarray = field(default_factory=lambda: np.zeros((N_PARAMS, N_PARAMS)))
+    xty: np.ndarray = field(default_factory=lambda: np.zeros(N_PARAMS))
+    yty: float = 0.0
+    rows: float = 0.0
+    headings: np.ndarray = field(default_factory=lambda: np.zeros(HEADING_BINS))
+
+    def add(self, rows: TrimRows, i: int, weight: float = 1.0) -> None:
+        """Add window ``i`` of ``rows``, weighted by the share of its data not counted before."""
+        if weight <= 0 or not np.isfinite(rows.yty[i]) or rows.rows[i] <= 0:
+            return
+        self.xtx += weight * rows.xtx[i]
+        self.xty += weight * rows.xty[i]
+        self.yty += weight * float(rows.yty[i])
+        self.rows += weight * float(rows.rows[i])
+        self.headings += rows.headings[i]
+
+    def fit(self, se_scale: float = 1.0) -> TrimFit | None:
+        """The least-squares fit, or None with too little steady flight or a singular design."""
+        if self.rows < MIN_ROWS:
+            return None
+        try:
+            cov = np.linalg.inv(self.xtx)
+        except np.linalg.LinAlgError:
+            return None
+        if not np.isfinite(cov).all() or np.linalg.cond(self.xtx) > 1e12:
+            return None
+        beta = cov @ self.xty
+        sse = max(self.yty - float(beta @ self.xty), 0.0)
+        sigma2 = sse / max(self.rows - N_PARAMS, 1.0)
+        var = sigma2 * max(float(cov[0, 0]), 0.0)
+        se = se_scale * math.sqrt(var)
+        return TrimFit(math.degrees(math.atan(beta[0])), math.degrees(se), math.degrees(math.atan(-beta[1])),
+                       self.rows / 2.0, heading_spread_deg(self.headings))
+
+
+def _normal(x: float, mu: float, sd: float) -> float:
+    return math.exp(-0.5 * ((x - mu) / sd) ** 2) / sd
+
+
+def helicopter_share(fit: TrimFit | None) -> float:
+    """P(helicopter | the fit) against a multirotor, from even odds (0.5 when the fit says nothing)."""
+    if fit is None or not math.isfinite(fit.roll_trim_deg) or not math.isfinite(fit.se_deg):
+        return 0.5
+    x = fit.roll_trim_deg
+    if abs(x) > MAX_TRIM_DEG:
+        return 0.5
+    se2 = fit.se_deg**2 + MODEL_SD_DEG**2
+    quad = _normal(x, 0.0, math.sqrt(LEVEL_SD_DEG**2 + se2))
+    sd_h = math.sqrt(HELI_TRIM_SD_DEG**2 + LEVEL_SD_DEG**2 + se2)
+    heli = 0.5 * (_normal(x, HELI_TRIM_DEG, sd_h) + _normal(x, -HELI_TRIM_DEG, sd_h))
+    total = quad + heli
+    return 0.5 if total <= 0 else heli / total
+
+
+def split_rotorcraft(probabilities: dict[str, float], share_heli: float, quad: str = "quadcopter",
+                     heli: str = "helicopter") -> dict[str, float]:
+    """The flight's probabilities with the trim evidence joined to the network's split: the odds of
+    helicopter against quadcopter are multiplied by the trim's likelihood ratio (independent
+    evidence: the network sees no heading), the group's share (fixed-wing against rotorcraft) kept."""
+    if quad not in probabilities or heli not in probabilities or not 0.0 < share_heli < 1.0:
+        return dict(probabilities)
+    group = probabilities[quad] + probabilities[heli]
+    if group <= 0:
+        return dict(probabilities)
+    ratio = share_heli / (1.0 - share_heli)
+    ph, pq = probabilities[heli] * ratio, probabilities[quad]
+    out = dict(probabilities)
+    out[heli] = group * ph / (ph + pq)
+    out[quad] = group * pq / (ph + pq)
+    return out
+
+
+def pool_flight(rows: TrimRows, index: np.ndarray, t_start: np.ndarray, seconds: float) -> TrimEvidence:
+    """One flight's evidence from its windows ``index`` (starting at ``t_start``), each weighted by the
+    share of its data not covered by an earlier one, as the verdict layer pools a log's windows."""
+    ev = TrimEvidence()
+    last_end = None
+    for i in sorted(np.asarray(index, dtype=int).tolist(), key=lambda k: t_start[k]):
+        end = float(t_start[i]) + seconds
+        new = seconds if last_end is None else min(max(end - last_end, 0.0), seconds)
+        last_end = end
+        ev.add(rows, i, new / seconds if seconds > 0 else 1.0)
+    return ev
+
+
+def fit_se_scale(fits: list[TrimFit], floor: float = 1.0) -> float:
+    """The factor that gives zero-trim flights' fitted trims unit z-score spread (robust: 1.4826 MAD),
+    at least ``floor`` (a fit never claims more certainty than its own covariance)."""
+    z = np.array([math.tan(math.radians(f.roll_trim_deg)) / math.tan(math.radians(f.se_deg))
+                  for f in fits if f.se_deg > 0 and abs(f.roll_trim_deg) < MAX_TRIM_DEG])
+    if len(z) < 5:
+        return floor
+    return float(max(1.4826 * np.median(np.abs(z - np.median(z))), floor))

@@ -1,0 +1,150 @@
+"""The tail rotor's flight-level evidence (issue 20): a body-fixed roll trim is told from a
+world-fixed wind lean only when the heading changes, and the verdict layer joins it to the
+network's split; an unfamiliar vehicle whose windows agree on the coarse kind says that kind."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mavclass.telemetry.trim import heading_spread_deg, trim_rows
+from mavclass.verdicts.calibration import Calibration, fit_coarse_ratio
+from mavclass.verdicts.trim_evidence import (
+    TrimEvidence,
+    TrimFit,
+    fit_se_scale,
+    helicopter_share,
+    pool_flight,
+    split_rotorcraft,
+)
+from mavclass.verdicts.verdict import (
+    ROTORCRAFT,
+    UNFAMILIAR,
+    VehicleEvidence,
+    judge_vehicle,
+    judge_windows,
+)
+
+RATE, SECONDS = 25.0, 10.0
+NAMES = ["quadcopter", "fixed-wing", "helicopter"]
+
+
+def steady_windows(trim_deg: float, headings_deg: list[float], wind=(4.0, -2.0), drag=0.03, noise_deg=0.3,
+                   seed: int = 0) -> np.ndarray:
+    """(W, S, 12) windows of slow steady flight, one heading each, leaning against a world-fixed wind
+    through a linear drag (lean = drag (v - wind)) plus a body-fixed roll ``trim_deg``."""
+    rng = np.random.default_rng(seed)
+    n = int(RATE * SECONDS)
+    out = np.zeros((len(headings_deg), n, 12))
+    for i, h in enumerate(headings_deg):
+        psi = math.radians(h)
+        v = rng.uniform(-2.0, 2.0, 2)
+        lean = drag * (v - np.asarray(wind))  # world N, E
+        c, s = math.cos(psi), math.sin(psi)
+        u = c * lean[0] + s * lean[1]
+        w = -s * lean[0] + c * lean[1] + math.tan(math.radians(trim_deg))
+        pitch = -math.atan(u) + math.radians(noise_deg) * rng.standard_normal(n)
+        roll = np.arctan(w * np.cos(pitch)) + math.radians(noise_deg) * rng.standard_normal(n)
+        out[i, :, 3:5] = v
+        out[i, :, 6], out[i, :, 7], out[i, :, 8] = roll, pitch, psi
+    return out
+
+
+def _fit(states: np.ndarray) -> TrimFit | None:
+    rows = trim_rows(states, np.zeros_like(states), RATE)
+    return pool_flight(rows, np.arange(len(states)), np.arange(len(states)) * SECONDS, SECONDS).fit()
+
+
+HEADINGS = [0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0, 20.0, 200.0]
+
+
+def test_a_body_fixed_trim_is_recovered_beside_the_wind_when_the_heading_turns():
+    fit = _fit(steady_windows(3.0, HEADINGS))
+    assert fit is not None and abs(fit.roll_trim_deg - 3.0) < max(3 * fit.se_deg, 0.2), fit
+    assert fit.heading_spread_deg >= 300
+    assert helicopter_share(fit) > 0.9
+    quad = _fit(steady_windows(0.0, HEADINGS, seed=1))
+    assert quad is not None and abs(quad.roll_trim_deg) < 0.3 and helicopter_share(quad) < 0.15
+
+
+def test_one_heading_cannot_tell_trim_from_wind():
+    """Flown on one heading, a tail rotor's lean and a side wind's are the same lean: no evidence."""
+    fit = _fit(steady_windows(3.0, [90.0] * 10))
+    assert fit is None or fit.se_deg > 2.0 or abs(helicopter_share(fit) - 0.5) < 0.2
+
+
+def test_a_trim_beyond_any_helicopter_is_no_evidence():
+    assert helicopter_share(TrimFit(9.0, 0.2, 0.0, 100.0, 200.0)) == 0.5
+    assert helicopter_share(None) == 0.5
+
+
+def test_split_multiplies_the_networks_odds_and_keeps_the_kind():
+    p = {"quadcopter": 0.3, "fixed-wing": 0.1, "helicopter": 0.6}
+    out = split_rotorcraft(p, 0.8)
+    assert out["fixed-wing"] == 0.1 and out["quadcopter"] + out["helicopter"] == pytest.approx(0.9)
+    assert out["helicopter"] / out["quadcopter"] == pytest.approx(2.0 * 4.0)
+    assert split_rotorcraft(p, 0.5) == pytest.approx(p)
+
+
+def test_the_verdict_names_the_helicopter_once_the_trim_is_calibrated():
+    states = steady_windows(3.5, HEADINGS * 2, seed=3)
+    rows = trim_rows(states, np.zeros_like(states), RATE)
+    losses = np.tile([0.05, 0.4, 0.05], (len(states), 1))  # the network: rotorcraft, split even
+    verdicts = judge_windows(losses, np.ones(len(states), bool), [""] * len(states), NAMES, 10.0)
+    for use, expected in ((0.0, ROTORCRAFT), (1.0, "helicopter")):
+        ev = VehicleEvidence(3)
+        for i in range(len(states)):
+            ev.add_window(verdicts.labels[i], float(verdicts.confidences[i]), losses[i], "", (i + 1) * SECONDS,
+                          SECONDS, False, trim=rows, trim_index=i)
+        vv = judge_vehicle(ev, NAMES, 10.0, Calibration(trim_se_scale=use), declared_class="quadcopter")
+        assert vv.label == expected, vv
+        assert vv.trim is not None and vv.trim.roll_trim_deg == pytest.approx(3.5, abs=0.3)
+    assert vv.mismatch  # a quadcopter claim on a named helicopter
+
+
+def test_se_scale_fits_the_spread_of_zero_trim_fits():
+    fits = [TrimFit(math.degrees(math.atan(z * math.tan(math.radians(0.1)))), 0.1, 0.0, 100.0, 200.0)
+            for z in np.random.default_rng(0).normal(0.0, 2.5, 400)]
+    assert fit_se_scale(fits) == pytest.approx(2.5, rel=0.15)
+    assert fit_se_scale(fits[:3]) == 1.0
+
+
+def test_heading_spread_is_circular():
+    sectors = np.zeros(36)
+    sectors[[35, 0, 1]] = 1
+    assert heading_spread_deg(sectors) == pytest.approx(30.0)
+    assert heading_spread_deg(np.zeros(36)) == 0.0
+
+
+def test_trim_evidence_stays_bounded():
+    ev = TrimEvidence()
+    states = steady_windows(0.0, HEADINGS)
+    rows = trim_rows(states, np.zeros_like(states), RATE)
+    for _ in range(50):
+        for i in range(len(rows)):
+            ev.add(rows, i, 1.0)
+    assert ev.xtx.shape == (5, 5) and ev.headings.shape == (36,)
+
+
+def test_coarse_ratio_lies_beyond_every_wrong_kind():
+    losses = np.array([[1.0, 10.0, 1.0], [2.0, 1.0, 2.0], [3.0, 1.0, 3.0], [1.0, 4.0, 1.2]])
+    truth = np.array([0, 1, 2, 0])  # window 3: a helicopter the fixed-wing fits 3x better
+    assert fit_coarse_ratio(losses, truth, NAMES, ("quadcopter", "helicopter")) == pytest.approx(4.5)
+    assert fit_coarse_ratio(losses[[0, 1, 3]], truth[[0, 1, 3]], NAMES, ("quadcopter", "helicopter")) == 3.0
+
+
+def test_an_unfamiliar_vehicle_with_a_clear_kind_says_the_kind_and_never_mismatch():
+    losses = np.tile([2.0, 40.0, 2.1], (8, 1))  # beyond the limit, fixed-wing 20x worse
+    cal = Calibration(residual_limit={"quadcopter": 0.5, "fixed-wing": 0.5, "helicopter": 0.5})
+    for ratio, expected in ((0.0, UNFAMILIAR), (5.0, ROTORCRAFT)):
+        cal.coarse_ratio = ratio
+        v = judge_windows(losses, np.ones(8, bool), [""] * 8, NAMES, 10.0, cal)
+        assert set(v.labels) == {UNFAMILIAR}
+        ev = VehicleEvidence(3)
+        for i in range(8):
+            ev.add_window(v.labels[i], float(v.confidences[i]), losses[i], v.reasons[i], coarse=v.coarse[i])
+        vv = judge_vehicle(ev, NAMES, 10.0, cal, declared_class="fixed-wing")
+        assert vv.label == expected and not vv.mismatch, vv
+    assert "unfamiliar" in vv.reason
