@@ -29,9 +29,11 @@ class VehicleLabel:
     confidence: float | None
     probabilities: dict[str, float] = field(default_factory=dict)  # calibrated, over the evidence windows
     mismatch: bool = False
-    reason: str | None = None  # why the label is not a class, or why the file failed
+    reason: str | None = None  # why the label is not a class (as in label's JSON: None or text)
     windows: int = 0
     evidence: int = 0
+    error: str | None = None  # why the file could not be labelled (then label is None), as in the JSON
+    note: str | None = None  # e.g. why a system is not classified (a ground station, a rover)
 
 
 def load_model(path: str | os.PathLike | None = None, threads: int | None = None) -> Any:
@@ -49,12 +51,17 @@ def read_log(path: str | os.PathLike) -> dict:
 
 
 def label_log(path: str | os.PathLike, model: str | os.PathLike | None = None) -> list[VehicleLabel]:
-    """The verdict of every vehicle of one log (never raises for a bad log: its row carries the reason)."""
-    from mavclass.labelling.fleet import label_file
+    """The verdict of every vehicle of one log, or of every log in a folder (its .tlog / .bin / .ulg
+    files, as ``mavclass label`` finds them). Never raises for a bad log: its row carries the error."""
+    from mavclass.labelling.fleet import error_row, find_logs, label_file
 
-    result = label_file(path, model=None if model is None else str(model))
+    model_path = None if model is None else str(model)
+    files = find_logs([path]) if os.path.isdir(path) else [path]
+    rows = [row for f in files for row in label_file(f, model=model_path).rows]
+    if not files:
+        rows = [error_row(str(path), "a folder with no .tlog / .bin / .ulg files")]
     out = []
-    for row in result.rows:
+    for row in rows:
         conf = row.get("confidence")
         names = [k[2:] for k in row if k.startswith("p_")]
         probs = {c: float(row[f"p_{c}"]) for c in names
@@ -64,6 +71,11 @@ def label_log(path: str | os.PathLike, model: str | os.PathLike | None = None) -
             declared=row.get("declared"), declared_name=row.get("declared_name"), label=row.get("label"),
             confidence=float(conf) if isinstance(conf, float) and math.isfinite(conf) else None,
             probabilities=probs, mismatch=bool(row.get("mismatch")),
-            reason=row.get("error") or row.get("reason") or row.get("note"),
+            reason=_text(row.get("reason")), error=_text(row.get("error")), note=_text(row.get("note")),
             windows=int(row.get("windows") or 0), evidence=int(row.get("evidence") or 0)))
     return out
+
+
+def _text(value: Any) -> str | None:
+    """A row's text field as label's JSON has it: None for missing or empty, else the text."""
+    return value if isinstance(value, str) and value else None

@@ -264,7 +264,8 @@ def test_a_confident_rotorcraft_on_a_fixed_wing_is_a_confident_error_for_the_sco
     losses = np.array([[0.01, 2.0, 0.01], [0.01, 2.0, 0.01], [2.0, 0.01, 2.0], [0.01, 2.0, 2.0]])
     truth = ["fixed-wing", "quadcopter", "fixed-wing", "helicopter"]  # errors: window 0 (rotorcraft), 3
     result = SimpleNamespace(losses=losses, informative=np.ones(4, bool))
-    lw = SimpleNamespace(labels=np.array([CLASSES.index(t) for t in truth]), class_names=CLASSES)
+    lw = SimpleNamespace(labels=np.array([CLASSES.index(t) for t in truth]), class_names=CLASSES,
+                         windows=SimpleNamespace(states=np.zeros((4, 50, 12))))  # level flight states
     scores = verdict_scores(result, lw, gamma=10.0, calibration=None)
     rows = pd.DataFrame([{**_row(f"w{i}.tlog", lab, conf)} for i, (lab, conf) in enumerate(
         _judged(losses))])

@@ -44,33 +44,86 @@ def data_lines(text: str) -> list[str]:
     return text.splitlines()[1:]
 
 
+def column_text(text: str, header: str, until: str | None = None) -> list[str]:
+    """The text of one column of a rendered table, line by line (by the header's character offsets)."""
+    lines = text.splitlines()
+    start = lines[0].index(header)
+    stop = lines[0].index(until) if until else None
+    return [line[start:stop].strip() for line in lines[1:]]
+
+
+def row_starts(text: str) -> list[str]:
+    """The first line of each row: the lines whose sys column holds a number or an error row's file."""
+    lines = text.splitlines()
+    sys_at = lines[0].index("sys")
+    return [ln for ln in lines[1:] if ln[sys_at:sys_at + 3].strip().isdigit()]
+
+
 @pytest.mark.parametrize("width", [80, 200])
 def test_label_table_fits_and_keeps_the_key_columns(report: LabelReport, width: int) -> None:
     text = format_table(report, width)
     lines = text.splitlines()
     assert max(map(len, lines)) <= width, text
     assert lines[0].split()[:5] == ["file", "sys", "declared", "label", "conf"] and "flag" in lines[0]
-    for line, (sys_id, label) in zip(data_lines(text), [(1, "fixed-wing"), (254, "unfamiliar"), (17, "rotorcraft")],
+    starts = row_starts(text)
+    for line, (sys_id, label) in zip(starts, [(1, "fixed-wing"), (254, "unfamiliar"), (17, "rotorcraft")],
                                      strict=True):
         cells = line.split()
         assert int(cells[1]) == sys_id and cells[3] == label, line
-    assert "MISMATCH" in data_lines(text)[0] and "0.99" in data_lines(text)[0]
-    first = data_lines(text)[0].split()[0]
-    assert ("…" in first) == (width == 80) and first.endswith(".tlog")  # cut in the middle when needed
-    assert "no class's dynamics" in data_lines(text)[1]  # the reason, cut at its end if need be
+    assert "MISMATCH" in starts[0] and "0.99" in starts[0]
+    # issue 22 item 5: nothing cut: the file name wraps in its column, the reason wraps in its own
+    assert "…" not in text
+    files = "".join(column_text(text, "file", "sys"))
+    assert "2026-12-16-a-very-long-survey-flight-name-over-the-estuary.tlog" in files
+    why = " ".join(column_text(text, "why"))
+    assert " ".join(LONG_REASON.split()) in " ".join(why.split())
 
 
 def test_label_table_drops_counts_before_probabilities(report: LabelReport) -> None:
+    report.rows["file"] = ["a.tlog", "b.bin", "c.tlog"]
     header = format_table(report, 100).splitlines()[0].split()
     assert "manoeuv" not in header and "p" in header  # "p quad" reads as two words
 
 
-def test_label_table_without_a_width_is_the_full_layout(report: LabelReport) -> None:
+def test_at_80_columns_the_reason_gets_a_readable_column(report: LabelReport) -> None:
+    text = format_table(report, 80)
+    assert max(map(len, column_text(text, "why"))) >= 20  # a reason column, not 5 letters cut short
+
+
+def test_a_narrow_table_puts_reasons_on_lines_of_their_own(report: LabelReport) -> None:
+    text = format_table(report, 60)
+    assert max(map(len, text.splitlines())) <= 60 and "why" not in text.splitlines()[0]
+    below = [ln.strip() for ln in text.splitlines() if ln.startswith("    ")]
+    assert " ".join(LONG_REASON.split()) in " ".join(" ".join(below).split())
+
+
+def test_label_table_without_a_width_is_every_column_nothing_cut_reasons_wrapped(report: LabelReport) -> None:
     text = format_table(report)
-    assert "2026-12-16-a-very-long-survey-flight-name-over-the-estuary.tlog" in text
-    assert LONG_REASON.strip() in text and "…" not in text
+    assert "2026-12-16-a-very-long-survey-flight-name-over-the-estuary.tlog" in text and "…" not in text
+    why = " ".join(column_text(text, "why"))
+    assert " ".join(LONG_REASON.split()) in " ".join(why.split())
+    assert max(map(len, text.splitlines())) <= 230  # was the reason's full length on one line
     assert text.splitlines()[0].split() == ["file", "sys", "declared", "label", "conf", "p", "quad", "p", "fw",
                                             "p", "heli", "win", "evid", "manoeuv", "flag", "why"]
+
+
+def test_the_file_column_shows_the_shortest_unique_path(report: LabelReport) -> None:
+    report.rows["file"] = ["/d/fleet/flight1/mav.tlog", "/d/fleet/flight2/mav.tlog", "/d/fleet/solo.bin"]
+    assert [ln.split()[0] for ln in row_starts(format_table(report))] == \
+        ["flight1/mav.tlog", "flight2/mav.tlog", "solo.bin"]
+
+
+def test_colours_only_when_asked_and_error_rows_are_marked(report: LabelReport) -> None:
+    plain = format_table(report, 200)
+    assert "\x1b[" not in plain
+    painted = format_table(report, 200, color=True)
+    assert "\x1b[1;37;41mMISMATCH\x1b[0m" in painted  # the live table's flag colours
+    assert "\x1b[1;31mfixed-wing" in painted and "\x1b[33munfamiliar" in painted
+    bad = error_row("/d/broken.tlog", "unreadable: ValueError", CLASSES)
+    with_error = LabelReport(pd.concat([report.rows, pd.DataFrame([bad])], ignore_index=True), pd.DataFrame(),
+                             CLASSES)
+    last = format_table(with_error, 200).splitlines()[-1]
+    assert last.split()[:3] == ["broken.tlog", "?", "error"] and "unreadable: ValueError" in last
 
 
 def test_shortening_helpers() -> None:
@@ -148,3 +201,27 @@ def test_label_cli_at_80_columns(monkeypatch) -> None:
     assert "flag" in lines[0] and len(lines) == 5
     assert sorted(line.split()[1] for line in lines[1:]) == ["1", "1", "2", "3"]
     assert [line.split()[1] for line in lines[1:] if "MISMATCH" in line] == ["2"]  # the spoofing helicopter
+    assert "\x1b[" not in res.stdout  # not a terminal: no colour codes
+
+
+def test_label_cli_names_the_files_it_could_not_read(tmp_path) -> None:
+    from mavclass.cli.main import cli
+
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "junk.tlog").write_bytes(bytes(range(256)) * 4)
+    (tmp_path / "ok.tlog").symlink_to(ROOT / "logs" / "fixed-wing.tlog")
+    res = CliRunner().invoke(cli, ["label", str(tmp_path)])
+    assert res.exit_code == 1
+    assert "1 of 2 file(s) could not be read" in res.stderr and "  junk.tlog: no usable telemetry" in res.stderr
+    assert "junk.tlog" in res.stdout and " error " in res.stdout
+    assert "tlog log" not in res.stderr and "in this telemetry log (.tlog)" in res.stderr
+
+
+def test_a_file_of_no_known_format_names_every_format_read(tmp_path) -> None:
+    from mavclass.telemetry.errors import TelemetryFileError
+    from mavclass.telemetry.logfile import sniff_log
+
+    junk = tmp_path / "notes.txt"
+    junk.write_text("hello")
+    with pytest.raises(TelemetryFileError, match=r"\.tlog .*DataFlash \.bin or a PX4 \.ulg"):
+        sniff_log(junk)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from mavclass.cli.options import OutputPath, output_errors, table_width, wrote
+from mavclass.cli.options import OutputPath, output_errors, table_width, use_color, wrote
 from mavclass.outputs.atomic import write_text_atomic
 
 
@@ -76,13 +76,14 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
     except OSError as exc:  # e.g. a Dask scheduler that cannot be reached
         raise click.ClickException(f"{type(exc).__name__}: {exc}") from None
     if report.rows.empty:
-        raise click.ClickException("no .tlog or .bin files found")
+        raise click.ClickException("no .tlog, .bin or .ulg files found")
     if fmt == "json":
         click.echo(json.dumps(report_records(report), indent=2, allow_nan=False))
     elif fmt == "csv":
         click.echo(csv_text(report.rows), nl=False)
     else:
-        click.echo(format_table(report, table_width(click.get_text_stream("stdout").isatty())))
+        tty = sys.stdout.isatty()
+        click.echo(format_table(report, table_width(tty), color=use_color(tty)))
     # the report is on stdout already: a failed extra file loses nothing else
     if timeline:
         with output_errors(timeline):
@@ -102,8 +103,13 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
             write_report(report, report_html, score)
         wrote(report_html)
     if report.failed:
-        n = int(report.rows["error"].notna().sum())
-        click.echo(f"mavclass label: {n} row(s) with errors", err=True)
+        from mavclass.labelling.report import failed_files
+
+        bad = failed_files(report)
+        click.echo(f"mavclass label: {len(bad)} of {report.rows['file'].nunique()} file(s) could not be read "
+                   "(exit status 1; the others are labelled above):", err=True)
+        for name, error in bad:
+            click.echo(f"  {name}: {error}", err=True)
         sys.exit(1)
 
 

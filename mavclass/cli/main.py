@@ -54,4 +54,4 @@ class LazyGroup(click.Group):
 @click.version_option(package_name="mavclass")
 def cli() -> None:
     """Tell what kind of aircraft a MAVLink vehicle is (quadcopter, fixed-wing, helicopter)
-    from how it moves, with the PIRNN method, live over UDP or from .tlog / .bin logs."""
+    from how it moves, with the PIRNN method, live over UDP or from .tlog / .bin / .ulg logs."""

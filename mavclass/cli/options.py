@@ -126,6 +126,11 @@ def table_width(is_terminal: bool) -> int | None:
     return shutil.get_terminal_size().columns if is_terminal else None
 
 
+def use_color(is_terminal: bool) -> bool:
+    """ANSI colours on a terminal unless NO_COLOR is set (https://no-color.org) or TERM is dumb."""
+    return is_terminal and not os.environ.get("NO_COLOR") and os.environ.get("TERM") != "dumb"
+
+
 def positive(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
     """click callback: an optional number that must be > 0 (durations, speeds, window lengths)."""
     if value is not None and not value > 0:

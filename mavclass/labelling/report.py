@@ -67,22 +67,30 @@ def csv_text(df: pd.DataFrame) -> str:
 # Narrow headers for the terminal table (CSV and JSON keep every column with its full name).
 TABLE_HEADERS = {"system_id": "sys", "component_id": "comp", "confidence": "conf", "windows": "win",
                  "evidence": "evid", "manoeuvring": "manoeuv", "mismatch": "flag"}
-REASON_WIDTH = 20  # characters of the reason column kept while other columns are dropped to fit
-FILE_WIDTHS = (16, 10)  # a long file name is shortened to these (in two steps) before columns go
+REASON_WIDTH = 24  # the narrowest reason column: below it the reasons go on lines of their own
+PIPE_REASON_WIDTH = 60  # a file or a pipe: reasons wrap at this width (nothing cut, no 370-column lines)
+FILE_WIDTHS = (24, 16, 12)  # a long file path wraps in a column this wide (in steps) before columns go
 ELLIPSIS = "…"
+ERROR_LABEL = "error"  # the table's label of a file that could not be read (JSON / CSV: label null, error)
+NO_CLASS_LABELS = ("ambiguous", "invalid", "unfamiliar")
+
+# ANSI styles of the table's cells on a colour terminal (the live table's colours, without rich)
+STYLE = {"class": "1;32", "mismatch": "1;31", "no_class": "33", "error": "1;31", "flag": "1;37;41"}
 
 
 @dataclass
 class TableColumn:
-    """One column of the terminal table: header, cells as text, right-aligned or not."""
+    """One column of the terminal table: header, cells as text (lines split by newlines), right-aligned
+    or not, and an optional ANSI style per cell."""
 
     header: str
     cells: list[str]
     right: bool = False
+    styles: list[str] | None = None
 
     @property
     def width(self) -> int:
-        return max([len(self.header), *map(len, self.cells)])
+        return max([len(self.header), *(len(line) for cell in self.cells for line in cell.split("\n"))])
 
 
 def shorten_middle(text: str, width: int) -> str:
@@ -100,6 +108,42 @@ def truncate_end(text: str, width: int) -> str:
     return text if len(text) <= width else text[:max(0, width - 1)] + ELLIPSIS[:width]
 
 
+def wrap_text(text: str, width: int) -> str:
+    """``text`` on lines of at most ``width`` characters, broken at spaces (long words split): nothing lost."""
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, max(1, width), break_long_words=True, break_on_hyphens=False)) or text
+
+
+def wrap_path(text: str, width: int) -> str:
+    """A file path on lines of at most ``width`` characters, broken after a ``/`` where it can be."""
+    width = max(1, width)
+    lines, line = [], ""
+    for part in [p + "/" for p in text.split("/")[:-1]] + [text.split("/")[-1]]:
+        if len(line) + len(part) > width and line:
+            lines.append(line)
+            line = ""
+        while len(part) > width:
+            lines.append(part[:width])
+            part = part[width:]
+        line += part
+    return "\n".join([*lines, line] if line else lines)
+
+
+def unique_suffixes(files: Sequence[str]) -> dict[str, str]:
+    """Each file's shortest path suffix no other file shares (``flight1/mav.tlog``, ``a.tlog``): the table
+    says which log a row is, without the folder every log shares."""
+    parts = {f: Path(os.path.abspath(f)).parts for f in dict.fromkeys(map(str, files))}
+    out = {}
+    for f, mine in parts.items():
+        for k in range(1, len(mine) + 1):
+            tail = mine[-k:]
+            if not any(o != f and other[-k:] == tail for o, other in parts.items()):
+                break
+        out[f] = "/".join(tail).lstrip("/") or f
+    return out
+
+
 def _cell_2f(v: Any) -> str:
     return "" if pd.isna(v) else f"{v:.2f}"
 
@@ -108,21 +152,37 @@ def _cell_int(v: Any) -> str:
     return "" if pd.isna(v) else str(int(v))
 
 
+def _label_style(label: str, mismatch: bool, error: bool) -> str:
+    if error:
+        return STYLE["error"]
+    if not label:
+        return ""
+    if label in NO_CLASS_LABELS:
+        return STYLE["no_class"]
+    return STYLE["mismatch"] if mismatch else STYLE["class"]
+
+
 def _table_columns(report: LabelReport) -> list[TableColumn]:
     """Every column of the terminal table in display order, cells as full text (nothing cut yet)."""
     df = report.rows
     num, whole = _cell_2f, _cell_int
     declared = df["declared_name"].fillna(df["declared"]).fillna("?")
     why = df["error"].fillna(df["reason"]).fillna(df["phases"]).fillna(df["note"]).fillna("")
-    cols = [TableColumn("file", [Path(f).name for f in df["file"]]),
+    errors = [isinstance(e, str) and bool(e) for e in df["error"]]
+    labels = [ERROR_LABEL if err else ("" if pd.isna(v) else str(v)) for v, err in zip(df["label"], errors, strict=True)]
+    mismatch = [bool(v) for v in df["mismatch"]]
+    names = unique_suffixes([str(f) for f in df["file"]])
+    cols = [TableColumn("file", [names[str(f)] for f in df["file"]]),
             TableColumn("sys", [whole(v) for v in df["system_id"]], right=True),
             TableColumn("declared", [str(v) for v in declared]),
-            TableColumn("label", ["" if pd.isna(v) else str(v) for v in df["label"]]),
+            TableColumn("label", labels, styles=[_label_style(lab, mm, err) for lab, mm, err
+                                                 in zip(labels, mismatch, errors, strict=True)]),
             TableColumn("conf", [num(v) for v in df["confidence"]], right=True)]
     cols += [TableColumn(f"p {short_name(c)}", [num(v) for v in df[f"p_{c}"]], right=True) for c in report.class_names]
     cols += [TableColumn(TABLE_HEADERS[k], [whole(v) for v in df[k]], right=True)
              for k in ("windows", "evidence", "manoeuvring")]
-    cols.append(TableColumn("flag", ["MISMATCH" if v else "" for v in df["mismatch"]]))
+    cols.append(TableColumn("flag", ["MISMATCH" if v else "" for v in mismatch],
+                            styles=[STYLE["flag"] if v else "" for v in mismatch]))
     if any(why):
         cols.append(TableColumn("why", [str(v) for v in why]))
     return cols
@@ -133,53 +193,89 @@ def _table_width(cols: Sequence[TableColumn]) -> int:
 
 
 def _cut(col: TableColumn, width: int, how: Callable[[str, int], str]) -> TableColumn:
-    return TableColumn(col.header, [how(v, width) for v in col.cells], col.right)
+    return TableColumn(col.header, [how(v, width) for v in col.cells], col.right, col.styles)
 
 
-def _fit_columns(cols: list[TableColumn], width: int) -> list[TableColumn]:
-    """Columns chosen by priority to fit ``width``: the reason (at REASON_WIDTH) and the counts go first,
-    then the file name is shortened in the middle, then the class probabilities go; sys, declared, label,
-    conf and flag always stay. The reason then gets whatever room is left, truncated at its end."""
+def _fit_columns(cols: list[TableColumn], width: int) -> tuple[list[TableColumn], TableColumn | None]:
+    """Columns chosen by priority to fit ``width``: the counts go first, then the class probabilities,
+    then the file path wraps in narrower columns; sys, declared, label, conf and flag always stay.
+    The reason then wraps in whatever room is left, or, with less than REASON_WIDTH, is returned to go
+    on lines of its own under each row. Nothing is cut: a file name or a reason only wraps."""
     why = next((c for c in cols if c.header == "why"), None)
     rest = [c for c in cols if c is not why]
-    short_why = [_cut(why, REASON_WIDTH, truncate_end)] if why else []
-    drops = [["manoeuv"], ["evid"], ["win"], [FILE_WIDTHS[0]],
-             *[[c.header] for c in reversed(rest) if c.header.startswith("p ")], [FILE_WIDTHS[1]]]
+    min_why = min(REASON_WIDTH, why.width) + 1 if why else 0
+    drops = [["manoeuv"], ["evid"], ["win"], *[[c.header] for c in reversed(rest) if c.header.startswith("p ")],
+             *[[w] for w in FILE_WIDTHS]]
+    full = rest
     for step in [[], *drops]:
         for item in step:
-            if isinstance(item, int):
-                rest = [_cut(c, item, shorten_middle) if c.header == "file" else c for c in rest]
+            if isinstance(item, int):  # wrapped from the full names, not from an earlier wrap
+                names = next(c for c in full if c.header == "file")
+                rest = [_cut(names, item, wrap_path) if c.header == "file" else c for c in rest]
             else:
                 rest = [c for c in rest if c.header != item]
-        if _table_width(rest + short_why) <= width:
+        if _table_width(rest) + min_why <= width:
             break
     room = width - _table_width(rest) - 1
-    if why and room >= min(REASON_WIDTH, why.width):
-        rest.append(_cut(why, room, truncate_end))
-    return rest
+    if why is None:
+        return rest, None
+    if room >= min(REASON_WIDTH, why.width):
+        return [*rest, _cut(why, room, wrap_text)], None
+    return rest, _cut(why, max(1, width - 4), wrap_text)
 
 
-def _render_columns(cols: Sequence[TableColumn]) -> str:
-    """Header and rows, one space between columns; numbers right-aligned, text left-aligned (last: no pad)."""
-    def line(cells: Sequence[str]) -> str:
+def _paint(text: str, style: str, color: bool) -> str:
+    return f"\x1b[{style}m{text}\x1b[0m" if color and style and text.strip() else text
+
+
+def _render_columns(cols: Sequence[TableColumn], below: TableColumn | None = None, color: bool = False) -> str:
+    """Header and rows, one space between columns; numbers right-aligned, text left-aligned (last: no pad).
+    A cell of several lines makes its row that tall; ``below``: a reason per row on indented lines."""
+    def line(cells: Sequence[str], styles: Sequence[str]) -> str:
         parts = [v.rjust(c.width) if c.right else v.ljust(c.width) for c, v in zip(cols, cells, strict=True)]
+        if not color:
+            return " ".join(parts).rstrip()
+        parts = [_paint(p.rstrip() if i == len(parts) - 1 else p, st, color)
+                 for i, (p, st) in enumerate(zip(parts, styles, strict=True))]
         return " ".join(parts).rstrip()
 
-    lines = [line([c.header for c in cols])]
-    lines += [line([c.cells[i] for c in cols]) for i in range(len(cols[0].cells))]
+    lines = [line([c.header for c in cols], [""] * len(cols))]
+    for i in range(len(cols[0].cells)):
+        split = [c.cells[i].split("\n") for c in cols]
+        styles = [c.styles[i] if c.styles else "" for c in cols]
+        for k in range(max(map(len, split))):
+            lines.append(line([s[k] if k < len(s) else "" for s in split], styles if k == 0 else [""] * len(cols)))
+        if below is not None and below.cells[i]:
+            lines += ["    " + part for part in below.cells[i].split("\n")]
     return "\n".join(lines)
 
 
-def format_table(report: LabelReport, width: int | None = None) -> str:
+def format_table(report: LabelReport, width: int | None = None, color: bool = False) -> str:
     """The terminal table: the verdict, the class probabilities, the flag, why.
 
     With ``width`` (a terminal's columns) the columns are chosen by priority to fit it (sys, declared,
-    label, conf and flag always readable); without, the full fixed layout, nothing cut, for files and pipes.
+    label, conf, flag and the reason always readable, long paths and reasons wrapped); without, every
+    column for files and pipes, reasons wrapped at PIPE_REASON_WIDTH. Files show as the shortest path
+    suffix no other row shares; a file that could not be read reads ``error``. ``color``: ANSI colours
+    for the verdicts and MISMATCH (the caller decides: a terminal, and NO_COLOR unset).
     """
     if report.rows.empty:
         return "(no logs)"
     cols = _table_columns(report)
-    return _render_columns(cols if width is None else _fit_columns(cols, width))
+    if width is None:
+        return _render_columns([_cut(c, PIPE_REASON_WIDTH, wrap_text) if c.header == "why" else c
+                                for c in cols], color=color)
+    fitted, below = _fit_columns(cols, width)
+    return _render_columns(fitted, below, color=color)
+
+
+def failed_files(report: LabelReport) -> list[tuple[str, str]]:
+    """(file as the table names it, error) of every file that could not be read."""
+    if report.rows.empty:
+        return []
+    names = unique_suffixes([str(f) for f in report.rows["file"]])
+    bad = report.rows[report.rows["error"].map(lambda e: isinstance(e, str) and bool(e))]
+    return [(names[str(f)], str(e)) for f, e in zip(bad["file"], bad["error"], strict=True)]
 
 
 def plot_report(report: LabelReport, path: str | os.PathLike) -> None:

@@ -53,7 +53,7 @@ def sniff_log(path: str | os.PathLike, probe: int = 4096) -> str:
         raise TelemetryFileError(f"{p}: this is a PX4 ULog (not supported), not a MAVLink telemetry or DataFlash log")
     for sig, what in _SIGNATURES.items():
         if head.startswith(sig):
-            raise TelemetryFileError(f"{p}: this is {what}, not a MAVLink telemetry or DataFlash log")
+            raise TelemetryFileError(f"{p}: this is {what}, not a MAVLink telemetry log, a DataFlash log or a PX4 ULog")
     if head.startswith(_DATAFLASH_HEAD):
         return "dataflash"
     if head.startswith(b"FMT,") or head.lstrip().startswith(b"FMT,"):
@@ -65,9 +65,12 @@ def sniff_log(path: str | os.PathLike, probe: int = 4096) -> str:
         return "dataflash"
     if suffix in (".tlog", ".mavlink", ".raw") and (b"\xfe" in head or b"\xfd" in head):
         return "tlog"  # starts mid-record: pymavlink resynchronises
-    raise TelemetryFileError(f"{p}: neither a .tlog (timestamped MAVLink packets) nor a DataFlash .bin log")
+    raise TelemetryFileError(f"{p}: not a log this tool reads: a .tlog (timestamped MAVLink packets), "
+                             "a DataFlash .bin or a PX4 .ulg")
 
 
+_KIND_NAMES = {"tlog": "telemetry log (.tlog)", "ulog": "PX4 ULog", "dataflash": "DataFlash log",
+               "dataflash-text": "DataFlash text log"}  # "this tlog log" read twice
 _WHAT = {
     "tlog": "HEARTBEAT/LOCAL_POSITION_NED/GLOBAL_POSITION_INT/ATTITUDE",
     "ulog": "vehicle_local_position/vehicle_attitude",
@@ -99,5 +102,5 @@ def read_log(path: str | os.PathLike, capacity: int = FILE_CAPACITY, stats: dict
         tracks = read_dataflash(path, capacity=capacity, stats=stats)
     if not any(len(t.position) or len(t.attitude) for t in tracks.values()):
         what = _WHAT.get(kind, "ATT/EKF1/NKF1/XKF1/POS/GPS")
-        raise TelemetryFileError(f"{path}: no usable telemetry ({what}) in this {kind} log")
+        raise TelemetryFileError(f"{path}: no usable telemetry ({what}) in this {_KIND_NAMES.get(kind, kind)}")
     return tracks
