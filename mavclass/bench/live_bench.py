@@ -84,9 +84,16 @@ def split_fleet(n: int, classes: list[str]) -> list[tuple[str, int]]:
 @click.option("--family", default="missions", show_default=True, help="Scenario family of the simulated fleet.")
 @click.option("--model", type=click.Path(exists=True, dir_okay=False), default=None)
 @click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--pages", type=click.IntRange(0, 32), default=0, show_default=True,
+              help="Also run with the web page (listen --web) and this many pages open: the label latency "
+                   "without and with them, one phase each (mavclass/bench/live_pages.py).")
 def bench_live(vehicles: int, duration: float, rate: float, refresh: float, family: str,
-               model: str | None, seed: int) -> None:
+               model: str | None, seed: int, pages: int) -> None:
     """N simulated vehicles into one listener: throughput, backlog, label latency, CPU, memory."""
+    if pages:
+        from mavclass.bench.live_pages import bench_with_pages
+
+        return bench_with_pages(vehicles, duration, rate, refresh, family, model, seed, pages)
     import os
     import sys
 
