@@ -331,9 +331,13 @@ def test_replay_of_a_file_without_mavlink_is_an_error_not_an_empty_table(tmp_pat
     text = tmp_path / "notes.tlog"
     text.write_text("this is not telemetry\n" * 50)
     res = CliRunner().invoke(cli, ["listen", "--replay", str(text), "--json"])
-    assert res.exit_code == 1, res.output
-    assert "no MAVLink packets found" in res.output
+    assert res.exit_code == 2, res.output  # refused before the model loads (issue 22 item 8)
+    assert "not a log this tool reads" in res.output and "listen replays .tlog telemetry logs" in res.output
     assert "Traceback" not in res.output
+    mid_record = tmp_path / "garbled.tlog"  # MAVLink-like bytes that hold no packet
+    mid_record.write_bytes(b"\xfe\x00" * 500)
+    res = CliRunner().invoke(cli, ["listen", "--replay", str(mid_record), "--json"])
+    assert res.exit_code == 1 and "no MAVLink packets found" in res.output, res.output
 
 
 @pytest.mark.skipif(not SPOOF_LOG.exists(), reason="sample logs not generated")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from mavclass.cli.options import OutputPath, positive, wrote
+from mavclass.cli.options import OutputPath, positive, speed_option, wrote
 from mavclass.cli.web_options import TILES_HELP, WEB_HELP, check_web, open_view
 
 
@@ -36,8 +36,8 @@ def load_classifier(model: str | None, threads: int | None = 1):  # -> Classifie
 @click.argument("connection", required=False, default="udpin:0.0.0.0:14550")
 @click.option("--replay", type=click.Path(exists=True, dir_okay=False), default=None,
               help="Replay a .tlog through the live path instead of listening.")
-@click.option("--speed", type=float, default=1.0, show_default=True, callback=positive,
-              help="Pace of a --replay (times real time).")
+@click.option("--speed", type=float, default=1.0, show_default=True, callback=speed_option,
+              help="Pace of a --replay (times real time; 0: as fast as possible, as for sim).")
 @click.option("--json", "json_stdout", is_flag=True, help="One JSON object per line per vehicle update on stdout (no table).")
 @click.option("--out", type=OutputPath(dash=False), default=None, help="Append the JSON lines to this file (flushed per line).")
 @click.option("--record", type=OutputPath(dash=False), default=None, help="Keep the raw telemetry in this .tlog.")
@@ -68,11 +68,17 @@ def listen(connection: str, replay: str | None, speed: float, json_stdout: bool,
     import threading
 
     from mavclass.live.session import ListenConfig, ListenError, run_listen, stop_on_signals
-    from mavclass.telemetry.connection import ConnectionStringError, check_connection
+    from mavclass.telemetry.connection import (
+        ConnectionStringError,
+        check_connection,
+        check_replay_file,
+    )
 
     try:
         for text, is_forward in ((connection, False), *((f, True) for f in forward)):
             check_connection(text, forward=is_forward)
+        if replay is not None:
+            check_replay_file(replay)
     except ConnectionStringError as exc:  # one line and exit 2, as click does for a bad option
         click.echo(f"Error: {exc}", err=True)
         raise SystemExit(2) from None

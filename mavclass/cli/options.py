@@ -131,6 +131,14 @@ def use_color(is_terminal: bool) -> bool:
     return is_terminal and not os.environ.get("NO_COLOR") and os.environ.get("TERM") != "dumb"
 
 
+def speed_option(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
+    """click callback of every ``--speed``: times real time, 0 as fast as the machine can (sim and
+    replay agree), never negative or not a number."""
+    if value is not None and not value >= 0:
+        raise click.BadParameter("must be >= 0 (0: as fast as possible)")
+    return value
+
+
 def positive(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
     """click callback: an optional number that must be > 0 (durations, speeds, window lengths)."""
     if value is not None and not value > 0:

@@ -5,10 +5,13 @@ from __future__ import annotations
 import threading
 import time
 
+UNPACED_BURST = 256  # packets sent back to back by an unpaced (speed 0) replay
+
 
 def replay_tlog(path: str, host: str, port: int, speed: float = 1.0,
                 stop: threading.Event | None = None) -> dict[str, float]:
-    """Send the packets of a .tlog to ``host:port`` (UDP) at ``speed`` times the recorded pace.
+    """Send the packets of a .tlog to ``host:port`` (UDP) at ``speed`` times the recorded pace (0: as
+    fast as possible, in short bursts).
 
     Replay goes through the same live link as real telemetry (its reader, its
     bounded table, its counters); only the bytes' origin differs. Record
@@ -45,6 +48,8 @@ def replay_tlog(path: str, host: str, port: int, speed: float = 1.0,
                     delay = 0.0
                 if delay > 0.002 and stop.wait(delay):
                     break
+            elif sent % UNPACED_BURST == UNPACED_BURST - 1:  # speed 0: as fast as possible, but let the
+                time.sleep(0.001)  # listener's reader drain its socket buffer now and then
             sock.sendto(m.get_msgbuf(), (host, port))
             sent += 1
     finally:

@@ -57,13 +57,35 @@ def check_connection(text: str, forward: bool = False) -> str:
         if device.startswith("/dev/") and not os.path.exists(device):
             raise ConnectionStringError(f"no such serial device {device!r}; accepted forms: {forms}")
         return text
-    if not forward and text.lower().endswith(".tlog"):
-        if not os.path.isfile(text):
-            raise ConnectionStringError(f"no such file {text!r}; accepted forms: {forms}")
+    if not forward and os.path.isfile(text):
+        check_replay_file(text)  # a log file plays as a connection only when it is MAVLink telemetry
         return text
+    if not forward and text.lower().endswith(".tlog"):
+        raise ConnectionStringError(f"no such file {text!r}; accepted forms: {forms}")
     if os.path.exists(text) and not os.path.isfile(text) and not os.path.isdir(text):
         return text  # a character device outside /dev (a pty, a socat link)
     raise ConnectionStringError(f"unknown connection {text!r}; accepted forms: {forms}")
+
+
+_KIND_NAMES = {"dataflash": "an ArduPilot DataFlash log", "dataflash-text": "a DataFlash text log",
+               "ulog": "a PX4 ULog", "empty": "an empty file"}
+
+
+def check_replay_file(path: str) -> None:
+    """ConnectionStringError unless ``path`` holds MAVLink telemetry (.tlog), the one kind of log that
+    plays through the live link (``listen --replay FILE`` or ``listen FILE``); the message says what the
+    file is and that ``mavclass label`` reads DataFlash and ULog logs."""
+    from mavclass.telemetry.errors import TelemetryFileError
+    from mavclass.telemetry.logfile import sniff_log
+
+    try:
+        kind = sniff_log(path)
+    except TelemetryFileError as exc:
+        raise ConnectionStringError(f"{exc}; listen replays .tlog telemetry logs") from None
+    if kind != "tlog":
+        raise ConnectionStringError(
+            f"{path} is {_KIND_NAMES.get(kind, kind)}: listen replays .tlog telemetry logs (MAVLink packets) "
+            f"only; label it with: mavclass label {path}")
 
 
 @contextlib.contextmanager
