@@ -159,3 +159,27 @@ def test_environment_model_path_is_checked_too(tmp_path: Path, monkeypatch: pyte
     monkeypatch.setitem(os.environ, "MAVCLASS_MODEL", str(bad))
     with pytest.raises(ModelFileError, match="env.pt"):
         Classifier.load(threads=1)
+
+
+@pytest.mark.parametrize("content", [b"hello\n", pickle.dumps({"weights": [1, 2]}), bytes(range(256)) * 8])
+def test_a_file_that_is_no_model_says_so_without_torch_warnings(tmp_path: Path, content: bytes) -> None:
+    # issue 22 item 10: not "holds pickled objects other than tensors", nor torch's pickle warning
+    path = tmp_path / "notes.pt"
+    path.write_bytes(content)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # any warning fails the test
+        text = load_error(path)
+    assert "not a mavclass model file" in text and "pickled objects" not in text, text
+
+
+def test_a_torch_pickle_of_a_class_is_refused_as_not_a_model_without_warnings(tmp_path: Path) -> None:
+    path = tmp_path / "evil.pt"
+    torch.save(Exploit(tmp_path / "pwned"), path)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        text = load_error(path)
+    assert "not a mavclass model file" in text and not (tmp_path / "pwned").exists()

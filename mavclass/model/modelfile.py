@@ -19,6 +19,8 @@ import json
 import os
 import pickle
 import re
+import warnings
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -135,15 +137,21 @@ def load_model(path: str | os.PathLike) -> ModelBundle:
     path = Path(path)
     if not path.is_file():
         raise ModelFileError(path, "no such file")
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive; anything else is not a model
+        raise ModelFileError(path, "not a mavclass model file (a model file is the zip archive that "
+                                   "mavclass train / calibrate write; nothing from it was run)")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():  # torch's notes on pickle protocols mean nothing to a user
+            warnings.simplefilter("ignore", UserWarning)
+            payload = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError:
-        raise ModelFileError(path, "refused: it holds pickled objects other than tensors and plain data "
-                                   "(nothing from it was run)") from None
+        raise ModelFileError(path, "not a mavclass model file, refused: it holds pickled objects other than "
+                                   "tensors and plain data (nothing from it was run)") from None
     except Exception as exc:  # torch raises many kinds for damaged files
         first = re.sub(r"\x1b\[[0-9;]*m", "", str(exc)).strip().splitlines()
         detail = first[0][:160] if first else ""
-        raise ModelFileError(path, f"not a readable mavclass model ({type(exc).__name__}: {detail})") from None
+        raise ModelFileError(path, f"not a mavclass model file, or a damaged one ({type(exc).__name__}: "
+                                   f"{detail})") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise ModelFileError(path, "not a mavclass model file (format marker missing)")
     version = payload.get("format_version")
