@@ -58,7 +58,7 @@ def sim(vehicles: str, to: str, family: str, duration: float | None, start: str,
     """
     from sim.mavlink.fleet import mav_type_name, parse_vehicles
     from sim.mavlink.live_fleet import StreamingFleet
-    from sim.mavlink.run import Progress, run_stoppable
+    from sim.mavlink.run import Progress, run_stoppable, sent_line
     from sim.mavlink.streamer import SimClock, StreamStats, open_output, stream_fleet
     from sim.mavlink.tlog_writer import TlogRecorder
     from sim.scenarios import FAMILIES
@@ -77,6 +77,7 @@ def sim(vehicles: str, to: str, family: str, duration: float | None, start: str,
     except Exception as exc:  # pymavlink raises many kinds for bad connection strings
         raise click.BadParameter(f"cannot open {to!r}: {exc}", param_hint="--to") from None
     raw_file = type(sink).__name__ == "mavlogfile"  # a plain path: say so, it may be a mistyped link
+    link = sink  # a udpin: server sends only to a peer that wrote to it first (pymavlink's last_address)
     clock = SimClock()
     try:
         recorder = TlogRecorder(record, clock=clock) if record else None
@@ -97,6 +98,9 @@ def sim(vehicles: str, to: str, family: str, duration: float | None, start: str,
         click.echo(f"sysid {v.sysid:3d}  {v.kind:<11s}  declares {mav_type_name(v.declared_type)}  ({scenario})")
     pace = "as fast as possible" if speed == 0 else f"{speed:g}x real time"
     target = f"the file {to} (raw MAVLink bytes: no link scheme such as udpout: given)" if raw_file else to
+    if getattr(link, "udp_server", False):
+        target += (" (a udpin: link waits for a peer: nothing is sent until a program writes to it; "
+                   "to send to a listener use udpout:HOST:PORT)")
     what = "telemetry until Ctrl-C" if duration is None else f"{duration:g} s of telemetry"
     click.echo(f"sending {what} to {target}, {pace}" + (f", recording {record}" if record else "")
                + (", signed (MAVLink 2)" if signing_key is not None else ""))
@@ -115,10 +119,6 @@ def sim(vehicles: str, to: str, family: str, duration: float | None, start: str,
         if record and error is not None and getattr(error, "errno", None) in DISK_ERRNOS:  # the link has its own
             raise click.ClickException(f"cannot write {record}: {error.strerror or error}")
         raise click.ClickException("streaming failed" + (f": {type(error).__name__}: {error}" if error else ""))
-    behind = (f"; {stats.behind:.1f} s behind the pace asked (the simulation could not keep up)"
-              if stats.behind > 1.0 else "")
-    click.echo(f"sent {stats.packets} packets ({stats.bytes} bytes) from {len(fleet.vehicles)} vehicles, "
-               f"{stats.sim_seconds:.1f} s of flight in {stats.wall_seconds:.1f} s"
-               + (f"; recorded {record}" if record else "") + behind)
+    click.echo(sent_line(stats, len(fleet.vehicles), to, link, record))
     if record:
         wrote(record)

@@ -95,3 +95,19 @@ class Progress:
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
+
+
+def sent_line(stats: Any, vehicles: int, to: str, link: Any, record: str | None = None) -> str:
+    """The last line of ``sim``: what was sent where. A ``udpin:`` link sends only to a peer that wrote
+    to it first (pymavlink keeps it as ``last_address``): without one, nothing was sent, and it says so."""
+    behind = (f"; {stats.behind:.1f} s behind the pace asked (the simulation could not keep up)"
+              if stats.behind > 1.0 else "")
+    recorded = f"; recorded {record}" if record else ""
+    flight = f"{stats.sim_seconds:.1f} s of flight in {stats.wall_seconds:.1f} s"
+    peer = getattr(link, "last_address", None) if getattr(link, "udp_server", False) else None
+    if getattr(link, "udp_server", False) and peer is None:
+        return (f"sent nothing: no peer ever wrote to {to}, so its {stats.packets} packets went nowhere "
+                f"({vehicles} vehicles, {flight}); to send to a listener use udpout:HOST:PORT{recorded}{behind}")
+    to_peer = f" to the peer {peer[0]}:{peer[1]}" if peer else ""
+    return (f"sent {stats.packets} packets ({stats.bytes} bytes) from {vehicles} vehicles, {flight}"
+            f"{to_peer}{recorded}{behind}")
