@@ -285,3 +285,85 @@ def test_web_options_are_checked_before_anything_starts():
                        (["demo", "--web", "99999"], "0-65535")):
         res = CliRunner().invoke(cli, args)
         assert res.exit_code == 2 and hint in res.output, (args, res.output)
+
+
+# --- the publisher ---------------------------------------------------------------------------------
+
+
+def test_the_tangent_plane_is_within_a_metre_of_wgs84_over_two_kilometres():
+    import pymap3d
+
+    from mavclass.web.publish import latlon_offset, ned_to_latlon
+
+    origin = (60.1, 24.9, 30.0)
+    for north, east in ((2000.0, 0.0), (0.0, 2000.0), (-1500.0, 1400.0)):
+        lat, lon = ned_to_latlon(north, east, origin)
+        n, e, _ = pymap3d.geodetic2ned(lat, lon, origin[2], *origin)
+        assert math.hypot(n - north, e - east) < 1.0
+        dn, de = latlon_offset((lat, lon, 0.0), origin)
+        assert math.hypot(dn - north, de - east) < 1.0
+
+
+class _FakeLink:
+    def __init__(self, tracks):
+        self.tracks = tracks
+
+    def snapshot(self, last_seconds=None):
+        return {k: t.copy(last_seconds) for k, t in self.tracks.items()}
+
+
+class _FakeMonitor:
+    def __init__(self, tracks, statuses):
+        self.link, self._rows = _FakeLink(tracks), statuses
+
+    def rows(self):
+        return self._rows
+
+    def bad_packets(self):
+        return {"bad_crc": 2}
+
+
+def test_the_publisher_puts_local_and_global_vehicles_on_one_page_and_never_raises():
+    from mavclass.live.status import VehicleStatus
+    from mavclass.telemetry.track import Track
+    from mavclass.web.publish import LivePublisher
+
+    t = np.arange(0, 2000, 40.0)
+    pos = np.column_stack([np.linspace(0, 20, t.size), np.zeros(t.size), -np.full(t.size, 50.0),
+                           np.full(t.size, 10.0), np.zeros(t.size), np.zeros(t.size)])
+    att = np.column_stack([np.zeros((t.size, 2)), np.full(t.size, 0.5), np.zeros((t.size, 3))])
+    local = Track.from_arrays(t, pos, t, att, key=(1, 1))
+    glob = Track.from_arrays(t, pos, t, att, key=(2, 1))
+    glob.position_source, glob.origin = "GLOBAL_POSITION_INT", (47.0, 8.0, 400.0)
+    statuses = [VehicleStatus(time=1.0, system_id=k, component_id=1, label="fixed-wing", classified=True)
+                for k in (1, 2)]
+    store = LiveStore(CLASSES)
+    pub = LivePublisher(store)
+    monitor = _FakeMonitor({(1, 1): local, (2, 1): glob}, statuses)
+    for st in statuses:
+        pub.on_status(st)
+    pub.publish(monitor)
+    frame = store.frame(None)
+    tracks = {v["key"]: v["track"] for v in frame["vehicles"]}
+    assert tracks["1/1"]["north"] == [20.0] and tracks["1/1"]["lat"] == [None]
+    assert tracks["2/1"]["lat"][0] == pytest.approx(47.0 + 20 / 111_200, abs=2e-6)
+    assert frame["bad_packets"] == {"bad_crc": 2} and pub.errors == 0
+    assert store.details((1, 1))["track"]["speed"] == [10.0]
+    broken = _FakeMonitor({}, statuses)
+    broken.link = None  # a link that fails: counted, not raised into the listener's loop
+    pub.publish(broken)
+    assert pub.errors == 1 and "AttributeError" in pub.last_error
+
+
+def test_a_tile_server_is_allowed_by_the_policy_and_offered_on_the_page():
+    store = LiveStore(CLASSES, {"title": "tiles"})
+    srv = WebServer(store, "127.0.0.1", 0, tiles="http://127.0.0.1:8811/{z}/{x}/{y}.png").start()
+    try:
+        status, headers, body = _get(srv.url)
+    finally:
+        srv.stop()
+    policy = headers["Content-Security-Policy"]
+    assert status == 200 and b'id="view-toggle"' in body
+    assert "img-src 'self' data: blob: http://127.0.0.1:8811" in policy and "http://127.0.0.1:8811" in policy.split("connect-src")[1]
+    meta = json.loads(re.search(rb'id="meta">(.*?)</script>', body, re.S).group(1))
+    assert meta["tiles"] == "http://127.0.0.1:8811/{z}/{x}/{y}.png"

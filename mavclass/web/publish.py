@@ -21,7 +21,7 @@ _E2 = _F * (2 - _F)
 
 def ned_to_latlon(north: float, east: float, origin: tuple[float, float, float]) -> tuple[float, float]:
     """Latitude and longitude (deg) of a local NED point about a geodetic origin, on the tangent plane:
-    centimetres off over the few kilometres a track spans, enough for a map and cheap per sample."""
+    under a metre off over 2 km (tests/test_web.py), enough for a map and cheap per sample."""
     lat0 = math.radians(origin[0])
     s = math.sin(lat0)
     w = math.sqrt(1 - _E2 * s * s)

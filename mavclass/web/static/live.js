@@ -14,11 +14,11 @@
   const COLUMNS = [
     {id: "sys", label: "sys", num: true, value: (s) => s.system_id},
     {id: "comp", label: "comp", num: true, value: (s) => s.component_id},
+    {id: "flag", label: "flag", value: (s) => flagOf(s), cls: "flag"},
     {id: "declared", label: "declared", value: (s) => s.declared_name || s.declared || "?"},
     {id: "observed", label: "observed", value: (s) => s.label || "", text: (s) => s.label ? M.verdictText(s.label, s.confidence) : "filling"},
-    ...classes.map((c) => ({id: `p_${c}`, label: `p ${c}`, num: true, value: (s) => (s.confidences || {})[c], text: (s) => M.num((s.confidences || {})[c])})),
     {id: "seen", label: "since seen", value: (s) => s.flight_label || "", text: (s) => s.flight_label ? `${M.verdictText(s.flight_label, s.flight_confidence)} (${s.flight_windows} win)` : ""},
-    {id: "flag", label: "flag", value: (s) => flagOf(s), cls: "flag"},
+    ...classes.map((c) => ({id: `p_${c}`, label: `p ${c}`, num: true, value: (s) => (s.confidences || {})[c], text: (s) => M.num((s.confidences || {})[c])})),
     {id: "rates", label: "Hz pos/att", num: true, value: (s) => (s.rates || {}).position, text: (s) => `${M.num((s.rates || {}).position, 0)}/${M.num((s.rates || {}).attitude, 0)}`},
     {id: "fill", label: "fill", num: true, value: (s) => s.window_fill, text: (s) => `${Math.round(100 * (s.window_fill || 0))}%`},
     {id: "age", label: "age", num: true, value: (s) => s.age, text: (s) => s.age === null ? "" : `${M.num(s.age, 1)}s`},
