@@ -243,7 +243,11 @@ def test_the_report_is_one_file_with_no_external_reference_and_pinned_scripts(tm
 
     log = tmp_path / f"{MARKUP.replace('/', '_')}.tlog"
     shutil.copy(REPO / "logs" / "three-vehicles-spoof.tlog", log)
-    html = render_report(label_logs([log], keep_path=True))
+    junk = tmp_path / "junk.tlog"
+    junk.write_bytes(b"\xfe\x00not a log" * 50)
+    report = label_logs([log, junk, tmp_path / "missing.bin"], keep_path=True)
+    html = render_report(report)
+    assert html.count('class="vehicle') == 5  # three vehicles and two error rows, each with its reason
     assert MARKUP.replace("/", "_") not in html  # escaped wherever it is shown
     assert not re.search(r"<(script|link|img|iframe)[^>]+(src|href)=\"(?!data:)", html)
     policy = html_lib.unescape(re.search(r'http-equiv="Content-Security-Policy" content="([^"]+)"', html).group(1))
@@ -254,6 +258,8 @@ def test_the_report_is_one_file_with_no_external_reference_and_pinned_scripts(tm
         digest = base64.b64encode(hashlib.sha256(body.encode()).digest()).decode()
         assert f"'sha256-{digest}'" in policy
     data = json.loads(re.search(r'<script type="application/json" id="data">(.*?)</script>', html, re.S).group(1))
+    assert [len(log["vehicles"]) for log in data["logs"]] == [3, 1, 1]
+    assert all(log["vehicles"][0]["why"] for log in data["logs"][1:])
     vehicles = data["logs"][0]["vehicles"]
     assert [v["row"]["label"] for v in vehicles] == ["rotorcraft", "fixed-wing", "rotorcraft"]
     assert vehicles[1]["row"]["mismatch"] and vehicles[1]["track"]["east"] and vehicles[1]["timeline"]["windows"] == 10

@@ -100,7 +100,8 @@ def report_data(report: LabelReport, score: dict[str, Any] | None = None, title:
     for rec in records:
         file = str(rec.get("file"))
         log = logs.setdefault(file, {"file": file, "name": Path(file).name, "vehicles": []})
-        vehicle = {"row": rec, "why": rec.get("error") or rec.get("reason") or rec.get("phases") or rec.get("note") or ""}
+        vehicle = {"row": rec, "why": rec.get("error") or rec.get("reason") or rec.get("phases") or rec.get("note") or "",
+                   "timeline": None, "track": None}
         sysid, comp = rec.get("system_id"), rec.get("component_id")
         if sysid is not None and comp is not None and len(tl):
             mine = tl[(tl["file"] == rec["file"]) & (tl["system_id"] == sysid) & (tl["component_id"] == comp)]
