@@ -3,6 +3,8 @@ opened (:class:`mavclass.web.view.LiveView`) with its errors as one line."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import click
 
 
@@ -23,7 +25,7 @@ def check_web(web: str | None, tiles: str | None) -> None:
             raise click.BadParameter(str(exc), param_hint=hint) from None
 
 
-def open_view(web: str | None, tiles: str | None, classifier, title: str, connection: str):
+def open_view(web: str | None, tiles: str | None, classifier: Any, title: str, connection: str) -> Any:
     """The live web page (bound and serving), or None without ``--web``; a busy port is one line."""
     if web is None:
         return None
