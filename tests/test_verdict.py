@@ -211,3 +211,26 @@ def test_judge_log_feeds_windows_in_time_order_and_matches_judge_vehicle():
     assert vv.label == "fixed-wing" and vv.mismatch is True and vv.evidence_windows == 4
     assert vv.counts == {"fixed-wing": 3, "quadcopter": 1}
     assert DEFAULT_CONFIG.confident == 0.9
+
+
+def test_a_fixed_wing_fit_flown_nose_down_is_not_wing_borne():
+    """Issue 20 item 3: a helicopter at speed (nose 10 deg below its path) whose window the fixed-wing
+    fits best is unfamiliar, never fixed-wing evidence; a wing at +3 deg is fixed-wing."""
+    import numpy as np
+
+    from mavclass.telemetry.motion import pitch_above_path_deg
+    from mavclass.verdicts.verdict import UNFAMILIAR, judge_windows
+
+    states = np.zeros((2, 50, 12))
+    states[:, :, 3] = 15.0  # level flight north at 15 m/s
+    states[0, :, 7] = np.radians(-10.0)
+    states[1, :, 7] = np.radians(3.0)
+    nose = pitch_above_path_deg(states)
+    assert nose == pytest.approx([-10.0, 3.0])
+    losses = np.array([[0.5, 0.05, 0.5], [0.5, 0.05, 0.5]])
+    names = ["quadcopter", "fixed-wing", "helicopter"]
+    v = judge_windows(losses, np.ones(2, bool), ["", ""], names, 10.0, pitch_above_path=nose)
+    assert v.labels == [UNFAMILIAR, "fixed-wing"] and "not wing-borne" in v.reasons[0]
+    slow = states.copy()
+    slow[:, :, 3] = 3.0  # too slow to say anything of wings: no rule
+    assert np.isnan(pitch_above_path_deg(slow)).all()

@@ -33,6 +33,7 @@ from mavclass.live.vehicle import (
     _vehicles_of,
     _window_fill,
 )
+from mavclass.telemetry.motion import pitch_above_path_deg
 from mavclass.telemetry.trim import trim_rows
 from mavclass.verdicts.evidence import AMBIGUOUS as AMBIGUOUS  # re-exported
 from mavclass.verdicts.validity import gate_windows, ground_reference
@@ -208,7 +209,8 @@ class Monitor:
                 gate += [""] * len(part)
         gamma = float(self.classifier.gamma)
         calibration = getattr(self.classifier, "calibration", None)
-        verdicts = judge_windows(cls.losses, cls.informative, gate, self.class_names, gamma, calibration, self.config)
+        verdicts = judge_windows(cls.losses, cls.informative, gate, self.class_names, gamma, calibration, self.config,
+                                 pitch_above_path_deg(batch.states))
         done = time.time()
         fresh = []
         j = len(due)  # the first evidence window in the batch

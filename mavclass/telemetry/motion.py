@@ -69,3 +69,24 @@ def max_horizontal_speed(states: np.ndarray) -> np.ndarray:
     with warnings.catch_warnings():  # a window without a finite sample gives NaN, quietly
         warnings.simplefilter("ignore", RuntimeWarning)
         return np.nanmax(np.hypot(v[..., 0], v[..., 1]), axis=-1)
+
+
+# Wing-borne flight: a wing lifts at a positive angle of attack, so a fixed-wing's nose sits at or
+# above its flight path (cruise +2 to +6 deg; a fast, lightly loaded wing with incidence about -1).
+# A single-rotor helicopter or a multirotor at speed flies nose down, its thrust tilted forward
+# against the drag (a helicopter about -5 deg at 10 m/s, -10 at 20). PITCH_ABOVE_PATH_FLOOR is
+# where no wing can still carry the weight.
+WING_SPEED = 6.0  # m/s: samples slower than this say nothing of wing-borne flight
+PITCH_ABOVE_PATH_FLOOR = -5.0  # deg
+
+
+def pitch_above_path_deg(states: np.ndarray) -> np.ndarray:
+    """Mean of pitch minus the flight-path angle (deg) over the samples of windows (..., T, 12) flown
+    faster than WING_SPEED; NaN where none is. A proxy of the angle of attack (ground velocities)."""
+    s = np.asarray(states, dtype=np.float64)
+    vh = np.hypot(s[..., 3], s[..., 4])
+    path = np.arctan2(-s[..., 5], vh)
+    diff = np.where(vh > WING_SPEED, np.degrees(s[..., 7] - path), np.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmean(diff, axis=-1)

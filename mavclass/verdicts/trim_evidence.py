@@ -9,12 +9,14 @@ accumulate (live "since seen" and whole logs alike).
 
 The classes' trims are physical, not fitted to any log:
 - a multirotor has no body-fixed side force: w0 is the level error of its
-  attitude estimate, sd ``LEVEL_SD_DEG`` (accelerometer calibration and
-  AHRS_TRIM typically leave under a degree);
+  attitude estimate, sd ``LEVEL_SD_DEG`` = 0.8 deg (an accelerometer level
+  calibration and AHRS_TRIM leave about +-1.5 deg at most);
 - a single-rotor helicopter hangs at its hover roll trim against the tail
   rotor: ArduPilot's ATC_HOVR_ROL_TRM defaults to 3 deg (range 0-10; SITL
   TradHeli flights fit 2.7-5.1 deg), either sign with the rotor's direction:
-  |w0| about ``HELI_TRIM_DEG`` +- ``HELI_TRIM_SD_DEG``, plus the level error.
+  |w0| uniform in ``HELI_TRIM_DEG`` (1-7 deg), plus the level error. A helicopter
+  trimmed under about 1.5 deg is within a multirotor's level error: it stays
+  ``rotorcraft`` rather than being named either.
 
 A fit whose offset lies beyond any helicopter's trim (``MAX_TRIM_DEG``) is not
 explained by either and gives no evidence; ``MODEL_SD_DEG`` is added to the
@@ -32,10 +34,9 @@ import numpy as np
 
 from mavclass.telemetry.trim import HEADING_BINS, N_PARAMS, TrimRows, heading_spread_deg
 
-LEVEL_SD_DEG = 1.0
-HELI_TRIM_DEG = 3.5
-HELI_TRIM_SD_DEG = 1.2
-MAX_TRIM_DEG = 7.0
+LEVEL_SD_DEG = 0.8
+HELI_TRIM_DEG = (1.0, 7.0)
+MAX_TRIM_DEG = 8.0
 MODEL_SD_DEG = 0.5
 MIN_ROWS = 40  # 20 steady seconds before the fit is tried
 
@@ -95,7 +96,14 @@ class TrimEvidence:
 
 
 def _normal(x: float, mu: float, sd: float) -> float:
-    return math.exp(-0.5 * ((x - mu) / sd) ** 2) / sd
+    return math.exp(-0.5 * ((x - mu) / sd) ** 2) / (sd * math.sqrt(2.0 * math.pi))
+
+
+def _uniform_normal(x: float, lo: float, hi: float, sd: float) -> float:
+    """Density at ``x`` of a trim uniform in [lo, hi] seen through Gaussian noise ``sd``."""
+    from scipy.stats import norm
+
+    return float(norm.cdf((hi - x) / sd) - norm.cdf((lo - x) / sd)) / (hi - lo)
 
 
 def helicopter_share(fit: TrimFit | None) -> float:
@@ -105,10 +113,10 @@ def helicopter_share(fit: TrimFit | None) -> float:
     x = fit.roll_trim_deg
     if abs(x) > MAX_TRIM_DEG:
         return 0.5
-    se2 = fit.se_deg**2 + MODEL_SD_DEG**2
-    quad = _normal(x, 0.0, math.sqrt(LEVEL_SD_DEG**2 + se2))
-    sd_h = math.sqrt(HELI_TRIM_SD_DEG**2 + LEVEL_SD_DEG**2 + se2)
-    heli = 0.5 * (_normal(x, HELI_TRIM_DEG, sd_h) + _normal(x, -HELI_TRIM_DEG, sd_h))
+    sd = math.sqrt(LEVEL_SD_DEG**2 + fit.se_deg**2 + MODEL_SD_DEG**2)
+    quad = _normal(x, 0.0, sd)
+    lo, hi = HELI_TRIM_DEG
+    heli = 0.5 * (_uniform_normal(x, lo, hi, sd) + _uniform_normal(-x, lo, hi, sd))
     total = quad + heli
     return 0.5 if total <= 0 else heli / total
 

@@ -166,10 +166,13 @@ def _data_reason(states: np.ndarray, derivs: np.ndarray, rate: float, limits: Ga
         height = ground_down - pos[:, 2]  # NED: down is positive
         quiet = ground_seen or bool(np.degrees(np.nanstd(states[:, [ROLL, PITCH]], axis=0)).max()
                                     < limits.ground_attitude_sd)
-        if (height.max() < limits.ground_height and hspeed.max() < limits.ground_speed
-                and np.abs(vel[:, 2]).max() < limits.ground_climb and quiet):
+        low = height.max() < limits.ground_height and np.abs(vel[:, 2]).max() < limits.ground_climb
+        if low and hspeed.max() < limits.ground_speed and quiet:
             return (f"{ON_GROUND}: still (no climb, no ground speed) within {limits.ground_height:g} m of the lowest "
                     "point, and not reported airborne")
+        if low and ground_seen:  # a take-off or landing roll, a taxi: no height gained, whatever the speed
+            return (f"{ON_GROUND}: rolling or taxiing within {limits.ground_height:g} m of the lowest point "
+                    "(no climb), and not reported airborne")
     return ""
 
 
@@ -205,9 +208,10 @@ def gate_windows(windows, track=None, limits: GateLimits = DEFAULT_LIMITS,
     data-only ground test; by default the track's own lowest point when a track is given.
 
     Being armed is not being airborne: a plane waits armed on the runway, a copter sits armed
-    before take-off, and a still window there looks like a hover. So a still window within
-    ``ground_height`` of the lowest point is ``on the ground`` unless the vehicle's land
-    detector says it is in the air (then it is trusted). A vehicle never seen on the ground
+    before take-off, and a still window there looks like a hover; a plane's take-off and
+    landing rolls look like a rotorcraft braking. So a window that stays within
+    ``ground_height`` of the lowest point without climbing is ``on the ground`` unless the
+    vehicle's land detector says it is in the air (then it is trusted). A vehicle never seen on the ground
     (:func:`ground_seen`: a listener joined it in flight) must also rest as still as a vehicle on
     its gear, so a hover at the lowest point seen is not refused."""
     n = len(windows)

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mavclass.telemetry.motion import PITCH_ABOVE_PATH_FLOOR
 from mavclass.verdicts.calibration import Calibration, flight_probabilities, window_probabilities
 from mavclass.verdicts.evidence import AMBIGUOUS, Evidence
 from mavclass.verdicts.trim_evidence import (
@@ -132,8 +133,12 @@ class WindowVerdicts:
 
 def judge_windows(losses: np.ndarray, informative: np.ndarray, gate: Sequence[str], class_names: Sequence[str],
                   gamma: float, calibration: Calibration | None = None,
-                  config: VerdictConfig = DEFAULT_CONFIG) -> WindowVerdicts:
-    """Window verdicts from per-class losses (W, C), data-based informativeness and gate reasons."""
+                  config: VerdictConfig = DEFAULT_CONFIG, pitch_above_path: np.ndarray | None = None) -> WindowVerdicts:
+    """Window verdicts from per-class losses (W, C), data-based informativeness and gate reasons.
+
+    ``pitch_above_path`` (W,) deg (:func:`mavclass.telemetry.motion.pitch_above_path_deg`): a window
+    the fixed-wing fits best but flown nose down below its path is not wing-borne flight (a
+    helicopter or multirotor at speed), so it is ``unfamiliar``, never fixed-wing evidence."""
     cal = calibration or Calibration()
     losses = np.asarray(losses, dtype=float).reshape(-1, len(class_names))
     n, n_cls = losses.shape
@@ -170,6 +175,12 @@ def judge_windows(losses: np.ndarray, informative: np.ndarray, gate: Sequence[st
                 reasons.append(why)
                 continue
             verdict, c = decide(dict(zip(class_names, probs[w], strict=True)), config)
+            nose = float(pitch_above_path[w]) if pitch_above_path is not None else math.nan
+            if verdict not in (*config.rotorcraft, ROTORCRAFT) and nose < PITCH_ABOVE_PATH_FLOOR:
+                labels.append(UNFAMILIAR)
+                reasons.append(f"fits {verdict} best but flies {-nose:.0f} deg nose down below its flight path: "
+                               "not wing-borne (a rotorcraft at speed)")
+                continue
             labels.append(verdict)
             conf[w] = c
             reasons.append("")
