@@ -67,7 +67,11 @@ def listen(connection: str, replay: str | None, speed: float, json_stdout: bool,
     """
     import threading
 
-    from mavclass.live.session import ListenConfig, ListenError, run_listen, stop_on_signals
+    from mavclass.live.opening import (  # light: no model, no scipy
+        ListenConfig,
+        ListenError,
+        open_link,
+    )
     from mavclass.telemetry.connection import (
         ConnectionStringError,
         check_connection,
@@ -88,16 +92,29 @@ def listen(connection: str, replay: str | None, speed: float, json_stdout: bool,
     check_web(web, tiles)
     if model is not None and not Path(model).is_file():
         raise click.ClickException(f"model file not found: {model}")
-    classifier = load_classifier(model)
     cfg = ListenConfig(connection=connection, window=window, duration=duration, refresh=refresh,
                        json_stdout=json_stdout, out=out, record=record, replay=replay, speed=speed,
                        request_streams=not no_request, signing_key=signing_key, max_vehicles=max_vehicles,
                        forward=tuple(forward))
+    # the port first, then the model: packets sent while the model loads wait in the socket (item 13)
+    try:
+        opened = open_link(cfg)
+    except ListenError as exc:
+        raise click.ClickException(str(exc)) from None
+    view = None
+    try:
+        from mavclass.live.session import run_listen, stop_on_signals
+
+        # the web page needs the model's classes now; otherwise the session loads it once the link is open
+        classifier = load_classifier(model) if web is not None else (lambda: load_classifier(model))
+        view = open_view(web, tiles, classifier, f"mavclass listen ({connection})", connection)
+    except BaseException:
+        opened.close()
+        raise
     stop = threading.Event()
-    view = open_view(web, tiles, classifier, f"mavclass listen ({connection})", connection)
     try:
         with stop_on_signals(stop):
-            monitor = run_listen(cfg, classifier, stop=stop, view=view)
+            monitor = run_listen(cfg, classifier, stop=stop, view=view, opened=opened)
     except ListenError as exc:  # e.g. port in use, serial device missing, bad key
         raise click.ClickException(str(exc)) from None
     except OSError as exc:  # a late write failure (closing --out on a full disk): one line, not tracebacks

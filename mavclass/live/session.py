@@ -6,10 +6,17 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import IO, Any
 
 from mavclass.live.monitor import Monitor, run_monitor
+from mavclass.live.opening import (  # re-exported: opened before the heavy imports by listen
+    ListenConfig,
+    ListenError,
+    OpenedLink,
+    WaitingLine,
+    free_udp_port,
+    open_link,
+)
 from mavclass.live.replay import replay_tlog
 from mavclass.live.status import JsonLineSink, VehicleStatus
 from mavclass.outputs.atomic import with_parent
@@ -28,89 +35,31 @@ def _silence_stdout() -> None:
         pass
 
 
-class ListenError(RuntimeError):
-    """The link could not be opened (bad connection string, port in use, no such device)."""
-
-
-@dataclass
-class ListenConfig:
-    """Options of one listening session (``mavclass listen`` and ``mavclass demo``)."""
-
-    connection: str = "udpin:0.0.0.0:14550"
-    window: float | None = None
-    duration: float | None = None
-    refresh: float = 0.5
-    json_stdout: bool = False
-    out: str | None = None
-    record: str | None = None
-    replay: str | None = None
-    speed: float = 1.0
-    table: bool = True
-    title: str = "mavclass listen"
-    request_streams: bool = True
-    signing_key: str | None = None  # MAVLink 2 signing: reject unsigned / wrongly signed packets
-    max_vehicles: int | None = None  # cap of the link's vehicle table (None: the link's default)
-    forward: tuple[str, ...] = ()  # connections every received packet is passed on to, unchanged
-    say: Callable[[str], None] | None = None  # where the "waiting for telemetry" lines go (default: stderr)
-
-
-def free_udp_port(host: str = "127.0.0.1") -> int:
-    """A UDP port nobody uses right now (bind to port 0 and ask)."""
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind((host, 0))
-        return int(s.getsockname()[1])
-
-
 def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None = None,
                stdout: IO[str] | None = None, console: Any = None,
-               on_status: Callable[[VehicleStatus], None] | None = None, view: Any = None) -> Monitor:
+               on_status: Callable[[VehicleStatus], None] | None = None, view: Any = None,
+               opened: OpenedLink | None = None) -> Monitor:
     """Open the link, classify until done, write JSON lines / the table; always close and flush.
+
+    ``opened``: the link already open (:func:`mavclass.live.opening.open_link`, before the model was
+    loaded: ``listen`` binds its port first); ``classifier`` may then be a zero-argument loader, called
+    once the link is open and the waiting line said.
 
     ``view`` (the web page, :class:`mavclass.web.view.LiveView`) gets every fresh status
     (``on_status``) and ``publish(monitor)`` every ``view.tick`` s from this loop."""
     import sys
 
-    from mavclass.telemetry.live import LiveLink
-
     stdout = stdout or sys.stdout
     run_stop = stop or threading.Event()
-    connection = cfg.connection
     replay_thread = None
     replay_stop = threading.Event()
-    if cfg.replay:
-        port = free_udp_port()
-        connection = f"udpin:127.0.0.1:{port}"
-    options: dict[str, Any] = {}
-    if cfg.record:
-        options["record"] = cfg.record
-    if cfg.signing_key:
-        options["signing_key"] = cfg.signing_key
-    if cfg.max_vehicles:
-        options["max_vehicles"] = cfg.max_vehicles
-    say = cfg.say or _say_stderr
-    switch = sys.getswitchinterval()  # restored at the end (a session in a longer-lived process)
-    if cfg.forward:
-        from mavclass.telemetry.forwarding import FORWARD_SWITCH_INTERVAL_S, Forwarder
-
-        try:
-            options["forwarder"] = Forwarder(cfg.forward, warn=say)
-        except Exception as exc:  # noqa: BLE001 - a bad string, or a serial device that will not open
-            raise ListenError(f"cannot forward: {exc}") from None
-        # the reader thread forwards as soon as it holds the GIL: a shorter switch interval bounds how
-        # long the classifying loop can keep it (Python's default 5 ms would be the forwarding latency)
-        sys.setswitchinterval(min(switch, FORWARD_SWITCH_INTERVAL_S))
-    try:
-        link = LiveLink(connection, **options)
-    except Exception as exc:  # noqa: BLE001 - pymavlink raises many kinds for a bad string / port / device
-        sys.setswitchinterval(switch)
-        if "forwarder" in options:
-            options["forwarder"].close()
-        raise ListenError(f"cannot open {cfg.connection!r}: {type(exc).__name__}: {exc}") from None
+    opened = opened or open_link(cfg)
+    link, port, switch = opened.link, opened.replay_port, opened.switch
     out_file = None
     display = None
     try:
+        if callable(classifier) and not hasattr(classifier, "predict"):  # a loader: the port is open now
+            classifier = classifier()
         replayed: dict[str, float] = {}
         if cfg.replay:
             replay_thread = threading.Thread(
@@ -143,7 +92,7 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
             if view is not None:
                 view.on_status(st)
 
-        waiting = None if cfg.replay else WaitingLine(link, cfg.connection, say)
+        waiting = opened.waiting
         on_tick = waiting.check if waiting is not None else None
         if cfg.table and not cfg.json_stdout:
             from mavclass.live.table import LiveDisplay
@@ -202,37 +151,6 @@ def _with_view(on_tick: Callable[[Any], None] | None, view: Any) -> Callable[[An
     return tick
 
 
-def _say_stderr(text: str) -> None:
-    import sys
-
-    print(f"mavclass: {text}", file=sys.stderr, flush=True)
-
-
-class WaitingLine:
-    """"waiting for telemetry on CONNECTION ..." on stderr (never stdout: ``--json`` keeps it for JSON),
-    said at once and again every ``every`` s until the first vehicle heartbeat, which is then named."""
-
-    def __init__(self, link: Any, connection: str, say: Callable[[str], None], every: float = 15.0) -> None:
-        self.link, self.connection, self.say, self.every = link, connection, say, every
-        self.heard = False
-        self._start = time.monotonic()
-        self._next = self._start + every
-        say(f"waiting for telemetry on {connection} ...")
-
-    def check(self, monitor: Any = None) -> None:
-        """Called about once a second by the loop; cheap once the first heartbeat is in."""
-        if self.heard:
-            return
-        declared = [k for k, t in self.link.snapshot(last_seconds=0.0).items()
-                    if getattr(t, "mav_type", None) is not None]
-        if declared:
-            self.heard = True
-            self.say(f"heartbeat from system {min(declared)[0]} on {self.connection}")
-        elif time.monotonic() >= self._next:
-            self._next += self.every
-            self.say(f"still waiting for telemetry on {self.connection} ({time.monotonic() - self._start:.0f} s)")
-
-
 class stop_on_signals:
     """Context manager: SIGINT (Ctrl-C) and SIGTERM set ``stop`` instead of killing mid-write.
 
@@ -271,3 +189,7 @@ class stop_on_signals:
                 signal.signal(sig, old)
             except (ValueError, OSError):
                 pass
+
+
+__all__ = ["ListenConfig", "ListenError", "OpenedLink", "WaitingLine", "free_udp_port", "open_link", "run_listen",
+           "stop_on_signals"]
