@@ -9,8 +9,6 @@ import threading
 import time
 from pathlib import Path
 
-import pytest
-
 from tests.web_browser import browser_context, need_browser, save_screenshot
 
 REPO = Path(__file__).resolve().parents[1]
@@ -66,6 +64,9 @@ def test_live_page_shows_every_vehicle_highlights_the_spoofer_and_keeps_updating
     hostile.start()
     ready.set()
     try:
+        deadline = time.monotonic() + 60  # the simulator's set-up: a loaded machine takes longer to start sending
+        while not any(k in view.store.vehicles for k in ((1, 1), (2, 1), (3, 1), (4, 1))) and time.monotonic() < deadline:
+            time.sleep(0.1)
         with browser_context() as ctx:
             page = ctx.new_page()
             page_errors: list[str] = []
@@ -78,7 +79,7 @@ def test_live_page_shows_every_vehicle_highlights_the_spoofer_and_keeps_updating
             keys = page.eval_on_selector_all("#vehicles tbody tr", "rows => rows.map(r => r.dataset.key)")
             assert sorted(keys) == ["1/1", "2/1", "3/1", "4/1", "42/1"], keys
             # the spoofer (system 3: a fixed-wing declaring a helicopter) is flagged, highlighted, on top, alerted
-            page.wait_for_selector("#vehicles tbody tr.mismatch", timeout=20_000)
+            page.wait_for_selector("#vehicles tbody tr.mismatch", timeout=40_000)  # one full window of flight
             top = page.eval_on_selector("#vehicles tbody tr", "r => [r.dataset.key, r.className]")
             assert top[0] == "3/1" and "mismatch" in top[1], top
             assert page.eval_on_selector_all("#vehicles tbody tr.mismatch", "rs => rs.map(r => r.dataset.key)") == ["3/1"]
@@ -113,8 +114,7 @@ def test_live_page_shows_every_vehicle_highlights_the_spoofer_and_keeps_updating
     assert view.publisher.errors == 0 and view.server.errors == 0, (view.publisher.last_error, view.server.last_error)
 
 
-@pytest.mark.parametrize("blocked", [True])
-def test_report_opens_offline_and_shows_every_vehicle_and_verdict(tmp_path, blocked):
+def test_report_opens_offline_and_shows_every_vehicle_and_verdict(tmp_path):
     need_browser()
     import shutil
 
