@@ -278,21 +278,35 @@ def failed_files(report: LabelReport) -> list[tuple[str, str]]:
     return [(names[str(f)], str(e)) for f, e in zip(bad["file"], bad["error"], strict=True)]
 
 
+OTHER_VERDICTS = "invalid / unfamiliar"  # the legend's name of the path windows with no class verdict
+NO_MOTION_SHADE = "0.9"  # the confidence panel's shading of windows without motion
+
+
+def plot_palette(class_names: Sequence[str]) -> dict[str, str]:
+    """The flight paths' colour of every window verdict, as the legend names them: each class,
+    ``rotorcraft``, ``ambiguous``, and one for the rest (every colour drawn is in the legend)."""
+    palette = {c: f"C{i}" for i, c in enumerate(class_names)}
+    palette["rotorcraft"] = "k"
+    palette[AMBIGUOUS] = "0.6"
+    palette[OTHER_VERDICTS] = "C8"
+    return palette
+
+
 def plot_report(report: LabelReport, path: str | os.PathLike) -> None:
     """Flight path coloured by window label, and confidences over time, one row per vehicle."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
 
     vehicles = report.paths[:MAX_PLOT_VEHICLES]  # a figure, not an archive: bounded size
     n = max(1, len(vehicles))
     fig, axes = plt.subplots(n, 2, figsize=(11, 3.6 * n), squeeze=False)
-    palette = {c: f"C{i}" for i, c in enumerate(report.class_names)}
-    palette[AMBIGUOUS] = "0.6"
+    palette = plot_palette(report.class_names)
     for (ax_path, ax_conf), veh in zip(axes, vehicles, strict=False):
         for lab, north, east in zip(veh["label"], veh["north"], veh["east"], strict=False):
-            ax_path.plot(east, north, color=palette.get(lab, "k"), lw=1.5)
+            ax_path.plot(east, north, color=palette.get(lab, palette[OTHER_VERDICTS]), lw=1.5)
         ax_path.set_xlabel("east (m)")
         ax_path.set_ylabel("north (m)")
         ax_path.set_aspect("equal", adjustable="datalim")
@@ -307,7 +321,7 @@ def plot_report(report: LabelReport, path: str | os.PathLike) -> None:
             ax_conf.plot(mid, tl[f"p_{c}"], color=palette[c], label=c, marker=".", lw=1)
         amb = tl[~tl["informative"].astype(bool)]
         for t0, t1 in zip(amb["t_start"], amb["t_end"], strict=False):
-            ax_conf.axvspan(t0, t1, color="0.9", lw=0)
+            ax_conf.axvspan(t0, t1, color=NO_MOTION_SHADE, lw=0)
         ax_conf.set_ylim(-0.02, 1.02)
         ax_conf.set_xlabel("time (s, vehicle clock); bars: each window's span")
         ax_conf.set_ylabel("confidence")
@@ -315,7 +329,9 @@ def plot_report(report: LabelReport, path: str | os.PathLike) -> None:
     if not vehicles:
         axes[0][0].text(0.5, 0.5, "no labelled vehicles", ha="center", va="center")
     handles = [plt.Line2D([], [], color=col, lw=2) for col in palette.values()]
-    fig.legend(handles, list(palette), loc="upper center", ncol=len(palette), fontsize=8)
+    handles.append(Patch(color=NO_MOTION_SHADE, lw=0))
+    names = [*palette, "window without motion (shaded)"]
+    fig.legend(handles, names, loc="upper center", ncol=len(names), fontsize=8)
     if len(report.paths) > len(vehicles):
         fig.suptitle(f"first {len(vehicles)} of {len(report.paths)} vehicles", x=0.02, ha="left", fontsize=8)
     fig.tight_layout(rect=(0, 0, 1, 0.97))
