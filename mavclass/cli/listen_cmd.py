@@ -39,7 +39,8 @@ def load_classifier(model: str | None, threads: int | None = 1):  # -> Classifie
 @click.option("--speed", type=float, default=1.0, show_default=True, callback=speed_option,
               help="Pace of a --replay (times real time; 0: as fast as possible, as for sim).")
 @click.option("--json", "json_stdout", is_flag=True, help="One JSON object per line per vehicle update on stdout (no table).")
-@click.option("--out", type=OutputPath(dash=False), default=None, help="Append the JSON lines to this file (flushed per line).")
+@click.option("--out", type=OutputPath(dash=False, appends=True), default=None,
+              help="Append the JSON lines to this file (flushed per line).")
 @click.option("--record", type=OutputPath(dash=False), default=None, help="Keep the raw telemetry in this .tlog.")
 @click.option("--model", type=click.Path(dir_okay=False), default=None, help="Model file (default: the shipped model).")
 @click.option("--window", type=float, default=None, callback=positive, help="Window seconds (default: the model's).")

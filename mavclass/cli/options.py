@@ -77,10 +77,11 @@ class OutputPath(click.Path):
     a FIFO are accepted as they are: they are written through, never replaced (:mod:`mavclass.outputs.atomic`). A
     symlink is judged by the folder of its target, which is what gets replaced."""
 
-    def __init__(self, folder: bool = False, dash: bool = True, **kwargs) -> None:
+    def __init__(self, folder: bool = False, dash: bool = True, appends: bool = False, **kwargs) -> None:
         super().__init__(file_okay=not folder, dir_okay=folder, allow_dash=dash and not folder, **kwargs)
         self.folder = folder
         self.dash = dash
+        self.appends = appends  # written by appending (listen --out): an existing file is not replaced
 
     def convert(self, value, param, ctx):
         if not self.dash and not self.folder and is_stdout(value):
@@ -95,14 +96,25 @@ class OutputPath(click.Path):
             error = writable_folder_error(replace_target(path).parent)
         if error:
             self.fail(error, param, ctx)
+        if not self.folder and not self.appends and not writes_through(path):
+            name = os.path.abspath(str(path))
+            if os.path.isfile(path):
+                REPLACED.add(name)  # said by wrote(): never replaced silently
+            else:
+                REPLACED.discard(name)
         return path
+
+
+REPLACED: set[str] = set()  # output files that existed when the command line was read (issue 22 item 15)
 
 
 def wrote(path: str | Path, lines: int | None = None, detail: str = "") -> None:
     """Say on stderr which file a command wrote (stdout stays clean for CSV / JSON): ``wrote PATH`` or
-    ``wrote N lines to PATH``, ``-`` shown as stdout."""
+    ``wrote N lines to PATH``, ``-`` shown as stdout; a file that was there before says it was replaced."""
     where = "stdout" if is_stdout(path) else str(path)
     text = f"wrote {lines} lines to {where}" if lines is not None else f"wrote {where}"
+    if not is_stdout(path) and os.path.abspath(str(path)) in REPLACED:
+        detail = "replaced the file that was there" + (f"; {detail}" if detail else "")
     click.echo(text + (f" ({detail})" if detail else ""), err=True)
 
 
