@@ -2,8 +2,10 @@
 
 The baseline is the floor of any pymavlink-based reader: open each log with
 ``mavutil.mavlink_connection`` and call ``recv_msg`` until it returns None.
-``label`` then does that plus Tracks, windows and classification; the ratio
-says what that extra work costs. ``--jobs 2`` shows how it scales on 2 cores.
+``label`` then does that plus Tracks, windows and classification; the readers
+decode only the message types the Tracks need (pymavlink's own framing and
+message table, DFReader's type index, numpy for the bulk), so the ratio is
+well above 1 (target >= 5). ``--jobs 2`` shows how it scales on 2 cores.
 """
 
 from __future__ import annotations
@@ -133,5 +135,5 @@ def _bench(files: list[str], repeat: int, copies: int, jobs: int, model: str | N
     msgs = sum(counts[f] for f in work)
     click.echo(f"label --jobs {jobs}: {t_par:.3f} s, {msgs / t_par:.0f} msg/s; speed-up over 1 process "
                f"{t_single / t_par:.2f}x; vs pymavlink 1 process {t_base / t_par:.2f}x")
-    click.echo(f"ratio label / pymavlink, single process, all files: {t_base / t_single:.2f}x (target >= 0.8); "
+    click.echo(f"ratio label / pymavlink, single process, all files: {t_base / t_single:.2f}x (target >= 5); "
                f"label errors: {errors}")

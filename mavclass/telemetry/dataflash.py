@@ -49,6 +49,7 @@ from array import array
 
 import numpy as np
 
+from mavclass.telemetry.dataflash_index import read_records
 from mavclass.telemetry.dataflash_open import _close_reader, _construct, open_dataflash  # noqa: F401 - re-exported
 from mavclass.telemetry.declared import CLASS_MAV_TYPE, NAME_MAV_TYPE, combine_kinds, firmware_kind
 from mavclass.telemetry.errors import TelemetryFileError, dataflash_ends_mid_record, mark_truncated
@@ -90,6 +91,13 @@ class _Rows:
 
     def array(self) -> np.ndarray:
         return np.frombuffer(self._data, dtype=np.float64).reshape(-1, self.cols)
+
+    @classmethod
+    def of(cls, rows: np.ndarray) -> _Rows:
+        """Rows already collected as a (k, cols) array (the indexed reader's)."""
+        out = cls(rows.shape[1])
+        out._data.frombytes(np.ascontiguousarray(rows, dtype=np.float64).tobytes())
+        return out
 
 
 def _time_ms(m) -> float | None:
@@ -225,8 +233,35 @@ def read_dataflash(
     """Read a DataFlash log into ``{(sysid, 1): Track}`` (see the module docstring for the mapping).
 
     Raises :class:`TelemetryFileError` if DFReader cannot read the file; a log
-    without ATT / EKF messages gives a Track with empty streams.
+    without ATT / EKF messages gives a Track with empty streams. A binary log is read through
+    DFReader's type index (:mod:`mavclass.telemetry.dataflash_index`, ``stats["reader"]``
+    "indexed"); one the index cannot read exactly, and a text log, by :func:`read_dataflash_decoded`.
     """
+    try:
+        rec = read_records(path, capacity, tuple(_TYPES), EKF_MESSAGES, GYRO_MESSAGES, HEALTH_MESSAGES, EVENTS)
+    except Exception:  # a damaged log: the decoding reader gives the reason (or reads what it can)
+        rec = None
+    if rec is None:
+        return read_dataflash_decoded(path, capacity, stats)
+    warnings: list[str] = []
+    if stats is not None:
+        stats["reader"] = "indexed"
+    return _assemble(str(path), capacity, stats, rec.cut, rec.messages, rec.bad_records, warnings,
+                     _Rows.of(rec.att), {k: _Rows.of(v) for k, v in rec.ekf.items()},
+                     {k: _Rows.of(v) for k, v in rec.gyro.items()}, _Rows.of(rec.rate), _Rows.of(rec.gps),
+                     _Rows.of(rec.pos), {k: _Rows.of(v) for k, v in rec.health.items()}, rec.events, rec.q_enable,
+                     rec.kinds, rec.texts, rec.frame_class, rec.sysid)
+
+
+def read_dataflash_decoded(
+    path: str | os.PathLike,
+    capacity: int = FILE_CAPACITY,
+    stats: dict | None = None,
+) -> dict[tuple[int, int], Track]:
+    """:func:`read_dataflash` with every kept record decoded by DFReader's ``recv_match``: the reader of
+    logs the index cannot read exactly, and the reference the indexed reader is tested against."""
+    if stats is not None:
+        stats["reader"] = "decoded"
     log = open_dataflash(path)
     source = str(path)
     att = _Rows(4)
@@ -332,7 +367,17 @@ def read_dataflash(
     finally:
         cut = dataflash_ends_mid_record(log)
         _close_reader(log)
+    return _assemble(source, capacity, stats, cut, n, bad_records, warnings, att, ekf, gyro, rate, gps, pos, health,
+                     events, q_enable, kinds, texts, frame_class, sysid)
 
+
+def _assemble(source: str, capacity: int, stats: dict | None, cut: bool, n: int, bad_records: int,
+              warnings: list[str], att: _Rows, ekf: dict[str, _Rows], gyro: dict[str, _Rows], rate: _Rows,
+              gps: _Rows, pos: _Rows, health: dict[str, _Rows], events: list, q_enable: float | None,
+              kinds: list[str], texts: list[str], frame_class: int | None, sysid: int,
+              ) -> dict[tuple[int, int], Track]:
+    """The Track from what a reading collected (both readers: the same rules from here on)."""
+    raw_cap = 8 * capacity
     if bad_records:
         warnings.append(f"{bad_records} records with values of the wrong type skipped")
     if len(att) >= capacity or max(len(r) for r in (*ekf.values(), *gyro.values(), rate)) >= raw_cap:

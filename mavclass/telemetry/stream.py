@@ -96,6 +96,18 @@ class Stream(StreamClock):
         if len(stage) >= self._stage_len:
             self.flush()
 
+    def push_rows(self, rows: np.ndarray) -> None:
+        """Stage (k, 7) rows (time, six values) exactly as k calls of :meth:`push` would: checked in the
+        same blocks, so the stored samples and drop counts do not depend on how the rows came."""
+        rows = np.ascontiguousarray(rows, dtype=np.float64).reshape(-1, 7)
+        i, k = 0, rows.shape[0]
+        while i < k:
+            part = rows[i:i + max(1, (self._stage_len - len(self._stage)) // 7)]
+            self._stage.frombytes(part.tobytes())
+            i += part.shape[0]
+            if len(self._stage) >= self._stage_len:
+                self.flush()
+
     @property
     def stage(self) -> int:
         """Samples staged before a vectorised check (live links use fewer than files)."""

@@ -34,6 +34,7 @@ from mavclass.telemetry.routing import (
     SystemParameters,
     declares_vehicle,
 )
+from mavclass.telemetry.tlog_index import read_tlog_indexed
 from mavclass.telemetry.track import FILE_CAPACITY, Track
 
 TLOG_TYPES = ROUTED_TYPES
@@ -70,8 +71,37 @@ def read_tlog(
     a vehicle's autopilot; heartbeat-only components that are not vehicles
     (GCS, camera, gimbal, a companion with autopilot INVALID...) get none.
     Raises :class:`TelemetryFileError` if pymavlink cannot iterate the file at all.
+
+    A cleanly framed file is read by :mod:`mavclass.telemetry.tlog_index` (the bulk messages converted
+    in numpy, the rest decoded by pymavlink; ``stats["reader"]`` "indexed"); any other by
+    :func:`read_tlog_decoded` (every message decoded by pymavlink; "decoded"). The Tracks are the same.
     """
     conn = open_tlog(path)
+    try:
+        done = read_tlog_indexed(conn, path, capacity, stats, max_vehicles)
+    except Exception:  # whatever the indexed walk trips on, pymavlink decodes the file
+        done = None
+    if done is None:
+        return read_tlog_decoded(path, capacity, stats, max_vehicles, conn=conn)
+    conn.close()
+    tracks, cut = done
+    mark_truncated(tracks, cut, stats)
+    if stats is not None:
+        stats["reader"] = "indexed"
+    return tracks
+
+
+def read_tlog_decoded(
+    path: str | os.PathLike,
+    capacity: int = FILE_CAPACITY,
+    stats: dict | None = None,
+    max_vehicles: int = MAX_FILE_VEHICLES,
+    conn=None,
+) -> dict[tuple[int, int], Track]:
+    """:func:`read_tlog` with every message decoded by pymavlink's ``recv_msg`` (``conn``: a reader
+    :func:`open_tlog` opened and nothing has read yet): the reader of files the indexed walk
+    cannot frame, and the reference the indexed reader is tested against."""
+    conn = open_tlog(path) if conn is None else conn
     source = str(path)
     tracks: dict[tuple[int, int], Track] = {}
     routers: dict[tuple[int, int], tuple[Router, Track]] = {}
@@ -152,4 +182,5 @@ def read_tlog(
         stats["messages"] = n_msgs
         stats["ignored_vehicles"] = len(ignored)
         stats["bad_data"] = n_bad
+        stats["reader"] = "decoded"
     return tracks
