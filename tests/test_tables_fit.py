@@ -225,3 +225,11 @@ def test_a_file_of_no_known_format_names_every_format_read(tmp_path) -> None:
     junk.write_text("hello")
     with pytest.raises(TelemetryFileError, match=r"\.tlog .*DataFlash \.bin or a PX4 \.ulg"):
         sniff_log(junk)
+
+
+@pytest.mark.parametrize("width", [70, 80, 90, 100, 110])
+def test_live_table_keeps_the_rotorcraft_pair_together(width: int) -> None:
+    # issue 22 item 16: never p quad without p heli (a rotorcraft verdict shows both probabilities)
+    text = printed(render_table(LIVE_ROWS, CLASSES, {}, width=width), width)
+    header = next(line for line in text.splitlines() if "sys" in line).split()
+    assert ("quad" in header) == ("heli" in header), (width, header)

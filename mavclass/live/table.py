@@ -123,13 +123,18 @@ def natural_width(table: Table) -> int:
 
 
 def _fitting_headers(headers: list[str], rows: Sequence[dict[str, Text | str]], title: str, width: int) -> list[str]:
-    """Drop columns in DROP_ORDER until the table fits ``width`` (the last p column goes first)."""
+    """Drop columns in DROP_ORDER until the table fits ``width``. Of the p columns the fixed-wing goes
+    first and the rotorcraft pair together: a ``rotorcraft`` verdict shows both or neither."""
+    from mavclass.verdicts.verdict import DEFAULT_CONFIG
+
+    pair = {f"p {short_name(c)}" for c in DEFAULT_CONFIG.rotorcraft}
     for group in DROP_ORDER:
         if natural_width(_build(headers, rows, title)) <= width:
             break
         if group == "p *":
-            for h in [h for h in reversed(headers) if h.startswith("p ")]:
-                headers = [x for x in headers if x != h]
+            ps = [h for h in reversed(headers) if h.startswith("p ")]
+            for drop in [*([h] for h in ps if h not in pair), [h for h in ps if h in pair]]:
+                headers = [x for x in headers if x not in drop]
                 if natural_width(_build(headers, rows, title)) <= width:
                     return headers
         else:
