@@ -49,12 +49,14 @@ def main() -> None:
             ctx = pw.chromium.launch_persistent_context(str(work / "profile"), executable_path=args.chromium, args=ARGS,
                                                         headless=True, viewport={"width": 1400, "height": 1000})
             page = ctx.new_page()
+            page.set_viewport_size({"width": 1400, "height": 1500})  # the fleet and the first log's plots
             page.goto(report.as_uri())
             page.wait_for_function("() => document.body.dataset.ready === '1'")
             page.evaluate("document.querySelector('.vehicle').scrollIntoView()")
             time.sleep(1.5)
             page.evaluate("window.scrollTo(0, 0)")
             page.screenshot(path=str(args.out / "report.png"))
+            page.set_viewport_size({"width": 1400, "height": 1000})
             time.sleep(25)  # 25 s of flight: windows full, the spoofer flagged
             page.goto(f"http://127.0.0.1:{port}/")
             page.wait_for_selector("#vehicles tbody tr.mismatch", timeout=30_000)
