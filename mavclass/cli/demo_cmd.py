@@ -52,8 +52,10 @@ def _check_port(port: int) -> int:
               help="Class of the extra vehicle that declares a false type ('' for none).")
 @click.option("--speed", type=float, default=1.0, show_default=True, callback=positive,
               help="Simulation pace (times real time, as far as the machine keeps up).")
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--model", type=click.Path(exists=True, dir_okay=False), default=None)
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of the simulated missions (the same seed flies the same demo).")
+@click.option("--model", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="Model file (default: the shipped model).")
 @click.option("--json", "json_stdout", is_flag=True, help="JSON lines instead of the table.")
 @click.option("--signing-key", default=None, metavar="KEY", callback=check_signing_key,
               help="MAVLink 2 signing on both sides: the simulator signs every packet, the listener "

@@ -18,7 +18,7 @@ __all__ = ["evaluate", "_drawn", "LOSS_SWEEP", "RATE_SWEEP", "WINDOW_SWEEP"]
 
 @click.command("evaluate")
 @click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
-              help="Model file (default: models/default.pt).")
+              help="Model file (default: $MAVCLASS_MODEL when set, else the shipped model).")
 @click.option("--family", type=click.Choice(["paper", "missions"]), default="paper", show_default=True)
 @click.option("--per-class", default=100, show_default=True, type=click.IntRange(1), help="Test flights per class.")
 @click.option("--seed", default=1, show_default=True, type=int,

@@ -27,7 +27,8 @@ __all__ = ["train", "_loss_plot", "_save_or_rescue"]
 @click.option("--threads", default=None, type=click.IntRange(1), help="Override: torch threads for training.")
 @click.option("--init", "init", type=click.Path(exists=True, dir_okay=False), default=None,
               help="Start from this model file (fine-tune; keeps its normalisation).")
-@click.option("--output", "-o", default="models/model.pt", show_default=True, type=OutputPath(dash=False))
+@click.option("--output", "-o", default="model.pt", show_default=True, type=OutputPath(dash=False),
+              help="Model file to write (in the current folder unless a path is given).")
 @click.option("--plots", default=None, type=OutputPath(folder=True), help="Folder for the loss curve PNG (default: beside --output).")
 @wind_option
 @click.option("--progress/--no-progress", default=True, show_default=True)

@@ -1,0 +1,31 @@
+"""Help texts a new user reads (issue 22 item 17): every demo option explained, no repository path
+as the default model of an installed tool, train writes beside the user, not into a models/ folder."""
+
+from __future__ import annotations
+
+from click.testing import CliRunner
+
+from mavclass.cli.main import cli
+
+
+def _help(*command: str) -> str:
+    res = CliRunner().invoke(cli, [*command, "--help"], terminal_width=200)
+    assert res.exit_code == 0, res.output
+    return res.output
+
+
+def test_demo_seed_and_model_have_help():
+    text = _help("demo")
+    seed = next(line for line in text.splitlines() if line.strip().startswith("--seed"))
+    model = next(line for line in text.splitlines() if line.strip().startswith("--model"))
+    assert "Seed of the simulated missions" in seed and "shipped model" in model
+
+
+def test_evaluate_names_no_repository_path_for_the_default_model():
+    text = _help("evaluate")
+    assert "models/default.pt" not in text and "shipped model" in text
+
+
+def test_train_output_defaults_to_the_current_folder():
+    text = _help("train")
+    assert "models/model.pt" not in text and "[default: model.pt]" in text
