@@ -33,6 +33,16 @@ def test_the_wheel_carries_the_shipped_models(wheel):
     assert not any(n.startswith("tests/") for n in names)
 
 
+def test_the_wheel_carries_the_licence(wheel):
+    # issue 22 item 19: a LICENSE file, and the licence in the metadata
+    z = zipfile.ZipFile(wheel)
+    names = z.namelist()
+    assert any(n.endswith(".dist-info/licenses/LICENSE") or n.endswith(".dist-info/LICENSE") for n in names)
+    metadata = z.read(next(n for n in names if n.endswith(".dist-info/METADATA"))).decode()
+    assert "License: MIT" in metadata or "License-Expression: MIT" in metadata
+    assert "MIT License" in (ROOT / "LICENSE").read_text()
+
+
 @pytest.mark.slow
 def test_an_installed_wheel_labels_a_log_from_another_folder(wheel, tmp_path):
     venv = tmp_path / "venv"
