@@ -373,3 +373,27 @@ def test_a_tile_server_is_allowed_by_the_policy_and_offered_on_the_page():
     assert "img-src 'self' data: blob: http://127.0.0.1:8811" in policy and "http://127.0.0.1:8811" in policy.split("connect-src")[1]
     meta = json.loads(re.search(rb'id="meta">(.*?)</script>', body, re.S).group(1))
     assert meta["tiles"] == "http://127.0.0.1:8811/{z}/{x}/{y}.png"
+
+
+def test_pages_beyond_the_cap_are_refused_and_the_others_keep_their_frames():
+    import aiohttp
+
+    store = LiveStore(CLASSES)
+    store.publish([_status(1)], {(1, 1): _sample(0)})
+    srv = WebServer(store, "127.0.0.1", 0, max_pages=1).start()
+
+    async def run() -> tuple[str, int]:
+        async with aiohttp.ClientSession() as session:
+            async with session.ws_connect(srv.url.replace("http", "ws") + "ws") as first:
+                kind = json.loads((await first.receive(timeout=5)).data)["type"]
+                try:
+                    async with session.ws_connect(srv.url.replace("http", "ws") + "ws"):
+                        return kind, 101
+                except aiohttp.WSServerHandshakeError as exc:
+                    return kind, exc.status
+
+    try:
+        kind, status = asyncio.run(run())
+    finally:
+        srv.stop()
+    assert kind == "full" and status == 503

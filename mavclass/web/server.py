@@ -14,7 +14,6 @@ import asyncio
 import ipaddress
 import json
 import threading
-from pathlib import Path
 from typing import Any
 
 from mavclass.web.page import PLOTLY_JS, STATIC, csp, json_for_script, render
@@ -245,7 +244,3 @@ class WebServer:
                 pass
             return False
 
-
-def static_path(name: str) -> Path:
-    """A file of the page's static folder (templates and tests read them)."""
-    return STATIC / name
