@@ -41,9 +41,16 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
     (not flight data: the reason says why), unfamiliar (no class's dynamics fit) or vtol (fixed-wing
     and rotorcraft phases). MISMATCH: a confident verdict contradicts the declared type.
 
-    Exit status 1 when any file could not be read (its row says why).
+    Exit status 1 when any file could not be read (its row says why); 130 after Ctrl-C, with the logs
+    labelled so far written.
     """
-    from mavclass.labelling.fleet import format_table, label_logs, plot_report, report_records
+    from mavclass.labelling.fleet import (
+        LabelInterrupted,
+        format_table,
+        label_logs,
+        plot_report,
+        report_records,
+    )
     from mavclass.labelling.report import csv_text
 
     if model is not None and not Path(model).is_file():
@@ -70,11 +77,16 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
             raise click.BadParameter(str(exc), param_hint="--truth") from None
     elif score_json is not None:
         raise click.BadParameter("needs --truth", param_hint="--score-json")
+    interrupted = None
     try:
         report = label_logs(logs, model=model, jobs=jobs, dask=dask_address, window=window, hop=hop,
                             keep_path=plot is not None or report_html is not None, progress=progress)
     except OSError as exc:  # e.g. a Dask scheduler that cannot be reached
         raise click.ClickException(f"{type(exc).__name__}: {exc}") from None
+    except LabelInterrupted as exc:  # Ctrl-C: the logs done are written as usual, then exit 130
+        report, interrupted = exc.report, exc
+    if interrupted is not None and report.rows.empty:
+        raise SystemExit(130)
     if report.rows.empty:
         raise click.ClickException("no .tlog, .bin or .ulg files found")
     if fmt == "json":
@@ -102,6 +114,10 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
         with output_errors(report_html):
             write_report(report, report_html, score)
         wrote(report_html)
+    if interrupted is not None:
+        click.echo(f"mavclass label: interrupted: {report.rows['file'].nunique()} of {interrupted.total} "
+                   "log(s) labelled, written above (exit status 130)", err=True)
+        sys.exit(130)
     if report.failed:
         from mavclass.labelling.report import failed_files
 

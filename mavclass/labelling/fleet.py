@@ -39,8 +39,24 @@ from mavclass.labelling.report import (  # re-exported
 from mavclass.verdicts.verdict import DEFAULT_CONFIG, VerdictConfig
 
 
+class LabelInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`label_logs`: ``report`` holds every log labelled before it (the caller writes
+    them, then exits 130), ``total`` how many logs there were."""
+
+    def __init__(self, report: LabelReport, total: int) -> None:
+        super().__init__()
+        self.report, self.total = report, total
+
+
 def _init_worker(threads: int) -> None:
-    """Process-pool initialiser: one torch thread per worker so N workers use N cores."""
+    """Process-pool initialiser: one torch thread per worker so N workers use N cores; Ctrl-C is the
+    parent's to handle (it keeps what is done), so a worker ignores it."""
+    import signal
+
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except (ValueError, OSError):
+        pass
     try:
         import torch
 
@@ -59,12 +75,19 @@ def label_logs(paths: Iterable[str | os.PathLike], model: str | None = None, job
     """Label many logs locally (``jobs`` processes) or on a Dask cluster (``dask`` address)."""
     files = [str(p) for p in find_logs(paths)]
     work = partial(label_file, model=model, window=window, hop=hop, keep_path=keep_path, config=config)
-    if dask:
-        results = _run_dask(dask, work, files)
-    elif jobs != 1 and len(files) > 1:
-        results = _run_pool(work, files, jobs, progress, model)
-    else:
-        results = [work(f) for f in _progress(files, progress)]
+    done: list[LogResult | None] = [None] * len(files)  # filled as logs finish: kept on Ctrl-C
+    try:
+        if dask:
+            done[:] = _run_dask(dask, work, files)
+        elif jobs != 1 and len(files) > 1:
+            _run_pool(work, files, jobs, progress, model, done)
+        else:
+            for i, f in enumerate(_progress(files, progress)):
+                done[i] = work(f)
+    except KeyboardInterrupt:
+        results = [r for r in done if r is not None]
+        raise LabelInterrupted(_report(results, _class_names(model, results)), len(files)) from None
+    results = [r for r in done if r is not None]
     class_names = _class_names(model, results)
     return _report(results, class_names)
 
@@ -78,8 +101,9 @@ def _progress(files: list[str], enabled: bool | None) -> Iterable[str]:
 
 
 def _run_pool(work: Callable, files: list[str], jobs: int, progress: bool | None,
-              model: str | None = None) -> list[LogResult]:
-    """``work`` over ``files`` in ``jobs`` processes, results in file order.
+              model: str | None = None, done: list | None = None) -> list[LogResult]:
+    """``work`` over ``files`` in ``jobs`` processes, results in file order (also put in ``done`` as they
+    come, so that a Ctrl-C keeps them: the queued files are cancelled, the running ones finish).
 
     A worker that dies (out of memory, a crash in a native library) costs its
     file an error row, not the whole run.
@@ -104,21 +128,26 @@ def _run_pool(work: Callable, files: list[str], jobs: int, progress: bool | None
             pass
     else:
         method = "forkserver" if "forkserver" in methods else "spawn"
-    results: list[LogResult | None] = [None] * len(files)
+    results: list[LogResult | None] = done if done is not None else [None] * len(files)
     with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context(method),
                              initializer=_init_worker, initargs=(1,)) as pool:
         futures = {pool.submit(work, f): i for i, f in enumerate(files)}
-        done = as_completed(futures)
+        finished = as_completed(futures)
         if progress is not False:
             from tqdm import tqdm
 
-            done = tqdm(done, total=len(files), unit="log", disable=None if progress is None else not progress, leave=False)
-        for fut in done:
-            i = futures[fut]
-            try:
-                results[i] = fut.result()
-            except Exception as exc:  # noqa: BLE001 - a dead worker: report the file, keep going
-                results[i] = LogResult([error_row(files[i], f"worker failed: {_describe(exc)}")])
+            finished = tqdm(finished, total=len(files), unit="log", disable=None if progress is None else not progress,
+                            leave=False)
+        try:
+            for fut in finished:
+                i = futures[fut]
+                try:
+                    results[i] = fut.result()
+                except Exception as exc:  # noqa: BLE001 - a dead worker: report the file, keep going
+                    results[i] = LogResult([error_row(files[i], f"worker failed: {_describe(exc)}")])
+        except KeyboardInterrupt:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
     return [r for r in results if r is not None]
 
 
@@ -158,6 +187,7 @@ def _report(results: list[LogResult], class_names: list[str]) -> LabelReport:
     return LabelReport(df, timeline, class_names, [p for r in results for p in r.paths])
 
 
-__all__ = ["CHUNK", "DEFAULT_GAMMA", "DEFAULT_HOP", "LOG_SUFFIXES", "LabelReport", "LogResult", "_CLASSIFIERS",
+__all__ = ["CHUNK", "DEFAULT_GAMMA", "DEFAULT_HOP", "LOG_SUFFIXES", "LabelInterrupted", "LabelReport", "LogResult",
+           "_CLASSIFIERS",
            "_classifier", "error_row", "find_logs", "format_table", "label_file", "label_logs", "plot_report",
            "report_records", "share_names", "summarise_track"]
