@@ -4,6 +4,7 @@ that sends markup, and the label report opened offline with every request blocke
 from __future__ import annotations
 
 import io
+import re
 import socket
 import threading
 import time
@@ -164,3 +165,60 @@ def test_report_opens_offline_and_shows_every_vehicle_and_verdict(tmp_path):
         save_screenshot(page, tmp_path, "report.png")
         assert not page_errors, page_errors
     assert attempted == [], f"the report asked the network for {attempted}"
+
+
+def test_tiles_come_from_the_given_server_only_and_carry_the_global_tracks(tmp_path):
+    need_browser()
+    import http.server
+    import io as _io
+
+    from PIL import Image
+
+    from mavclass.web.server import WebServer
+    from mavclass.web.store import LiveStore
+
+    buf = _io.BytesIO()
+    Image.new("RGB", (256, 256), (190, 225, 190)).save(buf, "PNG")
+    png, hits = buf.getvalue(), []
+
+    class Tiles(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):  # noqa: N802 - the http.server name
+            hits.append(self.path)
+            self.send_response(200)
+            self.send_header("Content-Type", "image/png")
+            self.send_header("Access-Control-Allow-Origin", "*")
+            self.end_headers()
+            self.wfile.write(png)
+
+        def log_message(self, *args):
+            pass
+
+    tiles = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Tiles)
+    threading.Thread(target=tiles.serve_forever, daemon=True).start()
+    store = LiveStore(["quadcopter", "fixed-wing", "helicopter"], {"title": "tiles"})
+    for i in range(5):
+        doc = {"system_id": 5, "component_id": 1, "label": "fixed-wing", "declared_name": "fixed-wing", "mismatch": False}
+        store.publish([doc], {(5, 1): {"time_ms": 1000.0 + i, "t": time.time(), "north": 10.0 * i, "east": 0.0,
+                                       "lat": 47.0 + 1e-4 * i, "lon": 8.0, "yaw": 0.0}})
+    url = f"http://127.0.0.1:{tiles.server_address[1]}/{{z}}/{{x}}/{{y}}.png"
+    srv = WebServer(store, "127.0.0.1", 0, tiles=url).start()
+    other: list[str] = []
+    try:
+        with browser_context() as ctx:
+            ctx.on("request", lambda r: other.append(r.url) if not r.url.startswith(("http://127.0.0.1", "data:", "blob:"))
+                   else None)
+            page = ctx.new_page()
+            page.goto(srv.url)
+            page.wait_for_selector("#tilemap .maplibregl-canvas", timeout=10_000)
+            deadline = time.monotonic() + 10
+            while not hits and time.monotonic() < deadline:
+                time.sleep(0.1)
+            save_screenshot(page, tmp_path, "web-tiles.png")
+            assert "1 of 1 vehicle(s) report a global position" in page.inner_text("#frame-note")
+            page.click("#view-toggle")  # and back to the metric grid
+            page.wait_for_selector("#map .main-svg", timeout=5_000)
+    finally:
+        srv.stop()
+        tiles.shutdown()
+    assert hits and all(re.fullmatch(r"/\d+/\d+/\d+\.png", h) for h in hits), hits
+    assert other == [], other
