@@ -18,7 +18,7 @@ comes from ``mavclass evaluate --telemetry-rate`` on simulated flights (docs/ver
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -53,6 +53,7 @@ class GateLimits:
     # drifts by a metre or more over minutes (temperature, weather), and a GPS-derived height
     # wanders more; 2 m allows for that. A still hover below it is not shown to be airborne.
     ground_height: float = 2.0
+    ground_height_airborne: float = 0.5  # m: the same while the land detector says airborne
     # deg: roll and pitch standard deviation of a vehicle resting on its gear (sensor and motor
     # vibration only); a vehicle never seen on the ground must also be this quiet to be called so
     ground_attitude_sd: float = 0.3
@@ -227,8 +228,13 @@ def gate_windows(windows, track=None, limits: GateLimits = DEFAULT_LIMITS,
         t1 = t0 + seconds * 1000.0
         reason = _status_reason(track, t0, t1) if track is not None else ""
         if not reason:
-            ground = None if track is not None and reported_airborne(track, t0, t1) else ground_down
-            reason = _data_reason(windows.states[i], windows.derivatives[i], windows.rate, limits, ground, seen)
+            lim = limits
+            if track is not None and reported_airborne(track, t0, t1):
+                # a land detector lags touchdown by seconds (a plane rolls out "flying"): once the
+                # ground has been seen, a window at it (drift-free: 0.5 m) is still on the ground
+                lim = replace(limits, ground_height=limits.ground_height_airborne) if seen else None
+            ground = None if lim is None else ground_down
+            reason = _data_reason(windows.states[i], windows.derivatives[i], windows.rate, lim or limits, ground, seen)
         if not reason and track is not None:
             reason = _position_status_reason(track, t0, t1) or _sparse_reason(track, t0, t1, limits)
         out.append(reason)
