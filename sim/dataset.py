@@ -1,4 +1,4 @@
-"""Simulated training datasets: generation in memory, and one compressed ``.npz`` on disk.
+"""Simulated training datasets: generation in memory, and one uncompressed ``.npz`` on disk.
 
 Determinism: ``np.random.SeedSequence(seed)`` is spawned into one child per
 class of :data:`sim.airframes.CLASS_NAMES` (whether or not that class is
@@ -16,7 +16,11 @@ states and derivatives as float32 (half the size, and the precision MAVLink
 itself carries), everything else exactly; strings are fixed-width unicode
 arrays and airframe parameters a JSON string, so ``np.load(...,
 allow_pickle=False)`` reads every field. The zip members carry a fixed
-timestamp, so the same dataset gives a byte-identical file.
+timestamp, so the same dataset gives a byte-identical file. The members are
+stored, not deflated: float32 trajectories shrink only by a third under
+zlib, and deflating the paper dataset (288 MB) took three times as long as
+simulating it; stored, writing costs about as much as copying the bytes.
+Files written deflated by earlier versions load the same way.
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ from .scenarios.paper import sampling
 CHUNK = 1000  # trajectories simulated per batch (part of the determinism contract)
 FORMAT_VERSION = 1
 FILE_DTYPE = np.float32
+FILE_COMPRESSION = zipfile.ZIP_STORED  # see the module docstring: stored members write at disk speed
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 _KEYS = ("format_version", "states", "derivatives", "time", "labels", "class_names", "scenarios",
          "params", "seed", "family", "rate", "seconds")
@@ -213,16 +218,17 @@ def _fields(ds: Dataset) -> dict[str, np.ndarray]:
 
 
 def save_dataset(ds: Dataset, path: str | Path) -> Path:
-    """Write ``ds`` as one compressed .npz (no pickled objects, reproducible bytes); returns the path."""
+    """Write ``ds`` as one .npz of stored (uncompressed) members (no pickled objects, reproducible bytes);
+    returns the path."""
     path = Path(path)
     if path.suffix != ".npz":
         path = path.with_name(path.name + ".npz")
     # atomic: an interrupted or failing save leaves the previous file (or none), never half a zip
     with atomic_write(path, "wb") as out, \
-            zipfile.ZipFile(out, "w", compression=zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
+            zipfile.ZipFile(out, "w", compression=FILE_COMPRESSION, allowZip64=True) as zf:
         for key, arr in _fields(ds).items():
             info = zipfile.ZipInfo(key + ".npy", date_time=_ZIP_TIME)
-            info.compress_type = zipfile.ZIP_DEFLATED
+            info.compress_type = FILE_COMPRESSION
             with zf.open(info, "w", force_zip64=True) as fh:
                 np.lib.format.write_array(fh, arr, allow_pickle=False)
     return path

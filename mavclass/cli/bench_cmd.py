@@ -8,6 +8,7 @@ from mavclass.cli.main import LazyGroup
 
 BENCHES: dict[str, tuple[str, str]] = {
     "sim": ("mavclass.bench.sim_bench:bench_sim", "Time paper-scale dataset generation."),
+    "dataset": ("mavclass.bench.dataset_bench:bench_dataset", "mavclass dataset vs the simulation it saves."),
     "tlog": ("mavclass.bench.tlog_bench:bench_tlog", "Tlog reading rate vs pymavlink alone."),
     "model": ("mavclass.bench.model_bench:bench_model", "Classification latency and throughput."),
     "train": ("mavclass.bench.train_bench:bench_train", "Accuracy reached within a training budget."),
