@@ -93,7 +93,7 @@ def bench_live(vehicles: int, duration: float, rate: float, refresh: float, fami
     if pages:
         from mavclass.bench.live_pages import bench_with_pages
 
-        return bench_with_pages(vehicles, duration, rate, refresh, family, model, seed, pages)
+        return bench_with_pages(vehicles, duration, rate, refresh, family, model, seed, pages, _sender, split_fleet)
     import os
     import sys
 

@@ -62,9 +62,9 @@ def _pct(values: list[float], q: float) -> float:
 
 
 def bench_with_pages(vehicles: int, duration: float, rate: float, refresh: float, family: str,
-                     model: str | None, seed: int, pages: int) -> None:
-    """Both phases on one fleet; prints the latency of each and their ratio."""
-    from mavclass.bench.live_bench import _sender, split_fleet
+                     model: str | None, seed: int, pages: int, sender: Any, split_fleet: Any) -> None:
+    """Both phases on one fleet (``sender``, ``split_fleet``: ``bench live``'s own, so both benches fly
+    the same fleet); prints the latency of each and their ratio."""
     from mavclass.cli.listen_cmd import load_classifier
     from mavclass.live.monitor import Monitor
     from mavclass.live.session import free_udp_port
@@ -78,7 +78,7 @@ def bench_with_pages(vehicles: int, duration: float, rate: float, refresh: float
     ready, go, done = ctx.Event(), ctx.Event(), ctx.Event()
     sent = ctx.Value("q", 0)
     warm = 12.0
-    child = ctx.Process(target=_sender, args=(spec, family, 2 * duration + warm + 4.0, rate, port, seed,
+    child = ctx.Process(target=sender, args=(spec, family, 2 * duration + warm + 4.0, rate, port, seed,
                                               ready, go, sent, done), daemon=True)
     child.start()
     classifier = load_classifier(model)
