@@ -29,3 +29,10 @@ def test_evaluate_names_no_repository_path_for_the_default_model():
 def test_train_output_defaults_to_the_current_folder():
     text = _help("train")
     assert "models/model.pt" not in text and "[default: model.pt]" in text
+
+
+def test_label_uses_the_cores_by_default():
+    from mavclass.cli.label_cmd import label
+
+    jobs = next(p for p in label.params if p.name == "jobs")
+    assert jobs.default == 0 and "one per core" in jobs.help

@@ -33,7 +33,7 @@ def test_ctrl_c_writes_the_logs_done_and_exits_130(tmp_path, monkeypatch):
         return real(path, **kw)
 
     monkeypatch.setattr(fleet, "label_file", interrupted_at_b)
-    res = CliRunner().invoke(cli, ["label", str(tmp_path), "--format", "csv"])
+    res = CliRunner().invoke(cli, ["label", str(tmp_path), "--format", "csv", "--jobs", "1"])
     assert res.exit_code == 130, res.output
     rows = res.stdout.strip().splitlines()[1:]
     assert len(rows) == 1 and "a.tlog" in rows[0] and "fixed-wing" in rows[0]

@@ -24,7 +24,8 @@ from mavclass.outputs.atomic import write_text_atomic
 @click.option("--report", "report_html", type=OutputPath(dash=False), default=None, metavar="FILE.html",
               help="One self-contained HTML page (opens offline): per log and vehicle the verdict and why, "
                    "the track, the window timeline and probabilities; with --truth the fleet's scores.")
-@click.option("--jobs", "-j", type=click.IntRange(min=0), default=1, show_default=True, help="Worker processes (0: one per core).")
+@click.option("--jobs", "-j", type=click.IntRange(min=0), default=0,
+              help="Worker processes (default 0: one per core, at most one per log; 1: in this process).")
 @click.option("--dask", "dask_address", default=None, metavar="ADDRESS", help="Run on a Dask distributed scheduler (tcp://host:8786).")
 @click.option("--truth", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="CSV of file,class[,flight] rows: score the fleet (accuracy, confident errors, false MISMATCH, "
