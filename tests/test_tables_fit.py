@@ -82,7 +82,7 @@ def test_label_table_fits_and_keeps_the_key_columns(report: LabelReport, width: 
 def test_label_table_drops_counts_before_probabilities(report: LabelReport) -> None:
     report.rows["file"] = ["a.tlog", "b.bin", "c.tlog"]
     header = format_table(report, 100).splitlines()[0].split()
-    assert "manoeuv" not in header and "p" in header  # "p quad" reads as two words
+    assert "manoeuvres" not in header and "p" in header  # "p quad" reads as two words
 
 
 def test_at_80_columns_the_reason_gets_a_readable_column(report: LabelReport) -> None:
@@ -104,7 +104,7 @@ def test_label_table_without_a_width_is_every_column_nothing_cut_reasons_wrapped
     assert " ".join(LONG_REASON.split()) in " ".join(why.split())
     assert max(map(len, text.splitlines())) <= 230  # was the reason's full length on one line
     assert text.splitlines()[0].split() == ["file", "sys", "declared", "label", "conf", "p", "quad", "p", "fw",
-                                            "p", "heli", "win", "evid", "manoeuv", "flag", "why"]
+                                            "p", "heli", "windows", "used", "manoeuvres", "flag", "why"]
 
 
 def test_the_file_column_shows_the_shortest_unique_path(report: LabelReport) -> None:
@@ -233,3 +233,9 @@ def test_live_table_keeps_the_rotorcraft_pair_together(width: int) -> None:
     text = printed(render_table(LIVE_ROWS, CLASSES, {}, width=width), width)
     header = next(line for line in text.splitlines() if "sys" in line).split()
     assert ("quad" in header) == ("heli" in header), (width, header)
+
+
+def test_the_label_table_headers_are_words_not_abbreviations(report: LabelReport) -> None:
+    header = format_table(report).splitlines()[0].split()
+    assert not {"evid", "manoeuv", "win"} & set(header)  # issue 22 item 17: jargon
+    assert {"windows", "used", "manoeuvres"} <= set(header)

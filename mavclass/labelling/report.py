@@ -65,8 +65,10 @@ def csv_text(df: pd.DataFrame) -> str:
 
 
 # Narrow headers for the terminal table (CSV and JSON keep every column with its full name).
-TABLE_HEADERS = {"system_id": "sys", "component_id": "comp", "confidence": "conf", "windows": "win",
-                 "evidence": "evid", "manoeuvring": "manoeuv", "mismatch": "flag"}
+# Plain words, no abbreviations a new user must decode: windows, the windows used as evidence (a class
+# or rotorcraft), the windows with manoeuvres (climbs, turn entries, speed changes).
+TABLE_HEADERS = {"system_id": "sys", "component_id": "comp", "confidence": "conf", "windows": "windows",
+                 "evidence": "used", "manoeuvring": "manoeuvres", "mismatch": "flag"}
 REASON_WIDTH = 24  # the narrowest reason column: below it the reasons go on lines of their own
 PIPE_REASON_WIDTH = 60  # a file or a pipe: reasons wrap at this width (nothing cut, no 370-column lines)
 FILE_WIDTHS = (24, 16, 12)  # a long file path wraps in a column this wide (in steps) before columns go
@@ -204,7 +206,7 @@ def _fit_columns(cols: list[TableColumn], width: int) -> tuple[list[TableColumn]
     why = next((c for c in cols if c.header == "why"), None)
     rest = [c for c in cols if c is not why]
     min_why = min(REASON_WIDTH, why.width) + 1 if why else 0
-    drops = [["manoeuv"], ["evid"], ["win"], *[[c.header] for c in reversed(rest) if c.header.startswith("p ")],
+    drops = [["manoeuvres"], ["used"], ["windows"], *[[c.header] for c in reversed(rest) if c.header.startswith("p ")],
              *[[w] for w in FILE_WIDTHS]]
     full = rest
     for step in [[], *drops]:
