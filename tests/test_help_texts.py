@@ -36,3 +36,18 @@ def test_label_uses_the_cores_by_default():
 
     jobs = next(p for p in label.params if p.name == "jobs")
     assert jobs.default == 0 and "one per core" in jobs.help
+
+
+def test_calibrate_prints_a_readable_summary_not_raw_json():
+    from mavclass.model.classifier import Classifier
+
+    text = Classifier.load(None).bundle.calibration.summary()
+    assert "{" not in text and "window temperature" in text and "residual limits" in text
+    assert len(text.splitlines()) <= 10
+
+
+def test_bench_model_says_what_turn_about_meant():
+    from mavclass.cli.main import cli
+
+    text = CliRunner().invoke(cli, ["bench", "model", "--help"], terminal_width=200).output
+    assert "turn about" not in text and "alternately" in text

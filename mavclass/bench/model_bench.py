@@ -82,7 +82,7 @@ def _ratio(new: list[float], old: list[float]) -> tuple[float, float]:
 @click.option("--runs", default=5, show_default=True, type=click.IntRange(3), help="Batched calls to time.")
 @click.option("--threads", default=2, show_default=True, type=click.IntRange(1), help="torch threads.")
 @click.option("--baseline/--no-baseline", default=True, show_default=True,
-              help="Also time the previous implementation, turn about with the current one, and print the ratio.")
+              help="Also time the previous implementation, alternately with the current one, and print the ratio.")
 @click.option("--seed", default=0, show_default=True, type=int)
 def bench_model(model_path, batch, repeats, runs, threads, baseline, seed) -> None:
     """Median latency of one 10-s window and windows per second in batches (simulated paper flights),
@@ -142,7 +142,7 @@ def bench_model(model_path, batch, repeats, runs, threads, baseline, seed) -> No
         tput_r, tput_pair = _ratio(tput["current"], old_rate)
         with np.errstate(invalid="ignore", divide="ignore"):
             rel = np.abs(losses["current"] - losses["previous"]) / np.abs(losses["previous"])
-        click.echo(f"previous implementation, same run, turn about: one window median "
+        click.echo(f"previous implementation (timed alternately with the current one in this run): one window median "
                    f"{statistics.median(old_lat) * 1000:.2f} ms, batched median {statistics.median(old_rate):.0f} "
                    f"windows/s")
         click.echo(f"speed-up: batched {tput_r:.2f}x (median of the turn-about ratios {tput_pair:.2f}x), "

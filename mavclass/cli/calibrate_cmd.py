@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 
 import click
@@ -55,5 +54,5 @@ def calibrate(model: str, output: str | None, family: str, per_class: int, secon
     out = output or model
     with output_errors(out):
         save_model(clf.bundle, out)
-    click.echo(json.dumps(cal.to_dict(), indent=1))
+    click.echo(cal.summary())
     wrote(out, detail=f"{time.perf_counter() - t0:.0f} s")

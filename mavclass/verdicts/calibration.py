@@ -61,6 +61,29 @@ class Calibration:
     def fitted(self) -> bool:
         return bool(self.fitted_on)
 
+    def summary(self) -> str:
+        """A few lines saying what the calibration does, for ``mavclass calibrate`` (the model file keeps
+        the full record, ``to_dict``)."""
+        fit = self.fitted_on
+        scalars = {k: v for k, v in fit.items() if isinstance(v, (int, float, str)) and not isinstance(v, bool)}
+        lines = [f"window temperature {self.window_temperature:.3g} (probabilities from softmax(-gamma L / T))",
+                 f"flight exponent {self.flight_exponent:.3g} (a flight's loss scaled by n^a: its windows are "
+                 "correlated)",
+                 f"probability floor {self.floor:.3g} (held-out flights cannot vouch for less)"]
+        if self.split_classes:
+            lines.append(f"{' / '.join(self.split_classes)} split: temperature {self.split_temperature:.3g}, "
+                         f"flight exponent {self.split_exponent:.3g}")
+        if self.residual_limit:
+            limits = ", ".join(f"{c} {v:.3g}" for c, v in self.residual_limit.items())
+            lines.append(f"residual limits (beyond them a window is unfamiliar): {limits}")
+        if self.trim_se_scale:
+            lines.append(f"roll-trim standard-error scale {self.trim_se_scale:.3g}")
+        if self.coarse_ratio:
+            lines.append(f"coarse ratio {self.coarse_ratio:.3g} (an unfamiliar window still says its kind)")
+        if scalars:
+            lines.append("fitted on: " + ", ".join(f"{k} {v}" for k, v in scalars.items()))
+        return "\n".join(lines)
+
     def to_dict(self) -> dict:
         return asdict(self)
 
