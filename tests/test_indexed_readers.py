@@ -101,12 +101,29 @@ def test_dataflash_indexed_equals_decoded(path: Path) -> None:
     assert_same(new, old, path)
 
 
+class _CutWatch:
+    """The file handle the reference parser reads through, noting whether the file ends inside a message
+    (the bounded parser's former way): pyulog stops quietly at a short read, and the only clean end is
+    an empty read where a message header would start."""
+
+    def __init__(self, handle) -> None:
+        self._handle = handle
+        self.cut = False
+
+    def read(self, size: int = -1) -> bytes:
+        data = self._handle.read(size)
+        if size is not None and size > 0 and len(data) < size:
+            self.cut = not (size == 3 and not data)  # 3: a message header (uint16 size, uint8 type)
+        return data
+
+    def __getattr__(self, name: str):
+        return getattr(self._handle, name)
+
+
 def _full_decode_open(path: str, capacity: int):
     """The ULog reference: pyulog parsing every topic and instance (no filter list, no caps), with what
     the bounded parser reports besides (data messages, per-topic counts of instance 0, the cut)."""
     from pyulog import ULog
-
-    from mavclass.telemetry.ulog_bounded import _CutWatch
 
     with open(path, "rb") as f:
         watch = _CutWatch(f)
@@ -130,6 +147,11 @@ def _synthetic_ulogs(tmp_path: Path) -> list[Path]:
         p = tmp_path / f"{name}.ulg"
         write_log(p, **kw)
         out.append(p)
+    data = out[0].read_bytes()
+    for share in (0.5, 0.77, 0.999):  # cut inside a message: the truncation flag must agree too
+        p = tmp_path / f"cut{share}.ulg"
+        p.write_bytes(data[: int(share * len(data))])
+        out.append(p)
     return out
 
 
@@ -138,6 +160,8 @@ def test_ulog_filtered_equals_full_decode(tmp_path: Path, monkeypatch: pytest.Mo
 
     paths = _synthetic_ulogs(tmp_path) + ULOGS
     filtered = {p: read_ulog(p) for p in paths}
+    for p in paths:
+        assert all(t.truncated == p.name.startswith("cut") for t in filtered[p].values()) or p in ULOGS, p
     monkeypatch.setattr(ulog, "_open", _full_decode_open)
     for p in paths:
         assert_same(filtered[p], read_ulog(p), p)

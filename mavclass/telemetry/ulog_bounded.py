@@ -102,20 +102,49 @@ class _AddLogged(ULog._MessageAddLogged):
 
 
 class _Data(ULog._MessageData):
-    """A data message, counted, and dropped once its topic has reached its cap."""
+    """A data message, counted, and dropped once its topic has reached its cap.
+
+    pyulog's own ``initialize`` inlined for the two common cases (a filtered topic, a kept one: one
+    Python call per message, not two); an id without a subscription goes to pyulog's, which warns."""
 
     def initialize(self, data: bytes, header: Any, subscriptions: dict, ulog_object: Any) -> bool:
         ulog_object.n_data += 1
-        sub = subscriptions.get(int.from_bytes(data[:2], "little")) if len(data) >= 2 else None
-        if sub is not None:
-            name = sub.message_name
-            seen = ulog_object.per_topic.get(name, 0)
-            if seen >= ulog_object.caps[name]:
-                ulog_object.capped.add(name)
+        msg_id, = ULog._unpack_ushort(data[:2])  # struct.error on a cut message, as in pyulog's
+        sub = subscriptions.get(msg_id)
+        if sub is None:
+            if msg_id in ulog_object._filtered_message_ids:
                 self.timestamp = 0
                 return False
-            ulog_object.per_topic[name] = seen + 1
-        return super().initialize(data, header, subscriptions, ulog_object)
+            return super().initialize(data, header, subscriptions, ulog_object)
+        name = sub.message_name
+        seen = ulog_object.per_topic.get(name, 0)
+        if seen >= ulog_object.caps[name]:
+            ulog_object.capped.add(name)
+            self.timestamp = 0
+            return False
+        ulog_object.per_topic[name] = seen + 1
+        size = sub.dtype.itemsize
+        data_size = len(data) - 2
+        if data_size < size or data_size > sub.max_data_size:  # corrupt: skipped (pyulog's rule)
+            self.timestamp = 0
+            return True
+        sub.buffer += data[2:2 + size]
+        t_off = sub.timestamp_offset + 2
+        self.timestamp, = ULog._unpack_uint64(data[t_off:t_off + 8])
+        return False
+
+
+class _Header(ULog._MessageHeader):
+    """pyulog's message header, noting on its log how many bytes each header read returned: pyulog stops
+    quietly at a short read, and the file is cut unless its last read was an empty one (no message)."""
+
+    def __init__(self, owner: Any) -> None:
+        super().__init__()
+        self.owner = owner
+
+    def initialize(self, data: bytes) -> None:
+        self.owner.header_read = len(data)
+        self.msg_size, self.msg_type = ULog._unpack_ushort_byte(data)
 
 
 class _BoundedULog(ULog):
@@ -124,8 +153,19 @@ class _BoundedULog(ULog):
     _MessageAddLogged = _AddLogged
     _MessageData = _Data
 
-    def __init__(self, handle: Any, capacity: int) -> None:
+    def _MessageHeader(self) -> _Header:  # pyulog calls it by this name; each header reports to this log
+        return _Header(self)
+
+    def _read_file_data(self, message_name_filter_list: Any, read_until: Any = None) -> None:
+        self.header_read = -1
+        super()._read_file_data(message_name_filter_list, read_until)
+        # where the data section's reading ended: a cut file ends in a short header or payload read
+        self.cut = self.header_read != 0 and self._file_handle.tell() >= self.file_size
+
+    def __init__(self, handle: Any, capacity: int, file_size: int) -> None:
         super().__init__(None)
+        self.file_size = file_size
+        self.cut = False
         self.n_data = 0
         self.per_topic: dict[str, int] = {}
         self.capped: set[str] = set()
@@ -144,26 +184,6 @@ class _BoundedULog(ULog):
         self._load_file(handle, list(TOPICS))
 
 
-class _CutWatch:
-    """The file handle pyulog reads through, noting whether the file ends inside a message.
-
-    pyulog stops quietly at a short read ("file is most likely cut"); the only clean end is an
-    empty read where a message header would start."""
-
-    def __init__(self, handle: Any) -> None:
-        self._handle = handle
-        self.cut = False
-
-    def read(self, size: int = -1) -> bytes:
-        data = self._handle.read(size)
-        if size is not None and size > 0 and len(data) < size:
-            self.cut = not (size == 3 and not data)  # 3: a message header (uint16 size, uint8 type)
-        return data
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._handle, name)
-
-
 def _open(path: str, capacity: int) -> _BoundedULog:
     """Parse a .ulg with clean errors: TelemetryFileError with a one-line reason."""
     require_log_file(path)
@@ -171,11 +191,11 @@ def _open(path: str, capacity: int) -> _BoundedULog:
         with open(path, "rb") as f:
             if f.read(7) != ULog.HEADER_BYTES:
                 raise TelemetryFileError(f"{path}: not a ULog file (no 'ULog' header)")
+            f.seek(0, 2)
+            size = f.tell()
             f.seek(0)
-            watch = _CutWatch(f)
             with _quiet():
-                log = _BoundedULog(watch, capacity)
-            log.cut = watch.cut
+                log = _BoundedULog(f, capacity, size)
             return log
     except TelemetryFileError:
         raise
