@@ -51,3 +51,21 @@ def test_bench_model_says_what_turn_about_meant():
 
     text = CliRunner().invoke(cli, ["bench", "model", "--help"], terminal_width=200).output
     assert "turn about" not in text and "alternately" in text
+
+
+def test_train_draws_no_progress_bar_into_a_pipe(monkeypatch, tmp_path):
+    # issue 22 item 17: a piped train log was full of bar redraws
+    from mavclass.training import pipeline
+
+    seen = {}
+
+    def fake_run(*args, progress, **kw):
+        seen["progress"] = progress
+        raise ValueError("stop here")  # the CLI reports it as one line
+
+    monkeypatch.setattr(pipeline, "run_training", fake_run)
+    from mavclass.cli.main import cli
+
+    res = CliRunner().invoke(cli, ["train", "--per-class", "1", "--budget", "1", "-o", str(tmp_path / "m.pt")])
+    assert "progress" in seen, res.output
+    assert seen["progress"] is False  # CliRunner's stderr is not a terminal

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import click
 
 from mavclass.cli.model_outputs import _loss_plot, _save_or_rescue, rate_hint
@@ -31,7 +33,8 @@ __all__ = ["train", "_loss_plot", "_save_or_rescue"]
               help="Model file to write (in the current folder unless a path is given).")
 @click.option("--plots", default=None, type=OutputPath(folder=True), help="Folder for the loss curve PNG (default: beside --output).")
 @wind_option
-@click.option("--progress/--no-progress", default=True, show_default=True)
+@click.option("--progress/--no-progress", default=None,
+              help="Progress bar on stderr (default: when stderr is a terminal; a pipe gets no redraws).")
 @rate_hint("sim_rate (analytic path) or grid_rate (window grid) in the recipe's [data] table")
 def train(recipe, families, per_class, logs, manifest, seed, budget, epochs, threads, init, output, plots, wind,
           progress) -> None:
@@ -70,7 +73,8 @@ def train(recipe, families, per_class, logs, manifest, seed, budget, epochs, thr
     click.echo(f"data: {len(data.windows)} windows of {w.seconds:g} s at {w.rate:g} Hz {data.counts()} "
                f"(prepared in {data.seconds:.1f} s)")
     try:
-        run = run_training(data.windows, r, plan.seed, budget=plan.budget, init=init_bundle, progress=progress,
+        run = run_training(data.windows, r, plan.seed, budget=plan.budget, init=init_bundle,
+                           progress=sys.stderr.isatty() if progress is None else progress,
                            data_info=data.info, noise_augment=d.noise_augment, threads=plan.threads)
     except ValueError as exc:
         raise click.ClickException(str(exc)) from None
