@@ -97,19 +97,19 @@ def reported_airborne(track, t0_ms: float, t1_ms: float) -> bool:
     return share == share and share >= 0.5
 
 
-def ground_seen(track) -> bool:
-    """True when the vehicle was seen on the ground: reported disarmed or landed at some time, or
-    it reports neither (its data alone must tell). A vehicle armed and never landed in all we
-    have (a listener that joined it in flight, a log that starts airborne) has not been."""
+def ground_seen(track) -> bool | None:
+    """True when the vehicle was seen on the ground (reported disarmed or landed at some time);
+    None when it reports neither (its data alone must tell); False for a vehicle armed and never
+    landed in all we have (a listener that joined it in flight, a log that starts airborne)."""
     status = getattr(track, "status", None)
     if status is None:
-        return True
+        return None
     try:
         if not (status.known("armed") or status.known("landed")):
-            return True
+            return None
         return bool((status.changes("armed")[1] == 0).any() or (status.changes("landed")[1] == 1).any())
     except Exception:  # noqa: BLE001 - a status that cannot answer says nothing
-        return True
+        return None
 
 
 def _position_status_reason(track, t0_ms: float, t1_ms: float) -> str:
@@ -134,7 +134,7 @@ def _tilt_deg(states: np.ndarray) -> np.ndarray:
 
 
 def _data_reason(states: np.ndarray, derivs: np.ndarray, rate: float, limits: GateLimits,
-                 ground_down: float | None, ground_seen: bool = True) -> str:
+                 ground_down: float | None, ground_seen: bool | None = None) -> str:
     """Why a window's own data cannot be flight ("" when nothing is wrong with it)."""
     pos, vel = states[:, POSITION], states[:, VELOCITY]
     hspeed = np.hypot(vel[:, 0], vel[:, 1])
@@ -165,13 +165,13 @@ def _data_reason(states: np.ndarray, derivs: np.ndarray, rate: float, limits: Ga
         return f"{IMPLAUSIBLE}: position strays {stray:.0f} m from the integrated velocity"
     if ground_down is not None and np.isfinite(ground_down):
         height = ground_down - pos[:, 2]  # NED: down is positive
-        quiet = ground_seen or bool(np.degrees(np.nanstd(states[:, [ROLL, PITCH]], axis=0)).max()
-                                    < limits.ground_attitude_sd)
+        quiet = ground_seen is not False or bool(np.degrees(np.nanstd(states[:, [ROLL, PITCH]], axis=0)).max()
+                                                 < limits.ground_attitude_sd)
         low = height.max() < limits.ground_height and np.abs(vel[:, 2]).max() < limits.ground_climb
         if low and hspeed.max() < limits.ground_speed and quiet:
             return (f"{ON_GROUND}: still (no climb, no ground speed) within {limits.ground_height:g} m of the lowest "
                     "point, and not reported airborne")
-        if low and ground_seen:  # a take-off or landing roll, a taxi: no height gained, whatever the speed
+        if low and ground_seen is True:  # a take-off or landing roll, a taxi: no height gained, whatever the speed
             return (f"{ON_GROUND}: rolling or taxiing within {limits.ground_height:g} m of the lowest point "
                     "(no climb), and not reported airborne")
     return ""
@@ -220,7 +220,7 @@ def gate_windows(windows, track=None, limits: GateLimits = DEFAULT_LIMITS,
         return []
     if ground_down is None and track is not None:
         ground_down = ground_reference(track)
-    seen = ground_seen(track) if track is not None else True
+    seen = ground_seen(track) if track is not None else None
     out: list[str] = []
     seconds = float(windows.seconds)
     for i in range(n):
@@ -232,7 +232,7 @@ def gate_windows(windows, track=None, limits: GateLimits = DEFAULT_LIMITS,
             if track is not None and reported_airborne(track, t0, t1):
                 # a land detector lags touchdown by seconds (a plane rolls out "flying"): once the
                 # ground has been seen, a window at it (drift-free: 0.5 m) is still on the ground
-                lim = replace(limits, ground_height=limits.ground_height_airborne) if seen else None
+                lim = replace(limits, ground_height=limits.ground_height_airborne) if seen is True else None
             ground = None if lim is None else ground_down
             reason = _data_reason(windows.states[i], windows.derivatives[i], windows.rate, lim or limits, ground, seen)
         if not reason and track is not None:

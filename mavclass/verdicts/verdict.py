@@ -167,7 +167,7 @@ def judge_windows(losses: np.ndarray, informative: np.ndarray, gate: Sequence[st
             if limit is not None and row[best] > limit:
                 labels.append(UNFAMILIAR)
                 why = (f"best fit {class_names[best]} at loss {row[best]:.3g}, beyond the "
-                       f"{limit:.3g} seen on simulated {class_names[best]} windows")
+                       f"{limit:.3g} seen on held-out {class_names[best]} calibration windows")
                 group, ratio = coarse_answer(row, class_names, config)
                 if cal.coarse_ratio > 0 and ratio >= cal.coarse_ratio:
                     coarse[w] = group
