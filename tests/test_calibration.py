@@ -150,3 +150,26 @@ def test_reliability_of_calibrated_and_overconfident_sets():
     # non-finite confidences are left out; nothing left: nan
     empty = reliability(np.array([np.nan]), np.array([True]))
     assert empty["count"] == 0 and math.isnan(empty["expected_calibration_error"])
+
+
+def test_labelled_logs_join_the_calibration_windows(tmp_path):
+    """``calibrate --logs``: the valid, informative windows of labelled logs (SITL flights in use),
+    with their true classes; a vtol row is skipped, a missing log is a clear error."""
+    from pathlib import Path
+
+    import pytest
+
+    from mavclass.model.classifier import Classifier
+    from mavclass.training.calibrate import log_calibration_losses
+
+    logs = Path(__file__).resolve().parents[1] / "logs"
+    truth = tmp_path / "truth.csv"
+    truth.write_text(f"file,class,flight\n{logs / 'quadcopter.tlog'},quadcopter,yes\n"
+                     f"{logs / 'fixed-wing.tlog'},fixed-wing,yes\n{logs / 'helicopter.tlog'},vtol,yes\n")
+    clf = Classifier.load()
+    losses, labels, info = log_calibration_losses(clf, str(truth))
+    assert losses.shape[1] == 3 and len(losses) == len(labels) > 0
+    assert set(labels.tolist()) == {0, 1} and info["logs"] == 2
+    truth.write_text("file,class\nnowhere.tlog,quadcopter\n")
+    with pytest.raises(ValueError, match="no such log"):
+        log_calibration_losses(clf, str(truth))
