@@ -114,11 +114,14 @@ def test_judge_windows_gate_informative_and_classes():
 
 def test_judge_windows_residual_limit_makes_unfamiliar():
     far = QUAD + 2.0  # quadcopter still the best fit, but with a loss of 2.0
-    cal = Calibration(residual_limit={"quadcopter": 1.0, "fixed-wing": 5.0, "helicopter": 5.0})
+    cal = Calibration(residual_limit={"quadcopter": 1.0, "fixed-wing": 5.0, "helicopter": 1.0})
     v = judge_windows(np.stack([far, QUAD, FW + 2.0]), np.ones(3, bool), ["", "", ""], CLASSES, GAMMA, cal)
     assert v.labels == [UNFAMILIAR, "quadcopter", "fixed-wing"]
     assert "beyond" in v.reasons[0] and "quadcopter" in v.reasons[0]
     assert list(v.evidence) == [False, True, True]
+    # a sibling rotorcraft that fits within its own limit keeps the window familiar (as a rotorcraft)
+    cal.residual_limit["helicopter"] = far[2] + 0.1
+    assert judge_windows(far[None], np.ones(1, bool), [""], CLASSES, GAMMA, cal).labels != [UNFAMILIAR]
     # without limits (an uncalibrated model) the same window is a class
     assert judge_windows(far[None], np.ones(1, bool), [""], CLASSES, GAMMA).labels == ["quadcopter"]
 

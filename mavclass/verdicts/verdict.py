@@ -164,7 +164,7 @@ def judge_windows(losses: np.ndarray, informative: np.ndarray, gate: Sequence[st
         else:
             best = int(np.argmin(row))
             limit = cal.residual_limit.get(class_names[best])
-            if limit is not None and row[best] > limit:
+            if limit is not None and row[best] > limit and not _sibling_fits(row, best, class_names, cal, config):
                 labels.append(UNFAMILIAR)
                 why = (f"best fit {class_names[best]} at loss {row[best]:.3g}, beyond the "
                        f"{limit:.3g} seen on held-out {class_names[best]} calibration windows")
@@ -185,6 +185,20 @@ def judge_windows(losses: np.ndarray, informative: np.ndarray, gate: Sequence[st
             conf[w] = c
             reasons.append("")
     return WindowVerdicts(labels, conf, probs, reasons, losses, coarse)
+
+
+def _sibling_fits(row: np.ndarray, best: int, class_names: Sequence[str], cal: Calibration,
+                  config: VerdictConfig) -> bool:
+    """True when another class of the best class's group (quadcopter beside helicopter) fits within
+    its own residual limit: the window's dynamics are familiar as that kind, whichever sibling the
+    losses favour (the split between them is the least certain part of the model)."""
+    if class_names[best] not in config.rotorcraft:
+        return False
+    for i, name in enumerate(class_names):
+        limit = cal.residual_limit.get(name)
+        if i != best and name in config.rotorcraft and limit is not None and row[i] <= limit:
+            return True
+    return False
 
 
 def coarse_answer(row: np.ndarray, class_names: Sequence[str], config: VerdictConfig = DEFAULT_CONFIG
