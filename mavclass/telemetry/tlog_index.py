@@ -150,8 +150,8 @@ class _Dialect:
             self.names[k] = name
             self.classes[k] = table[i]
             self.dtypes[k] = _dtype(table[i], _DATA_FIELDS.get(k, ()))
-        if any(self.dtypes.get(k) is None for k in _DATA_FIELDS):
-            raise _Irregular("the dialect lacks a data message or its layout")
+        if any(self.dtypes.get(k) is None for k in _DATA_FIELDS) or set(DATA_KINDS) - set(_DATA_FIELDS):
+            raise _Irregular("a data message this reader does not unpack (or its layout): decode them all")
 
     def lookup(self, msgid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(known, kind, crc_extra) of each message id (kind -1: not routed)."""
