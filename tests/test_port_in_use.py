@@ -49,3 +49,14 @@ def test_listen_on_a_port_in_use_exits_with_one_clear_line():
     assert res.exit_code == 1, res.output
     assert f"UDP port {port} is already in use" in res.output and "--forward" in res.output
     assert "Traceback" not in res.output
+
+
+def test_a_refused_tcp_link_is_one_clean_error_without_pymavlinks_retry_lines():
+    # issue 22 item 17: "[Errno 111] Connection refused sleeping" twice, then the error
+    from mavclass.live.session import free_udp_port
+
+    port = free_udp_port()  # nothing listens on this TCP port
+    res = CliRunner().invoke(cli, ["listen", f"tcp:127.0.0.1:{port}", "--duration", "1"])
+    assert res.exit_code == 1
+    assert "sleeping" not in res.output and "Connection refused" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1, res.stderr

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import io
 import os
 import re
 import socket
@@ -89,8 +90,9 @@ def check_replay_file(path: str) -> None:
 
 
 @contextlib.contextmanager
-def stdout_to_stderr() -> Any:
-    """Point file descriptor 1 (and sys.stdout) at stderr for the block: pymavlink prints on stdout."""
+def stdout_to_stderr(into: Any = None) -> Any:
+    """Point file descriptor 1 (and sys.stdout) at stderr for the block: pymavlink prints on stdout.
+    ``into``: a text stream that gets Python's prints instead (the caller decides what to say of them)."""
     try:
         sys.stdout.flush()
     except (OSError, ValueError):
@@ -106,7 +108,7 @@ def stdout_to_stderr() -> Any:
             os.close(saved)
             saved = None
     try:
-        with contextlib.redirect_stdout(sys.stderr):
+        with contextlib.redirect_stdout(into if into is not None else sys.stderr):
             yield
     finally:
         if saved is not None:
@@ -154,6 +156,20 @@ def ensure_udp_port_free(connection: str) -> None:
             # another failure (an address not on this machine) is pymavlink's to report
 
 
+def _pass_on(chatter: io.StringIO, retries_said: bool = True, connection: str = "") -> None:
+    """What pymavlink printed while opening, on stderr: its retry lines as one line (when the link then
+    opened; before an error they say nothing the error does not), anything else as it was."""
+    lines = chatter.getvalue().splitlines()
+    retries = [line for line in lines if line.endswith(" sleeping")]
+    for line in lines:
+        if line not in retries:
+            print(line, file=sys.stderr)
+    if retries and retries_said:
+        n = len(retries)
+        print(f"mavclass: {connection}: {retries[0].removesuffix(' sleeping')} at first; connected after "
+              f"{n} retr{'y' if n == 1 else 'ies'}", file=sys.stderr, flush=True)
+
+
 def open_connection(connection: str, source_system: int = 255, source_component: int = 190) -> Any:
     """pymavlink's connection for ``connection``, its prints on stderr; a UDP port another program
     holds is refused (:func:`ensure_udp_port_free`); a UDP port gets a large
@@ -162,16 +178,20 @@ def open_connection(connection: str, source_system: int = 255, source_component:
     from pymavlink import mavutil
 
     ensure_udp_port_free(connection)
-    with stdout_to_stderr():
+    chatter = io.StringIO()  # pymavlink's "[Errno 111] Connection refused sleeping", once per retry
+    with stdout_to_stderr(into=chatter):
         try:
             conn = mavutil.mavlink_connection(connection, source_system=source_system,
                                               source_component=source_component)
         except OSError:
+            _pass_on(chatter, retries_said=False)  # the error says why: no retry lines before it
             raise
         except Exception as exc:  # pymavlink's file readers fail on damaged logs with any kind of error
             from mavclass.telemetry.errors import TelemetryFileError
 
+            _pass_on(chatter, retries_said=False)
             raise TelemetryFileError(f"{connection}: cannot open ({type(exc).__name__}: {exc})") from None
+    _pass_on(chatter, connection=connection)
     port = getattr(conn, "port", None)
     if isinstance(port, socket.socket) and port.type == socket.SOCK_DGRAM:
         try:
