@@ -7,11 +7,13 @@ routes each message to the Track of its (system id, component id): position
 (LOCAL_POSITION_NED, else GLOBAL_POSITION_INT), attitude, the declaration
 and the status series.
 
-Speed: the per-message work beyond pymavlink's own ``recv_msg`` is one
-dictionary lookup on the message type and, for routed messages, one on the
-vehicle and one method call that stages the sample in the Track (checked and
-copied into numpy in blocks). Reading stays close to the rate of pymavlink
-iterating alone (``mavclass bench tlog``).
+Speed: :func:`read_tlog` first tries :mod:`mavclass.telemetry.tlog_index`,
+which decodes only the non-bulk routed messages one by one and the rest in
+numpy (several times pymavlink's own iteration, ``mavclass bench tlog``);
+:func:`read_tlog_decoded`, the message-by-message reader, adds to
+pymavlink's ``recv_msg`` one dictionary lookup on the message type and, for
+routed messages, one on the vehicle and one method call that stages the
+sample in the Track (checked and copied into numpy in blocks).
 
 This module imports no other reader and nothing that dispatches to readers
 (:mod:`mavclass.telemetry.logfile` imports it): no import circle.
