@@ -239,3 +239,31 @@ def test_the_label_table_headers_are_words_not_abbreviations(report: LabelReport
     header = format_table(report).splitlines()[0].split()
     assert not {"evid", "manoeuv", "win"} & set(header)  # issue 22 item 17: jargon
     assert {"windows", "used", "manoeuvres"} <= set(header)
+
+
+def test_live_display_on_a_pipe_prints_a_table_per_change_not_only_the_last() -> None:
+    # issue 22 item 16: not on a terminal, listen printed only the final table
+    console = Console(file=io.StringIO(), color_system=None, force_terminal=False, width=200)
+
+    class Fleet:
+        def __init__(self):
+            self.now = [status(1, "fixed-wing", 0.98)]
+
+        def rows(self):
+            return self.now
+
+        def bad_packets(self):
+            return {}
+
+    fleet = Fleet()
+    display = LiveDisplay(console, CLASSES)
+    display.start()
+    display.update(fleet)
+    display.update(fleet)  # nothing new: not printed again
+    fleet.now = [status(1, "fixed-wing", 0.98), status(2, "rotorcraft", 0.99)]
+    display.update(fleet)
+    display.stop()
+    text = console.file.getvalue()
+    headers = [line for line in text.splitlines() if line.split()[:2] == ["sys", "comp"]]
+    assert len(headers) == 2, text  # the first state, then the change; the last state was printed
+    assert "rotorcraft" in text.split(headers[-1])[-1]

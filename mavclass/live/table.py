@@ -142,6 +142,15 @@ def _fitting_headers(headers: list[str], rows: Sequence[dict[str, Text | str]], 
     return headers
 
 
+def verdict_signature(rows: Sequence[VehicleStatus]) -> tuple:
+    """What a printed table says that matters: each vehicle's verdicts (to 2 decimals) and flags."""
+    def conf(v: float | None) -> float | None:
+        return None if v is None else round(float(v), 2)
+
+    return tuple((st.system_id, st.component_id, st.declared, st.label, conf(st.confidence), st.flight_label,
+                  conf(st.flight_confidence), bool(st.mismatch), bool(st.flight_mismatch)) for st in rows)
+
+
 def render_table(rows: Sequence[VehicleStatus], class_names: Sequence[str],
                  bad_packets: dict[str, int] | None = None, title: str = "mavclass listen",
                  window_seconds: float | None = None, width: int | None = None) -> Group:
@@ -177,6 +186,11 @@ class LiveDisplay:
         self._live: Live | None = None
 
     def start(self) -> None:
+        """A terminal gets one table redrawn in place; a file or a pipe gets a table each time a verdict
+        or flag changes (rich's Live would print only the last one there)."""
+        self._printed: tuple | None = None
+        if not self.console.is_terminal:
+            return
         self._live = Live(console=self.console, auto_refresh=False, transient=False,
                           redirect_stdout=False, redirect_stderr=False)
         self._live.start()
@@ -189,17 +203,28 @@ class LiveDisplay:
         return None
 
     def update(self, monitor: Any) -> None:
+        rows = monitor.rows()
+        seen = verdict_signature(rows)
+        if self._live is None and seen == getattr(self, "_printed", None):
+            self._pending = monitor  # printed at stop: the last state (counters too) ends the output
+            return  # not a terminal: nothing a reader would see as new (rates and ages always move)
+        self._pending = None
         width = self._width()
-        table = render_table(monitor.rows(), self.class_names, monitor.bad_packets(), self.title, self.window_seconds,
+        table = render_table(rows, self.class_names, monitor.bad_packets(), self.title, self.window_seconds,
                              width=width)
         if width is None:
             self.console.width = max(self.console.width, natural_width(table.renderables[0]))
         if self._live is not None:
             self._live.update(table, refresh=True)
         else:
+            self._printed = seen
             self.console.print(table)
 
     def stop(self) -> None:
+        pending, self._pending = getattr(self, "_pending", None), None
+        if pending is not None:
+            self._printed = None
+            self.update(pending)
         if self._live is not None:
             self._live.stop()
             self._live = None
