@@ -49,3 +49,18 @@ def test_replay_at_speed_zero_runs_unpaced_and_labels_every_vehicle():
         last[rec["system_id"]] = rec
     assert sorted(last) == [1, 2, 3] and all(r["flight_label"] for r in last.values())
     assert CliRunner().invoke(cli, ["listen", "--replay", str(LOGS / "fixed-wing.tlog"), "--speed", "-1"]).exit_code == 2
+
+
+@needs_logs
+def test_a_fast_replay_is_judged_on_the_logs_own_clock():
+    # issue 22 item 16: --refresh was wall-clock, so --speed 100 gave a few JSON lines in all
+    log = LOGS / "three-vehicles-spoof.tlog"  # 60 s of three vehicles, 10-s windows
+    res = CliRunner().invoke(cli, ["listen", "--replay", str(log), "--speed", "100", "--json", "--refresh", "0.5"])
+    assert res.exit_code == 0, res.output
+    per_vehicle: dict[int, int] = {}
+    for line in res.stdout.splitlines():
+        sys_id = json.loads(line)["system_id"]
+        per_vehicle[sys_id] = per_vehicle.get(sys_id, 0) + 1
+    expected = (60 - 10) / 0.5  # one verdict per refresh of the log's time once a window is full
+    assert sorted(per_vehicle) == [1, 2, 3]
+    assert all(0.8 * expected <= n <= 1.3 * expected for n in per_vehicle.values()), per_vehicle

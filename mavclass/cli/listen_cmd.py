@@ -45,7 +45,8 @@ def load_classifier(model: str | None, threads: int | None = 1):  # -> Classifie
 @click.option("--model", type=click.Path(dir_okay=False), default=None, help="Model file (default: the shipped model).")
 @click.option("--window", type=float, default=None, callback=positive, help="Window seconds (default: the model's).")
 @click.option("--refresh", type=float, default=0.5, show_default=True, callback=positive,
-              help="Seconds between re-evaluations of one vehicle.")
+              help="Seconds between re-evaluations of one vehicle (of the log's own time in a --replay, "
+                   "which slows down rather than judge less often).")
 @click.option("--duration", type=float, default=None, callback=positive, help="Stop after this many seconds.")
 @click.option("--no-request", is_flag=True, help="Do not ask autopilots for stream rates (SET_MESSAGE_INTERVAL).")
 @click.option("--signing-key", default=None, metavar="KEY",

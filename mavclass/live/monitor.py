@@ -67,13 +67,18 @@ class Monitor:
     ``refresh`` wall seconds old; the longest-waiting go first, at most
     ``max_batch`` per poll. ``poll(force=True)`` (the last pass) also closes each
     vehicle's evidence: the windows at the end of its data count, as in ``label``.
+    ``data_clock`` (a replay): ``refresh`` is seconds of the vehicle's own clock, so a replay at any
+    speed is judged as often per second of flight as a live vehicle.
     """
 
     def __init__(self, link: Any, classifier: Any, window_seconds: float | None = None,
                  refresh: float = 0.5, mismatch_threshold: float = MISMATCH_CONFIDENCE,
                  request_streams: bool = True, latest_window: Callable | None = None,
-                 max_batch: int | None = None, poll_interval: float = 0.1) -> None:
+                 max_batch: int | None = None, poll_interval: float = 0.1, data_clock: bool = False) -> None:
         self.link = link
+        self.data_clock = data_clock
+        self._polls = threading.Condition()  # polls started / finished (wait_for_poll)
+        self.polls_started = self.polls_done = 0
         self.classifier = classifier
         self.class_names = list(classifier.class_names)
         self.window_seconds = float(window_seconds or classifier.window_seconds)
@@ -107,6 +112,23 @@ class Monitor:
 
         ``force`` ignores the refresh interval (vehicles still need new samples), for a last pass.
         """
+        with self._polls:
+            self.polls_started += 1
+            number = self.polls_started
+        try:
+            return self._poll(now, force)
+        finally:
+            with self._polls:
+                self.polls_done = number
+                self._polls.notify_all()
+
+    def wait_for_poll(self, after: int, timeout: float) -> bool:
+        """Until a poll that started after poll number ``after`` has finished (False at ``timeout``):
+        a replay sends its next step once what it sent is judged."""
+        with self._polls:
+            return self._polls.wait_for(lambda: self.polls_done > after, timeout)
+
+    def _poll(self, now: float | None, force: bool) -> list[VehicleStatus]:
         now = time.time() if now is None else now
         # two phases: a light copy of every vehicle (newest samples only) says who is due; only
         # those are then copied with a window's worth of data (plus derivative context and margin)
@@ -142,12 +164,12 @@ class Monitor:
             self._maybe_request_streams(v, key, now, st.rates)
             newest = _newest_sample_time(v)
             last = self._last_eval.get(key)
-            if last is not None and ((not force and now - last[0] < self.refresh)
+            if last is not None and ((not force and not self._refresh_due(now, newest, last))
                                      or newest is None or newest <= last[1]) \
                     and not (force and self._grid.pending(key)):  # the last pass closes the evidence
                 continue
             tried = self._last_try.get(key)
-            if not force and tried is not None and now - tried < self.refresh:
+            if not force and not self.data_clock and tried is not None and now - tried < self.refresh:
                 continue  # its last attempt gave no window: do not rebuild it every poll
             candidates.append((-math.inf if last is None else last[0], n, v, st))
         # the longest-waiting first, at most max_batch per poll: one poll stays short, so a label's
@@ -246,6 +268,13 @@ class Monitor:
             self._last_eval[st.key] = (now, _newest_sample_time(v) or 0.0)
             fresh.append(st)
         return fresh
+
+    def _refresh_due(self, now: float, newest: float | None, last: tuple[float, float]) -> bool:
+        """A vehicle's last evaluation is ``refresh`` old: wall seconds, or with ``data_clock`` seconds of
+        its own sample clock (ms), so that a fast replay is not judged a few times only."""
+        if self.data_clock:  # 0.8: a replay step of refresh s may end a sample short of it
+            return newest is not None and newest - last[1] >= 0.8 * self.refresh * 1000.0
+        return now - last[0] >= self.refresh
 
     def _set_mismatch(self, st: VehicleStatus) -> None:
         """Both flags: the latest window's verdict, and the evidence since first seen, against the declared class."""
@@ -356,12 +385,13 @@ def run_monitor(monitor: Monitor, duration: float | None = None, stop: threading
                 on_status: Callable[[VehicleStatus], None] | None = None,
                 on_tick: Callable[[Monitor], None] | None = None,
                 tick: float = 1.0, poll_interval: float = 0.1,
-                until: Callable[[], bool] | None = None) -> None:
+                until: Callable[[], bool] | None = None, wake: threading.Event | None = None) -> None:
     """Poll until ``duration`` s pass, ``stop`` is set, ``until()`` is true or Ctrl-C.
 
     ``on_tick`` runs about every ``tick`` s (the table). A last forced pass
     labels whatever arrived since the previous evaluation. KeyboardInterrupt
-    ends the loop normally: callers flush and close in ``finally``.
+    ends the loop normally: callers flush and close in ``finally``. ``wake`` set polls at once
+    instead of after ``poll_interval`` (a replay's handshake, :meth:`Monitor.wait_for_poll`).
     """
     start = time.monotonic()
     next_tick = start
@@ -373,6 +403,8 @@ def run_monitor(monitor: Monitor, duration: float | None = None, stop: threading
                 break
             if until is not None and until():
                 break
+            if wake is not None:
+                wake.clear()
             for st in monitor.poll():
                 if on_status is not None:
                     on_status(st)
@@ -385,7 +417,7 @@ def run_monitor(monitor: Monitor, duration: float | None = None, stop: threading
             if duration is not None:
                 wait = min(wait, duration - (time.monotonic() - start))
             if wait > 0:
-                stop.wait(wait)
+                (wake or stop).wait(wait)
         for st in monitor.poll(force=True):
             if on_status is not None:
                 on_status(st)

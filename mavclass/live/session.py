@@ -61,12 +61,17 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
         if callable(classifier) and not hasattr(classifier, "predict"):  # a loader: the port is open now
             classifier = classifier()
         replayed: dict[str, float] = {}
+        # a replay is judged on its own clock, every refresh s of the log whatever its speed
+        monitor = Monitor(link, classifier, cfg.window, cfg.refresh, request_streams=cfg.request_streams,
+                          data_clock=bool(cfg.replay))
+        wake = threading.Event() if cfg.replay else None
         if cfg.replay:
+            after_step = _judged_step(link, monitor, wake, replay_stop)
             replay_thread = threading.Thread(
-                target=lambda: replayed.update(replay_tlog(cfg.replay, "127.0.0.1", port, cfg.speed, replay_stop)),
+                target=lambda: replayed.update(replay_tlog(cfg.replay, "127.0.0.1", port, cfg.speed, replay_stop,
+                                                           step=cfg.refresh, after_step=after_step)),
                 name="mavclass-replay", daemon=True)
             replay_thread.start()
-        monitor = Monitor(link, classifier, cfg.window, cfg.refresh, request_streams=cfg.request_streams)
         streams: list[IO[str]] = []
         if cfg.json_stdout:
             streams.append(stdout)
@@ -115,7 +120,7 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
         if view is not None:
             on_tick = _with_view(on_tick, view)
         run_monitor(monitor, cfg.duration, run_stop, emit, on_tick, until=until,
-                    tick=view.tick if view is not None else 1.0)
+                    tick=view.tick if view is not None else 1.0, wake=wake)
         if replay_thread is not None and not replay_thread.is_alive() and not replayed.get("packets"):
             raise ListenError(f"{cfg.replay}: no MAVLink packets found (not a .tlog telemetry log?)")
         if sink.broken_pipe and stdout is sys.stdout:
@@ -135,6 +140,24 @@ def run_listen(cfg: ListenConfig, classifier: Any, stop: threading.Event | None 
             stdout.flush()
         except (OSError, ValueError):
             pass
+
+
+STEP_BARRIER_S = 2.0  # the most a replay step waits for the link to handle what was sent
+STEP_POLL_S = 10.0  # ... and for the monitor to judge it (then the replay goes on regardless)
+
+
+def _judged_step(link: Any, monitor: Monitor, wake: threading.Event, stop: threading.Event) -> Callable[[int], None]:
+    """A replay's handshake: after each step the link handles what was sent, then a poll that started
+    after that judges it (bounded waits: a stuck listener slows the replay, never stops it)."""
+    def after_step(sent: int) -> None:
+        deadline = time.monotonic() + STEP_BARRIER_S
+        while getattr(link, "datagrams", sent) < sent and time.monotonic() < deadline and not stop.is_set():
+            time.sleep(0.001)
+        started = monitor.polls_started
+        wake.set()
+        monitor.wait_for_poll(started, STEP_POLL_S)
+
+    return after_step
 
 
 def _with_view(on_tick: Callable[[Any], None] | None, view: Any) -> Callable[[Any], None]:
