@@ -8,7 +8,14 @@ from pathlib import Path
 
 import click
 
-from mavclass.cli.options import OutputPath, output_errors, table_width, use_color, wrote
+from mavclass.cli.options import (
+    OutputPath,
+    origin_option,
+    output_errors,
+    table_width,
+    use_color,
+    wrote,
+)
 from mavclass.outputs.atomic import write_text_atomic
 
 
@@ -32,9 +39,16 @@ from mavclass.outputs.atomic import write_text_atomic
                    "shares of invalid / unfamiliar / rotorcraft verdicts) after the report.")
 @click.option("--score-json", type=OutputPath(), default=None, help="With --truth: write the scores here (JSON).")
 @click.option("--progress/--no-progress", default=None, help="Progress bar on stderr (default: when it is a terminal).")
+@click.option("--geojson", type=OutputPath(), default=None,
+              help="Write the flight paths as GeoJSON: a line per window, coloured and named by its verdict.")
+@click.option("--kml", type=OutputPath(), default=None, help="Write the same flight paths as KML (Google Earth).")
+@click.option("--origin", default=None, metavar="LAT,LON[,ALT]", callback=origin_option,
+              help="With --geojson / --kml: where a log's local frame lies when the log has no geodetic position.")
 def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | None, hop: float | None,
           timeline: str | None, plot: str | None, jobs: int, dask_address: str | None, truth: str | None,
-          score_json: str | None, progress: bool | None, report_html: str | None = None) -> None:
+          score_json: str | None, progress: bool | None, report_html: str | None = None,
+          geojson: str | None = None, kml: str | None = None,
+          origin: tuple[float, float, float] | None = None) -> None:
     """Label the vehicles in .tlog / .bin / .ulg LOGS (files or folders): one row per log and vehicle.
 
     Each vehicle gets one verdict: a class (quadcopter = any multirotor, fixed-wing, helicopter),
@@ -81,7 +95,8 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
     interrupted = None
     try:
         report = label_logs(logs, model=model, jobs=jobs, dask=dask_address, window=window, hop=hop,
-                            keep_path=plot is not None or report_html is not None, progress=progress)
+                            keep_path=any(p is not None for p in (plot, report_html, geojson, kml)),
+                            progress=progress)
     except OSError as exc:  # e.g. a Dask scheduler that cannot be reached
         raise click.ClickException(f"{type(exc).__name__}: {exc}") from None
     except LabelInterrupted as exc:  # Ctrl-C: the logs done are written as usual, then exit 130
@@ -109,6 +124,15 @@ def label(logs: tuple[str, ...], fmt: str, model: str | None, window: float | No
     score = None
     if truth_rows is not None:
         score = _score(report, truth_rows, score_json, err=fmt != "table", roots=logs)
+    if geojson or kml:
+        from mavclass.labelling.geo_export import write_geo
+
+        with output_errors(geojson or kml):
+            doc = write_geo(report, geojson, kml, origin)
+        for path in (p for p in (geojson, kml) if p):
+            wrote(path, detail=f"{len(doc.features)} windows")
+        for why in doc.skipped:
+            click.echo(f"mavclass label: not on the map: {why}", err=True)
     if report_html:
         from mavclass.web.report import write_report
 

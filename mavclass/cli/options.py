@@ -151,6 +151,18 @@ def speed_option(ctx: click.Context, param: click.Parameter, value: float | None
     return value
 
 
+def origin_option(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[float, float, float] | None:
+    """click callback of ``--origin LAT,LON[,ALT]``: a geodetic origin, or a usage error saying why."""
+    if value is None:
+        return None
+    from mavclass.labelling.geo_export import parse_origin
+
+    try:
+        return parse_origin(value)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc)) from None
+
+
 def positive(ctx: click.Context, param: click.Parameter, value: float | None) -> float | None:
     """click callback: an optional number that must be > 0 (durations, speeds, window lengths)."""
     if value is not None and not value > 0:

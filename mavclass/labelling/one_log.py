@@ -143,8 +143,20 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
         path = {"file": file, "system_id": int(key[0]), "component_id": int(key[1]),
                 "label": list(verdicts.labels),
                 "t": [t_start[i] + np.arange(0, windows.states.shape[1], step) / windows.rate for i in range(n)],
-                "north": windows.states[:, ::step, 0], "east": windows.states[:, ::step, 1]}
+                "north": windows.states[:, ::step, 0], "east": windows.states[:, ::step, 1],
+                "down": windows.states[:, ::step, 2],
+                "origin": _geodetic_origin(track)}
     return row, timeline, path
+
+
+GEODETIC_SOURCES = ("GLOBAL_POSITION_INT", "POS", "GPS")  # positions made from fixes about track.origin
+
+
+def _geodetic_origin(track: Any) -> tuple[float, float, float] | None:
+    """(lat, lon, alt) of the frame a track's positions are in, when they were made from geodetic fixes
+    (an EKF's local frame has an origin of its own: it is not the first fix)."""
+    origin = getattr(track, "origin", None)
+    return origin if origin and getattr(track, "position_source", "") in GEODETIC_SOURCES else None
 
 
 def share_names(class_names: Sequence[str]) -> list[str]:

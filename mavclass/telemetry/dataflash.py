@@ -185,6 +185,7 @@ def _geodetic_position(tr: Track, pos: _Rows, gps: _Rows, warnings: list[str]) -
             vel = np.stack([np.gradient(ned[:, k], t / 1000.0) for k in range(3)], axis=1)
     tr.position.extend(t, np.concatenate([ned, vel], axis=1))
     tr.position_source = source
+    tr.origin = tuple(float(v) for v in origin)  # a map can put the local metres back on the globe
     tr.message_counts[source] = len(pos) if source == "POS" else len(gps)
 
 

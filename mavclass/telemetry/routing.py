@@ -258,4 +258,5 @@ class Router:
         ned = geodetic_to_ned(rows[:, 1], rows[:, 2], rows[:, 3], self._origin)
         tr.position.extend(rows[:, 0], np.concatenate([ned, rows[:, 4:7]], axis=1))
         tr.position_source = GLOBAL_SOURCE
+        tr.origin = self._origin  # the frame of these metres: a map (label --geojson) puts them back
         self._geo = array("d")
