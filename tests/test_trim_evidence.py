@@ -125,7 +125,7 @@ def test_trim_evidence_stays_bounded():
     for _ in range(50):
         for i in range(len(rows)):
             ev.add(rows, i, 1.0)
-    assert ev.xtx.shape == (5, 5) and ev.headings.shape == (36,)
+    assert ev.xtx.shape == (8, 8) and ev.headings.shape == (36,)
 
 
 def test_coarse_ratio_lies_beyond_every_wrong_kind():

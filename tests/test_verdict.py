@@ -221,19 +221,24 @@ def test_a_fixed_wing_fit_flown_nose_down_is_not_wing_borne():
     fits best is unfamiliar, never fixed-wing evidence; a wing at +3 deg is fixed-wing."""
     import numpy as np
 
-    from mavclass.telemetry.motion import pitch_above_path_deg
+    from mavclass.telemetry.motion import not_wing_borne, pitch_above_path_deg
     from mavclass.verdicts.verdict import UNFAMILIAR, judge_windows
 
-    states = np.zeros((2, 50, 12))
+    states = np.zeros((4, 50, 12))
     states[:, :, 3] = 15.0  # level flight north at 15 m/s
     states[0, :, 7] = np.radians(-10.0)
     states[1, :, 7] = np.radians(3.0)
+    states[2, :, 7] = np.radians(3.0)
+    states[2, :, 8] = np.pi  # the nose points south: flying tail first
+    states[3, :, 7] = np.radians(40.0)  # 40 deg nose up in level flight: beyond any stall
     nose = pitch_above_path_deg(states)
-    assert nose == pytest.approx([-10.0, 3.0])
-    losses = np.array([[0.5, 0.05, 0.5], [0.5, 0.05, 0.5]])
+    assert nose[:2] == pytest.approx([-10.0, 3.0])
+    wing = not_wing_borne(states)
+    assert wing[1] == "" and "nose down" in wing[0] and "tail first" in wing[2] and "stall" in wing[3]
+    losses = np.tile([0.5, 0.05, 0.5], (4, 1))
     names = ["quadcopter", "fixed-wing", "helicopter"]
-    v = judge_windows(losses, np.ones(2, bool), ["", ""], names, 10.0, pitch_above_path=nose)
-    assert v.labels == [UNFAMILIAR, "fixed-wing"] and "not wing-borne" in v.reasons[0]
+    v = judge_windows(losses, np.ones(4, bool), [""] * 4, names, 10.0, wing_reasons=wing)
+    assert v.labels == [UNFAMILIAR, "fixed-wing", UNFAMILIAR, UNFAMILIAR] and "not wing-borne" in v.reasons[0]
     slow = states.copy()
     slow[:, :, 3] = 3.0  # too slow to say anything of wings: no rule
-    assert np.isnan(pitch_above_path_deg(slow)).all()
+    assert np.isnan(pitch_above_path_deg(slow)).all() and not any(not_wing_borne(slow))

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from mavclass.telemetry.motion import pitch_above_path_deg
+from mavclass.telemetry.motion import not_wing_borne
 from mavclass.telemetry.trim import trim_rows
 from mavclass.verdicts.calibration import Calibration
 from mavclass.verdicts.evidence import AMBIGUOUS
@@ -91,8 +91,8 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
     """
     n = len(cls.labels)
     gate = gate_windows(windows, track) if n else []
-    nose = pitch_above_path_deg(windows.states) if n else None
-    verdicts = judge_windows(cls.losses, cls.informative, gate, class_names, gamma, calibration, config, nose)
+    wing = not_wing_borne(windows.states) if n else None
+    verdicts = judge_windows(cls.losses, cls.informative, gate, class_names, gamma, calibration, config, wing)
     manoeuvring = np.asarray(windows.manoeuvring, dtype=bool) if n else np.zeros(0, bool)
     t_start = np.asarray(windows.t_start, dtype=float) if n else np.zeros(0)
     if declared_class is None and declared in class_names:

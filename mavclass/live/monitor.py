@@ -33,7 +33,7 @@ from mavclass.live.vehicle import (
     _vehicles_of,
     _window_fill,
 )
-from mavclass.telemetry.motion import pitch_above_path_deg
+from mavclass.telemetry.motion import not_wing_borne
 from mavclass.telemetry.trim import trim_rows
 from mavclass.verdicts.evidence import AMBIGUOUS as AMBIGUOUS  # re-exported
 from mavclass.verdicts.validity import gate_windows, ground_reference
@@ -232,7 +232,7 @@ class Monitor:
         gamma = float(self.classifier.gamma)
         calibration = getattr(self.classifier, "calibration", None)
         verdicts = judge_windows(cls.losses, cls.informative, gate, self.class_names, gamma, calibration, self.config,
-                                 pitch_above_path_deg(batch.states))
+                                 not_wing_borne(batch.states))
         done = time.time()
         fresh = []
         j = len(due)  # the first evidence window in the batch

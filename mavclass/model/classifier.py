@@ -255,10 +255,10 @@ class Classifier:
         from mavclass.verdicts.verdict import judge_windows
 
         cls = self.classify(windows)
-        from mavclass.telemetry.motion import pitch_above_path_deg
+        from mavclass.telemetry.motion import not_wing_borne
 
         return judge_windows(cls.losses, cls.informative, gate_windows(windows), self.class_names, self.gamma,
-                             self.calibration, pitch_above_path=pitch_above_path_deg(windows.states)).labels
+                             self.calibration, wing_reasons=not_wing_borne(windows.states)).labels
 
     def classify(self, windows: WindowBatch, max_points: int | None = None) -> Classification:
         """Label every window of ``windows`` (batched: all classes in one forward pass)."""

@@ -78,6 +78,7 @@ def max_horizontal_speed(states: np.ndarray) -> np.ndarray:
 # where no wing can still carry the weight.
 WING_SPEED = 6.0  # m/s: samples slower than this say nothing of wing-borne flight
 PITCH_ABOVE_PATH_FLOOR = -5.0  # deg
+PITCH_ABOVE_PATH_CEILING = 25.0  # deg: beyond any wing's stall angle, no level flight on a wing
 
 
 def pitch_above_path_deg(states: np.ndarray) -> np.ndarray:
@@ -90,3 +91,27 @@ def pitch_above_path_deg(states: np.ndarray) -> np.ndarray:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         return np.nanmean(diff, axis=-1)
+
+
+def not_wing_borne(states: np.ndarray) -> list[str]:
+    """Why each window (..., W, T, 12) cannot be wing-borne flight ("" when it can, or is too slow
+    to say): a wing flies nose first (a crab in a crosswind stays well under 90 deg, and no
+    wind blows a flying plane backwards at WING_SPEED), nose at or above its path, below stall."""
+    s = np.asarray(states, dtype=np.float64).reshape(-1, *np.shape(states)[-2:])
+    nose = pitch_above_path_deg(s)
+    vh = np.hypot(s[..., 3], s[..., 4])
+    fast = vh > WING_SPEED
+    along = np.cos(s[..., 8]) * s[..., 3] + np.sin(s[..., 8]) * s[..., 4]  # ground velocity along the nose
+    out = []
+    for w in range(len(s)):
+        if not fast[w].any():
+            out.append("")
+        elif np.mean(along[w][fast[w]] < 0.0) > 0.5:
+            out.append("flies tail first at speed")
+        elif nose[w] < PITCH_ABOVE_PATH_FLOOR:
+            out.append(f"flies {-nose[w]:.0f} deg nose down below its flight path")
+        elif nose[w] > PITCH_ABOVE_PATH_CEILING:
+            out.append(f"flies {nose[w]:.0f} deg nose up above its flight path (beyond any wing's stall)")
+        else:
+            out.append("")
+    return out

@@ -11,12 +11,14 @@ The model, for steady 1-s bins of a window (small accelerations, slow rates):
 the thrust direction's horizontal lean in the yaw-aligned frame,
 u = -tan(pitch) forward and w = tan(roll) / cos(pitch) right, is
 
-    [u, w] = R(yaw)^T (a / g + K v + c) + [u0, w0]
+    [u, w] = R(yaw)^T a / g + diag(K_x, K_y) R(yaw)^T (v - wind) + [u0, w0]
 
-with ``a`` and ``v`` the horizontal acceleration and ground velocity (NED),
-``K v + c`` a linear drag against the air (``c = -K wind``: fixed in the world),
-and ``[u0, w0]`` a body-fixed offset: the hover trim (w0) plus any level error
-of the attitude estimate. It is linear in (w0, u0, c_N, c_E, K), so a window
+with ``a`` and ``v`` the horizontal acceleration and ground velocity (NED), a
+linear drag against the air with its own slope forward and sideways (a
+fuselage drags more sideways), the wind fixed in the world, and ``[u0, w0]`` a
+body-fixed offset: the hover trim (w0) plus any level error of the attitude
+estimate. It is linear in (w0, u0, K_x, K_y and the four products of the slopes
+with the wind's components), so a window
 contributes its normal-equation sums and a flight adds them up, bounded, live
 or from a log (:mod:`mavclass.verdicts.trim_evidence` solves and judges them).
 """
@@ -30,7 +32,7 @@ import numpy as np
 from mavclass.telemetry.state import PITCH, RATES, ROLL, VELOCITY, YAW
 
 G = 9.80665
-N_PARAMS = 5  # w0, u0, c_N, c_E, K
+N_PARAMS = 8  # w0, u0, forward wind lean (N, E), side wind lean (N, E), K_x, K_y
 BIN_SECONDS = 1.0  # bins about as long as the autopilot's attitude loop settles: residuals close to independent
 MAX_TILT_DEG = 35.0  # beyond it the small-lean model and the drag law stop holding
 MAX_ACCEL = 3.0  # m/s^2, horizontal: steady enough that the lean is trim, wind and drag
@@ -91,8 +93,10 @@ def trim_rows(states: np.ndarray, derivatives: np.ndarray, rate: float) -> TrimR
     u = -np.tan(pitch) - (c * an + s_ * ae)
     wv = np.tan(roll) / np.cos(pitch) - (-s_ * an + c * ae)
     zero, one = np.zeros_like(c), np.ones_like(c)
-    x_u = np.stack([zero, one, c, s_, c * vn + s_ * ve], axis=-1)  # (W, B, 5)
-    x_w = np.stack([one, zero, -s_, c, -s_ * vn + c * ve], axis=-1)
+    # body-axis drag, forward and sideways apart: K_x (R^T (v - wind))_x and K_y (...)_y; the wind
+    # terms (K_x wind, K_y wind) are four unknown constants beside the two slopes and the offsets
+    x_u = np.stack([zero, one, c, s_, zero, zero, c * vn + s_ * ve, zero], axis=-1)  # (W, B, 8)
+    x_w = np.stack([one, zero, zero, zero, -s_, c, zero, -s_ * vn + c * ve], axis=-1)
     m = steady[..., None]
     x_u, x_w = np.where(m, x_u, 0.0), np.where(m, x_w, 0.0)
     u, wv = np.where(steady, u, 0.0), np.where(steady, wv, 0.0)

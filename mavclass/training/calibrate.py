@@ -10,6 +10,7 @@ for what is fitted.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +25,7 @@ from mavclass.verdicts.calibration import (
     residual_limits,
 )
 from mavclass.verdicts.evidence import covered_windows
-from mavclass.verdicts.trim_evidence import fit_se_scale, pool_flight
+from mavclass.verdicts.trim_evidence import TrimFit, fit_se_scale, fit_wind_fraction, pool_flight
 from mavclass.verdicts.validity import gate_windows
 from mavclass.verdicts.verdict import DEFAULT_CONFIG
 
@@ -46,20 +47,31 @@ def calibration_windows(class_names: list[str], per_class: int, seed: int, fligh
     return lw, data_seed
 
 
-def _trim_se_scale(lw, use: np.ndarray, names: list[str], zero_trim: str = "quadcopter") -> float:
-    """The roll-trim fit's standard-error scale from held-out multirotor flights, whose true body
-    trim is zero in the simulator (mavclass.verdicts.trim_evidence)."""
-    if zero_trim not in names:
-        return 0.0
+def _trim_fits(lw, use: np.ndarray, names: list[str], se_scale: float = 1.0) -> list[tuple[TrimFit, str]]:
+    """Each held-out rotorcraft flight's roll-trim fit with its true class."""
     rows = trim_rows(lw.windows.states, lw.windows.derivatives, lw.windows.rate)
     t_start = np.asarray(lw.windows.t_start, dtype=float)
-    fits = []
-    for g in np.unique(lw.groups[use & (lw.labels == names.index(zero_trim))]):
+    rotor = [names.index(c) for c in DEFAULT_CONFIG.rotorcraft if c in names]
+    out = []
+    for g in np.unique(lw.groups[use & np.isin(lw.labels, rotor)]):
         idx = np.nonzero(use & (lw.groups == g))[0]
-        fit = pool_flight(rows, idx, t_start, float(lw.windows.seconds)).fit()
+        fit = pool_flight(rows, idx, t_start, float(lw.windows.seconds)).fit(se_scale)
         if fit is not None:
-            fits.append(fit)
-    return fit_se_scale(fits)
+            out.append((fit, names[int(lw.labels[idx[0]])]))
+    return out
+
+
+def _trim_calibration(lw, use: np.ndarray, names: list[str], log_fits: list[tuple[TrimFit, str]]
+                      ) -> tuple[float, float]:
+    """(se scale, wind fraction) of the roll-trim evidence: the scale from held-out simulated
+    multirotors (true trim zero), the wind fraction so that no held-out rotorcraft flight,
+    simulated or from the labelled logs, is confidently wrong by its trim alone."""
+    if "quadcopter" not in names or "helicopter" not in names:
+        return 0.0, 0.0
+    scale = fit_se_scale([f for f, c in _trim_fits(lw, use, names) if c == "quadcopter"])
+    fits = [(replace(f, se_deg=f.se_deg * scale), c) for f, c in _trim_fits(lw, use, names)]
+    fits += [(replace(f, se_deg=f.se_deg * scale), c) for f, c in log_fits]
+    return scale, fit_wind_fraction([f for f, _ in fits], [c == "helicopter" for _, c in fits])
 
 
 def log_calibration_losses(classifier, truth_csv: str, hop: float = 0.5) -> tuple[np.ndarray, np.ndarray, dict]:
@@ -77,7 +89,7 @@ def log_calibration_losses(classifier, truth_csv: str, hop: float = 0.5) -> tupl
     if not {"file", "class"} <= set(table.columns):
         raise ValueError(f"{truth_csv}: expected columns file,class")
     base = Path(truth_csv).resolve().parent
-    losses, truth, used = [], [], 0
+    losses, truth, used, fits = [], [], 0, []
     for file, cls in zip(table["file"], table["class"], strict=True):
         if cls not in names:
             continue
@@ -94,10 +106,16 @@ def log_calibration_losses(classifier, truth_csv: str, hop: float = 0.5) -> tupl
             keep = np.asarray(res.informative, bool) & np.array([not g for g in gate]) & np.isfinite(res.losses).all(1)
             losses.append(res.losses[keep])
             truth.append(np.full(int(keep.sum()), names.index(cls)))
+            if cls in DEFAULT_CONFIG.rotorcraft and keep.any():
+                rows = trim_rows(wb.states, wb.derivatives, wb.rate)
+                fit = pool_flight(rows, np.nonzero(keep)[0], np.asarray(wb.t_start, float), wb.seconds).fit()
+                if fit is not None:
+                    fits.append((fit, cls))
         used += 1
     if not losses:
-        return np.zeros((0, len(names))), np.zeros(0, int), {"logs": 0}
-    return np.concatenate(losses), np.concatenate(truth), {"logs": used, "truth": str(truth_csv)}
+        return np.zeros((0, len(names))), np.zeros(0, int), {"logs": 0, "trim_fits": []}
+    return (np.concatenate(losses), np.concatenate(truth),
+            {"logs": used, "truth": str(truth_csv), "trim_fits": fits})
 
 
 def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seconds: float = 60.0,
@@ -118,7 +136,7 @@ def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seco
         raise ValueError("calibration flights gave no informative window of some class; use more flights")
     temperature = fit_temperature(losses, truth, classifier.gamma)
     log_losses, log_truth_idx, log_info = (log_calibration_losses(classifier, log_truth) if log_truth
-                                           else (np.zeros((0, len(names))), np.zeros(0, int), {}))
+                                           else (np.zeros((0, len(names))), np.zeros(0, int), {"trim_fits": []}))
     limits = residual_limits(np.concatenate([losses, log_losses]), np.concatenate([truth, log_truth_idx]), names)
     best = np.argmin(losses, axis=1)
     familiar = losses[np.arange(len(best)), best] <= np.array([limits[names[b]] for b in best])
@@ -142,11 +160,11 @@ def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seco
         fl = np.isin(flight_truth_a, split)
         split_a = fit_flight_exponent(means_a[fl][:, split], covered_a[fl],
                                       np.array([remap[t] for t in flight_truth_a[fl]]), classifier.gamma, split_t)
-    trim_scale = _trim_se_scale(lw, use, names)
+    trim_scale, wind_fraction = _trim_calibration(lw, use, names, log_info.pop("trim_fits", []))
     coarse = fit_coarse_ratio(np.concatenate([losses, log_losses]), np.concatenate([truth, log_truth_idx]), names,
                               split_classes)
     return Calibration(
-        trim_se_scale=trim_scale, coarse_ratio=coarse,
+        trim_se_scale=trim_scale, trim_wind_fraction=wind_fraction, coarse_ratio=coarse,
         window_temperature=temperature, flight_exponent=exponent, floor=1.0 / (len(means) + 1),
         residual_limit=limits, split_classes=[names[i] for i in split] if len(split) >= 2 else [],
         split_temperature=split_t, split_exponent=split_a,

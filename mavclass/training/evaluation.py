@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from mavclass.model.classifier import AMBIGUOUS, Classification, Classifier
-from mavclass.telemetry.motion import HORIZONTAL_STILL, max_horizontal_speed, pitch_above_path_deg
+from mavclass.telemetry.motion import HORIZONTAL_STILL, max_horizontal_speed, not_wing_borne
 from mavclass.training.noise import PAPER_LEVELS, add_paper_noise, component_std
 from mavclass.training.sources import LabelledWindows
 from mavclass.verdicts.calibration import Calibration, reliability
@@ -74,7 +74,7 @@ def verdict_scores(result: Classification, lw: LabelledWindows, gamma: float, ca
     names = lw.class_names
     inf = np.asarray(result.informative, dtype=bool)
     verdicts = judge_windows(result.losses, inf, [""] * len(inf), names, gamma, calibration, config,
-                             pitch_above_path_deg(lw.windows.states))
+                             not_wing_borne(lw.windows.states))
     truth = np.asarray([names[i] for i in lw.labels], dtype=object)
     labels = np.asarray(verdicts.labels, dtype=object)
     conf = np.asarray(verdicts.confidences, dtype=float)

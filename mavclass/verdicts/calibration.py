@@ -56,6 +56,8 @@ class Calibration:
     # an unfamiliar window whose other kind (fixed-wing against rotorcraft) fits this many times worse
     # still says which kind it is (mavclass.verdicts.verdict.coarse_answer); 0: off
     coarse_ratio: float = 0.0
+    # share of the fitted wind lean added to the trim fit's model error (trim_evidence.helicopter_share)
+    trim_wind_fraction: float = 0.0
 
     @property
     def fitted(self) -> bool:
@@ -77,7 +79,8 @@ class Calibration:
             limits = ", ".join(f"{c} {v:.3g}" for c, v in self.residual_limit.items())
             lines.append(f"residual limits (beyond them a window is unfamiliar): {limits}")
         if self.trim_se_scale:
-            lines.append(f"roll-trim standard-error scale {self.trim_se_scale:.3g}")
+            lines.append(f"roll-trim standard-error scale {self.trim_se_scale:.3g}, wind fraction "
+                         f"{self.trim_wind_fraction:.3g} (the tail rotor's evidence over whole flights)")
         if self.coarse_ratio:
             lines.append(f"coarse ratio {self.coarse_ratio:.3g} (an unfamiliar window still says its kind)")
         if scalars:
@@ -97,7 +100,8 @@ class Calibration:
                   {str(k): float(v) for k, v in dict(doc.get("residual_limit", {})).items()},
                   [str(c) for c in doc.get("split_classes", [])], float(doc.get("split_temperature", 1.0)),
                   float(doc.get("split_exponent", 1.0)), dict(doc.get("fitted_on", {})),
-                  float(doc.get("trim_se_scale", 0.0)), float(doc.get("coarse_ratio", 0.0)))
+                  float(doc.get("trim_se_scale", 0.0)), float(doc.get("coarse_ratio", 0.0)),
+                  float(doc.get("trim_wind_fraction", 0.0)))
         if not (math.isfinite(cal.window_temperature) and cal.window_temperature > 0):
             raise ValueError(f"window_temperature must be positive, got {cal.window_temperature}")
         if not (0.0 <= cal.flight_exponent <= 1.0):
@@ -110,6 +114,8 @@ class Calibration:
             raise ValueError(f"split_exponent must lie in [0, 1], got {cal.split_exponent}")
         if not (math.isfinite(cal.trim_se_scale) and 0.0 <= cal.trim_se_scale <= 100.0):
             raise ValueError(f"trim_se_scale must lie in [0, 100], got {cal.trim_se_scale}")
+        if not (math.isfinite(cal.trim_wind_fraction) and 0.0 <= cal.trim_wind_fraction <= 5.0):
+            raise ValueError(f"trim_wind_fraction must lie in [0, 5], got {cal.trim_wind_fraction}")
         if not (math.isfinite(cal.coarse_ratio) and cal.coarse_ratio >= 0.0):
             raise ValueError(f"coarse_ratio must be finite and >= 0, got {cal.coarse_ratio}")
         if any(not (math.isfinite(v) and v > 0) for v in cal.residual_limit.values()):

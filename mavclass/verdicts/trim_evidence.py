@@ -2,15 +2,15 @@
 
 A flight's steady bins (:mod:`mavclass.telemetry.trim`) are pooled into one
 least-squares fit of a body-fixed lean (w0: right, u0: forward) beside a
-world-fixed wind lean and a drag slope. Only a flight whose heading changes
+world-fixed wind and forward and sideways drag slopes. Only a flight whose heading changes
 separates the two; the fit's own covariance says how well it did, so a flight
 flown on one heading gives no evidence, and the evidence grows as headings
 accumulate (live "since seen" and whole logs alike).
 
 The classes' trims are physical, not fitted to any log:
 - a multirotor has no body-fixed side force: w0 is the level error of its
-  attitude estimate, sd ``LEVEL_SD_DEG`` = 0.8 deg (an accelerometer level
-  calibration and AHRS_TRIM leave about +-1.5 deg at most);
+  attitude estimate, sd ``LEVEL_SD_DEG`` = 0.7 deg (an accelerometer level
+  calibration and AHRS_TRIM leave about +-1.4 deg at 2 sd);
 - a single-rotor helicopter hangs at its hover roll trim against the tail
   rotor: ArduPilot's ATC_HOVR_ROL_TRM defaults to 3 deg (range 0-10; SITL
   TradHeli flights fit 2.7-5.1 deg), either sign with the rotor's direction:
@@ -34,7 +34,7 @@ import numpy as np
 
 from mavclass.telemetry.trim import HEADING_BINS, N_PARAMS, TrimRows, heading_spread_deg
 
-LEVEL_SD_DEG = 0.8
+LEVEL_SD_DEG = 0.7
 HELI_TRIM_DEG = (1.0, 7.0)
 MAX_TRIM_DEG = 8.0
 MODEL_SD_DEG = 0.5
@@ -50,10 +50,12 @@ class TrimFit:
     pitch_trim_deg: float
     steady_seconds: float
     heading_spread_deg: float
+    wind_lean_deg: float = 0.0  # the world-fixed lean the wind gave (its drag against the air)
 
     def to_dict(self) -> dict:
         return {"roll_trim_deg": self.roll_trim_deg, "se_deg": self.se_deg, "pitch_trim_deg": self.pitch_trim_deg,
-                "steady_seconds": self.steady_seconds, "heading_spread_deg": self.heading_spread_deg}
+                "steady_seconds": self.steady_seconds, "heading_spread_deg": self.heading_spread_deg,
+                "wind_lean_deg": self.wind_lean_deg}
 
 
 @dataclass
@@ -91,8 +93,9 @@ class TrimEvidence:
         sigma2 = sse / max(self.rows - N_PARAMS, 1.0)
         var = sigma2 * max(float(cov[0, 0]), 0.0)
         se = se_scale * math.sqrt(var)
+        wind = math.degrees(math.atan(math.sqrt(float(np.sum(beta[2:6] ** 2)) / 2.0)))
         return TrimFit(math.degrees(math.atan(beta[0])), math.degrees(se), math.degrees(math.atan(-beta[1])),
-                       self.rows / 2.0, heading_spread_deg(self.headings))
+                       self.rows / 2.0, heading_spread_deg(self.headings), wind)
 
 
 def _normal(x: float, mu: float, sd: float) -> float:
@@ -106,14 +109,18 @@ def _uniform_normal(x: float, lo: float, hi: float, sd: float) -> float:
     return float(norm.cdf((hi - x) / sd) - norm.cdf((lo - x) / sd)) / (hi - lo)
 
 
-def helicopter_share(fit: TrimFit | None) -> float:
-    """P(helicopter | the fit) against a multirotor, from even odds (0.5 when the fit says nothing)."""
+def helicopter_share(fit: TrimFit | None, wind_fraction: float = 0.0) -> float:
+    """P(helicopter | the fit) against a multirotor, from even odds (0.5 when the fit says nothing).
+    ``wind_fraction`` (the calibration's ``trim_wind_fraction``): the share of the wind's lean the
+    model may miss, added to its error (in strong wind a helicopter's tail thrust and a
+    multirotor's drag change with the heading to the wind, which the linear drag law leaves out)."""
     if fit is None or not math.isfinite(fit.roll_trim_deg) or not math.isfinite(fit.se_deg):
         return 0.5
     x = fit.roll_trim_deg
     if abs(x) > MAX_TRIM_DEG:
         return 0.5
-    sd = math.sqrt(LEVEL_SD_DEG**2 + fit.se_deg**2 + MODEL_SD_DEG**2)
+    wind = wind_fraction * (fit.wind_lean_deg if math.isfinite(fit.wind_lean_deg) else 0.0)
+    sd = math.sqrt(LEVEL_SD_DEG**2 + fit.se_deg**2 + MODEL_SD_DEG**2 + wind**2)
     quad = _normal(x, 0.0, sd)
     lo, hi = HELI_TRIM_DEG
     heli = 0.5 * (_uniform_normal(x, lo, hi, sd) + _uniform_normal(-x, lo, hi, sd))
@@ -160,3 +167,17 @@ def fit_se_scale(fits: list[TrimFit], floor: float = 1.0) -> float:
     if len(z) < 5:
         return floor
     return float(max(1.4826 * np.median(np.abs(z - np.median(z))), floor))
+
+
+def fit_wind_fraction(fits: list[TrimFit], is_heli: list[bool], confident: float = 0.9,
+                      grid: tuple[float, ...] = tuple(np.round(np.arange(0.0, 0.61, 0.025), 3))) -> float:
+    """The smallest wind fraction with which no held-out rotorcraft flight's trim alone is
+    confidently wrong (simulated and SITL flights with their true class)."""
+    for frac in grid:
+        wrong = 0
+        for fit, heli in zip(fits, is_heli, strict=True):
+            p = helicopter_share(fit, frac)
+            wrong += (p >= confident and not heli) or (p <= 1.0 - confident and heli)
+        if not wrong:
+            return float(frac)
+    return float(grid[-1])

@@ -31,7 +31,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mavclass.telemetry.motion import PITCH_ABOVE_PATH_FLOOR
 from mavclass.verdicts.calibration import Calibration, flight_probabilities, window_probabilities
 from mavclass.verdicts.evidence import AMBIGUOUS, Evidence
 from mavclass.verdicts.trim_evidence import (
@@ -133,12 +132,12 @@ class WindowVerdicts:
 
 def judge_windows(losses: np.ndarray, informative: np.ndarray, gate: Sequence[str], class_names: Sequence[str],
                   gamma: float, calibration: Calibration | None = None,
-                  config: VerdictConfig = DEFAULT_CONFIG, pitch_above_path: np.ndarray | None = None) -> WindowVerdicts:
+                  config: VerdictConfig = DEFAULT_CONFIG, wing_reasons: Sequence[str] | None = None) -> WindowVerdicts:
     """Window verdicts from per-class losses (W, C), data-based informativeness and gate reasons.
 
-    ``pitch_above_path`` (W,) deg (:func:`mavclass.telemetry.motion.pitch_above_path_deg`): a window
-    the fixed-wing fits best but flown nose down below its path is not wing-borne flight (a
-    helicopter or multirotor at speed), so it is ``unfamiliar``, never fixed-wing evidence."""
+    ``wing_reasons`` (:func:`mavclass.telemetry.motion.not_wing_borne`): a window the fixed-wing fits
+    best but flown in a way no wing flies (nose down below its path, tail first, beyond stall) is
+    a rotorcraft at speed, so it is ``unfamiliar``, never fixed-wing evidence."""
     cal = calibration or Calibration()
     losses = np.asarray(losses, dtype=float).reshape(-1, len(class_names))
     n, n_cls = losses.shape
@@ -175,11 +174,10 @@ def judge_windows(losses: np.ndarray, informative: np.ndarray, gate: Sequence[st
                 reasons.append(why)
                 continue
             verdict, c = decide(dict(zip(class_names, probs[w], strict=True)), config)
-            nose = float(pitch_above_path[w]) if pitch_above_path is not None else math.nan
-            if verdict not in (*config.rotorcraft, ROTORCRAFT) and nose < PITCH_ABOVE_PATH_FLOOR:
+            wing = wing_reasons[w] if wing_reasons is not None else ""
+            if verdict not in (*config.rotorcraft, ROTORCRAFT) and wing:
                 labels.append(UNFAMILIAR)
-                reasons.append(f"fits {verdict} best but flies {-nose:.0f} deg nose down below its flight path: "
-                               "not wing-borne (a rotorcraft at speed)")
+                reasons.append(f"fits {verdict} best but {wing}: not wing-borne (a rotorcraft at speed)")
                 continue
             labels.append(verdict)
             conf[w] = c
@@ -309,7 +307,7 @@ def judge_vehicle(ev: VehicleEvidence, class_names: Sequence[str], gamma: float,
     p = flight_probabilities(ev.sums / ev.windows, ev.covered, gamma, cal, class_names)
     probs = {c: float(v) for c, v in zip(class_names, p, strict=True)}
     if cal.trim_se_scale > 0 and len(config.rotorcraft) == 2:  # the tail rotor's evidence, when calibrated
-        probs = split_rotorcraft(probs, helicopter_share(fit), *config.rotorcraft)
+        probs = split_rotorcraft(probs, helicopter_share(fit, cal.trim_wind_fraction), *config.rotorcraft)
     label, confidence = decide(probs, config)
     return out(label, confidence, probs, "", is_mismatch(declared_class, label, confidence, class_names, config))
 
