@@ -357,11 +357,17 @@ def test_replay_gives_the_same_labels_as_label_and_records_the_telemetry(tmp_pat
     lab = runner.invoke(cli, ["label", str(SPOOF_LOG), "--format", "json"])
     assert lab.exit_code == 0, lab.output
     expected = {r["system_id"]: (r["label"], r["mismatch"]) for r in json.loads(lab.output)}
-    got = {}
+    got, windows = {}, {}
     for sysid in expected:
         votes = Counter(ln["label"] for ln in lines if ln["system_id"] == sysid and ln["label"] != "ambiguous")
-        got[sysid] = votes.most_common(1)[0][0] if votes else None
+        windows[sysid] = votes.most_common(1)[0][0] if votes else None
+        got[sysid] = [ln["flight_label"] for ln in lines if ln["system_id"] == sysid][-1]
+    # the "since seen" verdict at the end is label's verdict (it pools the flight-level trim evidence
+    # too, so it may name a rotorcraft class where the windows say rotorcraft); the windows agree
+    # with it at the coarse level
     assert got == {k: v[0] for k, v in expected.items()}, (got, expected)
+    coarse = {"quadcopter": "rotorcraft", "helicopter": "rotorcraft"}
+    assert {k: coarse.get(v, v) for k, v in windows.items()} == {k: coarse.get(v[0], v[0]) for k, v in expected.items()}
     recorded = read_tlog(rec)
     assert sorted(k[0] for k in recorded) == sorted(expected)
     original = read_tlog(SPOOF_LOG)
