@@ -89,18 +89,20 @@ def fly(classifier: Classifier, per_class: int, seconds: float, rate: float, see
                 "confidence": row["confidence"], "p_helicopter": row.get("p_helicopter", np.nan),
                 "trim_deg": row["roll_trim_deg"], "trim_se_deg": row["roll_trim_se_deg"],
                 "heading_spread_deg": row["heading_spread_deg"], "true_trim_deg": float(truth_trim[f]),
-                "p_heli_trim": _share(row) if np.isfinite(row["roll_trim_deg"]) else 0.5,
-                "p_heli_oracle": helicopter_share(fit_o),
+                "p_heli_trim": _share(row, cal.trim_wind_fraction) if np.isfinite(row["roll_trim_deg"]) else 0.5,
+                "p_heli_oracle": helicopter_share(fit_o, cal.trim_wind_fraction),
                 "wind": float(np.linalg.norm(mf.wind_estimate[f][:2])),
             })
     return rows
 
 
-def _share(row: dict) -> float:
+def _share(row: dict, wind_fraction: float) -> float:
+    """The trim evidence alone (no network), as the verdict layer weighs it; the label row carries
+    no wind lean, so this is the calm-air reading of the fit."""
     from mavclass.verdicts.trim_evidence import TrimFit
 
     return helicopter_share(TrimFit(row["roll_trim_deg"], row["roll_trim_se_deg"], 0.0, 0.0,
-                                    row["heading_spread_deg"]))
+                                    row["heading_spread_deg"]), wind_fraction)
 
 
 def score(df: pd.DataFrame) -> dict:
