@@ -261,7 +261,9 @@ def test_the_report_is_one_file_with_no_external_reference_and_pinned_scripts(tm
     assert [len(log["vehicles"]) for log in data["logs"]] == [3, 1, 1]
     assert all(log["vehicles"][0]["why"] for log in data["logs"][1:])
     vehicles = data["logs"][0]["vehicles"]
-    assert [v["row"]["label"] for v in vehicles] == ["rotorcraft", "fixed-wing", "rotorcraft"]
+    labels = [v["row"]["label"] for v in vehicles]  # the rotorcraft: unresolved, or named right (issue 20)
+    assert labels[0] in ("rotorcraft", "quadcopter") and labels[1] == "fixed-wing"
+    assert labels[2] in ("rotorcraft", "helicopter")
     assert vehicles[1]["row"]["mismatch"] and vehicles[1]["track"]["east"] and vehicles[1]["timeline"]["windows"] == 10
     assert math.isfinite(sum(x for x in vehicles[1]["track"]["east"] if x is not None))
 

@@ -151,8 +151,8 @@ def test_report_opens_offline_and_shows_every_vehicle_and_verdict(tmp_path):
         by = {(log, sys): (verdict, cls) for log, sys, verdict, cls in rows}
         assert len(rows) == 4, rows
         assert by[("three-vehicles-spoof.tlog", "2")] == ("fixed-wing", "mismatch")
-        for sys in ("1", "3"):
-            assert by[("three-vehicles-spoof.tlog", sys)][0] == "rotorcraft"
+        for sys, named in (("1", "quadcopter"), ("3", "helicopter")):  # unresolved, or named right (issue 20)
+            assert by[("three-vehicles-spoof.tlog", sys)][0] in ("rotorcraft", named)
         hostile_name = next(log for log, _ in by if log != "three-vehicles-spoof.tlog")
         assert hostile_name.startswith("<script>") and by[(hostile_name, "1")][0] == "fixed-wing"
         assert page.evaluate("window.__pwned") is None
