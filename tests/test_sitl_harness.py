@@ -136,7 +136,10 @@ def test_tiny_sitl_quad_flight_writes_real_time_logs(tmp_path) -> None:
     assert lpn > 100 and beats > 30 and len(att) > 100
     assert np.all(np.diff(stamps) >= 0)  # never back in time
     att_arr = np.array(att)
-    assert np.all(np.diff(att_arr[:, 0]) > 0)
+    steps = np.diff(att_arr[:, 0])
+    # the firmware may send an ATTITUDE twice with one time_boot_ms (a stream and a message interval
+    # both due): the same vehicle time, never an earlier one
+    assert np.all(steps >= 0) and np.mean(steps > 0) > 0.98
     # record stamps follow the vehicle's clock, not the host's compressed receive times
     np.testing.assert_allclose(np.diff(att_arr[:, 0]), np.diff(att_arr[:, 1]), atol=2e-3)
     span = att_arr[-1, 0] - att_arr[0, 0]
