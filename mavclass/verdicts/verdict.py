@@ -56,6 +56,7 @@ class VerdictConfig:
     vtol_min_windows: int = 3  # confident windows of each phase before a vehicle is called a VTOL
     vtol_min_share: float = 0.15  # ... and each phase's share of the evidence windows
     coarse_agreement: float = 0.9  # share of a mostly unfamiliar vehicle's windows that must agree on the kind
+    coarse_min_windows: int = 3  # ... and at least this many of them
 
 
 DEFAULT_CONFIG = VerdictConfig()
@@ -294,7 +295,7 @@ def judge_vehicle(ev: VehicleEvidence, class_names: Sequence[str], gamma: float,
         top, k = ev.invalid_reasons.most_common(1)[0] if ev.invalid_reasons else ("not flight data", 0)
         return out(INVALID, reason=f"{top} ({k} of {ev.judged} windows)")
     if unfamiliar > ev.windows:
-        said = _coarse_despite_unfamiliar(ev, unfamiliar, class_names, config)
+        said = _coarse_despite_unfamiliar(ev, unfamiliar, config)
         if said is not None:
             return out(said[0], reason=said[1])
         return out(UNFAMILIAR, reason=f"{unfamiliar} of {unfamiliar + ev.windows} judged windows fit no class "
@@ -312,7 +313,7 @@ def judge_vehicle(ev: VehicleEvidence, class_names: Sequence[str], gamma: float,
     return out(label, confidence, probs, "", is_mismatch(declared_class, label, confidence, class_names, config))
 
 
-def _coarse_despite_unfamiliar(ev: VehicleEvidence, unfamiliar: int, class_names: Sequence[str],
+def _coarse_despite_unfamiliar(ev: VehicleEvidence, unfamiliar: int,
                                config: VerdictConfig) -> tuple[str, str] | None:
     """(verdict, reason) when a mostly unfamiliar vehicle's windows still agree on the coarse kind
     (docs/verdicts.md: the dynamics are unfamiliar, the kind is not); None otherwise. Its confidence
@@ -320,12 +321,12 @@ def _coarse_despite_unfamiliar(ev: VehicleEvidence, unfamiliar: int, class_names
     if not ev.unfamiliar_coarse:
         return None
     group, k = ev.unfamiliar_coarse.most_common(1)[0]
-    if k < config.vtol_min_windows or k < config.coarse_agreement * unfamiliar:
+    if k < config.coarse_min_windows or k < config.coarse_agreement * unfamiliar:
         return None
     if any(c != group for c in ev.phases):  # a confident phase of the other kind: not one clear answer
         return None
     return group, (f"dynamics unfamiliar in {unfamiliar} of {unfamiliar + ev.windows} judged windows (beyond the "
-                   f"residuals of simulated flights), but {k} of them fit {group} far better than the other "
+                   f"residuals of held-out calibration flights), but {k} of them fit {group} far better than the other "
                    "kind; not calibrated as a probability, so no MISMATCH")
 
 
