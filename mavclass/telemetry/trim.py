@@ -43,7 +43,7 @@ HEADING_BINS = 36  # 10-deg sectors: how much of the compass the steady flight c
 
 @dataclass
 class TrimRows:
-    """Per-window normal-equation sums: ``xtx`` (W, 5, 5), ``xty`` (W, 5), ``yty`` (W,), ``rows`` (W,)
+    """Per-window normal-equation sums: ``xtx`` (W, 8, 8), ``xty`` (W, 8), ``yty`` (W,), ``rows`` (W,)
     (two rows per steady bin), and the headings of the steady bins as (W, HEADING_BINS) counts."""
 
     xtx: np.ndarray
