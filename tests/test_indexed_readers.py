@@ -17,7 +17,7 @@ import pytest
 from mavclass.bench.hostile_inputs import corrupt_log
 from mavclass.telemetry.dataflash import read_dataflash, read_dataflash_decoded
 from mavclass.telemetry.errors import TelemetryFileError
-from mavclass.telemetry.tlog_index import x25_crc
+from mavclass.telemetry.tlog_frames import x25_crc
 from mavclass.telemetry.tlog_reader import read_tlog, read_tlog_decoded
 from mavclass.telemetry.ulog import read_ulog
 

@@ -41,12 +41,10 @@ import sys
 from typing import Any
 
 import numpy as np
-from numpy.lib.stride_tricks import sliding_window_view
 
 from mavclass.telemetry.errors import TelemetryFileError
 from mavclass.telemetry.geo import valid_fix
 from mavclass.telemetry.routing import (
-    ATTITUDE,
     BAD,
     DATA_KINDS,
     GLOBAL,
@@ -58,191 +56,25 @@ from mavclass.telemetry.routing import (
     SystemParameters,
     declares_vehicle,
 )
+from mavclass.telemetry.tlog_frames import (
+    DATA_FIELDS,
+    MARKER_V1,
+    MARKER_V2,
+    RESCAN_S,
+    WINDOW,
+    Dialect,
+    IrregularFile,
+    RecordBlock,
+    dialect_of,
+    walk_records,
+)
 from mavclass.telemetry.track import FILE_CAPACITY, Track
-
-WINDOW = 1 << 20
-"""Bytes of the file walked and converted at a time (bounds the per-block copies and arrays)."""
-MARKER_V1, MARKER_V2 = 0xFE, 0xFD
-SIGNED = 0x01  # MAVLINK_IFLAG_SIGNED
-RESCAN_S = 3 * 24 * 60 * 60  # pymavlink re-scans a record time this far from the last good one after bad data
-_NP = {"B": "u1", "b": "i1", "H": "<u2", "h": "<i2", "I": "<u4", "i": "<i4", "Q": "<u8", "q": "<i8",
-       "f": "<f4", "d": "<f8"}
-_DATA_FIELDS = {
-    POSITION: ("time_boot_ms", "x", "y", "z", "vx", "vy", "vz"),
-    ATTITUDE: ("time_boot_ms", "roll", "pitch", "yaw", "rollspeed", "pitchspeed", "yawspeed"),
-    GLOBAL: ("time_boot_ms", "lat", "lon", "alt", "vx", "vy", "vz"),
-}
-
-
-class _Irregular(Exception):
-    """The file is not framed as a clean walk reads it: pymavlink must decode it message by message."""
-
-
-def x25_crc(rows: np.ndarray, extra: np.ndarray) -> np.ndarray:
-    """CRC-16/MCRF4XX (MAVLink's X.25) of each row of bytes followed by its ``crc_extra`` byte, vectorised
-    over the rows: the loop runs over the (few dozen) columns, not over the records."""
-    crc = np.full(rows.shape[0], 0xFFFF, dtype=np.uint16)
-    tmp = np.empty_like(crc)
-    for col in (*np.ascontiguousarray(rows.T), extra):
-        np.bitwise_xor(col, crc, out=tmp, casting="unsafe")
-        tmp &= 0xFF
-        tmp ^= (tmp << 4) & 0xFF
-        crc = (crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)
-    return crc
-
-
-def _walk(buf: bytes, base: int, n: int, o: int, expect: int) -> tuple[list[int], int, int, bool]:
-    """Record starts from ``o`` as pymavlink's reader meets them, within ``buf`` (the file's bytes from
-    ``base``; ``n``: the file's size).
-
-    Returns (starts, end, expect, regular): ``end`` is where the walk stopped (the end of ``buf``, a
-    record cut by the file's end, the file's end), ``expect`` how many bytes pymavlink's parser reads
-    first for the next packet (8, or 12 after a MAVLink 2 packet), ``regular`` False when the record at
-    ``end`` is one pymavlink reads otherwise than a clean walk: no packet marker where one must be, or
-    a packet shorter than that first read (the parser reads ahead into the next record).
-    """
-    starts: list[int] = []
-    add = starts.append
-    last = base + len(buf)
-    while o + 11 <= last:
-        p = o - base
-        mk = buf[p + 8]
-        if mk == MARKER_V2:
-            size, nxt = buf[p + 9] + 12 + (13 if buf[p + 10] & SIGNED else 0), 12
-        elif mk == MARKER_V1:
-            size, nxt = buf[p + 9] + 8, 8
-        else:
-            return starts, o, expect, False
-        stop = o + 8 + size
-        if stop > last:
-            break  # the next window (or a packet the file's end cuts)
-        if size < expect and stop < n:
-            return starts, o, expect, False
-        add(o)
-        o = stop
-        expect = nxt
-    if last == n and 8 < n - o < 11 and buf[o - base + 8] not in (MARKER_V1, MARKER_V2):
-        return starts, o, expect, False
-    return starts, o, expect, True
-
-
-class _Dialect:
-    """What the reader needs of the pymavlink dialect the connection decodes with: known ids, their
-    ``crc_extra``, routing kinds, numpy dtypes of the bulk kinds, and the message classes."""
-
-    def __init__(self, mod: Any) -> None:
-        table = mod.mavlink_map
-        self.ignore_crc = bool(getattr(mod, "MAVLINK_IGNORE_CRC", 0))
-        self.header = mod.MAVLink_header
-        ids = np.array(sorted(i for i in table if 0 <= i < 1 << 24), dtype=np.int64)
-        self.known = ids
-        self.extra = np.array([table[i].crc_extra for i in ids], dtype=np.uint8)
-        self.kind = np.full(ids.shape[0], -1, dtype=np.int8)
-        self.names: dict[int, str] = {}
-        self.classes: dict[int, Any] = {}
-        self.dtypes: dict[int, np.dtype | None] = {}
-        for j, i in enumerate(ids.tolist()):
-            name = table[i].msgname
-            k = KIND.get(name)
-            if k is None or name == "BAD_DATA":
-                continue
-            self.kind[j] = k
-            self.names[k] = name
-            self.classes[k] = table[i]
-            self.dtypes[k] = _dtype(table[i], _DATA_FIELDS.get(k, ()))
-        if any(self.dtypes.get(k) is None for k in _DATA_FIELDS) or set(DATA_KINDS) - set(_DATA_FIELDS):
-            raise _Irregular("a data message this reader does not unpack (or its layout): decode them all")
-
-    def lookup(self, msgid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(known, kind, crc_extra) of each message id (kind -1: not routed)."""
-        j = np.minimum(np.searchsorted(self.known, msgid), self.known.shape[0] - 1)
-        known = self.known[j] == msgid
-        return known, np.where(known, self.kind[j], -1), self.extra[j]
-
-
-_DIALECTS: dict[str, _Dialect] = {}
-
-
-def _dtype(msgtype: Any, fields: tuple[str, ...]) -> np.dtype | None:
-    """The packed numpy dtype of a message's payload (wire order) from pymavlink's struct format,
-    or None for layouts with arrays or strings (those messages are decoded by pymavlink)."""
-    fmt = msgtype.unpacker.format
-    fmt = fmt.decode() if isinstance(fmt, bytes) else str(fmt)
-    chars = fmt.lstrip("<")
-    names = msgtype.ordered_fieldnames
-    if len(chars) != len(names) or any(c not in _NP for c in chars) or any(f not in names for f in fields):
-        return None
-    dt = np.dtype([(name, _NP[c]) for name, c in zip(names, chars, strict=True)])
-    return dt if dt.itemsize == msgtype.unpacker.size else None
-
-
-def _gather(u8: np.ndarray, start: np.ndarray, width: int) -> np.ndarray:
-    """(k, width) bytes from each start (every row inside the map), copied."""
-    return sliding_window_view(u8, width)[start]
-
-
-class _Block:
-    """One block of records: header fields, times, validity and routing kind, all arrays."""
-
-    def __init__(self, u8: np.ndarray, starts: list[int], dialect: _Dialect) -> None:
-        off = np.asarray(starts, dtype=np.int64)
-        self.off = off
-        v2 = u8[off + 8] == MARKER_V2
-        self.v2 = v2
-        self.plen = u8[off + 9].astype(np.int64)
-        self.hdr = np.where(v2, 10, 6)
-        flags = np.where(v2, u8[off + 10], 0).astype(np.int64)
-        self.flags = flags
-        self.size = self.hdr + self.plen + 2 + np.where(v2 & ((flags & SIGNED) != 0), 13, 0)
-        pick = np.where(v2, off + 12, off + 10)  # seq, then system, component
-        self.seq = u8[pick].astype(np.int64)
-        self.sys = u8[pick + 1].astype(np.int64)
-        self.comp = u8[pick + 2].astype(np.int64)
-        msgid = u8[pick + 3].astype(np.int64)
-        if v2.any():
-            w = off[v2]
-            msgid[v2] |= (u8[w + 16].astype(np.int64) << 8) | (u8[w + 17].astype(np.int64) << 16)
-        self.msgid = msgid
-        self.ts = _gather(u8, off, 8).view(">u8").reshape(-1).astype(np.float64) * 1.0e-6
-        known, kind, extra = dialect.lookup(msgid)
-        bad = v2 & ((flags & ~SIGNED) != 0)  # pymavlink: invalid incompat_flags -> BAD_DATA
-        check = known & ~bad
-        if not dialect.ignore_crc and check.any():
-            bad |= self._crc_bad(u8, check, extra)
-        self.bad = bad
-        self.kind = np.where(bad, -1, kind).astype(np.int8)
-
-    def _crc_bad(self, u8: np.ndarray, check: np.ndarray, extra: np.ndarray) -> np.ndarray:
-        """Records whose checksum disagrees (pymavlink's decode: BAD_DATA), for the ``check`` ones."""
-        out = np.zeros(self.off.shape[0], dtype=bool)
-        body = self.hdr - 1 + self.plen  # bytes after the marker that the checksum covers
-        for width in np.unique(body[check]).tolist():
-            rows = np.flatnonzero(check & (body == width))
-            start = self.off[rows] + 9
-            got = x25_crc(_gather(u8, start, width), extra[rows])
-            end = start + width
-            want = u8[end].astype(np.uint16) | (u8[end + 1].astype(np.uint16) << 8)
-            out[rows] = got != want
-        return out
-
-    def payload(self, u8: np.ndarray, rows: np.ndarray, dt: np.dtype) -> np.ndarray:
-        """The rows' payloads as a structured array: zero-padded (MAVLink 2 truncates trailing zeros)
-        or cut to the dtype's size, as pymavlink's decode does."""
-        size = dt.itemsize
-        out = np.zeros((rows.shape[0], size), dtype=np.uint8)
-        start = self.off[rows] + 8 + self.hdr[rows]
-        plen = np.minimum(self.plen[rows], size)
-        for width in np.unique(plen).tolist():
-            sel = np.flatnonzero(plen == width)
-            if width:
-                out[sel, :width] = _gather(u8, start[sel], width)
-        return out.view(dt).reshape(-1)
 
 
 class _Reader:
     """One file's reading state: vehicles, routers, parameters, counts, as the decoding reader keeps them."""
 
-    def __init__(self, mm: Any, conn: Any, dialect: _Dialect, source: str, capacity: int,
+    def __init__(self, mm: Any, conn: Any, dialect: Dialect, source: str, capacity: int,
                  max_vehicles: int) -> None:
         self.mm = mm
         self.u8 = np.frombuffer(mm, dtype=np.uint8)
@@ -296,7 +128,7 @@ class _Reader:
         for (sysid, compid, name), (n, _) in sorted(self.counts.items(), key=lambda kv: kv[1][1]):
             self.tracks[(sysid, compid)].message_counts[name] = n
 
-    def _messages(self, b: _Block, recs: np.ndarray, kinds: np.ndarray) -> list[Any]:
+    def _messages(self, b: RecordBlock, recs: np.ndarray, kinds: np.ndarray) -> list[Any]:
         """Routed non-data messages as pymavlink's decode makes them: the dialect's message class built
         from the payloads unpacked in numpy, or (strings, arrays) pymavlink's own ``decode`` of the packet."""
         d = self.dialect
@@ -326,13 +158,13 @@ class _Reader:
         record's time (it reads from there on)."""
         u8 = self.u8
         first = self.number
-        b = _Block(u8, starts, self.dialect)
+        b = RecordBlock(u8, starts, self.dialect)
         stop = self._rescan_at(b)
         if stop is not None:
             if stop == 0:
                 return 0
             starts = starts[:stop]
-            b = _Block(u8, starts, self.dialect)
+            b = RecordBlock(u8, starts, self.dialect)
         self._after(b)
         self.number += len(starts)
         self.n_msgs += b.off.shape[0]
@@ -345,7 +177,7 @@ class _Reader:
         data = np.isin(kind, list(DATA_KINDS))
         times = np.zeros(routed.shape[0], dtype=np.int64)  # time_boot_ms of the data records
         values: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        for k in _DATA_FIELDS:
+        for k in DATA_FIELDS:
             sel = np.flatnonzero(kind == k)
             if sel.shape[0]:
                 p = b.payload(u8, routed[sel], self.dialect.dtypes[k])
@@ -460,7 +292,7 @@ class _Reader:
                 if tk[0] == noted[0]:
                     tr.set_parameter(noted[1], noted[2])
 
-    def _rescan_at(self, b: _Block) -> int | None:
+    def _rescan_at(self, b: RecordBlock) -> int | None:
         """The first record whose time pymavlink would re-scan (it follows bad data and is days off the
         last good time), or None."""
         good = ~b.bad
@@ -473,7 +305,7 @@ class _Reader:
                 return i
         return None
 
-    def _after(self, b: _Block) -> None:
+    def _after(self, b: RecordBlock) -> None:
         """Note what pymavlink keeps of the block's last records: the latest good time, bad data last."""
         good = np.flatnonzero(~b.bad)
         if good.shape[0]:
@@ -482,7 +314,7 @@ class _Reader:
         last = int(b.off[-1])
         self.last_packet = bytes(self.mm[last + 8:last + 8 + int(b.size[-1])])
 
-    def _data(self, b: _Block, routed: np.ndarray, keys: np.ndarray, data: np.ndarray, times: np.ndarray,
+    def _data(self, b: RecordBlock, routed: np.ndarray, keys: np.ndarray, data: np.ndarray, times: np.ndarray,
               values: dict[int, tuple[np.ndarray, np.ndarray]], first: int) -> None:
         """The block's data records into their vehicles' streams (LOCAL, ATTITUDE; GLOBAL buffered)."""
         for code in np.unique(keys[data]).tolist():
@@ -505,7 +337,7 @@ class _Reader:
                     if not router._local:
                         _global(router, q)
                     continue
-                cols = np.stack([q[f].astype(np.float64) for f in _DATA_FIELDS[k]], axis=1)
+                cols = np.stack([q[f].astype(np.float64) for f in DATA_FIELDS[k]], axis=1)
                 if k == POSITION:
                     if not router._local:
                         router._use_local(tr)
@@ -531,16 +363,6 @@ def _global(router: Router, p: np.ndarray) -> None:
     rows = np.stack([p["time_boot_ms"].astype(np.float64), lat, lon, alt, p["vx"].astype(np.float64) * 0.01,
                      p["vy"].astype(np.float64) * 0.01, p["vz"].astype(np.float64) * 0.01], axis=1)[ok][:room]
     router._geo.frombytes(np.ascontiguousarray(rows).tobytes())
-
-
-def _dialect(conn: Any) -> _Dialect:
-    """The dialect of the connection's parser (pymavlink picks it, and switches to MAVLink 2 at the first
-    MAVLink 2 packet it meets), cached per dialect module."""
-    mod = sys.modules[type(conn.mav).__module__]
-    d = _DIALECTS.get(mod.__name__)
-    if d is None:
-        d = _DIALECTS[mod.__name__] = _Dialect(mod)
-    return d
 
 
 def read_tlog_indexed(
@@ -570,11 +392,11 @@ def read_tlog_indexed(
     try:
         if mm[8] in (MARKER_V1, MARKER_V2):
             conn.auto_mavlink_version(mm[8:9])  # what pymavlink does with the first packet byte it reads
-        reader = _Reader(mm, conn, _dialect(conn), source, capacity, max_vehicles)
+        reader = _Reader(mm, conn, dialect_of(conn), source, capacity, max_vehicles)
         o, expect = 0, 8
         while True:
             base = o
-            starts, end, after, regular = _walk(mm[base:base + WINDOW], base, size, o, expect)
+            starts, end, after, regular = walk_records(mm[base:base + WINDOW], base, size, o, expect)
             done = reader.block(starts) if starts else 0
             if done < len(starts):  # pymavlink reads from starts[done] on
                 o, regular = starts[done], False
@@ -590,8 +412,8 @@ def read_tlog_indexed(
             if resume is None:
                 break
             o, expect = resume
-            reader.dialect = _dialect(conn)  # pymavlink may have switched to MAVLink 2 meanwhile
-    except _Irregular:
+            reader.dialect = dialect_of(conn)  # pymavlink may have switched to MAVLink 2 meanwhile
+    except IrregularFile:
         return None
     finally:
         if reader is not None:
