@@ -49,6 +49,12 @@ from array import array
 
 import numpy as np
 
+from mavclass.telemetry.dataflash_fields import (
+    add_status_record,
+    num,
+    time_ms,
+    tracked_parameter,
+)
 from mavclass.telemetry.dataflash_index import read_records
 from mavclass.telemetry.dataflash_open import _close_reader, _construct, open_dataflash  # noqa: F401 - re-exported
 from mavclass.telemetry.declared import CLASS_MAV_TYPE, NAME_MAV_TYPE, combine_kinds, firmware_kind
@@ -60,7 +66,6 @@ from mavclass.telemetry.track import FILE_CAPACITY, Track
 EKF_MESSAGES = ("XKF1", "NKF1", "EKF1")
 HEALTH_MESSAGES = ("XKF4", "NKF4", "EKF4")
 # ArduPilot LogEvent ids -> (status field, value)
-EVENTS = {10: ("armed", 1.0), 11: ("armed", 0.0), 18: ("landed", 1.0), 28: ("landed", 0.0)}
 NAV_POS_HORIZ = 8 | 16  # nav_filter_status: horizontal position relative / absolute valid
 NAV_CONST_POS_MODE = 128
 GYRO_MESSAGES = ("IMU", "IMU2")
@@ -100,12 +105,6 @@ class _Rows:
         return out
 
 
-def _time_ms(m) -> float | None:
-    t = getattr(m, "TimeUS", None)
-    if t is not None:
-        return t / 1000.0
-    t = getattr(m, "TimeMS", None)
-    return None if t is None else float(t)
 
 
 def _gps_time_ms(m) -> float | None:
@@ -113,13 +112,7 @@ def _gps_time_ms(m) -> float | None:
     t = getattr(m, "T", None)
     if t is not None:
         return float(t)
-    return _time_ms(m)
-
-
-def _num(m, name: str) -> float:
-    """A numeric field, NaN when the record lacks it."""
-    v = getattr(m, name, None)
-    return float("nan") if v is None else float(v)
+    return time_ms(m)
 
 
 def _interp_rates(t_att: np.ndarray, t_src: np.ndarray, rates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -239,7 +232,7 @@ def read_dataflash(
     "indexed"); one the index cannot read exactly, and a text log, by :func:`read_dataflash_decoded`.
     """
     try:
-        rec = read_records(path, capacity, tuple(_TYPES), EKF_MESSAGES, GYRO_MESSAGES, HEALTH_MESSAGES, EVENTS)
+        rec = read_records(path, capacity, tuple(_TYPES), EKF_MESSAGES, GYRO_MESSAGES, HEALTH_MESSAGES)
     except Exception:  # a damaged log: the decoding reader gives the reason (or reads what it can)
         rec = None
     if rec is None:
@@ -293,58 +286,43 @@ def read_dataflash_decoded(
                 try:  # a record with a field of the wrong type is skipped, not the rest of the log
                     name = m.get_type()
                     if name == "ATT":
-                        t = _time_ms(m)
+                        t = time_ms(m)
                         if t is not None:
                             last_t = t
                             if len(att) < capacity:
                                 att.append((t, m.Roll, m.Pitch, m.Yaw))
                     elif name in ekf:
-                        t = _time_ms(m)
+                        t = time_ms(m)
                         if t is not None and len(ekf[name]) < raw_cap:
                             ekf[name].append((t, getattr(m, "C", 0), m.PN, m.PE, m.PD, m.VN, m.VE, m.VD))
                     elif name in gyro:
-                        t = _time_ms(m)
+                        t = time_ms(m)
                         if t is not None and len(gyro[name]) < raw_cap:
                             gyro[name].append((t, getattr(m, "I", 0), m.GyrX, m.GyrY, m.GyrZ))
                     elif name == "RATE":
-                        t = _time_ms(m)
+                        t = time_ms(m)
                         if t is not None and len(rate) < raw_cap:
                             rate.append((t, m.R, m.P, m.Y))
                     elif name == "GPS":
                         t = _gps_time_ms(m)
                         if t is not None and getattr(m, "I", 0) == 0 and len(gps) < raw_cap:
                             last_t = t
-                            gps.append((t, _num(m, "Status"), _num(m, "Lat"), _num(m, "Lng"), _num(m, "Alt"),
-                                        _num(m, "Spd"), _num(m, "GCrs"), _num(m, "VZ")))
+                            gps.append((t, num(m, "Status"), num(m, "Lat"), num(m, "Lng"), num(m, "Alt"),
+                                        num(m, "Spd"), num(m, "GCrs"), num(m, "VZ")))
                     elif name == "POS":
-                        t = _time_ms(m)
+                        t = time_ms(m)
                         if t is not None and len(pos) < raw_cap:
                             last_t = t
                             pos.append((t, m.Lat, m.Lng, m.Alt))
                     elif name in health:
-                        t = _time_ms(m)
+                        t = time_ms(m)
                         if t is not None and len(health[name]) < raw_cap:
                             last_t = t
-                            ratio = max(_num(m, "SV"), _num(m, "SP"), _num(m, "SH"))  # NaN if all missing
-                            health[name].append((t, getattr(m, "C", 0), _num(m, "SS"), ratio))
-                    elif name in ("EV", "ARM"):
-                        t = _time_ms(m)
-                        t = last_t if t is None else t
-                        last_t = t
-                        if name == "EV":
-                            ev = EVENTS.get(int(m.Id))
-                        else:
-                            ev = ("armed", 1.0 if int(m.ArmState) else 0.0)
-                        if ev is not None and len(events) < raw_cap:
-                            events.append((t, ev[0], ev[1]))
-                    elif name == "STAT":  # ArduPlane's own flight state: Armed, isFlying
-                        t = _time_ms(m)
-                        if t is not None and len(events) < raw_cap:
-                            last_t = t
-                            events.append((t, "armed", 1.0 if _num(m, "Armed") > 0 else 0.0))
-                            flying = _num(m, "isFlying")
-                            if flying == flying:
-                                events.append((t, "landed", 0.0 if flying > 0 else 1.0))
+                            ratio = max(num(m, "SV"), num(m, "SP"), num(m, "SH"))  # NaN if all missing
+                            health[name].append((t, getattr(m, "C", 0), num(m, "SS"), ratio))
+                    elif name in ("EV", "ARM", "STAT"):
+                        t = add_status_record(name, m, last_t, events, raw_cap)
+                        last_t = last_t if t is None else t
                     elif name == "MSG":
                         text = str(getattr(m, "Message", ""))
                         texts.append(text)
@@ -352,13 +330,13 @@ def read_dataflash_decoded(
                         if kind:
                             kinds.append(kind)
                     elif name == "PARM":
-                        pname = str(getattr(m, "Name", ""))
-                        if pname == "FRAME_CLASS":
-                            frame_class = int(m.Value)
-                        elif pname == "Q_ENABLE":
-                            q_enable = float(m.Value)
-                        elif pname == "SYSID_THISMAV" and 1 <= int(m.Value) <= 255:
-                            sysid = int(m.Value)
+                        kept = tracked_parameter(m)
+                        if kept is not None and kept[0] == "FRAME_CLASS":
+                            frame_class = int(kept[1])
+                        elif kept is not None and kept[0] == "Q_ENABLE":
+                            q_enable = kept[1]
+                        elif kept is not None:
+                            sysid = int(kept[1])
                 except (TypeError, ValueError, OverflowError, AttributeError):
                     bad_records += 1
     except Exception as exc:  # damaged log: keep what was read before the damage

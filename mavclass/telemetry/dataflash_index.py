@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from mavclass.telemetry.dataflash_fields import add_status_record, tracked_parameter
 from mavclass.telemetry.dataflash_open import _close_reader, _construct
 from mavclass.telemetry.declared import firmware_kind
 from mavclass.telemetry.errors import dataflash_ends_mid_record, require_log_file
@@ -209,13 +210,12 @@ def read_records(
     ekf: tuple[str, ...],
     gyro: tuple[str, ...],
     health: tuple[str, ...],
-    events: dict[int, tuple[str, float]],
 ) -> FlashRecords | None:
     """The records :func:`mavclass.telemetry.dataflash.read_dataflash` collects, through DFReader's index;
     None when the log must be read message by message (see the module docstring).
 
     ``types`` are the types the reader asks ``recv_match`` for; ``ekf``, ``gyro``, ``health`` its EKF
-    position, gyro and EKF health messages; ``events`` its LogEvent ids. Raises what DFReader raises
+    position, gyro and EKF health messages (the LogEvent ids: dataflash_fields.EVENTS). Raises what DFReader raises
     on opening a damaged log (the caller turns it into TelemetryFileError).
     """
     source = str(path)
@@ -225,7 +225,7 @@ def read_records(
     index = None
     try:
         index = _Index(reader, types)
-        out = _collect(index, capacity, ekf, gyro, health, events)
+        out = _collect(index, capacity, ekf, gyro, health)
         reader.offset = index.end_offset()
         out.cut = dataflash_ends_mid_record(reader)
         return out
@@ -237,8 +237,8 @@ def read_records(
         _close_reader(reader)
 
 
-def _collect(ix: _Index, capacity: int, ekf: tuple[str, ...], gyro: tuple[str, ...], health: tuple[str, ...],
-             events_map: dict[int, tuple[str, float]]) -> FlashRecords:
+def _collect(ix: _Index, capacity: int, ekf: tuple[str, ...], gyro: tuple[str, ...],
+             health: tuple[str, ...]) -> FlashRecords:
     """The bulk types vectorised, then the sparse ones in file order (the reader loop's rules, type by type)."""
     raw_cap = 8 * capacity
     present = set(ix.types)
@@ -299,12 +299,11 @@ def _collect(ix: _Index, capacity: int, ekf: tuple[str, ...], gyro: tuple[str, .
                                           ratio], axis=1)
     out = FlashRecords(att=att, ekf=ekf_rows, gyro=gyro_rows, rate=rate, gps=gps, pos=pos, health=health_rows,
                        messages=n)
-    _sparse(ix, out, stamps, raw_cap, events_map)
+    _sparse(ix, out, stamps, raw_cap)
     return out
 
 
-def _sparse(ix: _Index, out: FlashRecords, stamps: list[tuple[np.ndarray, np.ndarray]], raw_cap: int,
-            events_map: dict[int, tuple[str, float]]) -> None:
+def _sparse(ix: _Index, out: FlashRecords, stamps: list[tuple[np.ndarray, np.ndarray]], raw_cap: int) -> None:
     """EV, ARM, STAT, MSG, PARM parsed by DFReader in file order, with the reader loop's rules for each."""
     sparse = [(int(o), name) for name in SPARSE if name in ix.offsets and name in ix.types
               for o in ix.offsets[name].tolist()]
@@ -328,24 +327,10 @@ def _sparse(ix: _Index, out: FlashRecords, stamps: list[tuple[np.ndarray, np.nda
             if m is None:  # pragma: no cover - the index vouches for a complete record
                 continue
             try:
-                if name in ("EV", "ARM"):
-                    t = _own_time(m)
-                    t = last_t if t is None else t
-                    seq_off, seq_t = o, t
-                    if name == "EV":
-                        ev = events_map.get(int(m.Id))
-                    else:
-                        ev = ("armed", 1.0 if int(m.ArmState) else 0.0)
-                    if ev is not None and len(events) < raw_cap:
-                        events.append((t, ev[0], ev[1]))
-                elif name == "STAT":
-                    t = _own_time(m)
-                    if t is not None and len(events) < raw_cap:
+                if name in ("EV", "ARM", "STAT"):
+                    t = add_status_record(name, m, last_t, events, raw_cap)
+                    if t is not None:
                         seq_off, seq_t = o, t
-                        events.append((t, "armed", 1.0 if _num(m, "Armed") > 0 else 0.0))
-                        flying = _num(m, "isFlying")
-                        if flying == flying:
-                            events.append((t, "landed", 0.0 if flying > 0 else 1.0))
                 elif name == "MSG":
                     text = str(getattr(m, "Message", ""))
                     out.texts.append(text)
@@ -353,25 +338,14 @@ def _sparse(ix: _Index, out: FlashRecords, stamps: list[tuple[np.ndarray, np.nda
                     if kind:
                         out.kinds.append(kind)
                 else:  # PARM
-                    pname = str(getattr(m, "Name", ""))
-                    if pname == "FRAME_CLASS":
-                        out.frame_class = int(m.Value)
-                    elif pname == "Q_ENABLE":
-                        out.q_enable = float(m.Value)
-                    elif pname == "SYSID_THISMAV" and 1 <= int(m.Value) <= 255:
-                        out.sysid = int(m.Value)
+                    kept = tracked_parameter(m)
+                    if kept is not None and kept[0] == "FRAME_CLASS":
+                        out.frame_class = int(kept[1])
+                    elif kept is not None and kept[0] == "Q_ENABLE":
+                        out.q_enable = kept[1]
+                    elif kept is not None:
+                        out.sysid = int(kept[1])
             except (TypeError, ValueError, OverflowError, AttributeError):
                 out.bad_records += 1
 
 
-def _own_time(m: Any) -> float | None:
-    t = getattr(m, "TimeUS", None)
-    if t is not None:
-        return t / 1000.0
-    t = getattr(m, "TimeMS", None)
-    return None if t is None else float(t)
-
-
-def _num(m: Any, name: str) -> float:
-    v = getattr(m, name, None)
-    return float("nan") if v is None else float(v)
