@@ -47,7 +47,7 @@ def calibration_windows(class_names: list[str], per_class: int, seed: int, fligh
     return lw, data_seed
 
 
-def _trim_fits(lw, use: np.ndarray, names: list[str], se_scale: float = 1.0) -> list[tuple[TrimFit, str]]:
+def _trim_fits(lw, use: np.ndarray, names: list[str]) -> list[tuple[TrimFit, str]]:
     """Each held-out rotorcraft flight's roll-trim fit with its true class."""
     rows = trim_rows(lw.windows.states, lw.windows.derivatives, lw.windows.rate)
     t_start = np.asarray(lw.windows.t_start, dtype=float)
@@ -55,7 +55,7 @@ def _trim_fits(lw, use: np.ndarray, names: list[str], se_scale: float = 1.0) -> 
     out = []
     for g in np.unique(lw.groups[use & np.isin(lw.labels, rotor)]):
         idx = np.nonzero(use & (lw.groups == g))[0]
-        fit = pool_flight(rows, idx, t_start, float(lw.windows.seconds)).fit(se_scale)
+        fit = pool_flight(rows, idx, t_start, float(lw.windows.seconds)).fit()
         if fit is not None:
             out.append((fit, names[int(lw.labels[idx[0]])]))
     return out
@@ -68,9 +68,9 @@ def _trim_calibration(lw, use: np.ndarray, names: list[str], log_fits: list[tupl
     simulated or from the labelled logs, is confidently wrong by its trim alone."""
     if "quadcopter" not in names or "helicopter" not in names:
         return 0.0, 0.0
-    scale = fit_se_scale([f for f, c in _trim_fits(lw, use, names) if c == "quadcopter"])
-    fits = [(replace(f, se_deg=f.se_deg * scale), c) for f, c in _trim_fits(lw, use, names)]
-    fits += [(replace(f, se_deg=f.se_deg * scale), c) for f, c in log_fits]
+    sim_fits = _trim_fits(lw, use, names)
+    scale = fit_se_scale([f for f, c in sim_fits if c == "quadcopter"])
+    fits = [(replace(f, se_deg=f.se_deg * scale), c) for f, c in sim_fits + log_fits]
     return scale, fit_wind_fraction([f for f, _ in fits], [c == "helicopter" for _, c in fits])
 
 

@@ -65,17 +65,20 @@ class GateLimits:
 DEFAULT_LIMITS = GateLimits()
 
 
-def _reported(track, t0_ms: float, t1_ms: float, name: str, value: float, reason: str) -> str:
-    """``reason`` when the vehicle reported ``name`` = ``value`` for at least half the window, else "".
-
-    Time before the vehicle's first report of ``name`` is unknown, not the value.
-    """
+def _share(track, t0_ms: float, t1_ms: float, name: str, value: float) -> float:
+    """Share of the span the vehicle reported ``name`` = ``value``; nan when it cannot say (time
+    before its first report of ``name`` is unknown, not the value)."""
     status = getattr(track, "status", None)
     try:
-        share = float(status.share_between(name, t0_ms, t1_ms, value)) if status is not None else float("nan")
+        return float(status.share_between(name, t0_ms, t1_ms, value)) if status is not None else float("nan")
     except Exception:  # noqa: BLE001 - a status that cannot answer says nothing
-        return ""
-    return reason.format(share=share) if share == share and share >= 0.5 else ""
+        return float("nan")
+
+
+def _reported(track, t0_ms: float, t1_ms: float, name: str, value: float, reason: str) -> str:
+    """``reason`` when the vehicle reported ``name`` = ``value`` for at least half the window, else ""."""
+    share = _share(track, t0_ms, t1_ms, name, value)
+    return reason.format(share=share) if share >= 0.5 else ""
 
 
 def _status_reason(track, t0_ms: float, t1_ms: float) -> str:
@@ -89,12 +92,7 @@ def _status_reason(track, t0_ms: float, t1_ms: float) -> str:
 def reported_airborne(track, t0_ms: float, t1_ms: float) -> bool:
     """True when the vehicle's land detector (EXTENDED_SYS_STATE, DataFlash EV / STAT, PX4's
     vehicle_land_detected) says it is in the air for at least half of the span."""
-    status = getattr(track, "status", None)
-    try:
-        share = float(status.share_between("landed", t0_ms, t1_ms, 0.0)) if status is not None else float("nan")
-    except Exception:  # noqa: BLE001 - a status that cannot answer says nothing
-        return False
-    return share == share and share >= 0.5
+    return _share(track, t0_ms, t1_ms, "landed", 0.0) >= 0.5
 
 
 def ground_seen(track) -> bool | None:
