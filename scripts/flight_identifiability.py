@@ -52,7 +52,7 @@ def oracle_fit(states: np.ndarray, derivs: np.ndarray, wind: np.ndarray, rate: f
     rows = trim_rows(s[: k * n].reshape(k, n, 12), derivs[: k * n].reshape(k, n, 12), rate)
     ev = TrimEvidence()
     for i in range(k):
-        ev.add(rows, i, 1.0)
+        ev.add(rows, i, 1.0, (i + 1) * n / rate)
     return ev.fit(se_scale)
 
 

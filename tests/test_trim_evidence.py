@@ -9,9 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from mavclass.telemetry.trim import heading_spread_deg, trim_rows
+from mavclass.telemetry.trim import N_PARAMS, heading_spread_deg, trim_rows
 from mavclass.verdicts.calibration import Calibration, fit_coarse_ratio
 from mavclass.verdicts.trim_evidence import (
+    N_FOLDS,
     TrimEvidence,
     TrimFit,
     fit_se_scale,
@@ -32,16 +33,21 @@ NAMES = ["quadcopter", "fixed-wing", "helicopter"]
 
 
 def steady_windows(trim_deg: float, headings_deg: list[float], wind=(4.0, -2.0), drag=0.03, noise_deg=0.3,
-                   seed: int = 0) -> np.ndarray:
+                   seed: int = 0, heights: list[float] | None = None) -> np.ndarray:
     """(W, S, 12) windows of slow steady flight, one heading each, leaning against a world-fixed wind
-    through a linear drag (lean = drag (v - wind)) plus a body-fixed roll ``trim_deg``."""
+    through a linear drag (lean = drag (v - wind)) plus a body-fixed roll ``trim_deg``. With
+    ``heights`` each window flies at its own height and the wind grows as sqrt(h / 60 m) (SITL's
+    default wind profile; a real surface-layer wind grows with height too)."""
     rng = np.random.default_rng(seed)
     n = int(RATE * SECONDS)
     out = np.zeros((len(headings_deg), n, 12))
     for i, h in enumerate(headings_deg):
         psi = math.radians(h)
         v = rng.uniform(-2.0, 2.0, 2)
-        lean = drag * (v - np.asarray(wind))  # world N, E
+        here = np.asarray(wind) * (1.0 if heights is None else math.sqrt(min(heights[i], 60.0) / 60.0))
+        if heights is not None:
+            out[i, :, 2] = -heights[i]
+        lean = drag * (v - here)  # world N, E
         c, s = math.cos(psi), math.sin(psi)
         u = c * lean[0] + s * lean[1]
         w = -s * lean[0] + c * lean[1] + math.tan(math.radians(trim_deg))
@@ -67,6 +73,37 @@ def test_a_body_fixed_trim_is_recovered_beside_the_wind_when_the_heading_turns()
     assert helicopter_share(fit) > 0.9
     quad = _fit(steady_windows(0.0, HEADINGS, seed=1))
     assert quad is not None and abs(quad.roll_trim_deg) < 0.3 and helicopter_share(quad) < 0.15
+
+
+def test_a_wind_growing_with_height_is_not_read_as_a_trim():
+    """A flight that turns as it climbs through a wind that grows with height: a constant-wind fit
+    reads the change as a body-fixed lean (in SITL, TradHelis in 6-8 m/s fitted 1-1.5 deg for
+    their 2.5); the gradient terms take it out, for the helicopter and the multirotor alike."""
+    headings = [i * 18.0 for i in range(20)]
+    heights = [4.0 + 2.0 * i for i in range(20)]
+    wind = (10.0, 0.0)
+    heli = _fit(steady_windows(2.5, headings, wind=wind, heights=heights, noise_deg=0.2))
+    assert heli is not None and abs(heli.roll_trim_deg - 2.5) < 0.3, heli
+    quad = _fit(steady_windows(0.0, headings, wind=wind, heights=heights, noise_deg=0.2, seed=3))
+    assert quad is not None and abs(quad.roll_trim_deg) < 0.3, quad
+    assert helicopter_share(heli) > 0.8 and helicopter_share(quad) < 0.15
+
+
+def test_folds_that_disagree_widen_the_error():
+    """A flight the model does not describe (here its trim jumps half-way, as no airframe does) gives
+    folds that disagree: the jackknife error is then as wide as their spread, wider than the one
+    the residuals give (the same windows pooled in one fold, where no fold can be left out)."""
+    jumped = np.concatenate([steady_windows(-2.0, HEADINGS * 2, noise_deg=0.2)[:10],
+                             steady_windows(2.0, HEADINGS * 2, noise_deg=0.2, seed=5)[10:]])
+    rows = trim_rows(jumped, np.zeros_like(jumped), RATE)
+    folds = pool_flight(rows, np.arange(20), np.arange(20) * 30.0, SECONDS).fit()
+    one = TrimEvidence()
+    for i in range(20):
+        one.add(rows, i, 1.0, 0.0)
+    residual_only = one.fit()
+    assert folds is not None and residual_only is not None
+    assert abs(folds.roll_trim_deg - residual_only.roll_trim_deg) < 1e-9
+    assert folds.se_deg > 2 * residual_only.se_deg, (folds, residual_only)
 
 
 def test_one_heading_cannot_tell_trim_from_wind():
@@ -125,7 +162,7 @@ def test_trim_evidence_stays_bounded():
     for _ in range(50):
         for i in range(len(rows)):
             ev.add(rows, i, 1.0)
-    assert ev.xtx.shape == (8, 8) and ev.headings.shape == (36,)
+    assert ev.xtx.shape == (N_FOLDS, N_PARAMS, N_PARAMS) and ev.headings.shape == (36,)
 
 
 def test_coarse_ratio_lies_beyond_every_wrong_kind():

@@ -11,14 +11,19 @@ The model, for steady 1-s bins of a window (small accelerations, slow rates):
 the thrust direction's horizontal lean in the yaw-aligned frame,
 u = -tan(pitch) forward and w = tan(roll) / cos(pitch) right, is
 
-    [u, w] = R(yaw)^T a / g + diag(K_x, K_y) R(yaw)^T (v - wind) + [u0, w0]
+    [u, w] = R(yaw)^T a / g + diag(K_x, K_y) R(yaw)^T (v - wind(h)) + [u0, w0]
 
 with ``a`` and ``v`` the horizontal acceleration and ground velocity (NED), a
 linear drag against the air with its own slope forward and sideways (a
-fuselage drags more sideways), the wind fixed in the world, and ``[u0, w0]`` a
-body-fixed offset: the hover trim (w0) plus any level error of the attitude
-estimate. It is linear in (w0, u0, K_x, K_y and the four products of the slopes
-with the wind's components), so a window
+fuselage drags more sideways), the wind fixed in the world but growing with
+height, wind(h) = W0 + W1 h (the surface layer: a real wind near the ground
+grows with height, roughly logarithmically, and ArduPilot SITL scales its wind
+by sqrt(h / 60 m) below 60 m; a constant wind fitted to a flight that climbed
+through that gradient reads its change as a body-fixed lean and biased the
+trim by up to 2 deg in 6-8 m/s of SITL wind), and ``[u0, w0]`` a body-fixed
+offset: the hover trim (w0) plus any level error of the attitude estimate. It
+is linear in (w0, u0, K_x, K_y and the eight products of the slopes with the
+wind's and its gradient's components), so a window
 contributes its normal-equation sums and a flight adds them up, bounded, live
 or from a log (:mod:`mavclass.verdicts.trim_evidence` solves and judges them).
 """
@@ -29,10 +34,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mavclass.telemetry.state import PITCH, RATES, ROLL, VELOCITY, YAW
+from mavclass.telemetry.state import PITCH, POSITION, RATES, ROLL, VELOCITY, YAW
 
 G = 9.80665
-N_PARAMS = 8  # w0, u0, forward wind lean (N, E), side wind lean (N, E), K_x, K_y
+N_PARAMS = 12  # w0, u0, forward wind lean (N, E), side wind lean (N, E), K_x, K_y, and the wind gradient's
+#                forward (N, E) and side (N, E) leans per HEIGHT_SCALE of height
+GRADIENT = slice(8, 12)
+HEIGHT_SCALE = 10.0  # m: the gradient terms per 10 m of height, so the normal equations stay well scaled
 BIN_SECONDS = 1.0  # bins about as long as the autopilot's attitude loop settles: residuals close to independent
 MAX_TILT_DEG = 35.0  # beyond it the small-lean model and the drag law stop holding
 MAX_ACCEL = 3.0  # m/s^2, horizontal: steady enough that the lean is trim, wind and drag
@@ -43,7 +51,7 @@ HEADING_BINS = 36  # 10-deg sectors: how much of the compass the steady flight c
 
 @dataclass
 class TrimRows:
-    """Per-window normal-equation sums: ``xtx`` (W, 8, 8), ``xty`` (W, 8), ``yty`` (W,), ``rows`` (W,)
+    """Per-window normal-equation sums: ``xtx`` (W, 12, 12), ``xty`` (W, 12), ``yty`` (W,), ``rows`` (W,)
     (two rows per steady bin), and the headings of the steady bins as (W, HEADING_BINS) counts."""
 
     xtx: np.ndarray
@@ -78,6 +86,7 @@ def trim_rows(states: np.ndarray, derivatives: np.ndarray, rate: float) -> TrimR
         return empty_rows(n)
     roll, pitch, yaw = (_bins(states[..., k], per_bin) for k in (ROLL, PITCH, YAW))
     vel = _bins(states[..., VELOCITY], per_bin)
+    h = -_bins(states[..., POSITION][..., 2], per_bin) / HEIGHT_SCALE  # height in the track's own frame
     acc = _bins(derivatives[..., VELOCITY], per_bin)
     rates = np.abs(states[..., RATES][..., :2])
     w, s = rates.shape[:2]
@@ -87,16 +96,19 @@ def trim_rows(states: np.ndarray, derivatives: np.ndarray, rate: float) -> TrimR
         tilt = np.degrees(np.arccos(np.clip(np.cos(roll) * np.cos(pitch), -1.0, 1.0)))
         steady = ((tilt < MAX_TILT_DEG) & (np.hypot(acc[..., 0], acc[..., 1]) < MAX_ACCEL)
                   & (np.hypot(vel[..., 0], vel[..., 1]) < MAX_SPEED) & (rate_max < MAX_RATE))
-    steady &= np.isfinite(roll) & np.isfinite(pitch) & np.isfinite(yaw) & np.isfinite(vel).all(-1) & np.isfinite(acc).all(-1)
+    steady &= (np.isfinite(roll) & np.isfinite(pitch) & np.isfinite(yaw) & np.isfinite(vel).all(-1)
+               & np.isfinite(acc).all(-1) & np.isfinite(h))
     c, s_ = np.cos(yaw), np.sin(yaw)
     vn, ve, an, ae = vel[..., 0], vel[..., 1], acc[..., 0] / G, acc[..., 1] / G
     u = -np.tan(pitch) - (c * an + s_ * ae)
     wv = np.tan(roll) / np.cos(pitch) - (-s_ * an + c * ae)
     zero, one = np.zeros_like(c), np.ones_like(c)
     # body-axis drag, forward and sideways apart: K_x (R^T (v - wind))_x and K_y (...)_y; the wind
-    # terms (K_x wind, K_y wind) are four unknown constants beside the two slopes and the offsets
-    x_u = np.stack([zero, one, c, s_, zero, zero, c * vn + s_ * ve, zero], axis=-1)  # (W, B, 8)
-    x_w = np.stack([one, zero, zero, zero, -s_, c, zero, -s_ * vn + c * ve], axis=-1)
+    # terms (K_x wind, K_y wind) are four unknown constants beside the two slopes and the offsets, and
+    # the gradient's (K_x W1, K_y W1) four more, each times the height
+    h = np.where(steady, h, 0.0)
+    x_u = np.stack([zero, one, c, s_, zero, zero, c * vn + s_ * ve, zero, c * h, s_ * h, zero, zero], axis=-1)
+    x_w = np.stack([one, zero, zero, zero, -s_, c, zero, -s_ * vn + c * ve, zero, zero, -s_ * h, c * h], axis=-1)
     m = steady[..., None]
     x_u, x_w = np.where(m, x_u, 0.0), np.where(m, x_w, 0.0)
     u, wv = np.where(steady, u, 0.0), np.where(steady, wv, 0.0)

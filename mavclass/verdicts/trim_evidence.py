@@ -14,7 +14,8 @@ The classes' trims are physical, not fitted to any log:
 - a single-rotor helicopter hangs at its hover roll trim against the tail
   rotor: ArduPilot's ATC_HOVR_ROL_TRM defaults to 3 deg (range 0-10; SITL
   TradHeli flights fit 2.7-5.1 deg), either sign with the rotor's direction:
-  |w0| uniform in ``HELI_TRIM_DEG`` (1-7 deg), plus the level error. A helicopter
+  |w0| uniform in ``HELI_TRIM_DEG`` (0-7 deg: no floor, since a small trim is a helicopter
+  too, and a floor made every trim near 0 strong evidence of a multirotor), plus the level error. A helicopter
   trimmed under about 1.5 deg is within a multirotor's level error: it stays
   ``rotorcraft`` rather than being named either.
 
@@ -32,13 +33,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mavclass.telemetry.trim import HEADING_BINS, N_PARAMS, TrimRows, heading_spread_deg
+from mavclass.telemetry.trim import GRADIENT, HEADING_BINS, N_PARAMS, TrimRows, heading_spread_deg
 
 LEVEL_SD_DEG = 0.7
-HELI_TRIM_DEG = (1.0, 7.0)
+HELI_TRIM_DEG = (0.0, 7.0)
 MAX_TRIM_DEG = 8.0
 MODEL_SD_DEG = 0.5
 MIN_ROWS = 40  # 20 steady seconds before the fit is tried
+GRADIENT_RIDGE = 0.1  # rows' worth of prior on the wind gradient's leans (0 +- 0.05 rad per 10 m against
+#                       a row's 0.015 rad): a flight flown at one height leaves them to the constant wind
 
 
 @dataclass
@@ -51,51 +54,93 @@ class TrimFit:
     steady_seconds: float
     heading_spread_deg: float
     wind_lean_deg: float = 0.0  # the world-fixed lean the wind gave (its drag against the air)
+    inflation: float = 1.0  # w0's variance inflation from the wind and drag terms (>= 1)
 
     def to_dict(self) -> dict:
         return {"roll_trim_deg": self.roll_trim_deg, "se_deg": self.se_deg, "pitch_trim_deg": self.pitch_trim_deg,
                 "steady_seconds": self.steady_seconds, "heading_spread_deg": self.heading_spread_deg,
-                "wind_lean_deg": self.wind_lean_deg}
+                "wind_lean_deg": self.wind_lean_deg, "inflation": self.inflation}
+
+
+N_FOLDS = 4  # the flight's steady data in this many interleaved folds, for a jackknife error
+FOLD_SECONDS = 30.0  # fold k holds the windows ending in 30-s blocks k, k + 4, ... of the flight
+
+
+def _solve(xtx: np.ndarray, xty: np.ndarray, yty: float, rows: float
+           ) -> tuple[np.ndarray, float, float, float] | None:
+    """(beta, sigma^2, var(w0), w0's variance inflation) of one least-squares system, None when it is
+    singular. The inflation, cov[0, 0] xtx[0, 0], says how much the wind and drag terms confound
+    w0: 1 when the headings separate them fully, large when the heading hardly changed."""
+    xtx = xtx.copy()
+    xtx[GRADIENT, GRADIENT] += GRADIENT_RIDGE * np.eye(GRADIENT.stop - GRADIENT.start)
+    try:
+        cov = np.linalg.inv(xtx)
+    except np.linalg.LinAlgError:
+        return None
+    if not np.isfinite(cov).all() or np.linalg.cond(xtx) > 1e12:
+        return None
+    beta = cov @ xty
+    sse = max(yty - float(beta @ xty), 0.0)
+    sigma2 = sse / max(rows - N_PARAMS, 1.0)
+    return beta, sigma2, sigma2 * max(float(cov[0, 0]), 0.0), max(float(cov[0, 0] * xtx[0, 0]), 1.0)
 
 
 @dataclass
 class TrimEvidence:
-    """Pooled regression sums of a vehicle's evidence windows (bounded: a few dozen floats)."""
+    """Pooled regression sums of a vehicle's evidence windows, kept per fold (bounded: a few hundred
+    floats). The folds give a jackknife standard error beside the fit's own: a real flight the
+    model does not describe (a drag law, a wind or an estimator it leaves out) gives folds that
+    disagree, and its trim is then as uncertain as their spread says, not as the residuals say."""
 
-    xtx: np.ndarray = field(default_factory=lambda: np.zeros((N_PARAMS, N_PARAMS)))
-    xty: np.ndarray = field(default_factory=lambda: np.zeros(N_PARAMS))
-    yty: float = 0.0
-    rows: float = 0.0
+    xtx: np.ndarray = field(default_factory=lambda: np.zeros((N_FOLDS, N_PARAMS, N_PARAMS)))
+    xty: np.ndarray = field(default_factory=lambda: np.zeros((N_FOLDS, N_PARAMS)))
+    yty: np.ndarray = field(default_factory=lambda: np.zeros(N_FOLDS))
+    fold_rows: np.ndarray = field(default_factory=lambda: np.zeros(N_FOLDS))
     headings: np.ndarray = field(default_factory=lambda: np.zeros(HEADING_BINS))
+    added: int = 0
 
-    def add(self, rows: TrimRows, i: int, weight: float = 1.0) -> None:
-        """Add window ``i`` of ``rows``, weighted by the share of its data not counted before."""
+    @property
+    def rows(self) -> float:
+        return float(self.fold_rows.sum())
+
+    def add(self, rows: TrimRows, i: int, weight: float = 1.0, t: float | None = None) -> None:
+        """Add window ``i`` of ``rows`` (ending at ``t`` s, for its fold), weighted by the share of its
+        data not counted before."""
         if weight <= 0 or not np.isfinite(rows.yty[i]) or rows.rows[i] <= 0:
             return
-        self.xtx += weight * rows.xtx[i]
-        self.xty += weight * rows.xty[i]
-        self.yty += weight * float(rows.yty[i])
-        self.rows += weight * float(rows.rows[i])
+        k = (int(t // FOLD_SECONDS) if t is not None and math.isfinite(t) else self.added) % N_FOLDS
+        self.added += 1
+        self.xtx[k] += weight * rows.xtx[i]
+        self.xty[k] += weight * rows.xty[i]
+        self.yty[k] += weight * float(rows.yty[i])
+        self.fold_rows[k] += weight * float(rows.rows[i])
         self.headings += rows.headings[i]
 
     def fit(self, se_scale: float = 1.0) -> TrimFit | None:
-        """The least-squares fit, or None with too little steady flight or a singular design."""
+        """The least-squares fit, or None with too little steady flight or a singular design. Its
+        standard error is the larger of the fit's own and the jackknife's over the folds."""
         if self.rows < MIN_ROWS:
             return None
-        try:
-            cov = np.linalg.inv(self.xtx)
-        except np.linalg.LinAlgError:
+        total = _solve(self.xtx.sum(0), self.xty.sum(0), float(self.yty.sum()), self.rows)
+        if total is None:
             return None
-        if not np.isfinite(cov).all() or np.linalg.cond(self.xtx) > 1e12:
-            return None
-        beta = cov @ self.xty
-        sse = max(self.yty - float(beta @ self.xty), 0.0)
-        sigma2 = sse / max(self.rows - N_PARAMS, 1.0)
-        var = sigma2 * max(float(cov[0, 0]), 0.0)
+        beta, _, var, inflation = total
+        loo = []
+        for k in np.nonzero(self.fold_rows > 0)[0]:
+            rest = self.rows - self.fold_rows[k]
+            if rest < MIN_ROWS:
+                continue
+            part = _solve(self.xtx.sum(0) - self.xtx[k], self.xty.sum(0) - self.xty[k],
+                          float(self.yty.sum() - self.yty[k]), rest)
+            if part is not None:
+                loo.append(float(part[0][0]))
+        if len(loo) >= 3:
+            m = len(loo)
+            var = max(var, (m - 1) / m * float(np.sum((np.array(loo) - np.mean(loo)) ** 2)))
         se = se_scale * math.sqrt(var)
         wind = math.degrees(math.atan(math.sqrt(float(np.sum(beta[2:6] ** 2)) / 2.0)))
         return TrimFit(math.degrees(math.atan(beta[0])), math.degrees(se), math.degrees(math.atan(-beta[1])),
-                       self.rows / 2.0, heading_spread_deg(self.headings), wind)
+                       self.rows / 2.0, heading_spread_deg(self.headings), wind, inflation)
 
 
 def _normal(x: float, mu: float, sd: float) -> float:
@@ -120,7 +165,9 @@ def helicopter_share(fit: TrimFit | None, wind_fraction: float = 0.0) -> float:
     if abs(x) > MAX_TRIM_DEG:
         return 0.5
     wind = wind_fraction * (fit.wind_lean_deg if math.isfinite(fit.wind_lean_deg) else 0.0)
-    sd = math.sqrt(LEVEL_SD_DEG**2 + fit.se_deg**2 + MODEL_SD_DEG**2 + wind**2)
+    # the wind's unmodelled share reaches w0 through the same confounding as the noise does
+    leak = fit.inflation if math.isfinite(fit.inflation) and fit.inflation >= 1.0 else 1.0
+    sd = math.sqrt(LEVEL_SD_DEG**2 + fit.se_deg**2 + MODEL_SD_DEG**2 + wind**2 * leak)
     quad = _normal(x, 0.0, sd)
     lo, hi = HELI_TRIM_DEG
     heli = 0.5 * (_uniform_normal(x, lo, hi, sd) + _uniform_normal(-x, lo, hi, sd))
@@ -155,7 +202,7 @@ def pool_flight(rows: TrimRows, index: np.ndarray, t_start: np.ndarray, seconds:
         end = float(t_start[i]) + seconds
         new = seconds if last_end is None else min(max(end - last_end, 0.0), seconds)
         last_end = end
-        ev.add(rows, i, new / seconds if seconds > 0 else 1.0)
+        ev.add(rows, i, new / seconds if seconds > 0 else 1.0, end)
     return ev
 
 

@@ -247,7 +247,7 @@ class VehicleEvidence(Evidence):
         if not self.add(losses, t_end, seconds, manoeuvring):
             return
         if trim is not None:
-            self.trim.add(trim, trim_index, self.covered - before)
+            self.trim.add(trim, trim_index, self.covered - before, t_end)
         if confidence is not None and math.isfinite(confidence) and confidence >= config.confident:
             self.phases[ROTORCRAFT if verdict in (*config.rotorcraft, ROTORCRAFT) else verdict] += 1
 
