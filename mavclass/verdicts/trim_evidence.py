@@ -14,8 +14,7 @@ The classes' trims are physical, not fitted to any log:
 - a single-rotor helicopter hangs at its hover roll trim against the tail
   rotor: ArduPilot's ATC_HOVR_ROL_TRM defaults to 3 deg (range 0-10; SITL
   TradHeli flights fit 2.7-5.1 deg), either sign with the rotor's direction:
-  |w0| uniform in ``HELI_TRIM_DEG`` (0-7 deg: no floor, since a small trim is a helicopter
-  too, and a floor made every trim near 0 strong evidence of a multirotor), plus the level error. A helicopter
+  |w0| uniform in ``HELI_TRIM_DEG`` (1-7 deg), plus the level error. A helicopter
   trimmed under about 1.5 deg is within a multirotor's level error: it stays
   ``rotorcraft`` rather than being named either.
 
@@ -36,7 +35,7 @@ import numpy as np
 from mavclass.telemetry.trim import GRADIENT, HEADING_BINS, N_PARAMS, TrimRows, heading_spread_deg
 
 LEVEL_SD_DEG = 0.7
-HELI_TRIM_DEG = (0.0, 7.0)
+HELI_TRIM_DEG = (1.0, 7.0)
 MAX_TRIM_DEG = 8.0
 MODEL_SD_DEG = 0.5
 MIN_ROWS = 40  # 20 steady seconds before the fit is tried
