@@ -79,26 +79,24 @@ def _ids(paths: list[Path]) -> list[str]:
     return [p.name[-60:] for p in paths]
 
 
-@pytest.mark.parametrize("path", TLOGS, ids=_ids(TLOGS))
-def test_tlog_indexed_equals_decoded(path: Path) -> None:
+def _indexed_equals_decoded(indexed, decoded, path: Path) -> None:
     new_stats: dict = {}
-    new = read_tlog(path, stats=new_stats)
+    new = indexed(path, stats=new_stats)
     old_stats: dict = {}
-    old = read_tlog_decoded(path, stats=old_stats)
+    old = decoded(path, stats=old_stats)
     assert new_stats.pop("reader") == "indexed" and old_stats.pop("reader") == "decoded"
     assert new_stats == old_stats
     assert_same(new, old, path)
+
+
+@pytest.mark.parametrize("path", TLOGS, ids=_ids(TLOGS))
+def test_tlog_indexed_equals_decoded(path: Path) -> None:
+    _indexed_equals_decoded(read_tlog, read_tlog_decoded, path)
 
 
 @pytest.mark.parametrize("path", BINS, ids=_ids(BINS))
 def test_dataflash_indexed_equals_decoded(path: Path) -> None:
-    new_stats: dict = {}
-    new = read_dataflash(path, stats=new_stats)
-    old_stats: dict = {}
-    old = read_dataflash_decoded(path, stats=old_stats)
-    assert new_stats.pop("reader") == "indexed" and old_stats.pop("reader") == "decoded"
-    assert new_stats == old_stats
-    assert_same(new, old, path)
+    _indexed_equals_decoded(read_dataflash, read_dataflash_decoded, path)
 
 
 class _CutWatch:

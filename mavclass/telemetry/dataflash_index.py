@@ -257,20 +257,15 @@ def _collect(ix: _Index, capacity: int, ekf: tuple[str, ...], gyro: tuple[str, .
             stamps.append((ix.offsets["ATT"], t_all))
             k = slice(0, capacity)
             att = np.stack([t_all[k], *ix.required("ATT", ("Roll", "Pitch", "Yaw"), k)], axis=1)
-    ekf_rows = {}
-    for name in ekf:
-        ekf_rows[name] = np.zeros((0, 8))
+    def instance_rows(name: str, instance: str, fields: tuple[str, ...]) -> np.ndarray:
+        """(time, instance, *fields) rows of one per-core / per-IMU record, empty when it is absent."""
         k, t = rows(name, raw_cap)
-        if t is not None:
-            ekf_rows[name] = np.stack([t, ix.optional(name, "C", 0, k),
-                                       *ix.required(name, ("PN", "PE", "PD", "VN", "VE", "VD"), k)], axis=1)
-    gyro_rows = {}
-    for name in gyro:
-        gyro_rows[name] = np.zeros((0, 5))
-        k, t = rows(name, raw_cap)
-        if t is not None:
-            gyro_rows[name] = np.stack([t, ix.optional(name, "I", 0, k),
-                                        *ix.required(name, ("GyrX", "GyrY", "GyrZ"), k)], axis=1)
+        if t is None:
+            return np.zeros((0, 2 + len(fields)))
+        return np.stack([t, ix.optional(name, instance, 0, k), *ix.required(name, fields, k)], axis=1)
+
+    ekf_rows = {name: instance_rows(name, "C", ("PN", "PE", "PD", "VN", "VE", "VD")) for name in ekf}
+    gyro_rows = {name: instance_rows(name, "I", ("GyrX", "GyrY", "GyrZ")) for name in gyro}
     rate = np.zeros((0, 4))
     k, t = rows("RATE", raw_cap)
     if t is not None:

@@ -120,17 +120,17 @@ class TrimEvidence:
         standard error is the larger of the fit's own and the jackknife's over the folds."""
         if self.rows < MIN_ROWS:
             return None
-        total = _solve(self.xtx.sum(0), self.xty.sum(0), float(self.yty.sum()), self.rows)
+        xtx, xty, yty, rows = self.xtx.sum(0), self.xty.sum(0), float(self.yty.sum()), self.rows
+        total = _solve(xtx, xty, yty, rows)
         if total is None:
             return None
         beta, _, var, inflation = total
         loo = []
         for k in np.nonzero(self.fold_rows > 0)[0]:
-            rest = self.rows - self.fold_rows[k]
+            rest = rows - self.fold_rows[k]
             if rest < MIN_ROWS:
                 continue
-            part = _solve(self.xtx.sum(0) - self.xtx[k], self.xty.sum(0) - self.xty[k],
-                          float(self.yty.sum() - self.yty[k]), rest)
+            part = _solve(xtx - self.xtx[k], xty - self.xty[k], yty - float(self.yty[k]), rest)
             if part is not None:
                 loo.append(float(part[0][0]))
         if len(loo) >= 3:
