@@ -366,6 +366,19 @@ def test_replay_gives_the_same_labels_as_label_and_records_the_telemetry(tmp_pat
     # too, so it may name a rotorcraft class where the windows say rotorcraft); the windows agree
     # with it at the coarse level
     assert got == {k: v[0] for k, v in expected.items()}, (got, expected)
+    # ... from the same trim fit: the last line's roll trim and heading spread are label's, and the
+    # heading spread only grows as the flight goes on
+    rows = {r["system_id"]: r for r in json.loads(lab.output)}
+    for sysid, row in rows.items():
+        mine = [ln for ln in lines if ln["system_id"] == sysid]
+        for key in ("roll_trim_deg", "roll_trim_se_deg", "heading_spread_deg"):
+            live, offline = mine[-1][f"flight_{key}"], row[key]
+            assert (live is None) == (offline is None), (sysid, key, live, offline)
+            if offline is not None:
+                assert live == pytest.approx(offline, abs=0.06), (sysid, key, live, offline)
+        spreads = [ln["flight_heading_spread_deg"] for ln in mine if ln["flight_heading_spread_deg"] is not None]
+        assert spreads == sorted(spreads), (sysid, spreads)
+    assert any(r["roll_trim_deg"] is not None for r in rows.values())
     coarse = {"quadcopter": "rotorcraft", "helicopter": "rotorcraft"}
     assert {k: coarse.get(v, v) for k, v in windows.items()} == {k: coarse.get(v[0], v[0]) for k, v in expected.items()}
     recorded = read_tlog(rec)

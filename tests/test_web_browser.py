@@ -85,6 +85,8 @@ def test_live_page_shows_every_vehicle_highlights_the_spoofer_and_keeps_updating
             assert top[0] == "3/1" and "mismatch" in top[1], top
             assert page.eval_on_selector_all("#vehicles tbody tr.mismatch", "rs => rs.map(r => r.dataset.key)") == ["3/1"]
             assert "3/1" in page.inner_text("#alerts")
+            # the since-seen roll trim has its column, explained on hover
+            assert page.get_attribute("th[data-col='trim']", "title").startswith("since seen: the body roll trim")
             # sorting by a column keeps MISMATCH first
             page.click("th[data-col='sys']")
             page.click("th[data-col='sys']")

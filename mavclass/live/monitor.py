@@ -257,6 +257,10 @@ class Monitor:
             st.flight_confidence = vv.confidence if math.isfinite(vv.confidence) else None
             st.flight_windows = evidence.windows
             st.flight_manoeuvring = evidence.manoeuvring
+            fit = vv.trim
+            st.flight_roll_trim_deg = fit.roll_trim_deg if fit is not None else None
+            st.flight_roll_trim_se_deg = fit.se_deg if fit is not None else None
+            st.flight_heading_spread_deg = fit.heading_spread_deg if fit is not None else None
             st.t_window_end = t_end
             self._set_mismatch(st)
             received = _last_received_wall(v)

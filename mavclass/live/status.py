@@ -38,6 +38,11 @@ class VehicleStatus:
     flight_mismatch: bool = False  # the since-seen evidence confidently contradicts the declared type
     flight_probabilities: dict[str, float] = field(default_factory=dict)
     flight_reason: str = ""  # why the since-seen verdict is not a class (invalid, unfamiliar, vtol phases...)
+    # the since-seen body roll trim fit (the tail rotor's evidence, mavclass.verdicts.trim_evidence), None before
+    # 20 steady seconds: it firms up as the heading spread grows
+    flight_roll_trim_deg: float | None = None
+    flight_roll_trim_se_deg: float | None = None
+    flight_heading_spread_deg: float | None = None
     window_fill: float = 0.0  # 0..1 share of the window that has data
     rates: dict[str, float] = field(default_factory=dict)  # message name -> Hz
     age: float | None = None  # seconds since the last message from this vehicle
@@ -81,6 +86,9 @@ class VehicleStatus:
             "flight_manoeuvring": self.flight_manoeuvring,
             "flight_mismatch": bool(self.flight_mismatch),
             "flight_reason": self.flight_reason,
+            "flight_roll_trim_deg": _finite(self.flight_roll_trim_deg, 3),
+            "flight_roll_trim_se_deg": _finite(self.flight_roll_trim_se_deg, 3),
+            "flight_heading_spread_deg": _finite(self.flight_heading_spread_deg, 1),
             "window_fill": round(self.window_fill, 3),
             "rates": {k: _finite(v, 2) for k, v in self.rates.items()},
             "age": _finite(self.age, 3),
@@ -96,7 +104,8 @@ class VehicleStatus:
 # what a classification sets on a status, kept on the fresh status of each poll until the next one
 CLASSIFICATION_FIELDS = ("label", "confidences", "label_confidence", "reason", "motion", "spread", "latency",
                          "t_window_end", "flight_label", "flight_confidence", "flight_probabilities",
-                         "flight_windows", "flight_manoeuvring", "flight_reason")
+                         "flight_windows", "flight_manoeuvring", "flight_reason", "flight_roll_trim_deg",
+                         "flight_roll_trim_se_deg", "flight_heading_spread_deg")
 
 
 def _finite(value: float | None, ndigits: int) -> float | None:

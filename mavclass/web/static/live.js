@@ -18,6 +18,8 @@
     {id: "declared", label: "declared", value: (s) => s.declared_name || s.declared || "?"},
     {id: "observed", label: "observed", value: (s) => s.label || "", text: (s) => s.label ? M.verdictText(s.label, s.confidence) : "filling"},
     {id: "seen", label: "since seen", value: (s) => s.flight_label || "", text: (s) => s.flight_label ? `${M.verdictText(s.flight_label, s.flight_confidence)} (${s.flight_windows} win)` : ""},
+    {id: "trim", label: "roll trim / heading", num: true, title: "since seen: the body roll trim (a tail rotor's) +- its error, over the compass the steady flight covered",
+      value: (s) => s.flight_roll_trim_deg, text: (s) => trimText(s)},
     ...classes.map((c) => ({id: `p_${c}`, label: `p ${c}`, num: true, value: (s) => (s.confidences || {})[c], text: (s) => M.num((s.confidences || {})[c])})),
     {id: "rates", label: "Hz pos/att", num: true, value: (s) => (s.rates || {}).position, text: (s) => `${M.num((s.rates || {}).position, 0)}/${M.num((s.rates || {}).attitude, 0)}`},
     {id: "fill", label: "fill", num: true, value: (s) => s.window_fill, text: (s) => `${Math.round(100 * (s.window_fill || 0))}%`},
@@ -26,6 +28,8 @@
     {id: "text", label: "last message", value: (s, v) => lastText(v), cls: "wrap"},
   ];
   const flagOf = (s) => s.mismatch ? "MISMATCH" : (s.flight_mismatch ? "MISMATCH (seen)" : "");
+  const trimText = (s) => (s.flight_roll_trim_deg === null || s.flight_roll_trim_deg === undefined) ? ""
+    : `${M.num(s.flight_roll_trim_deg, 1)}\u00b1${M.num(s.flight_roll_trim_se_deg, 1)}\u00b0 / ${M.num(s.flight_heading_spread_deg, 0)}\u00b0`;
   const lastText = (v) => (v.texts && v.texts.length) ? v.texts[v.texts.length - 1][2] : "";
 
   function connect() {
@@ -119,7 +123,7 @@
     if (!table.tHead.rows.length) {
       const tr = el("tr");
       for (const c of COLUMNS) {
-        const th = el("th", {"data-col": c.id, class: c.num ? "num" : ""}, c.label);
+        const th = el("th", {"data-col": c.id, class: c.num ? "num" : "", title: c.title}, c.label);
         th.onclick = () => { state.sort = {col: c.id, dir: state.sort.col === c.id ? -state.sort.dir : 1}; drawTable(); };
         tr.append(th);
       }
