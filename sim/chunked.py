@@ -57,8 +57,11 @@ class ChunkedFlights:
 
     def __init__(self, airframe: Airframe, state: np.ndarray, control: Any, dt: float, every: int,
                  wind: Any = None, ground: _Memo | None = None, resolved: bool = False,
-                 autopilot: Any = None, scenarios: list[str] | None = None) -> None:
+                 autopilot: Any = None, scenarios: list[str] | None = None, drawn: Any = None,
+                 air: Any = None) -> None:
         self.airframe, self.dt, self.every = airframe, dt, every
+        self.drawn = drawn  # the randomised vehicles (sim.airframes.ranges.DrawnAirframes), None: reference ones
+        self.air = air  # the missions' whole wind record (sim.wind.WindField), None: none
         self.state = np.array(state, float)
         self.scenarios = list(scenarios or [""] * len(self.state))
         self.autopilot = autopilot
@@ -142,19 +145,22 @@ def _on_clock(func: Any, offset: int, dt: float) -> Any:
 
 
 def start_flights(family: str, airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
-                  start: str = "random", wind: str | None = None, dt: float = 0.01) -> ChunkedFlights:
+                  start: str = "random", wind: str | None = None, dt: float = 0.01,
+                  drawn: Any = None, air: Any = None) -> ChunkedFlights:
     """What ``generate_batch(family, airframe, n, seconds, rate, rng, start=, wind=)`` would fly, set up
-    (same draws from ``rng``) but not yet integrated past its first sample."""
+    (same draws from ``rng``) but not yet integrated past its first sample. ``drawn`` and ``air``: the
+    missions' vehicles and their wind record when they exist already (a fleet's next missions are
+    flown by the same airframes in the same air)."""
     from .scenarios import FAMILIES, family_wind
 
     if family not in FAMILIES:
         raise ValueError(f"unknown scenario family {family!r}; known: {', '.join(FAMILIES)}")
     if start != "random" and family != "missions":
         raise ValueError(f"start={start!r} needs the missions family (scenario family {family!r} has no mission start)")
-    air = family_wind(family, wind)
+    wind_record, air = air, family_wind(family, wind)
     if family == "paper":
         return _start_paper(airframe, n, seconds, rate, rng, dt)
-    return _start_missions(airframe, n, seconds, rate, rng, dt, start, air == "gusty")
+    return _start_missions(airframe, n, seconds, rate, rng, dt, start, air == "gusty", drawn, wind_record)
 
 
 def _start_paper(airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
@@ -172,11 +178,11 @@ def _start_paper(airframe: str, n: int, seconds: float, rate: float, rng: np.ran
 
 
 def _start_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
-                    dt: float, start: str, wind: bool) -> ChunkedFlights:
+                    dt: float, start: str, wind: bool, drawn: Any = None, air: Any = None) -> ChunkedFlights:
     """Closed-loop missions: the autopilot, wind and ground hook on the whole flight's step clock."""
     from .scenarios.missions import setup_missions
 
-    su = setup_missions(airframe, n, seconds, rate, rng, dt=dt, wind=wind, start=start)
+    su = setup_missions(airframe, n, seconds, rate, rng, dt=dt, wind=wind, start=start, drawn=drawn, air=air)
     memo_c = _Memo(su.autopilot, dt)
     memo_g = _Memo(su.ground, dt, copy=True) if su.ground is not None else None
     first = integrate.rollout(su.frame, su.x_start, _on_clock(memo_c, 0, dt), dt=dt, n_samples=1,
@@ -184,4 +190,5 @@ def _start_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.
     if hasattr(su.autopilot, "nav_error"):  # the estimator's wander is a record too
         su.autopilot.nav_error = _looped(su.autopilot.nav_error)
     return ChunkedFlights(su.frame, first.states[:, 0], memo_c, dt, su.every, _looped(su.wind), memo_g,
-                          autopilot=su.autopilot, scenarios=su.names)
+                          autopilot=su.autopilot, scenarios=su.names, drawn=su.drawn,
+                          air=su.field if su.wind_on else None)

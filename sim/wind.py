@@ -42,6 +42,21 @@ class WindField:
         """The same wind, mean and gusts, ``factor`` times as strong (twin flights)."""
         return WindField(self.mean * factor, self.gusts * factor, self.grid_dt, self.t_offset)
 
+    def turned(self, angle: np.ndarray) -> WindField:
+        """The same air seen from frames turned by ``angle`` (N,) rad about the vertical: a vector
+        (north, east) of vehicle i becomes R(-angle_i) (north, east), so a flight set up in a frame
+        turned by ``angle`` feels the wind fixed where it was."""
+        c, s = np.cos(angle), np.sin(angle)
+
+        def turn(v: np.ndarray) -> np.ndarray:
+            cc, ss = (c, s) if v.ndim == 2 else (c[:, None], s[:, None])
+            out = v.copy()
+            out[..., 0] = cc * v[..., 0] + ss * v[..., 1]
+            out[..., 1] = -ss * v[..., 0] + cc * v[..., 1]
+            return out
+
+        return WindField(turn(self.mean), turn(self.gusts), self.grid_dt, self.t_offset)
+
     def shifted(self, t_offset: float) -> WindField:
         """The same wind seen from a clock that starts ``t_offset`` seconds later."""
         return WindField(self.mean, self.gusts, self.grid_dt, self.t_offset + t_offset)

@@ -56,6 +56,7 @@ def test_an_endless_stream_gives_new_missions_and_stays_in_bounded_memory(monkey
     monkeypatch.setattr(live_fleet, "GENERATION_S", 1.0)
     fleet = StreamingFleet([("quadcopter", 1), ("fixed-wing", 1)], duration=None, seed=11, chunk_s=0.1,
                            first_chunk_s=0.1)
+    first = [g.flights.drawn.record() for g in fleet._groups]
     it = fleet.chunks()
     chunks = [next(it) for _ in range(6)]
     used = []
@@ -69,6 +70,10 @@ def test_an_endless_stream_gives_new_missions_and_stays_in_bounded_memory(monkey
     finally:
         tracemalloc.stop()
     assert fleet.renewals >= 3, "vehicles get new missions"
+    # ... flown by the same vehicles: every drawn airframe parameter and autopilot limit is kept
+    for g, before in zip(fleet._groups, first, strict=True):
+        after = g.flights.drawn.record()
+        assert after.keys() == before.keys() and all(np.array_equal(after[k], before[k]) for k in before)
     assert used[1] - used[0] < 12_000, f"memory grew by {used[1] - used[0]} bytes over 4 chunks"
     # the quadcopter idles on the ground when cut (its idle hold is longer than 0.4 s for this seed):
     # it carries on where it stood, on the same clock; the fixed-wing reboots (time_boot_ms drops)
@@ -82,6 +87,32 @@ def test_an_endless_stream_gives_new_missions_and_stays_in_bounded_memory(monkey
             if m.get_type() == "ATTITUDE":
                 boots[m.get_srcSystem() - 1].append(m.time_boot_ms)
     assert np.all(np.diff(boots[0]) > 0) and np.any(np.diff(boots[1]) < 0)
+
+
+def test_renewed_missions_keep_a_rotorcraft_s_airframe_and_its_wind_fixed_in_the_world(monkeypatch):
+    """A vehicle's next mission is turned to start at its heading; its wind is turned back by as much,
+    so the wind stays put in the world (the flight-level trim evidence needs one wind per flight)."""
+    monkeypatch.setattr(live_fleet, "MISSION_LIMIT_S", 0.4)
+    monkeypatch.setattr(live_fleet, "GENERATION_S", 1.0)
+    fleet = StreamingFleet([("helicopter", 3)], duration=None, seed=5, chunk_s=0.1, first_chunk_s=0.1,
+                           start="beginning")
+    g = fleet._groups[0]
+
+    def world_wind() -> np.ndarray:
+        c, s = np.cos(g.yaw), np.sin(g.yaw)
+        m = g.flights.air.mean
+        return np.stack([c * m[:, 0] - s * m[:, 1], s * m[:, 0] + c * m[:, 1]], axis=1)
+
+    first, params = world_wind(), g.flights.drawn.record()
+    assert np.abs(first).max() > 0.5, "this seed flies in wind"
+    it = fleet.chunks()
+    turns = []
+    for _ in range(12):
+        next(it)
+        turns.append(g.yaw.copy())
+        assert np.allclose(world_wind(), first, atol=1e-9), (world_wind(), first)
+    assert fleet.renewals >= 3 and np.ptp(np.array(turns), axis=0).max() > 0.1, "missions renewed and turned"
+    assert all(np.array_equal(g.flights.drawn.record()[k], v) for k, v in params.items())
 
 
 def test_sim_speed_0_recording_is_stamped_with_the_simulated_time(tmp_path):

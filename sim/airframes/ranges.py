@@ -79,6 +79,11 @@ class DrawnAirframes:
     frame: Airframe
     limits: dict[str, np.ndarray]
 
+    @property
+    def size(self) -> int:
+        """How many vehicles."""
+        return len(next(iter(self.limits.values())))
+
     def record(self) -> dict[str, np.ndarray]:
         """Per-flight parameters and limits, for the trajectory batch."""
         n = len(next(iter(self.limits.values())))

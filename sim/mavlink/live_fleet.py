@@ -21,7 +21,11 @@ it is made up front). When every vehicle of a class has finished its mission
 (rotorcraft landed and parked, fixed-wing circling its last point), or after
 ``MISSION_LIMIT_S`` (paper runs: ``GENERATION_S``), the class
 gets new missions (a stream of at most ``GENERATION_S`` is one set-up, as in ``fly_fleet``) from the beginning, moved and turned to start where each
-vehicle is. A rotorcraft parked on the ground before and after carries on
+vehicle is, flown by the same vehicles: a randomised airframe keeps its parameters (a helicopter its
+tail rotor's trim) from one mission to the next, as a real one does after a battery swap, so the
+flight-level evidence of :mod:`mavclass.verdicts.trim_evidence` sees one vehicle, not a new one
+every minute; a rotorcraft also in the same air (its wind record is kept, fixed in the world: a
+site's mean wind does not turn between two missions; a fixed-wing, which reboots, gets new air). A rotorcraft parked on the ground before and after carries on
 seamlessly; any other vehicle (a fixed-wing, which has no ground to land on, or
 a flight cut off) reboots: its ``time_boot_ms`` starts again, as after a battery
 swap, so a reader starts a new segment rather than see a jump.
@@ -29,12 +33,14 @@ swap, so a reader starts a new segment rather than see a jump.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..airframes.fixedwing import FixedWing
 from ..chunked import ChunkedFlights, start_flights
 from .encoder import AUTOPILOTS, EmittedVehicle, PacketEncoder, declared_mav_type
 from .schedule import HEARTBEAT_RATE_HZ, MessageClock, VehicleTelemetry, chunk_telemetry, wrap_pi
@@ -174,8 +180,18 @@ class StreamingFleet:
             return
         was_parked = g.flights.parked()
         start = "random" if self.family == "paper" else "beginning"
-        new = start_flights(self.family, g.kind, len(g.members), GENERATION_S, SIM_RATE, self._traj_rng,
-                            start=start, wind=self.wind)
+        args = (self.family, g.kind, len(g.members), GENERATION_S, SIM_RATE)
+        air = None
+        if g.flights.air is not None and not isinstance(g.flights.airframe, FixedWing):
+            # the same air, fixed in the world: the new missions are turned to start at each vehicle's
+            # heading, so their wind is turned back by as much. A rotorcraft's start does not depend
+            # on the wind, so a probe of the same draws gives the turn before the set-up that uses it.
+            probe = start_flights(*args, copy.deepcopy(self._traj_rng), start=start, wind=self.wind,
+                                  drawn=g.flights.drawn)
+            turn = np.array([float(wrap_pi(np.array(g.last[j][8] - probe.state[j][8]))) for j in range(len(g.members))])
+            air = g.flights.air.turned(turn - g.yaw)
+        new = start_flights(*args, self._traj_rng, start=start, wind=self.wind, drawn=g.flights.drawn,
+                            air=air)  # the same vehicles fly them (a rotorcraft in the same air)
         now_parked = new.parked()
         for j, vi in enumerate(g.members):
             x0, last = new.state[j], g.last[j]

@@ -245,9 +245,14 @@ class MissionSetup:
 
 def setup_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.random.Generator,
                    dt: float = 0.01, wind: bool = True, start: str = "random", missions_of: str | None = None,
-                   wind_scale: float = 1.0, airframes: str = "random") -> MissionSetup:
+                   wind_scale: float = 1.0, airframes: str = "random", drawn: DrawnAirframes | None = None,
+                   air: WindField | None = None) -> MissionSetup:
     """The draws and the warm-up of :func:`fly_missions` (same arguments, same ``rng`` use), stopped
-    before the recorded integration."""
+    before the recorded integration. ``drawn`` (with ``airframes="random"``): the vehicles, already
+    drawn, that fly these missions (a vehicle keeps its airframe, its tail rotor's trim included,
+    from one mission to the next); the ``rng`` is used as when they are drawn here. ``air``: the wind
+    record (:attr:`MissionSetup.field`) they fly on in, kept instead of a new one (its mean wind is the
+    site's: it does not turn and change speed between one mission and the next)."""
     if n < 1 or seconds <= 0:
         raise ValueError("need n >= 1 vehicles and seconds > 0")
     if start not in STARTS:
@@ -262,10 +267,12 @@ def setup_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.r
     plans = missions_of or airframe
     if isinstance(get_airframe(plans), FixedWing) != isinstance(frame, FixedWing):
         raise ValueError(f"a {airframe} cannot fly {plans} missions")
-    drawn = source = None
+    given, drawn, source = drawn, None, None
+    if given is not None and (airframes != "random" or plans != airframe or given.size != n):
+        raise ValueError(f"drawn airframes fly their own missions, randomised, {n} of them")
     if airframes == "random":
         air_seed = int(rng.integers(2**63))  # the airframes' own stream: plans and wind draws stay apart
-        drawn = draw_airframes(airframe, n, np.random.default_rng(air_seed))
+        drawn = given if given is not None else draw_airframes(airframe, n, np.random.default_rng(air_seed))
         source = drawn if plans == airframe else draw_airframes(plans, n, np.random.default_rng(air_seed))
         frame = drawn.frame
     if not wind_scale >= 0.0:
@@ -305,6 +312,10 @@ def setup_missions(airframe: str, n: int, seconds: float, rate: float, rng: np.r
     max_mean, gust = WIND_LIMITS[plans] if source is None else (source.limits["wind_max"], source.limits["gust_max"])
     field: WindField = (random_wind(n, warmup + seconds + 1.0, rng, max_mean, gust).scaled(wind_scale) if wind
                         else calm(n, warmup + seconds + 1.0))
+    if air is not None and wind:
+        if air.mean.shape[0] != n:
+            raise ValueError(f"the air given holds {air.mean.shape[0]} vehicles' wind, not {n}")
+        field = air
     ap: FixedWingAutopilot | RotorcraftAutopilot
     if fixed_wing:
         gains = None if drawn is None else replace(WingGains(), bank_max=drawn.limits["bank_max"], lift_on_reference=True)
