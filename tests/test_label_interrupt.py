@@ -43,9 +43,9 @@ def test_ctrl_c_writes_the_logs_done_and_exits_130(tmp_path, monkeypatch):
 @needs_logs
 def test_sigint_to_a_pool_run_keeps_what_is_done(tmp_path):
     psutil = pytest.importorskip("psutil")
-    n = 40
+    n = 400  # a few seconds of work for two workers: labelling a small log takes ~0.05 s on a quiet machine
     for i in range(n):
-        (tmp_path / f"f{i:02d}.tlog").symlink_to(LOGS / "three-vehicles-spoof.tlog")
+        (tmp_path / f"f{i:03d}.tlog").symlink_to(LOGS / "three-vehicles-spoof.tlog")
     code = "from mavclass.cli.main import cli; cli()"
     proc = subprocess.Popen([sys.executable, "-c", code, "label", str(tmp_path), "--jobs", "2", "--format", "csv",
                              "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

@@ -8,6 +8,7 @@ raises); here it runs over many files in-process, in a process pool
 
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
@@ -37,6 +38,8 @@ from mavclass.labelling.report import (  # re-exported
     report_records,
 )
 from mavclass.verdicts.verdict import DEFAULT_CONFIG, VerdictConfig
+
+IN_FLIGHT_PER_WORKER = 2  # files handed to the pool per worker at a time
 
 
 class LabelInterrupted(KeyboardInterrupt):
@@ -110,7 +113,7 @@ def _run_pool(work: Callable, files: list[str], jobs: int, progress: bool | None
     """
     import multiprocessing as mp
     import sys
-    from concurrent.futures import as_completed
+    from concurrent.futures import FIRST_COMPLETED, wait
 
     n = jobs if jobs > 0 else (os.cpu_count() or 1)
     n = min(n, len(files))
@@ -129,25 +132,41 @@ def _run_pool(work: Callable, files: list[str], jobs: int, progress: bool | None
     else:
         method = "forkserver" if "forkserver" in methods else "spawn"
     results: list[LogResult | None] = done if done is not None else [None] * len(files)
+    bar = None
+    if progress is not False:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(files), unit="log", disable=None if progress is None else not progress, leave=False)
+    queue = iter(enumerate(files))
+    running: dict = {}
     with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context(method),
                              initializer=_init_worker, initargs=(1,)) as pool:
-        futures = {pool.submit(work, f): i for i, f in enumerate(files)}
-        finished = as_completed(futures)
-        if progress is not False:
-            from tqdm import tqdm
 
-            finished = tqdm(finished, total=len(files), unit="log", disable=None if progress is None else not progress,
-                            leave=False)
+        def top_up() -> None:
+            # a few files per worker in flight, not all of them: what a Ctrl-C leaves to finish is
+            # bounded (queued work handed to a pool's workers is not reliably cancelled)
+            for i, f in itertools.islice(queue, max(IN_FLIGHT_PER_WORKER * n - len(running), 0)):
+                running[pool.submit(work, f)] = i
+
         try:
-            for fut in finished:
-                i = futures[fut]
-                try:
-                    results[i] = fut.result()
-                except Exception as exc:  # noqa: BLE001 - a dead worker: report the file, keep going
-                    results[i] = LogResult([error_row(files[i], f"worker failed: {_describe(exc)}")])
+            top_up()
+            while running:
+                finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    i = running.pop(fut)
+                    try:
+                        results[i] = fut.result()
+                    except Exception as exc:  # noqa: BLE001 - a dead worker: report the file, keep going
+                        results[i] = LogResult([error_row(files[i], f"worker failed: {_describe(exc)}")])
+                    if bar is not None:
+                        bar.update(1)
+                top_up()
         except KeyboardInterrupt:
             pool.shutdown(wait=False, cancel_futures=True)
             raise
+        finally:
+            if bar is not None:
+                bar.close()
     return [r for r in results if r is not None]
 
 
