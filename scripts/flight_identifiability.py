@@ -49,7 +49,7 @@ def oracle_fit(states: np.ndarray, derivs: np.ndarray, wind: np.ndarray, rate: f
     s[:, 3:5] -= wind[:, 0:2]
     n = int(10 * rate)
     k = len(s) // n
-    rows = trim_rows(s[: k * n].reshape(k, n, 12), derivs[: k * n].reshape(k, n, 12), rate)
+    rows = trim_rows(s[: k * n].reshape(k, n, 12), derivs[: k * n].reshape(k, n, 12), rate, float(s[:, 2].max()))
     ev = TrimEvidence()
     for i in range(k):
         ev.add(rows, i, 1.0, (i + 1) * n / rate)

@@ -89,6 +89,48 @@ def test_a_wind_growing_with_height_is_not_read_as_a_trim():
     assert helicopter_share(heli) > 0.8 and helicopter_share(quad) < 0.15
 
 
+def test_the_wind_lean_is_the_one_at_the_height_flown():
+    """A flight that stays high: the fitted wind is W0 + W1 h, and the wind lean reported (and
+    weighed) is the one at the flight's own height, not W0 extrapolated to the track's zero."""
+    headings = [i * 18.0 for i in range(20)]
+    heights = [38.0 + (i % 5) for i in range(20)]
+    wind, drag = (8.0, 0.0), 0.03
+    fit = _fit(steady_windows(0.0, headings, wind=wind, drag=drag, heights=heights, noise_deg=0.2))
+    here = drag * wind[0] * math.sqrt(40.0 / 60.0)  # the lean the wind gives at 40 m (sqrt profile)
+    expected = math.degrees(math.atan(here))
+    assert fit is not None and fit.wind_lean_deg == pytest.approx(expected, rel=0.2), (fit, expected)
+
+
+def test_a_helicopter_on_its_skids_is_left_out_of_the_trim():
+    """Standing on its gear a helicopter sits level, whatever its trim and the wind: bins within
+    GROUND_CLEARANCE of the lowest point seen are left out, so its minutes on the ground before
+    take-off do not pull the trim towards a multirotor's."""
+    air = steady_windows(2.5, HEADINGS * 2, heights=[20.0] * 20, noise_deg=0.2)
+    ground = steady_windows(0.0, [0.0, 90.0, 180.0, 270.0] * 5, wind=(0.0, 0.0), drag=0.0, noise_deg=0.05, seed=7)
+    ground[..., 3:5] = 0.0
+    ground[..., 2] = 0.0  # the lowest point: on the ground
+    flight = np.concatenate([ground, air])
+    derivs = np.zeros_like(flight)
+    times = np.arange(len(flight)) * SECONDS
+
+    def fit(ground_down):
+        return pool_flight(trim_rows(flight, derivs, RATE, ground_down), np.arange(len(flight)), times, SECONDS).fit()
+
+    kept, left_out = fit(None), fit(0.0)
+    assert kept is not None and left_out is not None
+    assert abs(left_out.roll_trim_deg - 2.5) < 0.3, left_out
+    assert abs(kept.roll_trim_deg - 2.5) > 0.5, kept  # the ground time read as a level hover
+    assert helicopter_share(left_out) > 0.9 > helicopter_share(kept)
+
+
+def test_the_calibrated_scale_widens_the_fit_s_own_error_not_the_jackknife():
+    fit = TrimFit(2.0, math.nan, 0.0, 100.0, 300.0, ols_se_deg=0.1, jackknife_se_deg=0.4)
+    assert fit.scaled(2.0).se_deg == pytest.approx(0.4)  # the spread between folds, as measured
+    assert fit.scaled(5.0).se_deg == pytest.approx(0.5)  # the scaled covariance, when wider
+    short = TrimFit(2.0, math.nan, 0.0, 30.0, 300.0, ols_se_deg=0.1)  # too few folds for a jackknife
+    assert short.scaled(2.0).se_deg == pytest.approx(0.2)
+
+
 def test_folds_that_disagree_widen_the_error():
     """A flight the model does not describe (here its trim jumps half-way, as no airframe does) gives
     folds that disagree: the jackknife error is then as wide as their spread, wider than the one

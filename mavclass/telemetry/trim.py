@@ -47,6 +47,10 @@ MAX_ACCEL = 3.0  # m/s^2, horizontal: steady enough that the lean is trim, wind 
 MAX_SPEED = 8.0  # m/s: slow flight, where a linear drag law holds for rotorcraft
 MAX_RATE = 0.5  # rad/s, roll and pitch rates: not in a manoeuvre
 HEADING_BINS = 36  # 10-deg sectors: how much of the compass the steady flight covered
+# m above the lowest point seen: a vehicle there may stand on its gear, level whatever its trim and
+# the wind (a helicopter on its skids does not hang at its trim), and feels ground effect: not used
+# (the validity gate's ground_height, which allows for barometric drift)
+GROUND_CLEARANCE = 2.0
 
 
 @dataclass
@@ -76,8 +80,11 @@ def _bins(x: np.ndarray, per_bin: int) -> np.ndarray:
     return x[:, : b * per_bin].reshape(w, b, per_bin, *x.shape[2:]).mean(axis=2)
 
 
-def trim_rows(states: np.ndarray, derivatives: np.ndarray, rate: float) -> TrimRows:
-    """The regression sums of every window of (W, S, 12) states and derivatives on a ``rate`` Hz grid."""
+def trim_rows(states: np.ndarray, derivatives: np.ndarray, rate: float,
+              ground_down: float | np.ndarray | None = None) -> TrimRows:
+    """The regression sums of every window of (W, S, 12) states and derivatives on a ``rate`` Hz grid.
+    ``ground_down``: the lowest point seen (NED down, m; one, or one per window): bins within
+    ``GROUND_CLEARANCE`` of it are left out; None: none is."""
     states = np.asarray(states, dtype=np.float64)
     derivatives = np.asarray(derivatives, dtype=np.float64)
     n = states.shape[0]
@@ -86,7 +93,8 @@ def trim_rows(states: np.ndarray, derivatives: np.ndarray, rate: float) -> TrimR
         return empty_rows(n)
     roll, pitch, yaw = (_bins(states[..., k], per_bin) for k in (ROLL, PITCH, YAW))
     vel = _bins(states[..., VELOCITY], per_bin)
-    h = -_bins(states[..., POSITION][..., 2], per_bin) / HEIGHT_SCALE  # height in the track's own frame
+    down = _bins(states[..., POSITION][..., 2], per_bin)
+    h = -down / HEIGHT_SCALE  # height in the track's own frame
     acc = _bins(derivatives[..., VELOCITY], per_bin)
     rates = np.abs(states[..., RATES][..., :2])
     w, s = rates.shape[:2]
@@ -98,6 +106,10 @@ def trim_rows(states: np.ndarray, derivatives: np.ndarray, rate: float) -> TrimR
                   & (np.hypot(vel[..., 0], vel[..., 1]) < MAX_SPEED) & (rate_max < MAX_RATE))
     steady &= (np.isfinite(roll) & np.isfinite(pitch) & np.isfinite(yaw) & np.isfinite(vel).all(-1)
                & np.isfinite(acc).all(-1) & np.isfinite(h))
+    if ground_down is not None:
+        ground = np.broadcast_to(np.asarray(ground_down, dtype=np.float64), (n,))[:, None]
+        with np.errstate(invalid="ignore"):
+            steady &= ~(down > ground - GROUND_CLEARANCE)  # an unknown ground (NaN) leaves nothing out
     c, s_ = np.cos(yaw), np.sin(yaw)
     vn, ve, an, ae = vel[..., 0], vel[..., 1], acc[..., 0] / G, acc[..., 1] / G
     u = -np.tan(pitch) - (c * an + s_ * ae)

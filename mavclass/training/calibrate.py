@@ -10,11 +10,12 @@ for what is fitted.
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
+from mavclass.telemetry.state import POSITION
 from mavclass.telemetry.trim import trim_rows
 from mavclass.training.sources import TelemetrySettings, simulate, telemetry_windows
 from mavclass.verdicts.calibration import (
@@ -26,7 +27,7 @@ from mavclass.verdicts.calibration import (
 )
 from mavclass.verdicts.evidence import covered_windows
 from mavclass.verdicts.trim_evidence import TrimFit, fit_se_scale, fit_wind_fraction, pool_flight
-from mavclass.verdicts.validity import gate_windows
+from mavclass.verdicts.validity import gate_windows, ground_reference
 from mavclass.verdicts.verdict import DEFAULT_CONFIG
 
 CALIBRATION_SEED_OFFSET = 3_333_333
@@ -49,7 +50,10 @@ def calibration_windows(class_names: list[str], per_class: int, seed: int, fligh
 
 def _trim_fits(lw, use: np.ndarray, names: list[str]) -> list[tuple[TrimFit, str]]:
     """Each held-out rotorcraft flight's roll-trim fit with its true class."""
-    rows = trim_rows(lw.windows.states, lw.windows.derivatives, lw.windows.rate)
+    # each flight's lowest point, as a log's track gives it (the flights start on the ground)
+    down = np.asarray(lw.windows.states[..., POSITION][..., 2], dtype=float).max(axis=1)
+    ground = pd.Series(down).groupby(lw.groups).transform("max").to_numpy()
+    rows = trim_rows(lw.windows.states, lw.windows.derivatives, lw.windows.rate, ground)
     t_start = np.asarray(lw.windows.t_start, dtype=float)
     rotor = [names.index(c) for c in DEFAULT_CONFIG.rotorcraft if c in names]
     out = []
@@ -70,7 +74,7 @@ def _trim_calibration(lw, use: np.ndarray, names: list[str], log_fits: list[tupl
         return 0.0, 0.0
     sim_fits = _trim_fits(lw, use, names)
     scale = fit_se_scale([f for f, c in sim_fits if c == "quadcopter"])
-    fits = [(replace(f, se_deg=f.se_deg * scale), c) for f, c in sim_fits + log_fits]
+    fits = [(f.scaled(scale), c) for f, c in sim_fits + log_fits]
     return scale, fit_wind_fraction([f for f, _ in fits], [c == "helicopter" for _, c in fits])
 
 
@@ -107,7 +111,7 @@ def log_calibration_losses(classifier, truth_csv: str, hop: float = 0.5) -> tupl
             losses.append(res.losses[keep])
             truth.append(np.full(int(keep.sum()), names.index(cls)))
             if cls in DEFAULT_CONFIG.rotorcraft and keep.any():
-                rows = trim_rows(wb.states, wb.derivatives, wb.rate)
+                rows = trim_rows(wb.states, wb.derivatives, wb.rate, ground_reference(track))
                 fit = pool_flight(rows, np.nonzero(keep)[0], np.asarray(wb.t_start, float), wb.seconds).fit()
                 if fit is not None:
                     fits.append((fit, cls))

@@ -28,7 +28,7 @@ held-out simulated flights so that the fit's z-scores have unit spread.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -54,11 +54,23 @@ class TrimFit:
     heading_spread_deg: float
     wind_lean_deg: float = 0.0  # the world-fixed lean the wind gave (its drag against the air)
     inflation: float = 1.0  # w0's variance inflation from the wind and drag terms (>= 1)
+    ols_se_deg: float = math.nan  # the fit's own standard error, from its covariance (unscaled)
+    jackknife_se_deg: float = math.nan  # over the folds (NaN: fewer than 3 folds could be left out)
+
+    def scaled(self, se_scale: float) -> TrimFit:
+        """The fit with ``se_deg`` = max(se_scale x the fit's own error, the jackknife's). The scale
+        (calibrated on flights too short for a jackknife) corrects the covariance for residuals
+        that are not independent; the jackknife measures the spread between parts of the flight
+        itself, so it is not scaled again."""
+        ols = se_scale * self.ols_se_deg
+        se = max(ols, self.jackknife_se_deg) if math.isfinite(self.jackknife_se_deg) else ols
+        return replace(self, se_deg=se)
 
     def to_dict(self) -> dict:
         return {"roll_trim_deg": self.roll_trim_deg, "se_deg": self.se_deg, "pitch_trim_deg": self.pitch_trim_deg,
                 "steady_seconds": self.steady_seconds, "heading_spread_deg": self.heading_spread_deg,
-                "wind_lean_deg": self.wind_lean_deg, "inflation": self.inflation}
+                "wind_lean_deg": self.wind_lean_deg, "inflation": self.inflation,
+                "ols_se_deg": self.ols_se_deg, "jackknife_se_deg": self.jackknife_se_deg}
 
 
 N_FOLDS = 4  # the flight's steady data in this many interleaved folds, for a jackknife error
@@ -117,7 +129,8 @@ class TrimEvidence:
 
     def fit(self, se_scale: float = 1.0) -> TrimFit | None:
         """The least-squares fit, or None with too little steady flight or a singular design. Its
-        standard error is the larger of the fit's own and the jackknife's over the folds."""
+        standard error is the larger of the fit's own (times ``se_scale``) and the jackknife's over
+        the folds (:meth:`TrimFit.scaled`)."""
         if self.rows < MIN_ROWS:
             return None
         xtx, xty, yty, rows = self.xtx.sum(0), self.xty.sum(0), float(self.yty.sum()), self.rows
@@ -133,13 +146,19 @@ class TrimEvidence:
             part = _solve(xtx - self.xtx[k], xty - self.xty[k], yty - float(self.yty[k]), rest)
             if part is not None:
                 loo.append(float(part[0][0]))
+        jackknife = math.nan
         if len(loo) >= 3:
             m = len(loo)
-            var = max(var, (m - 1) / m * float(np.sum((np.array(loo) - np.mean(loo)) ** 2)))
-        se = se_scale * math.sqrt(var)
-        wind = math.degrees(math.atan(math.sqrt(float(np.sum(beta[2:6] ** 2)) / 2.0)))
-        return TrimFit(math.degrees(math.atan(beta[0])), math.degrees(se), math.degrees(math.atan(-beta[1])),
-                       self.rows / 2.0, heading_spread_deg(self.headings), wind, inflation)
+            jackknife = math.degrees(math.sqrt((m - 1) / m * float(np.sum((np.array(loo) - np.mean(loo)) ** 2))))
+        # the wind's lean at the flight's mean height (the side rows' sums give it): W0 alone is the
+        # wind extrapolated to the track's zero height, far off when a flight stayed high
+        side = xtx[4, 4] + xtx[5, 5]
+        h_mean = float((xtx[4, 10] + xtx[5, 11]) / side) if side > 0 else 0.0
+        lean = beta[2:6] + h_mean * beta[GRADIENT]
+        wind = math.degrees(math.atan(math.sqrt(float(np.sum(lean**2)) / 2.0)))
+        return TrimFit(math.degrees(math.atan(beta[0])), math.nan, math.degrees(math.atan(-beta[1])),
+                       self.rows / 2.0, heading_spread_deg(self.headings), wind, inflation,
+                       math.degrees(math.sqrt(var)), jackknife).scaled(se_scale)
 
 
 def _normal(x: float, mu: float, sd: float) -> float:
@@ -206,10 +225,12 @@ def pool_flight(rows: TrimRows, index: np.ndarray, t_start: np.ndarray, seconds:
 
 
 def fit_se_scale(fits: list[TrimFit], floor: float = 1.0) -> float:
-    """The factor that gives zero-trim flights' fitted trims unit z-score spread (robust: 1.4826 MAD),
-    at least ``floor`` (a fit never claims more certainty than its own covariance)."""
-    z = np.array([math.tan(math.radians(f.roll_trim_deg)) / math.tan(math.radians(f.se_deg))
-                  for f in fits if f.se_deg > 0 and abs(f.roll_trim_deg) < MAX_TRIM_DEG])
+    """The factor that gives zero-trim flights' fitted trims unit z-score spread against the fits'
+    own errors (robust: 1.4826 MAD), at least ``floor`` (a fit never claims more certainty than its
+    own covariance)."""
+    own = [(f.roll_trim_deg, f.ols_se_deg if math.isfinite(f.ols_se_deg) else f.se_deg) for f in fits]
+    z = np.array([math.tan(math.radians(t)) / math.tan(math.radians(se))
+                  for t, se in own if se > 0 and abs(t) < MAX_TRIM_DEG])
     if len(z) < 5:
         return floor
     return float(max(1.4826 * np.median(np.abs(z - np.median(z))), floor))
