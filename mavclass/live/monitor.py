@@ -244,7 +244,7 @@ class Monitor:
             st.spread = float(window.spread[0])
             evidence = self._evidence.setdefault(st.key, VehicleEvidence(len(self.class_names)))
             t_end = float(window.t_start[0] + window.seconds)
-            trim = (trim_rows(ev_windows.states, ev_windows.derivatives, ev_windows.rate, self._ground.get(st.key))
+            trim = (trim_rows(ev_windows.states, ev_windows.derivatives, ev_windows.rate, self._ground.get(_key(v)))
                     if ev_windows is not None and len(ev_windows) else None)
             for k in range(len(ev_windows) if ev_windows is not None else 0):
                 evidence.add_window(verdicts.labels[j], float(verdicts.confidences[j]), cls.losses[j],
