@@ -121,6 +121,26 @@ def test_a_helicopter_on_its_skids_is_left_out_of_the_trim():
     assert abs(left_out.roll_trim_deg - 2.5) < 0.3, left_out
     assert abs(kept.roll_trim_deg - 2.5) > 0.5, kept  # the ground time read as a level hover
     assert helicopter_share(left_out) > 0.9 > helicopter_share(kept)
+    # never seen on the ground (armed throughout, or no status): only bins that rest as on the
+    # gear are left out there, so the same ground time still goes
+    unseen = pool_flight(trim_rows(flight, derivs, RATE, 0.0, ground_seen=False), np.arange(len(flight)),
+                         times, SECONDS).fit()
+    assert unseen is not None and abs(unseen.roll_trim_deg - 2.5) < 0.3, unseen
+
+
+def test_a_vehicle_first_heard_in_flight_keeps_its_trim_evidence():
+    """A listener that joins a helicopter in flight sees its lowest point at flight height: flying
+    bins there are not ground time (they move), so the trim is still fitted."""
+    air = steady_windows(2.5, HEADINGS * 2, heights=[20.0] * 20, noise_deg=0.2)
+    derivs, times = np.zeros_like(air), np.arange(len(air)) * SECONDS
+
+    def fit(seen: bool):
+        return pool_flight(trim_rows(air, derivs, RATE, -20.0, ground_seen=seen), np.arange(len(air)), times,
+                           SECONDS).fit()
+
+    assert fit(True) is None  # taken for the ground, had it been seen there
+    joined = fit(False)
+    assert joined is not None and abs(joined.roll_trim_deg - 2.5) < 0.3, joined
 
 
 def test_the_calibrated_scale_widens_the_fit_s_own_error_not_the_jackknife():

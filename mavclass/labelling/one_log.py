@@ -23,7 +23,7 @@ from mavclass.telemetry.motion import not_wing_borne
 from mavclass.telemetry.trim import trim_rows
 from mavclass.verdicts.calibration import Calibration
 from mavclass.verdicts.evidence import AMBIGUOUS
-from mavclass.verdicts.validity import gate_windows, ground_reference
+from mavclass.verdicts.validity import gate_windows, ground_reference, ground_seen
 from mavclass.verdicts.verdict import (
     DEFAULT_CONFIG,
     INVALID,
@@ -97,7 +97,8 @@ def summarise_track(file: str, key: tuple[int, int], declared: str | None, windo
     t_start = np.asarray(windows.t_start, dtype=float) if n else np.zeros(0)
     if declared_class is None and declared in class_names:
         declared_class = declared
-    trim = trim_rows(windows.states, windows.derivatives, windows.rate, ground_reference(track)) if n else None
+    trim = (trim_rows(windows.states, windows.derivatives, windows.rate, ground_reference(track),
+                      ground_seen(track) is True) if n else None)
     vv, _ = judge_log(verdicts, t_start, windows.seconds if n else 0.0, manoeuvring, class_names, gamma,
                       calibration, declared_class, config, trim)
     valid = np.array([lab != INVALID for lab in verdicts.labels], dtype=bool)

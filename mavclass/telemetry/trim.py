@@ -49,8 +49,14 @@ MAX_RATE = 0.5  # rad/s, roll and pitch rates: not in a manoeuvre
 HEADING_BINS = 36  # 10-deg sectors: how much of the compass the steady flight covered
 # m above the lowest point seen: a vehicle there may stand on its gear, level whatever its trim and
 # the wind (a helicopter on its skids does not hang at its trim), and feels ground effect: not used
-# (the validity gate's ground_height, which allows for barometric drift)
+# (the validity gate's ground_height, which allows for barometric drift). When the vehicle was never
+# seen on the ground (a listener that joined it in flight), its lowest point may be a hover: only
+# bins there that rest as a vehicle on its gear does are left out (the gate's ground_speed,
+# ground_climb and ground_attitude_sd)
 GROUND_CLEARANCE = 2.0
+GROUND_SPEED = 1.0  # m/s, horizontal
+GROUND_CLIMB = 0.3  # m/s
+GROUND_ATTITUDE_SD = np.radians(0.3)  # roll and pitch spread within the bin
 
 
 @dataclass
@@ -81,10 +87,11 @@ def _bins(x: np.ndarray, per_bin: int) -> np.ndarray:
 
 
 def trim_rows(states: np.ndarray, derivatives: np.ndarray, rate: float,
-              ground_down: float | np.ndarray | None = None) -> TrimRows:
+              ground_down: float | np.ndarray | None = None, ground_seen: bool = True) -> TrimRows:
     """The regression sums of every window of (W, S, 12) states and derivatives on a ``rate`` Hz grid.
     ``ground_down``: the lowest point seen (NED down, m; one, or one per window): bins within
-    ``GROUND_CLEARANCE`` of it are left out; None: none is."""
+    ``GROUND_CLEARANCE`` of it are left out (None: none is); with ``ground_seen`` False (the vehicle
+    was never seen on the ground, so that point may be a hover) only those that rest there."""
     states = np.asarray(states, dtype=np.float64)
     derivatives = np.asarray(derivatives, dtype=np.float64)
     n = states.shape[0]
@@ -109,7 +116,10 @@ def trim_rows(states: np.ndarray, derivatives: np.ndarray, rate: float,
     if ground_down is not None:
         ground = np.broadcast_to(np.asarray(ground_down, dtype=np.float64), (n,))[:, None]
         with np.errstate(invalid="ignore"):
-            steady &= ~(down > ground - GROUND_CLEARANCE)  # an unknown ground (NaN) leaves nothing out
+            low = down > ground - GROUND_CLEARANCE  # an unknown ground (NaN) leaves nothing out
+        if not ground_seen:
+            low &= _resting(states, per_bin)
+        steady &= ~low
     c, s_ = np.cos(yaw), np.sin(yaw)
     vn, ve, an, ae = vel[..., 0], vel[..., 1], acc[..., 0] / G, acc[..., 1] / G
     u = -np.tan(pitch) - (c * an + s_ * ae)
@@ -133,6 +143,22 @@ def trim_rows(states: np.ndarray, derivatives: np.ndarray, rate: float,
     rows_i, _ = np.nonzero(steady)
     np.add.at(headings, (rows_i, sector[steady]), 1.0)
     return TrimRows(xtx, xty, yty, 2.0 * steady.sum(1), headings)
+
+
+def _resting(states: np.ndarray, per_bin: int) -> np.ndarray:
+    """(W, B) bins that rest as a vehicle on its gear does: slow, not climbing, attitude still."""
+    w, s = states.shape[:2]
+    b = s // per_bin
+
+    def per(x: np.ndarray) -> np.ndarray:
+        return x[:, : b * per_bin].reshape(w, b, per_bin)
+
+    with np.errstate(invalid="ignore"):
+        slow = per(np.hypot(states[..., VELOCITY][..., 0], states[..., VELOCITY][..., 1])).max(axis=2) < GROUND_SPEED
+        level = np.abs(per(states[..., VELOCITY][..., 2])).max(axis=2) < GROUND_CLIMB
+        still = (per(states[..., ROLL]).std(axis=2) < GROUND_ATTITUDE_SD) & (per(states[..., PITCH]).std(axis=2)
+                                                                              < GROUND_ATTITUDE_SD)
+    return slow & level & still
 
 
 def heading_spread_deg(headings: np.ndarray) -> float:

@@ -27,7 +27,7 @@ from mavclass.verdicts.calibration import (
 )
 from mavclass.verdicts.evidence import covered_windows
 from mavclass.verdicts.trim_evidence import TrimFit, fit_se_scale, fit_wind_fraction, pool_flight
-from mavclass.verdicts.validity import gate_windows, ground_reference
+from mavclass.verdicts.validity import gate_windows, ground_reference, ground_seen
 from mavclass.verdicts.verdict import DEFAULT_CONFIG
 
 CALIBRATION_SEED_OFFSET = 3_333_333
@@ -111,7 +111,7 @@ def log_calibration_losses(classifier, truth_csv: str, hop: float = 0.5) -> tupl
             losses.append(res.losses[keep])
             truth.append(np.full(int(keep.sum()), names.index(cls)))
             if cls in DEFAULT_CONFIG.rotorcraft and keep.any():
-                rows = trim_rows(wb.states, wb.derivatives, wb.rate, ground_reference(track))
+                rows = trim_rows(wb.states, wb.derivatives, wb.rate, ground_reference(track), ground_seen(track) is True)
                 fit = pool_flight(rows, np.nonzero(keep)[0], np.asarray(wb.t_start, float), wb.seconds).fit()
                 if fit is not None:
                     fits.append((fit, cls))
