@@ -149,6 +149,8 @@ def test_the_calibrated_scale_widens_the_fit_s_own_error_not_the_jackknife():
     assert fit.scaled(5.0).se_deg == pytest.approx(0.5)  # the scaled covariance, when wider
     short = TrimFit(2.0, math.nan, 0.0, 30.0, 300.0, ols_se_deg=0.1)  # too few folds for a jackknife
     assert short.scaled(2.0).se_deg == pytest.approx(0.2)
+    given = TrimFit(2.0, 0.3, 0.0, 30.0, 300.0)  # an error given as such, without its parts
+    assert given.scaled(2.0).se_deg == pytest.approx(0.6)
 
 
 def test_folds_that_disagree_widen_the_error():

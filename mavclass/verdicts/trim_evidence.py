@@ -62,7 +62,7 @@ class TrimFit:
         (calibrated on flights too short for a jackknife) corrects the covariance for residuals
         that are not independent; the jackknife measures the spread between parts of the flight
         itself, so it is not scaled again."""
-        ols = se_scale * self.ols_se_deg
+        ols = se_scale * (self.ols_se_deg if math.isfinite(self.ols_se_deg) else self.se_deg)
         se = max(ols, self.jackknife_se_deg) if math.isfinite(self.jackknife_se_deg) else ols
         return replace(self, se_deg=se)
 
