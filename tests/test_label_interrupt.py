@@ -67,3 +67,20 @@ def test_sigint_to_a_pool_run_keeps_what_is_done(tmp_path):
     assert "interrupted:" in err and "Traceback" not in err, err[-2000:]
     assert out.startswith("file,")  # the CSV of the logs done, header first
     assert 0 < len(out.strip().splitlines()) - 1 < n * 3
+
+
+def _dies_on_b(path: str) -> fleet.LogResult:
+    """A unit of work whose worker dies (as out of memory would kill it) on the file named b."""
+    if Path(path).stem == "b":
+        os._exit(3)
+    time.sleep(0.05)
+    return fleet.LogResult([fleet.error_row(path, "done")])
+
+
+def test_a_worker_that_dies_costs_error_rows_not_the_run():
+    files = [f"/nonexistent/{name}.tlog" for name in "abcdefghij"]
+    results = fleet._run_pool(_dies_on_b, files, 2, False)
+    assert len(results) == len(files)  # every file has its row, in order
+    rows = [r.rows[0] for r in results]
+    assert [r["file"] for r in rows] == files
+    assert "worker failed" in rows[1]["error"], rows[1]

@@ -114,6 +114,7 @@ def _run_pool(work: Callable, files: list[str], jobs: int, progress: bool | None
     import multiprocessing as mp
     import sys
     from concurrent.futures import FIRST_COMPLETED, wait
+    from concurrent.futures.process import BrokenProcessPool
 
     n = jobs if jobs > 0 else (os.cpu_count() or 1)
     n = min(n, len(files))
@@ -146,7 +147,12 @@ def _run_pool(work: Callable, files: list[str], jobs: int, progress: bool | None
             # a few files per worker in flight, not all of them: what a Ctrl-C leaves to finish is
             # bounded (queued work handed to a pool's workers is not reliably cancelled)
             for i, f in itertools.islice(queue, max(IN_FLIGHT_PER_WORKER * n - len(running), 0)):
-                running[pool.submit(work, f)] = i
+                try:
+                    running[pool.submit(work, f)] = i
+                except BrokenProcessPool as exc:  # a worker died: the files left get its error row
+                    for j, g in itertools.chain([(i, f)], queue):
+                        results[j] = LogResult([error_row(g, f"worker failed: {_describe(exc)}")])
+                    return
 
         try:
             top_up()
