@@ -108,6 +108,17 @@ def test_score_report_on_hand_made_rows():
     assert "scored logs: 7" in text and "confident_error.tlog" in text and "false MISMATCH: 1" in text
 
 
+def test_a_mismatch_against_what_a_vtol_honestly_declares_is_false():
+    """A quadplane declared fixed-wing (ArduPlane 4.0) or quadcopter and flagged is a false MISMATCH; one
+    declared a helicopter is not (no VTOL is that)."""
+    rows = pd.DataFrame([_row("qp_fw.tlog", "rotorcraft", 0.98, "fixed-wing", mismatch=True),
+                         _row("qp_quad.tlog", "fixed-wing", 0.98, "quadcopter", mismatch=True),
+                         _row("qp_heli.tlog", "fixed-wing", 0.98, "helicopter", mismatch=True)])
+    truth = {f: {"class": "vtol", "flight": "yes"} for f in ("qp_fw.tlog", "qp_quad.tlog", "qp_heli.tlog")}
+    score = score_report(rows, truth, CLASSES)
+    assert score["false_mismatch"] == ["qp_fw.tlog", "qp_quad.tlog"] and score["confident_errors"] == []
+
+
 def test_score_report_with_no_matching_truth_is_empty_not_an_error():
     score = score_report(ROWS, {"other.tlog": {"class": "quadcopter"}}, CLASSES)
     assert score["logs_scored"] == 0 and math.isnan(score["accuracy"]) and score["logs"] == []

@@ -176,6 +176,23 @@ def test_judge_vehicle_vtol_phases():
     assert judge_vehicle(ev, CLASSES, GAMMA).label == "fixed-wing"
 
 
+def test_a_confident_phase_of_the_declared_kind_below_the_vtol_share_is_no_mismatch():
+    """Issue 19: a quadplane declared fixed-wing (as ArduPlane 4.0 declares its quadplanes) that hovers
+    most of a windy flight and flies 7 confident fixed-wing windows, fewer than the VTOL rule's share,
+    is a rotorcraft by its losses, but its declaration is no spoof: no MISMATCH, and the reason says why.
+    Two such windows (a multirotor's stray ones) do not spare a spoofer."""
+    ev = _evidence([("fixed-wing", 0.99, FW, "")] * 7 + [("quadcopter", 0.99, QUAD, "")] * 60)
+    vv = judge_vehicle(ev, CLASSES, GAMMA, declared_class="fixed-wing")
+    assert vv.label in ("quadcopter", ROTORCRAFT) and vv.confidence >= 0.9
+    assert vv.mismatch is False and "7 confident fixed-wing" in vv.reason and "no MISMATCH" in vv.reason
+    stray = _evidence([("fixed-wing", 0.99, FW, "")] * 2 + [("quadcopter", 0.99, QUAD, "")] * 60)
+    vv = judge_vehicle(stray, CLASSES, GAMMA, declared_class="fixed-wing")
+    assert vv.mismatch is True and "2 confident fixed-wing" in vv.reason
+    # a phase of a third kind spares nothing: a quadcopter declared a helicopter is still flagged
+    vv = judge_vehicle(ev, CLASSES, GAMMA, declared_class="helicopter")
+    assert (vv.label == "quadcopter") is vv.mismatch
+
+
 def test_judge_vehicle_mismatch_against_the_declared_class():
     ev = _evidence([("fixed-wing", 0.99, FW, "")] * 3)
     assert judge_vehicle(ev, CLASSES, GAMMA, declared_class="quadcopter").mismatch is True
@@ -240,5 +257,27 @@ def test_a_fixed_wing_fit_flown_nose_down_is_not_wing_borne():
     v = judge_windows(losses, np.ones(4, bool), [""] * 4, names, 10.0, wing_reasons=wing)
     assert v.labels == [UNFAMILIAR, "fixed-wing", UNFAMILIAR, UNFAMILIAR] and "not wing-borne" in v.reasons[0]
     slow = states.copy()
-    slow[:, :, 3] = 3.0  # too slow to say anything of wings: no rule
-    assert np.isnan(pitch_above_path_deg(slow)).all() and not any(not_wing_borne(slow))
+    slow[:, :, 3] = 3.0  # too slow for the path rules: only stall is judged
+    assert np.isnan(pitch_above_path_deg(slow)).all()
+    assert not_wing_borne(slow)[:3] == ["", "", ""] and "slow" in not_wing_borne(slow)[3]
+
+
+def test_a_slow_window_hanging_nose_up_is_not_wing_borne():
+    """Issue 19: a multirotor holding station tail to a strong wind hangs 20 deg nose up at no ground
+    speed (ArduPilot SITL, 8-10 m/s); no wing is that far beyond stall. A wing slow over the ground
+    in a headwind at 10 deg, or climbing 3 m/s at 25 deg (its air path up to 30 deg), is not ruled out."""
+    import numpy as np
+
+    from mavclass.telemetry.motion import not_wing_borne, slow_nose_up_deg
+
+    states = np.zeros((4, 50, 12))
+    states[:, :, 3] = 0.3  # almost still over the ground
+    states[0, :, 7] = np.radians(20.0)
+    states[1, :, 7] = np.radians(10.0)
+    states[2, :, 7] = np.radians(25.0)
+    states[2, :, 5] = -3.0  # climbing: NED down velocity
+    states[3, :, 7] = np.radians(20.0)
+    states[3, 10:, 3] = 12.0  # mostly fast: the path rules judge it, and 20 deg above a level path is a wing's
+    assert slow_nose_up_deg(states)[:3] == pytest.approx([20.0, 10.0, -5.0])
+    wing = not_wing_borne(states)
+    assert "nose up while slow" in wing[0] and wing[1:] == ["", "", ""]

@@ -25,7 +25,13 @@ from typing import Any
 
 import pandas as pd
 
-from mavclass.verdicts.verdict import DEFAULT_CONFIG, ROTORCRAFT, VerdictConfig, is_confident_error
+from mavclass.verdicts.verdict import (
+    DEFAULT_CONFIG,
+    ROTORCRAFT,
+    VTOL,
+    VerdictConfig,
+    is_confident_error,
+)
 
 TRUTH_COLUMNS = ("file", "class")
 
@@ -36,6 +42,9 @@ class TruthFileError(ValueError):
 
 TRUTH_CLASSES = ("quadcopter", "fixed-wing", "helicopter", "vtol", "not-aircraft")  # what ``class`` may say
 FLIGHT_VALUES = ("yes", "no", "partly", "unknown", "")
+# what a true VTOL may honestly declare: a MISMATCH against these is false (ArduPlane 4.0 declares its
+# quadplanes fixed-wing; a VTOL hovers as a multirotor)
+VTOL_DECLARES = ("fixed-wing", "quadcopter", VTOL)
 
 
 def truth_key(file: str) -> str:
@@ -165,7 +174,8 @@ def score_report(rows: pd.DataFrame, truth: dict[str, dict[str, str]], class_nam
             lab, conf = r["label"], r["confidence"]
             if is_confident_error(_text(lab), conf if isinstance(conf, float) else None, true_class, config):
                 confident_err.append(file)
-            if bool(r["mismatch"]) and r["declared"] == true_class:
+            if bool(r["mismatch"]) and (r["declared"] == true_class
+                                        or (true_class == VTOL and r["declared"] in VTOL_DECLARES)):
                 false_mm.append(file)
         flight = t.get("flight", "").lower()
         gives_class = label in class_names or label == ROTORCRAFT

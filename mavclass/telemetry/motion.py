@@ -93,25 +93,50 @@ def pitch_above_path_deg(states: np.ndarray) -> np.ndarray:
         return np.nanmean(diff, axis=-1)
 
 
+# Slow over the ground, a wing still flies at its airspeed (at least WING_SPEED, the wind making up
+# the rest), so its air path climbs at most asin(climb / WING_SPEED); its nose sits that plus its
+# angle of attack above the horizon, and no wing holds an angle of attack beyond stall (12-16 deg
+# for the airfoils of small aircraft; 2 deg more for the attitude estimate's level error). A
+# multirotor holding station tail to a strong wind hangs 20-40 deg nose up (ArduPilot SITL, 8-10 m/s).
+SLOW_PITCH_CEILING = 18.0  # deg
+
+
+def slow_nose_up_deg(states: np.ndarray) -> np.ndarray:
+    """Mean of pitch minus the steepest air path a wing could climb (deg) over the samples of windows
+    (..., T, 12) flown no faster than WING_SPEED over the ground; NaN where none is."""
+    s = np.asarray(states, dtype=np.float64)
+    vh = np.hypot(s[..., 3], s[..., 4])
+    climb = np.clip(-s[..., 5] / WING_SPEED, 0.0, 1.0)
+    diff = np.where(vh <= WING_SPEED, np.degrees(s[..., 7] - np.arcsin(climb)), np.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmean(diff, axis=-1)
+
+
 def not_wing_borne(states: np.ndarray) -> list[str]:
-    """Why each window (..., W, T, 12) cannot be wing-borne flight ("" when it can, or is too slow
-    to say): a wing flies nose first (a crab in a crosswind stays well under 90 deg, and no
-    wind blows a flying plane backwards at WING_SPEED), nose at or above its path, below stall."""
+    """Why each window (..., W, T, 12) cannot be wing-borne flight ("" when it can, or there is
+    nothing to say): a wing flies nose first (a crab in a crosswind stays well under 90 deg, and
+    no wind blows a flying plane backwards at WING_SPEED), nose at or above its path, below
+    stall; and, flown mostly slower than WING_SPEED, below stall against the steepest air path it
+    could climb (SLOW_PITCH_CEILING)."""
     s = np.asarray(states, dtype=np.float64).reshape(-1, *np.shape(states)[-2:])
     nose = pitch_above_path_deg(s)
+    slow_nose = slow_nose_up_deg(s)
     vh = np.hypot(s[..., 3], s[..., 4])
     fast = vh > WING_SPEED
     along = np.cos(s[..., 8]) * s[..., 3] + np.sin(s[..., 8]) * s[..., 4]  # ground velocity along the nose
     out = []
     for w in range(len(s)):
+        why = ""
         if not fast[w].any():
-            out.append("")
+            pass
         elif np.mean(along[w][fast[w]] < 0.0) > 0.5:
-            out.append("flies tail first at speed")
+            why = "flies tail first at speed"
         elif nose[w] < PITCH_ABOVE_PATH_FLOOR:
-            out.append(f"flies {-nose[w]:.0f} deg nose down below its flight path")
+            why = f"flies {-nose[w]:.0f} deg nose down below its flight path"
         elif nose[w] > PITCH_ABOVE_PATH_CEILING:
-            out.append(f"flies {nose[w]:.0f} deg nose up above its flight path (beyond any wing's stall)")
-        else:
-            out.append("")
+            why = f"flies {nose[w]:.0f} deg nose up above its flight path (beyond any wing's stall)"
+        if not why and np.mean(fast[w]) < 0.5 and slow_nose[w] > SLOW_PITCH_CEILING:
+            why = f"hangs {slow_nose[w]:.0f} deg nose up while slow over the ground (beyond any wing's stall)"
+        out.append(why)
     return out

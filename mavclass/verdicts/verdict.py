@@ -310,7 +310,18 @@ def judge_vehicle(ev: VehicleEvidence, class_names: Sequence[str], gamma: float,
     if cal.trim_se_scale > 0 and len(config.rotorcraft) == 2:  # the tail rotor's evidence, when calibrated
         probs = split_rotorcraft(probs, helicopter_share(fit, cal.trim_wind_fraction), *config.rotorcraft)
     label, confidence = decide(probs, config)
-    return out(label, confidence, probs, "", is_mismatch(declared_class, label, confidence, class_names, config))
+    mismatch = is_mismatch(declared_class, label, confidence, class_names, config)
+    rotary = label in (*config.rotorcraft, ROTORCRAFT)
+    other = k_fw if rotary else k_rot  # confident windows of the kind the verdict is not
+    reason = ""
+    if other:
+        reason = (f"also {other} confident {'fixed-wing' if rotary else ROTORCRAFT} window(s), too few for vtol "
+                  f"(at least {config.vtol_min_windows} and {config.vtol_min_share:.0%} of the evidence)")
+        declared_other = declared_class in fw if rotary else declared_class in config.rotorcraft
+        if mismatch and declared_other and other >= config.vtol_min_windows:
+            mismatch = False  # the declared kind flew a phase of its own: a VTOL's, not a spoof's
+            reason += "; no MISMATCH, as the declared kind flew a confident phase"
+    return out(label, confidence, probs, reason, mismatch)
 
 
 def _coarse_despite_unfamiliar(ev: VehicleEvidence, unfamiliar: int,
