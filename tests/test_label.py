@@ -76,8 +76,9 @@ def fake_read_log(path: Path) -> dict:
 
 def fake_build_windows(track, seconds, rate, hop=None) -> WindowBatch:
     cls_index, n, _ = track
-    w = WindowBatch(np.full((n, 10, 12), float(cls_index)), np.zeros((n, 10, 12)), rate, np.arange(n) * seconds, np.full(n, 5.0))
-    return w
+    states = np.zeros((n, 10, 12))
+    states[..., 0] = float(cls_index)  # the class in the north position only (an attitude of 1 rad is no wing's)
+    return WindowBatch(states, np.zeros((n, 10, 12)), rate, np.arange(n) * seconds, np.full(n, 5.0))
 
 
 class _Declared(tuple):

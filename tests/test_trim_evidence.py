@@ -249,3 +249,25 @@ def test_an_unfamiliar_vehicle_with_a_clear_kind_says_the_kind_and_never_mismatc
         vv = judge_vehicle(ev, NAMES, 10.0, cal, declared_class="fixed-wing")
         assert vv.label == expected and not vv.mismatch, vv
     assert "unfamiliar" in vv.reason
+
+
+def test_the_jackknife_error_is_steady_enough_to_weigh_a_trim():
+    """The jackknife error of a 4-minute flight must itself be steady: over 30 flights of one helicopter
+    (the same trim, wind and noise, headings drawn anew), it matches the spread of the fitted trims and
+    varies little from flight to flight. Four folds gave it 3 degrees of freedom, a coefficient of
+    variation near 0.4 (one SITL TradHeli's error tripled by one fold); eight give about 0.27."""
+    rng = np.random.default_rng(3)
+    trims, errors = [], []
+    for seed in range(30):
+        headings = list(rng.uniform(0.0, 360.0, 24))
+        w = steady_windows(3.0, headings, noise_deg=1.0, seed=100 + seed)
+        rows = trim_rows(w, np.zeros_like(w), RATE)
+        fit = pool_flight(rows, np.arange(24), np.arange(24) * SECONDS, SECONDS).fit()
+        assert fit is not None and math.isfinite(fit.jackknife_se_deg)
+        trims.append(fit.roll_trim_deg)
+        errors.append(fit.jackknife_se_deg)
+    errors = np.array(errors)
+    assert 0.6 < np.median(errors) / np.std(trims, ddof=1) < 1.6, (np.median(errors), np.std(trims))
+    assert np.std(errors) / np.mean(errors) < 0.34, errors
+    short = pool_flight(rows, np.arange(5), np.arange(5) * SECONDS, SECONDS).fit()  # windows ending at 10-50 s
+    assert short is not None and math.isnan(short.jackknife_se_deg)  # three folds: no jackknife

@@ -55,7 +55,7 @@ class TrimFit:
     wind_lean_deg: float = 0.0  # the world-fixed lean the wind gave (its drag against the air)
     inflation: float = 1.0  # w0's variance inflation from the wind and drag terms (>= 1)
     ols_se_deg: float = math.nan  # the fit's own standard error, from its covariance (unscaled)
-    jackknife_se_deg: float = math.nan  # over the folds (NaN: fewer than 3 folds could be left out)
+    jackknife_se_deg: float = math.nan  # over the folds (NaN: fewer than MIN_JACKKNIFE_FOLDS could be left out)
 
     def scaled(self, se_scale: float) -> TrimFit:
         """The fit with ``se_deg`` = max(se_scale x the fit's own error, the jackknife's). The scale
@@ -73,8 +73,15 @@ class TrimFit:
                 "ols_se_deg": self.ols_se_deg, "jackknife_se_deg": self.jackknife_se_deg}
 
 
-N_FOLDS = 4  # the flight's steady data in this many interleaved folds, for a jackknife error
-FOLD_SECONDS = 30.0  # fold k holds the windows ending in 30-s blocks k, k + 4, ... of the flight
+# The flight's steady data in N_FOLDS interleaved folds, for a jackknife error: fold k holds the
+# windows ending in FOLD_SECONDS blocks k, k + N_FOLDS, ... of the flight. Blocks are long against the
+# gusts and the autopilot's loops (a few seconds), so folds are close to independent; eight of them
+# give the error estimate 7 degrees of freedom (four gave 3, and one fold that alone held the
+# flight's few headings could triple a helicopter's error: SITL TradHelis at 3.0 +- 0.6-0.8 deg,
+# +- 0.2 with eight folds, on flights held out from calibration)
+N_FOLDS = 8
+FOLD_SECONDS = 20.0
+MIN_JACKKNIFE_FOLDS = 4  # fewer parts give an error estimate with under 3 degrees of freedom
 
 
 def _solve(xtx: np.ndarray, xty: np.ndarray, yty: float, rows: float
@@ -147,7 +154,7 @@ class TrimEvidence:
             if part is not None:
                 loo.append(float(part[0][0]))
         jackknife = math.nan
-        if len(loo) >= 3:
+        if len(loo) >= MIN_JACKKNIFE_FOLDS:
             m = len(loo)
             jackknife = math.degrees(math.sqrt((m - 1) / m * float(np.sum((np.array(loo) - np.mean(loo)) ** 2))))
         # the wind's lean at the flight's mean height (the side rows' sums give it): W0 alone is the
