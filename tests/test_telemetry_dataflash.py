@@ -134,6 +134,10 @@ def test_firmware_text_and_frame_class() -> None:
     assert {k: firmware_kind(k) for k in cases} == cases
     assert combine_kinds(["copter", "helicopter"]) == "helicopter"
     assert combine_kinds(["copter"]) == "quadcopter" and combine_kinds([]) is None
+    # an ArduPlane quadplane logs its firmware and its VTOL motors' frame: a VTOL, not a quadcopter
+    texts = ["ArduPlane V4.6.0-dev (ab12cd34)", "QuadPlane Frame: QUAD/H"]
+    assert combine_kinds([firmware_kind(t) for t in texts]) == "quadplane"
+    assert combine_kinds(["fixed-wing"]) == "fixed-wing"
 
 
 def test_capacity_bounds_a_long_log(tmp_path: Path) -> None:

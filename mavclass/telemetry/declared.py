@@ -165,10 +165,13 @@ def firmware_kind(text: str) -> str | None:
 
 def combine_kinds(kinds: list[str]) -> str | None:
     """One declared name from several log messages: a frame beats the bare "copter" firmware,
-    and an ArduCopter log without a frame message is taken as a quadcopter (its default frame)."""
+    an ArduCopter log without a frame message is taken as a quadcopter (its default frame), and
+    ArduPlane firmware with a multirotor frame is a quadplane."""
     specific = [k for k in kinds if k != "copter"]
     if "helicopter" in specific:
         return "helicopter"
+    if "fixed-wing" in specific and any(k != "fixed-wing" for k in specific):
+        return "quadplane"  # ArduPlane logs its VTOL motors' frame ("QuadPlane Frame: QUAD/H") only as a quadplane
     if specific:
         return specific[-1]
     return "quadcopter" if kinds else None

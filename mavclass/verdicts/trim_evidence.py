@@ -81,7 +81,7 @@ class TrimFit:
 # +- 0.2 with eight folds, on flights held out from calibration)
 N_FOLDS = 8
 FOLD_SECONDS = 20.0
-MIN_JACKKNIFE_FOLDS = 4  # fewer parts give an error estimate with under 3 degrees of freedom
+MIN_JACKKNIFE_FOLDS = 3  # fewer parts leave the error estimate under 2 degrees of freedom
 
 
 def _solve(xtx: np.ndarray, xty: np.ndarray, yty: float, rows: float
