@@ -269,5 +269,5 @@ def test_the_jackknife_error_is_steady_enough_to_weigh_a_trim():
     errors = np.array(errors)
     assert 0.6 < np.median(errors) / np.std(trims, ddof=1) < 1.6, (np.median(errors), np.std(trims))
     assert np.std(errors) / np.mean(errors) < 0.34, errors
-    short = pool_flight(rows, np.arange(5), np.arange(5) * SECONDS, SECONDS).fit()  # windows ending at 10-50 s
-    assert short is not None and math.isnan(short.jackknife_se_deg)  # three folds: no jackknife
+    short = pool_flight(rows, np.arange(3), np.arange(3) * SECONDS, SECONDS)  # windows ending at 10-30 s
+    assert int((short.fold_rows > 0).sum()) == 2 and math.isnan(short.fit().jackknife_se_deg)  # two folds: none
