@@ -269,5 +269,8 @@ def test_the_jackknife_error_is_steady_enough_to_weigh_a_trim():
     errors = np.array(errors)
     assert 0.6 < np.median(errors) / np.std(trims, ddof=1) < 1.6, (np.median(errors), np.std(trims))
     assert np.std(errors) / np.mean(errors) < 0.34, errors
-    short = pool_flight(rows, np.arange(3), np.arange(3) * SECONDS, SECONDS)  # windows ending at 10-30 s
-    assert int((short.fold_rows > 0).sum()) == 2 and math.isnan(short.fit().jackknife_se_deg)  # two folds: none
+    two = TrimEvidence()  # the same data in two folds only: no jackknife, the fit's own error alone
+    for i in range(24):
+        two.add(rows, i, 1.0, 5.0 if i % 2 else 25.0)
+    fit = two.fit()
+    assert int((two.fold_rows > 0).sum()) == 2 and fit is not None and math.isnan(fit.jackknife_se_deg)
