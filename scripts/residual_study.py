@@ -8,8 +8,9 @@ residuals on the window grid), on
 (a) the flown logs of the dev set (``MANIFEST.csv`` rows with ``flight=yes``, by origin and format),
 (b) simulated missions through the default telemetry world,
 (c) the same flights through the autopilot world (:mod:`sim.mavlink.autopilot_world`), whole and
-    with one part at a time (estimator, baro, AHRS, rates and held samples), to see which part
-    moves the simulated residuals toward the real ones,
+    with one part at a time (estimator, baro, AHRS, rates and held samples, the airframe's 0.5-5 Hz
+    wobble of :mod:`sim.mavlink.wobble`), to see which part moves the simulated residuals toward
+    the real ones,
 (d) SITL logs (``--sitl DIR`` with ``.tlog`` / ``.bin`` files and a ``truth.csv`` of file,class).
 
 Windows are cut every half window (as ``mavclass label`` cuts logs) and only evidence windows count:
@@ -164,7 +165,8 @@ def autopilot_parts():
                              accel_noise=(0.0, 0.0)),
            "baro": dict(baro_noise=(0.0, 0.0), baro_drift=(0.0, 0.0)),
            "ahrs": dict(vibration=(0.0, 0.0), level_bias=(0.0, 0.0), gyro_noise=(0.0, 0.0)),
-           "hold": dict(hold_share=(0.0, 0.0), jitter=(0.1, 0.1))}
+           "hold": dict(hold_share=(0.0, 0.0), jitter=(0.1, 0.1)),
+           "wobble": dict(wobble=(0.0, 0.0))}
     parts = {"autopilot": full}
     everything_off = {k: v for d in off.values() for k, v in d.items()}
     parts["autopilot: rates only"] = replace(full, **everything_off)

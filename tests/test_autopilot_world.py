@@ -107,7 +107,8 @@ def test_baro_drift_stays_bounded() -> None:
 
 def test_attitude_noise_bias_and_gyro_noise() -> None:
     t, st = _line_flight(seconds=60.0)
-    w = _world(roll_bias=1.2, pitch_bias=-0.7, vibration=0.5, gyro_noise=0.01, hold_share=0.0, attitude_rate=50.0)
+    w = _world(roll_bias=1.2, pitch_bias=-0.7, vibration=0.5, gyro_noise=0.01, hold_share=0.0, attitude_rate=50.0,
+               wobble=0.0)
     tel = autopilot_telemetry(t, st, w, np.random.default_rng(3))
     att = tel.attitude.astype(float)
     assert att[:, 0].mean() == pytest.approx(1.2 * DEG, abs=0.05 * DEG)

@@ -173,3 +173,25 @@ def test_labelled_logs_join_the_calibration_windows(tmp_path):
     truth.write_text("file,class\nnowhere.tlog,quadcopter\n")
     with pytest.raises(ValueError, match="no such log"):
         log_calibration_losses(clf, str(truth))
+
+
+def test_the_limits_world_widens_the_residual_limits_only(monkeypatch):
+    """``calibrate --limits-world autopilot``: the same flights through the autopilot world (estimator,
+    AHRS, airframe wobble) join the residual limits and coarse ratio; temperatures stay the simulator's."""
+    import mavclass.training.calibrate as calibrate
+    from mavclass.model.classifier import Classifier
+    from mavclass.training.calibrate import fit_calibration
+
+    flown: dict = {}  # both fits calibrate on the same flights: simulate them once
+    simulate = calibrate.simulate
+    monkeypatch.setattr(calibrate, "simulate", lambda *a, **k: flown.setdefault("batches", simulate(*a, **k)))
+    clf = Classifier.load()
+    plain = fit_calibration(clf, per_class=4, seed=5, flight_seconds=30.0)
+    wide = fit_calibration(clf, per_class=4, seed=5, flight_seconds=30.0, limits_world="autopilot")
+    assert wide.window_temperature == plain.window_temperature
+    assert wide.split_temperature == plain.split_temperature
+    for c in ("quadcopter", "helicopter"):
+        assert wide.residual_limit[c] > 1.2 * plain.residual_limit[c], (c, plain.residual_limit, wide.residual_limit)
+    info = wide.fitted_on["limits_world"]
+    assert info["telemetry_world"] == "autopilot" and info["windows"] > 0
+    assert "limits_world" not in plain.fitted_on

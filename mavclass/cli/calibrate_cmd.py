@@ -27,8 +27,11 @@ from mavclass.cli.options import OutputPath, output_errors, wrote
 @click.option("--logs", "log_truth", type=click.Path(dir_okay=False, exists=True, path_type=str), default=None,
               help="A file,class CSV of labelled logs (e.g. SITL flights from scripts/sitl_flights.py, files "
                    "relative to it) whose windows join the residual limits and the coarse ratio.")
+@click.option("--limits-world", type=click.Choice(["autopilot", "none"]), default="autopilot", show_default=True,
+              help="The same flights also go through this telemetry world (autopilot: estimator, AHRS and the "
+                   "0.5-5 Hz airframe wobble of real flights) for the residual limits and the coarse ratio only.")
 def calibrate(model: str, output: str | None, family: str, per_class: int, seconds: float, seed: int,
-              telemetry_world: str, log_truth: str | None) -> None:
+              telemetry_world: str, log_truth: str | None, limits_world: str) -> None:
     """Fit how far MODEL's confidences can be trusted and store it in the model file.
 
     Window temperature, the flight-evidence exponent (windows of one flight are correlated), a
@@ -47,7 +50,7 @@ def calibrate(model: str, output: str | None, family: str, per_class: int, secon
     t0 = time.perf_counter()
     try:
         cal = fit_calibration(clf, per_class, seed, seconds, family, telemetry_world=telemetry_world,
-                              log_truth=log_truth)
+                              log_truth=log_truth, limits_world=None if limits_world == "none" else limits_world)
     except ValueError as exc:
         raise click.ClickException(str(exc)) from None
     clf.bundle.calibration = cal

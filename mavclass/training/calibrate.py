@@ -36,16 +36,18 @@ CALIBRATION_SEED_OFFSET = 3_333_333
 def calibration_windows(class_names: list[str], per_class: int, seed: int, flight_seconds: float,
                         window_seconds: float, grid_rate: float, family: str = "missions",
                         rates: tuple[float, float] = (4.0, 50.0), loss: tuple[float, float] = (0.0, 0.3),
-                        telemetry_world: str = "default"):
-    """Labelled windows (every half window) of held-out whole flights, and their data seed."""
+                        telemetry_world: str = "default", batches: list | None = None):
+    """Labelled windows (every half window) of held-out whole flights, their data seed and the flights
+    (pass ``batches`` back to send the same flights through another telemetry world)."""
     data_seed = seed + CALIBRATION_SEED_OFFSET
     start = "beginning" if family == "missions" else "random"
-    batches = simulate(family, per_class, flight_seconds, 100.0, data_seed, class_names, start=start)
+    if batches is None:
+        batches = simulate(family, per_class, flight_seconds, 100.0, data_seed, class_names, start=start)
     settings = TelemetrySettings(window_seconds=window_seconds, grid_rate=grid_rate, rates=rates, loss=loss,
                                  groups=4, hop=window_seconds / 2, world=telemetry_world)
     lw = telemetry_windows(batches, class_names, settings, np.random.default_rng(data_seed + 1),
                            {"family": family, "data_seed": data_seed})
-    return lw, data_seed
+    return lw, data_seed, batches
 
 
 def _trim_fits(lw, use: np.ndarray, names: list[str]) -> list[tuple[TrimFit, str]]:
@@ -122,25 +124,43 @@ def log_calibration_losses(classifier, truth_csv: str, hop: float = 0.5) -> tupl
             {"logs": used, "truth": str(truth_csv), "trim_fits": fits})
 
 
-def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seconds: float = 60.0,
-                    family: str = "missions", split_classes: tuple[str, ...] = DEFAULT_CONFIG.rotorcraft,
-                    telemetry_world: str = "default", log_truth: str | None = None) -> Calibration:
-    """The calibration of ``classifier`` (a loaded :class:`~mavclass.model.classifier.Classifier`);
-    ``telemetry_world`` "autopilot" fits it on flights through :mod:`sim.mavlink.autopilot_world`;
-    ``log_truth``: a ``file,class`` CSV of labelled logs (SITL flights) whose windows join the
-    residual limits and the coarse ratio (temperatures and exponents stay the simulator's)."""
-    names = classifier.class_names
-    lw, data_seed = calibration_windows(names, per_class, seed, flight_seconds, classifier.window_seconds,
-                                        classifier.rate, family, telemetry_world=telemetry_world)
+def _judged(classifier, lw) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+    """(use mask, losses, true class indices, gate reasons) of a calibration set's windows: the
+    informative ones the validity gate lets through, with finite losses."""
     result = classifier.classify(lw.windows)
     gate = gate_windows(lw.windows)
     use = np.asarray(result.informative, bool) & np.array([not g for g in gate]) & np.isfinite(result.losses).all(1)
-    losses, truth = result.losses[use], lw.labels[use]
+    return use, result.losses[use], lw.labels[use], gate
+
+
+def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seconds: float = 60.0,
+                    family: str = "missions", split_classes: tuple[str, ...] = DEFAULT_CONFIG.rotorcraft,
+                    telemetry_world: str = "default", log_truth: str | None = None,
+                    limits_world: str | None = None) -> Calibration:
+    """The calibration of ``classifier`` (a loaded :class:`~mavclass.model.classifier.Classifier`);
+    ``telemetry_world`` "autopilot" fits it on flights through :mod:`sim.mavlink.autopilot_world`;
+    ``log_truth``: a ``file,class`` CSV of labelled logs (SITL flights) whose windows join the
+    residual limits and the coarse ratio (temperatures and exponents stay the simulator's);
+    ``limits_world``: the same flights also go through this telemetry world (``"autopilot"``: its
+    estimator, AHRS and the airframe wobble real flights show) and their windows join the residual
+    limits and the coarse ratio alike, so that "unfamiliar" means beyond what real autopilot output
+    carries, not beyond the simulator's clean truth."""
+    names = classifier.class_names
+    lw, data_seed, batches = calibration_windows(names, per_class, seed, flight_seconds, classifier.window_seconds,
+                                        classifier.rate, family, telemetry_world=telemetry_world)
+    use, losses, truth, gate = _judged(classifier, lw)
     if len(np.unique(truth)) < len(names):
         raise ValueError("calibration flights gave no informative window of some class; use more flights")
     temperature = fit_temperature(losses, truth, classifier.gamma)
     log_losses, log_truth_idx, log_info = (log_calibration_losses(classifier, log_truth) if log_truth
                                            else (np.zeros((0, len(names))), np.zeros(0, int), {"trim_fits": []}))
+    if limits_world:
+        lw_extra, _, _ = calibration_windows(names, per_class, seed, flight_seconds, classifier.window_seconds,
+                                             classifier.rate, family, telemetry_world=limits_world, batches=batches)
+        _, extra_losses, extra_truth, _ = _judged(classifier, lw_extra)
+        log_losses = np.concatenate([log_losses, extra_losses])
+        log_truth_idx = np.concatenate([log_truth_idx, extra_truth])
+        log_info["limits_world"] = {"telemetry_world": limits_world, "windows": int(len(extra_truth))}
     limits = residual_limits(np.concatenate([losses, log_losses]), np.concatenate([truth, log_truth_idx]), names)
     best = np.argmin(losses, axis=1)
     familiar = losses[np.arange(len(best)), best] <= np.array([limits[names[b]] for b in best])
@@ -176,6 +196,6 @@ def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seco
                    "flight_seconds": flight_seconds, "windows": int(use.sum()), "flights": len(means),
                    "telemetry_rates": [4.0, 50.0], "loss": [0.0, 0.3],
                    "gated_out": int(sum(bool(g) for g in gate)),
-                   **({"log_windows": int(len(log_truth_idx)), **log_info} if log_truth else {}),
+                   **({"log_windows": int(len(log_truth_idx)), **log_info} if log_truth or limits_world else {}),
                    **({"telemetry_world": telemetry_world} if telemetry_world != "default" else {})},
     )

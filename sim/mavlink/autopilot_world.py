@@ -40,6 +40,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from sim.mavlink.schedule import VehicleTelemetry, vehicle_telemetry, wrap_pi
+from sim.mavlink.wobble import add_wobble
 
 TELEMETRY_WORLDS = ("default", "autopilot")
 DEG = np.pi / 180.0
@@ -64,6 +65,7 @@ class AutopilotRanges:
     position_rate: tuple[float, float] = (2.0, 25.0)  # Hz, LOCAL_POSITION_NED
     hold_share: tuple[float, float] = (0.0, 0.3)  # share of messages repeating the previous value
     jitter: tuple[float, float] = (0.05, 0.5)  # fraction of a period
+    wobble: tuple[float, float] = (0.0, 3.0)  # deg, 0.5-5 Hz airframe motion (sim.mavlink.wobble); see below
 
 
 BARO_DRIFT_SECONDS = 600.0  # the baro_drift range is the drift's sd after this long
@@ -89,6 +91,7 @@ class AutopilotWorld:
     position_rate: float
     hold_share: float
     jitter: float
+    wobble: float = 0.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -116,6 +119,7 @@ def draw_world(rng: np.random.Generator, ranges: AutopilotRanges | None = None) 
         roll_bias=sign() * u("level_bias"), pitch_bias=sign() * u("level_bias"), gyro_noise=u("gyro_noise"),
         attitude_rate=_log_uniform(rng, r.attitude_rate), position_rate=_log_uniform(rng, r.position_rate),
         hold_share=u("hold_share"), jitter=u("jitter"),
+        **({"wobble": u("wobble")} if r.wobble[1] > 0 else {}),  # drawn last: the other draws keep their seeds
     )
 
 
@@ -195,6 +199,8 @@ def autopilot_telemetry(time: np.ndarray, states: np.ndarray, world: AutopilotWo
     """
     time = np.asarray(time, dtype=np.float64)
     est = np.array(states, dtype=np.float64)
+    if world.wobble > 0:  # the airframe's own motion first: the estimator and the AHRS see it
+        est = add_wobble(time, est, world.wobble, rng)
     ep, ev, _ = estimator_error(time, est, world, rng)
     est[:, 0:3] += ep
     est[:, 3:6] += ev
