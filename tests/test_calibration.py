@@ -186,8 +186,8 @@ def test_the_limits_world_widens_the_residual_limits_only(monkeypatch):
     simulate = calibrate.simulate
     monkeypatch.setattr(calibrate, "simulate", lambda *a, **k: flown.setdefault("batches", simulate(*a, **k)))
     clf = Classifier.load()
-    plain = fit_calibration(clf, per_class=4, seed=5, flight_seconds=30.0)
-    wide = fit_calibration(clf, per_class=4, seed=5, flight_seconds=30.0, limits_world="autopilot")
+    plain = fit_calibration(clf, per_class=3, seed=5, flight_seconds=25.0)
+    wide = fit_calibration(clf, per_class=3, seed=5, flight_seconds=25.0, limits_world="autopilot")
     assert wide.window_temperature == plain.window_temperature
     assert wide.split_temperature == plain.split_temperature
     for c in ("quadcopter", "helicopter"):

@@ -73,3 +73,40 @@ def test_no_wobble_leaves_the_flight_as_it_was() -> None:
     c = autopilot_telemetry(t, st, shaky, np.random.default_rng(5))
     assert not np.array_equal(b.attitude, c.attitude)
     assert a.attitude.shape[1] == c.attitude.shape[1] == 6
+
+
+def test_the_shipped_limits_allow_for_a_wobbling_airframe() -> None:
+    """Rotorcraft missions through the autopilot world (0-3 deg of wobble drawn per flight, as real
+    airframes shake) are judged, not refused: few windows and no flight `unfamiliar`, none
+    confidently wrong. Limits fitted without the wobble (session 12's) refuse many more."""
+    from dataclasses import replace
+
+    from mavclass.model.classifier import Classifier
+    from mavclass.telemetry.fastpath import windows_from_batch
+    from mavclass.telemetry.motion import not_wing_borne
+    from mavclass.training.evaluation import flight_labels
+    from mavclass.training.sources import simulate
+    from mavclass.verdicts.validity import gate_windows
+    from mavclass.verdicts.verdict import judge_windows
+
+    clf = Classifier.load()
+    batches = [b for b in simulate("missions", 3, 50.0, 100.0, 4_242, clf.class_names, start="beginning")
+               if b.airframe != "fixed-wing"]
+    unfamiliar = {}
+    for name, cal in (("shipped", clf.calibration),
+                      ("no wobble", replace(clf.calibration, residual_limit={
+                          "quadcopter": 1.21, "fixed-wing": 2.91, "helicopter": 0.507}))):
+        labels = []
+        for b in batches:
+            wb = windows_from_batch(b, rng=np.random.default_rng(7), seconds=clf.window_seconds, rate=clf.rate,
+                                    hop=clf.window_seconds / 2, telemetry_world="autopilot")
+            res = clf.classify(wb)
+            v = judge_windows(res.losses, res.informative, gate_windows(wb), clf.class_names, clf.gamma, cal,
+                              wing_reasons=not_wing_borne(wb.states))
+            labels += [lab for lab in v.labels if lab != "invalid"]
+        unfamiliar[name] = labels.count("unfamiliar") / len(labels)
+    assert unfamiliar["shipped"] <= 0.05 < unfamiliar["no wobble"], unfamiliar
+    flights = flight_labels(clf, batches, np.random.default_rng(8), telemetry_world="autopilot")
+    assert (flights["label_verdict"] != "unfamiliar").all(), flights
+    wrong = flights[(flights["confidence_verdict"] >= 0.9) & (flights["label_verdict"] == "fixed-wing")]
+    assert wrong.empty, wrong
