@@ -30,6 +30,11 @@ with every parameter drawn per flight (:func:`draw_world`) from the ranges of
   faster than the estimate it carries is updated), and the scheduler's timestamp jitter
   (5-50% of a period) and integer-ms ``time_boot_ms``.
 
+- The airframe's own wobble (:mod:`sim.mavlink.wobble`): 0-3 deg of 0.5-5 Hz attitude motion per
+  flight, with its body rates and the thrust turning with it. Real multirotor windows carry about
+  9x the simulated angular-acceleration residual in that band (docs/experiments.md); 1 deg gives
+  the dev set's pooled mean, 3 deg the largest real losses issue 19 reported.
+
 Every range is a field of :class:`AutopilotRanges`; none comes from any one log file.
 """
 
@@ -65,7 +70,7 @@ class AutopilotRanges:
     position_rate: tuple[float, float] = (2.0, 25.0)  # Hz, LOCAL_POSITION_NED
     hold_share: tuple[float, float] = (0.0, 0.3)  # share of messages repeating the previous value
     jitter: tuple[float, float] = (0.05, 0.5)  # fraction of a period
-    wobble: tuple[float, float] = (0.0, 3.0)  # deg, 0.5-5 Hz airframe motion (sim.mavlink.wobble); see below
+    wobble: tuple[float, float] = (0.0, 3.0)  # deg, sd of the 0.5-5 Hz airframe motion (sim.mavlink.wobble)
 
 
 BARO_DRIFT_SECONDS = 600.0  # the baro_drift range is the drift's sd after this long
