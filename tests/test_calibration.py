@@ -35,7 +35,8 @@ def _calibration() -> Calibration:
     return Calibration(window_temperature=2.5, flight_exponent=0.4, floor=0.01,
                        residual_limit={"quadcopter": 0.7, "fixed-wing": 1.2, "helicopter": 0.9},
                        split_classes=["quadcopter", "helicopter"], split_temperature=4.0, split_exponent=0.2,
-                       fitted_on={"seeds": [1, 2], "flights": 60})
+                       fitted_on={"seeds": [1, 2], "flights": 60},
+                       clean_limit={"quadcopter": 0.5, "fixed-wing": 1.0, "helicopter": 0.4})
 
 
 def test_to_dict_from_dict_round_trip():
@@ -55,6 +56,7 @@ def test_to_dict_from_dict_round_trip():
     ("floor", 0.5), ("floor", -0.01),
     ("split_temperature", 0.0), ("split_exponent", 2.0),
     ("residual_limit", {"quadcopter": -1.0}), ("residual_limit", {"quadcopter": float("inf")}),
+    ("clean_limit", {"helicopter": 0.0}),
 ])
 def test_from_dict_rejects_values_that_make_no_sense(key, value):
     doc = _calibration().to_dict()
@@ -195,3 +197,4 @@ def test_the_limits_world_widens_the_residual_limits_only(monkeypatch):
     info = wide.fitted_on["limits_world"]
     assert info["telemetry_world"] == "autopilot" and info["windows"] > 0
     assert "limits_world" not in plain.fitted_on
+    assert wide.clean_limit == plain.residual_limit and not plain.clean_limit

@@ -126,6 +126,27 @@ def test_judge_windows_residual_limit_makes_unfamiliar():
     assert judge_windows(far[None], np.ones(1, bool), [""], CLASSES, GAMMA).labels == ["quadcopter"]
 
 
+def test_a_window_fitted_only_as_a_shaking_airframe_is_never_confident_alone():
+    """Between the smooth-flight limit and the residual limit (real airframes' wobble) a window is
+    judged, with its classes in the same order, but below the confident threshold: no window MISMATCH,
+    no confident VTOL phase from it. Its losses still count for the vehicle."""
+    shaky = HELI + 1.5  # helicopter best by 0.8, every class fitted 1.5 worse than smooth flight
+    cal = Calibration(residual_limit={"quadcopter": 3.0, "fixed-wing": 3.0, "helicopter": 3.0},
+                      clean_limit={"quadcopter": 1.0, "fixed-wing": 3.0, "helicopter": 1.0})
+    smooth = Calibration(residual_limit=cal.residual_limit)
+    v = judge_windows(np.stack([shaky, HELI]), np.ones(2, bool), ["", ""], CLASSES, GAMMA, cal)
+    before = judge_windows(shaky[None], np.ones(1, bool), [""], CLASSES, GAMMA, smooth)
+    assert before.labels == ["helicopter"] and before.confidences[0] > 0.99
+    assert v.labels[0] in ("helicopter", ROTORCRAFT) and v.confidences[0] <= 0.89
+    assert "shaking airframe" in v.reasons[0] and list(v.evidence) == [True, True]
+    assert np.argmax(v.probabilities[0]) == 2 and v.probabilities[0].sum() == pytest.approx(1.0)
+    assert v.labels[1] == "helicopter" and v.confidences[1] > 0.99 and v.reasons[1] == ""
+    assert not is_mismatch("quadcopter", v.labels[0], v.confidences[0], CLASSES)
+    # a sibling that fits as smooth flight does keeps the window as it was
+    sib = np.array([0.9, 3.0, 1.4])
+    assert judge_windows(sib[None], np.ones(1, bool), [""], CLASSES, GAMMA, cal).reasons == [""]
+
+
 # --- judge_vehicle / judge_log ------------------------------------------------------------------------
 
 

@@ -154,6 +154,7 @@ def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seco
     temperature = fit_temperature(losses, truth, classifier.gamma)
     log_losses, log_truth_idx, log_info = (log_calibration_losses(classifier, log_truth) if log_truth
                                            else (np.zeros((0, len(names))), np.zeros(0, int), {"trim_fits": []}))
+    clean = residual_limits(np.concatenate([losses, log_losses]), np.concatenate([truth, log_truth_idx]), names)
     if limits_world:
         lw_extra, _, _ = calibration_windows(names, per_class, seed, flight_seconds, classifier.window_seconds,
                                              classifier.rate, family, telemetry_world=limits_world, batches=batches)
@@ -190,7 +191,7 @@ def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seco
     return Calibration(
         trim_se_scale=trim_scale, trim_wind_fraction=wind_fraction, coarse_ratio=coarse,
         window_temperature=temperature, flight_exponent=exponent, floor=1.0 / (len(means) + 1),
-        residual_limit=limits, split_classes=[names[i] for i in split] if len(split) >= 2 else [],
+        residual_limit=limits, clean_limit=clean if limits_world else {}, split_classes=[names[i] for i in split] if len(split) >= 2 else [],
         split_temperature=split_t, split_exponent=split_a,
         fitted_on={"family": family, "per_class": per_class, "seed": seed, "data_seed": data_seed,
                    "flight_seconds": flight_seconds, "windows": int(use.sum()), "flights": len(means),

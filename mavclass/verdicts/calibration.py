@@ -58,6 +58,10 @@ class Calibration:
     coarse_ratio: float = 0.0
     # share of the fitted wind lean added to the trim fit's model error (trim_evidence.helicopter_share)
     trim_wind_fraction: float = 0.0
+    # per class, the residual limit of smooth flight (simulated and SITL, without the autopilot world's
+    # airframe wobble): a window fitted only beyond it, within ``residual_limit``, is judged but cannot
+    # be confident alone (mavclass.verdicts.verdict.judge_windows); empty: no such windows
+    clean_limit: dict[str, float] = field(default_factory=dict)
 
     @property
     def fitted(self) -> bool:
@@ -78,6 +82,9 @@ class Calibration:
         if self.residual_limit:
             limits = ", ".join(f"{c} {v:.3g}" for c, v in self.residual_limit.items())
             lines.append(f"residual limits (beyond them a window is unfamiliar): {limits}")
+        if self.clean_limit:
+            limits = ", ".join(f"{c} {v:.3g}" for c, v in self.clean_limit.items())
+            lines.append(f"smooth-flight limits (beyond them a window is never confident alone): {limits}")
         if self.trim_se_scale:
             lines.append(f"roll-trim standard-error scale {self.trim_se_scale:.3g}, wind fraction "
                          f"{self.trim_wind_fraction:.3g} (the tail rotor's evidence over whole flights)")
@@ -101,7 +108,8 @@ class Calibration:
                   [str(c) for c in doc.get("split_classes", [])], float(doc.get("split_temperature", 1.0)),
                   float(doc.get("split_exponent", 1.0)), dict(doc.get("fitted_on", {})),
                   float(doc.get("trim_se_scale", 0.0)), float(doc.get("coarse_ratio", 0.0)),
-                  float(doc.get("trim_wind_fraction", 0.0)))
+                  float(doc.get("trim_wind_fraction", 0.0)),
+                  {str(k): float(v) for k, v in dict(doc.get("clean_limit", {})).items()})
         if not (math.isfinite(cal.window_temperature) and cal.window_temperature > 0):
             raise ValueError(f"window_temperature must be positive, got {cal.window_temperature}")
         if not (0.0 <= cal.flight_exponent <= 1.0):
@@ -118,7 +126,7 @@ class Calibration:
             raise ValueError(f"trim_wind_fraction must lie in [0, 5], got {cal.trim_wind_fraction}")
         if not (math.isfinite(cal.coarse_ratio) and cal.coarse_ratio >= 0.0):
             raise ValueError(f"coarse_ratio must be finite and >= 0, got {cal.coarse_ratio}")
-        if any(not (math.isfinite(v) and v > 0) for v in cal.residual_limit.values()):
+        if any(not (math.isfinite(v) and v > 0) for v in (*cal.residual_limit.values(), *cal.clean_limit.values())):
             raise ValueError("residual limits must be positive and finite")
         return cal
 

@@ -180,21 +180,50 @@ def judge_windows(losses: np.ndarray, informative: np.ndarray, gate: Sequence[st
                 labels.append(UNFAMILIAR)
                 reasons.append(f"fits {verdict} best but {wing}: not wing-borne (a rotorcraft at speed)")
                 continue
+            why = ""
+            smooth = cal.clean_limit.get(class_names[best])
+            if smooth is not None and row[best] > smooth and not _sibling_fits(row, best, class_names, cal, config,
+                                                                                 cal.clean_limit):
+                probs[w] = _tempered(probs[w], class_names, config)
+                verdict, c = decide(dict(zip(class_names, probs[w], strict=True)), config)
+                why = (f"fits {class_names[best]} best at loss {row[best]:.3g} only as a shaking airframe does "
+                       f"(smooth flight stays within {smooth:.3g}): not confident alone")
             labels.append(verdict)
             conf[w] = c
-            reasons.append("")
+            reasons.append(why)
     return WindowVerdicts(labels, conf, probs, reasons, losses, coarse)
 
 
+SHAKY_CEILING = 0.89  # a window fitted only as a shaking airframe is never confident alone
+
+
+def _tempered(p: np.ndarray, class_names: Sequence[str], config: VerdictConfig) -> np.ndarray:
+    """``p`` mixed with the uniform distribution just enough that its verdict's confidence is at most
+    :data:`SHAKY_CEILING` (the order of the classes is kept)."""
+    uniform = np.full(len(p), 1.0 / len(p))
+
+    def confidence(a: float) -> float:
+        return decide(dict(zip(class_names, a * p + (1 - a) * uniform, strict=True)), config)[1]
+
+    if confidence(1.0) <= SHAKY_CEILING:
+        return p
+    lo, hi = 0.0, 1.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if confidence(mid) <= SHAKY_CEILING else (lo, mid)
+    return lo * p + (1 - lo) * uniform
+
+
 def _sibling_fits(row: np.ndarray, best: int, class_names: Sequence[str], cal: Calibration,
-                  config: VerdictConfig) -> bool:
+                  config: VerdictConfig, limits: dict[str, float] | None = None) -> bool:
     """True when another class of the best class's group (quadcopter beside helicopter) fits within
-    its own residual limit: the window's dynamics are familiar as that kind, whichever sibling the
-    losses favour (the split between them is the least certain part of the model)."""
+    its own residual limit (``limits``, default the calibration's): the window's dynamics are familiar
+    as that kind, whichever sibling the losses favour (the split between them is the least certain
+    part of the model)."""
     if class_names[best] not in config.rotorcraft:
         return False
     for i, name in enumerate(class_names):
-        limit = cal.residual_limit.get(name)
+        limit = (cal.residual_limit if limits is None else limits).get(name)
         if i != best and name in config.rotorcraft and limit is not None and row[i] <= limit:
             return True
     return False
