@@ -146,8 +146,9 @@ def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seco
     limits and the coarse ratio alike, so that "unfamiliar" means beyond what real autopilot output
     carries, not beyond the simulator's clean truth."""
     names = classifier.class_names
-    lw, data_seed, batches = calibration_windows(names, per_class, seed, flight_seconds, classifier.window_seconds,
-                                        classifier.rate, family, telemetry_world=telemetry_world)
+    lw, data_seed, batches = calibration_windows(names, per_class, seed, flight_seconds,
+                                                 classifier.window_seconds, classifier.rate, family,
+                                                 telemetry_world=telemetry_world)
     use, losses, truth, gate = _judged(classifier, lw)
     if len(np.unique(truth)) < len(names):
         raise ValueError("calibration flights gave no informative window of some class; use more flights")
@@ -191,7 +192,8 @@ def fit_calibration(classifier, per_class: int = 150, seed: int = 0, flight_seco
     return Calibration(
         trim_se_scale=trim_scale, trim_wind_fraction=wind_fraction, coarse_ratio=coarse,
         window_temperature=temperature, flight_exponent=exponent, floor=1.0 / (len(means) + 1),
-        residual_limit=limits, clean_limit=clean if limits_world else {}, split_classes=[names[i] for i in split] if len(split) >= 2 else [],
+        residual_limit=limits, clean_limit=clean if limits_world else {},
+        split_classes=[names[i] for i in split] if len(split) >= 2 else [],
         split_temperature=split_t, split_exponent=split_a,
         fitted_on={"family": family, "per_class": per_class, "seed": seed, "data_seed": data_seed,
                    "flight_seconds": flight_seconds, "windows": int(use.sum()), "flights": len(means),
