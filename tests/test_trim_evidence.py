@@ -103,7 +103,7 @@ def test_the_wind_lean_is_the_one_at_the_height_flown():
 
 def test_a_helicopter_on_its_skids_is_left_out_of_the_trim():
     """Standing on its gear a helicopter sits level, whatever its trim and the wind: bins within
-    GROUND_CLEARANCE of the lowest point seen are left out, so its minutes on the ground before
+    GROUND_HEIGHT of the lowest point seen are left out, so its minutes on the ground before
     take-off do not pull the trim towards a multirotor's."""
     air = steady_windows(2.5, HEADINGS * 2, heights=[20.0] * 20, noise_deg=0.2)
     ground = steady_windows(0.0, [0.0, 90.0, 180.0, 270.0] * 5, wind=(0.0, 0.0), drag=0.0, noise_deg=0.05, seed=7)

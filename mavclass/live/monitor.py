@@ -245,7 +245,7 @@ class Monitor:
             evidence = self._evidence.setdefault(st.key, VehicleEvidence(len(self.class_names)))
             t_end = float(window.t_start[0] + window.seconds)
             trim = (trim_rows(ev_windows.states, ev_windows.derivatives, ev_windows.rate, self._ground.get(_key(v)),
-                              _ground_seen(v)) if ev_windows is not None and len(ev_windows) else None)
+                              ground_seen(_track_of(v)) is True) if ev_windows is not None and len(ev_windows) else None)
             for k in range(len(ev_windows) if ev_windows is not None else 0):
                 evidence.add_window(verdicts.labels[j], float(verdicts.confidences[j]), cls.losses[j],
                                     verdicts.reasons[j], float(ev_windows.t_start[k] + ev_windows.seconds),
@@ -383,15 +383,6 @@ class Monitor:
     def rows(self) -> list[VehicleStatus]:
         """Current status of every vehicle, sorted by system id (for the table)."""
         return [self.status[k] for k in sorted(self.status)]
-
-
-def _ground_seen(vehicle: Any) -> bool:
-    """Whether the vehicle was seen on the ground (disarmed or landed at some time), so that its
-    lowest point is its ground (mavclass.verdicts.validity.ground_seen); False when unknown."""
-    try:
-        return ground_seen(_track_of(vehicle)) is True
-    except Exception:  # noqa: BLE001 - a status that cannot be read says nothing
-        return False
 
 
 def run_monitor(monitor: Monitor, duration: float | None = None, stop: threading.Event | None = None,

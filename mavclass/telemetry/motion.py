@@ -76,6 +76,17 @@ def max_horizontal_speed(states: np.ndarray) -> np.ndarray:
 # A single-rotor helicopter or a multirotor at speed flies nose down, its thrust tilted forward
 # against the drag (a helicopter about -5 deg at 10 m/s, -10 at 20). PITCH_ABOVE_PATH_FLOOR is
 # where no wing can still carry the weight.
+# A vehicle resting on its gear (the validity gate's "on the ground", and the bins the trim fit
+# leaves out). Height: m above the lowest point seen; a parked vehicle's barometric height drifts
+# by a metre or more over minutes (temperature, weather), and a GPS-derived height wanders more;
+# 2 m allows for that. A still hover below it is not shown to be airborne.
+GROUND_HEIGHT = 2.0  # m
+GROUND_SPEED = 1.0  # m/s: horizontal speed of a vehicle carried or taxiing, not flying
+GROUND_CLIMB = 0.3  # m/s: vertical speed of a vehicle that is not climbing
+# deg: roll and pitch standard deviation of a vehicle resting on its gear (sensor and motor
+# vibration only); a vehicle never seen on the ground must also be this quiet to be called so
+GROUND_ATTITUDE_SD = 0.3
+
 WING_SPEED = 6.0  # m/s: samples slower than this say nothing of wing-borne flight
 PITCH_ABOVE_PATH_FLOOR = -5.0  # deg
 PITCH_ABOVE_PATH_CEILING = 25.0  # deg: beyond any wing's stall angle, no level flight on a wing

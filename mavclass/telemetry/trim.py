@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mavclass.telemetry.motion import GROUND_ATTITUDE_SD, GROUND_CLIMB, GROUND_HEIGHT, GROUND_SPEED
 from mavclass.telemetry.state import PITCH, POSITION, RATES, ROLL, VELOCITY, YAW
 
 G = 9.80665
@@ -47,16 +48,11 @@ MAX_ACCEL = 3.0  # m/s^2, horizontal: steady enough that the lean is trim, wind 
 MAX_SPEED = 8.0  # m/s: slow flight, where a linear drag law holds for rotorcraft
 MAX_RATE = 0.5  # rad/s, roll and pitch rates: not in a manoeuvre
 HEADING_BINS = 36  # 10-deg sectors: how much of the compass the steady flight covered
-# m above the lowest point seen: a vehicle there may stand on its gear, level whatever its trim and
-# the wind (a helicopter on its skids does not hang at its trim), and feels ground effect: not used
-# (the validity gate's ground_height, which allows for barometric drift). When the vehicle was never
-# seen on the ground (a listener that joined it in flight), its lowest point may be a hover: only
-# bins there that rest as a vehicle on its gear does are left out (the gate's ground_speed,
-# ground_climb and ground_attitude_sd)
-GROUND_CLEARANCE = 2.0
-GROUND_SPEED = 1.0  # m/s, horizontal
-GROUND_CLIMB = 0.3  # m/s
-GROUND_ATTITUDE_SD = np.radians(0.3)  # roll and pitch spread within the bin
+# Bins within GROUND_HEIGHT of the lowest point seen may stand on the gear, level whatever the trim
+# and the wind (a helicopter on its skids does not hang at its trim), and feel ground effect: not
+# used. When the vehicle was never seen on the ground (a listener that joined it in flight), its
+# lowest point may be a hover: only bins there that rest as a vehicle on its gear does are left out
+# (the validity gate's "on the ground" limits, mavclass.telemetry.motion).
 
 
 @dataclass
@@ -90,7 +86,7 @@ def trim_rows(states: np.ndarray, derivatives: np.ndarray, rate: float,
               ground_down: float | np.ndarray | None = None, ground_seen: bool = True) -> TrimRows:
     """The regression sums of every window of (W, S, 12) states and derivatives on a ``rate`` Hz grid.
     ``ground_down``: the lowest point seen (NED down, m; one, or one per window): bins within
-    ``GROUND_CLEARANCE`` of it are left out (None: none is); with ``ground_seen`` False (the vehicle
+    ``GROUND_HEIGHT`` of it are left out (None: none is); with ``ground_seen`` False (the vehicle
     was never seen on the ground, so that point may be a hover) only those that rest there."""
     states = np.asarray(states, dtype=np.float64)
     derivatives = np.asarray(derivatives, dtype=np.float64)
@@ -116,7 +112,7 @@ def trim_rows(states: np.ndarray, derivatives: np.ndarray, rate: float,
     if ground_down is not None:
         ground = np.broadcast_to(np.asarray(ground_down, dtype=np.float64), (n,))[:, None]
         with np.errstate(invalid="ignore"):
-            low = down > ground - GROUND_CLEARANCE  # an unknown ground (NaN) leaves nothing out
+            low = down > ground - GROUND_HEIGHT  # an unknown ground (NaN) leaves nothing out
         if not ground_seen:
             low &= _resting(states, per_bin)
         steady &= ~low
@@ -153,11 +149,11 @@ def _resting(states: np.ndarray, per_bin: int) -> np.ndarray:
     def per(x: np.ndarray) -> np.ndarray:
         return x[:, : b * per_bin].reshape(w, b, per_bin)
 
+    sd = np.radians(GROUND_ATTITUDE_SD)
     with np.errstate(invalid="ignore"):
         slow = per(np.hypot(states[..., VELOCITY][..., 0], states[..., VELOCITY][..., 1])).max(axis=2) < GROUND_SPEED
         level = np.abs(per(states[..., VELOCITY][..., 2])).max(axis=2) < GROUND_CLIMB
-        still = (per(states[..., ROLL]).std(axis=2) < GROUND_ATTITUDE_SD) & (per(states[..., PITCH]).std(axis=2)
-                                                                              < GROUND_ATTITUDE_SD)
+        still = (per(states[..., ROLL]).std(axis=2) < sd) & (per(states[..., PITCH]).std(axis=2) < sd)
     return slow & level & still
 
 

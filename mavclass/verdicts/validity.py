@@ -22,6 +22,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from mavclass.telemetry.motion import GROUND_ATTITUDE_SD, GROUND_CLIMB, GROUND_HEIGHT, GROUND_SPEED
 from mavclass.telemetry.state import PITCH, POSITION, RATES, ROLL, VELOCITY
 
 NOT_ARMED = "not armed"
@@ -49,16 +50,12 @@ class GateLimits:
     moving_attitude: float = 0.02  # rad/s: the attitude moves while the position stays flat
     integration_slack: float = 10.0  # m: position may stray this far from the integrated velocity
     integration_share: float = 0.3  # ... plus this share of the path flown
-    # m above the lowest point seen: still on the ground. A parked vehicle's barometric height
-    # drifts by a metre or more over minutes (temperature, weather), and a GPS-derived height
-    # wanders more; 2 m allows for that. A still hover below it is not shown to be airborne.
-    ground_height: float = 2.0
+    # a vehicle resting on its gear (mavclass.telemetry.motion: GROUND_HEIGHT and the rest, why)
+    ground_height: float = GROUND_HEIGHT  # m above the lowest point seen
     ground_height_airborne: float = 0.5  # m: the same while the land detector says airborne
-    # deg: roll and pitch standard deviation of a vehicle resting on its gear (sensor and motor
-    # vibration only); a vehicle never seen on the ground must also be this quiet to be called so
-    ground_attitude_sd: float = 0.3
-    ground_speed: float = 1.0  # m/s: horizontal speed of a vehicle carried or taxiing, not flying
-    ground_climb: float = 0.3  # m/s: vertical speed of a vehicle that is not climbing
+    ground_attitude_sd: float = GROUND_ATTITUDE_SD  # deg
+    ground_speed: float = GROUND_SPEED  # m/s
+    ground_climb: float = GROUND_CLIMB  # m/s
     min_rate: float = 2.0  # Hz: telemetry floor for derivative estimates (docs/verdicts.md)
 
 

@@ -199,19 +199,18 @@ SHAKY_CEILING = 0.89  # a window fitted only as a shaking airframe is never conf
 
 def _tempered(p: np.ndarray, class_names: Sequence[str], config: VerdictConfig) -> np.ndarray:
     """``p`` mixed with the uniform distribution just enough that its verdict's confidence is at most
-    :data:`SHAKY_CEILING` (the order of the classes is kept)."""
-    uniform = np.full(len(p), 1.0 / len(p))
-
-    def confidence(a: float) -> float:
-        return decide(dict(zip(class_names, a * p + (1 - a) * uniform, strict=True)), config)[1]
-
-    if confidence(1.0) <= SHAKY_CEILING:
+    :data:`SHAKY_CEILING` (the order of the classes is kept). That confidence is the mass of the
+    verdict's classes (the best one; the rotorcraft group for a rotorcraft, as no member reaches the
+    confident threshold once the group is below it), linear in the mixing weight a:
+    a m + (1 - a) k / n, solved for the ceiling."""
+    best = class_names[int(np.argmax(p))]
+    members = [c in config.rotorcraft if best in config.rotorcraft else c == best for c in class_names]
+    mass = float(np.sum(p[members]))
+    if mass <= SHAKY_CEILING:
         return p
-    lo, hi = 0.0, 1.0
-    for _ in range(40):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if confidence(mid) <= SHAKY_CEILING else (lo, mid)
-    return lo * p + (1 - lo) * uniform
+    floor = sum(members) / len(p)
+    a = (SHAKY_CEILING - floor) / (mass - floor) * (1.0 - 1e-12)
+    return a * p + (1.0 - a) / len(p)
 
 
 def _sibling_fits(row: np.ndarray, best: int, class_names: Sequence[str], cal: Calibration,

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from sim.airframes.kinematics import body_to_ned
 from sim.state import ATT, POS, RATES, VEL
 
 GRAVITY = 9.80665
@@ -50,14 +51,9 @@ def band_limited(n: int, dt: float, band: tuple[float, float], rng: np.random.Ge
 
 
 def _euler_matrix(att: np.ndarray) -> np.ndarray:
-    """(T, 3, 3) NED-from-FRD rotation matrices of (roll, pitch, yaw) rows (ZYX order)."""
-    cr, cp, cy = np.cos(att[:, 0]), np.cos(att[:, 1]), np.cos(att[:, 2])
-    sr, sp, sy = np.sin(att[:, 0]), np.sin(att[:, 1]), np.sin(att[:, 2])
-    return np.stack([
-        np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], axis=-1),
-        np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], axis=-1),
-        np.stack([-sp, cp * sr, cp * cr], axis=-1),
-    ], axis=-2)
+    """(T, 3, 3) NED-from-FRD rotation matrices of (roll, pitch, yaw) rows (the airframes' own)."""
+    r = body_to_ned(att[:, 0], att[:, 1], att[:, 2])[:9]
+    return np.stack(r, axis=-1).reshape(-1, 3, 3)
 
 
 def _body_rates(att: np.ndarray, euler_dot: np.ndarray) -> np.ndarray:
